@@ -1,0 +1,174 @@
+//! Command-line arguments, stage one: raw values. `commands` turns them into typed configurations.
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// Learn and recognise the places of a building from range sensing (Langley, Pfleger & Sahami).
+#[derive(Debug, Parser)]
+#[command(name = "placelearn", version, about, propagate_version = true)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// List the built-in worlds, or one world, with their places and which places connect.
+    Worlds(WorldsArgs),
+    /// Simulate sensing cases: one MCAP sensor log per case, plus manifest.json.
+    Simulate(SimulateArgs),
+    /// Draw a world's plan with places coloured and sampled poses marked (PNG).
+    Render(RenderArgs),
+}
+
+/// Which world, shared by several commands.
+#[derive(Debug, Args, Clone)]
+pub struct WorldArgs {
+    /// A built-in world (office, four-rooms, four-rooms-closed, building:N) or a map_server .yaml file.
+    #[arg(long, default_value = "office")]
+    pub world: String,
+    /// For a .yaml world: the ground-truth segmentation image whose white regions are the places
+    /// (default: NAME_gt_segmentation.png beside the map image).
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+}
+
+/// `placelearn worlds`.
+#[derive(Debug, Args)]
+pub struct WorldsArgs {
+    /// Show only this world (built-in name or .yaml file).
+    #[arg(long)]
+    pub world: Option<String>,
+    /// Ground-truth segmentation image for a .yaml world.
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The sensing strategy names.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum StrategyArg {
+    /// 45 ring readings at one position, 1 degree apart.
+    OnePosition,
+    /// 45 readings at each of two nearby positions.
+    TwoPosition,
+    /// 15 stops along a line, 3 readings 7.5 degrees apart at each.
+    Line,
+}
+
+/// What a beam that grazes every surface reports.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum SpecularArg {
+    /// Max range (the beam is lost).
+    MaxRange,
+    /// Follow one mirror bounce.
+    Bounce1,
+    /// Follow up to two mirror bounces.
+    Bounce2,
+}
+
+/// Range noise models.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum NoiseArg {
+    /// The paper's: z (1 + error u), u uniform in [-1, 1].
+    Uniform,
+    /// z (1 + error n), n standard normal.
+    Gaussian,
+}
+
+/// Simulator parameters.
+#[derive(Debug, Args, Clone)]
+pub struct SensorArgs {
+    /// Sensing strategy.
+    #[arg(long, value_enum, default_value = "one-position")]
+    pub strategy: StrategyArg,
+    /// The paper's `error`: relative range noise (0, 0.15, 0.30, 0.45 in the paper).
+    #[arg(long, default_value_t = 0.15)]
+    pub error: f64,
+    /// Noise model.
+    #[arg(long, value_enum, default_value = "uniform")]
+    pub noise: NoiseArg,
+    /// The paper's `critical`: grazing angle (degrees) at or below which surfaces reflect specularly.
+    #[arg(long, default_value_t = 30.0)]
+    pub critical_deg: f64,
+    /// The paper's `halfcone`: half of each sonar's field of view, degrees.
+    #[arg(long, default_value_t = 12.5)]
+    pub halfcone_deg: f64,
+    /// Rays cast per sonar cone.
+    #[arg(long, default_value_t = 13)]
+    pub rays: usize,
+    /// Number of sonars on the ring.
+    #[arg(long, default_value_t = 16)]
+    pub sonars: usize,
+    /// Ring radius, metres.
+    #[arg(long, default_value_t = 0.225)]
+    pub ring_radius: f64,
+    /// Minimum range, metres.
+    #[arg(long, default_value_t = 0.15)]
+    pub min_range: f64,
+    /// Maximum range, metres (255 inches).
+    #[arg(long, default_value_t = 6.477)]
+    pub max_range: f64,
+    /// Specular reflection mode.
+    #[arg(long, value_enum, default_value = "max-range")]
+    pub specular: SpecularArg,
+    /// Report exact ranges instead of whole inches.
+    #[arg(long)]
+    pub no_quantise: bool,
+    /// Robot radius for keeping clear of walls, metres.
+    #[arg(long, default_value_t = 0.27)]
+    pub robot_radius: f64,
+    /// Draw each case's start heading at random instead of facing the world's x axis.
+    #[arg(long)]
+    pub random_heading: bool,
+}
+
+/// `placelearn simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// The world.
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Places to simulate, comma separated (default: every place).
+    #[arg(long, value_delimiter = ',')]
+    pub places: Vec<String>,
+    /// Cases per place.
+    #[arg(long, default_value_t = 6)]
+    pub cases: u64,
+    /// Master seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Simulator parameters.
+    #[command(flatten)]
+    pub sensor: SensorArgs,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `placelearn render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The world.
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Sampled cases to mark per place (their poses, as `simulate` with the same seed draws them).
+    #[arg(long, default_value_t = 6)]
+    pub poses: u64,
+    /// Seed for the sampled poses.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Sensing strategy whose poses to mark.
+    #[arg(long, value_enum, default_value = "one-position")]
+    pub strategy: StrategyArg,
+    /// Longer image side, pixels.
+    #[arg(long, default_value_t = 1200)]
+    pub size: u32,
+    /// Output PNG.
+    #[arg(long)]
+    pub out: PathBuf,
+}

@@ -1,0 +1,35 @@
+//! `placelearn render`.
+
+use super::{load_world, strategy};
+use crate::args::RenderArgs;
+use crate::fsio::{check_parent, write_atomic};
+use anyhow::{Context, Result};
+use sonar_sim::render::render_world;
+use sonar_sim::{case_poses, SimConfig};
+
+pub fn run(a: RenderArgs) -> Result<()> {
+    check_parent(&a.out)?;
+    anyhow::ensure!((64..=8000).contains(&a.size), "--size must be 64 to 8000 pixels, found {}", a.size);
+    let world = load_world(&a.world)?;
+    let cfg = SimConfig { strategy: strategy(a.strategy), ..SimConfig::default() };
+    let mut poses = Vec::new();
+    for place in 0..world.places.len() {
+        for case in 0..a.poses {
+            let (start, rel) = case_poses(&world, place, &cfg, a.seed, case)
+                .with_context(|| format!("sampling poses in place '{}'", world.places[place].name))?;
+            // Mark each distinct position once, facing the start heading.
+            let mut last = None;
+            for p in rel {
+                let pos = (p.x_m, p.y_m);
+                if last != Some(pos) {
+                    last = Some(pos);
+                    let w = start.compose(&p);
+                    poses.push(sonar_sim::Pose2::new(w.x_m, w.y_m, start.heading_rad));
+                }
+            }
+        }
+    }
+    let img = render_world(&world, &poses, a.size);
+    write_atomic(&a.out, &img.to_png())?;
+    Ok(())
+}

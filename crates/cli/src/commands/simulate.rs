@@ -1,0 +1,103 @@
+//! `placelearn simulate`.
+
+use super::{load_world, place_indices, sim_config};
+use crate::args::SimulateArgs;
+use crate::fsio::{create_dir, write_atomic};
+use crate::progress::bar;
+use anyhow::{Context, Result};
+use rayon::prelude::*;
+use serde::Serialize;
+use sonar_sim::log::write_log_bytes;
+use sonar_sim::{simulate_case, Case, Pose2, SimConfig};
+use std::collections::BTreeMap;
+
+/// Largest number of cases one command simulates.
+const MAX_CASES: u64 = 1_000_000;
+
+/// One case in manifest.json.
+#[derive(Debug, Serialize)]
+struct ManifestCase {
+    log: String,
+    place: String,
+    case_index: u64,
+    start_in_world: Pose2,
+    scans: usize,
+}
+
+/// manifest.json: what was simulated, with what, and where each log is.
+#[derive(Debug, Serialize)]
+struct Manifest<'a> {
+    format: &'static str,
+    version: u32,
+    world: &'a str,
+    seed: u64,
+    config: &'a SimConfig,
+    cases: Vec<ManifestCase>,
+}
+
+/// The log's metadata record: enough to know where and how it was made.
+pub fn case_metadata(case: &Case, cfg: &SimConfig) -> Result<BTreeMap<String, String>> {
+    let mut md = BTreeMap::new();
+    md.insert("world".into(), case.world.clone());
+    md.insert("place".into(), case.place.clone());
+    md.insert("case_index".into(), case.case_index.to_string());
+    md.insert("seed".into(), case.seed.to_string());
+    md.insert("start_in_world".into(), serde_json::to_string(&case.start_in_world)?);
+    md.insert("config".into(), serde_json::to_string(cfg)?);
+    Ok(md)
+}
+
+pub fn run(a: SimulateArgs) -> Result<()> {
+    let cfg = sim_config(&a.sensor)?;
+    let world = load_world(&a.world)?;
+    let places = place_indices(&world, &a.places)?;
+    anyhow::ensure!(
+        (1..=MAX_CASES).contains(&a.cases) && a.cases * places.len() as u64 <= MAX_CASES,
+        "--cases must be at least 1 and at most {MAX_CASES} cases in all, found {} per place",
+        a.cases
+    );
+    let jobs: Vec<(usize, u64)> = places.iter().flat_map(|&p| (0..a.cases).map(move |c| (p, c))).collect();
+    let pb = bar(jobs.len() as u64, "simulating");
+    // Simulate everything before writing anything, so a failure leaves no partial output.
+    let logs = jobs
+        .par_iter()
+        .map(|&(p, c)| {
+            let case = simulate_case(&world, p, &cfg, a.seed, c)
+                .with_context(|| format!("simulating case {c} of place '{}'", world.places[p].name))?;
+            let bytes =
+                write_log_bytes(&case.scans, case_metadata(&case, &cfg)?).context("encoding MCAP log")?;
+            pb.inc(1);
+            Ok((case, bytes))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    pb.finish_and_clear();
+    create_dir(&a.out)?;
+    let mut cases = Vec::new();
+    for (case, bytes) in &logs {
+        let name = format!("{}-{:03}.mcap", sanitise(&case.place), case.case_index);
+        write_atomic(&a.out.join(&name), bytes)?;
+        cases.push(ManifestCase {
+            log: name,
+            place: case.place.clone(),
+            case_index: case.case_index,
+            start_in_world: case.start_in_world,
+            scans: case.scans.len(),
+        });
+    }
+    let manifest = Manifest {
+        format: "placelearn-simulation",
+        version: 1,
+        world: &world.name,
+        seed: a.seed,
+        config: &cfg,
+        cases,
+    };
+    write_atomic(&a.out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
+    eprintln!("wrote {} logs and manifest.json to {}", logs.len(), a.out.display());
+    Ok(())
+}
+
+/// A place name safe to use in a file name.
+fn sanitise(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}

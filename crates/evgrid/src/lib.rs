@@ -1,0 +1,1 @@
+//! Evidence grids (built in the evidence-grid issue).

@@ -1,0 +1,1 @@
+//! The place library (built in the place-library issue).

@@ -1,0 +1,100 @@
+//! The crate's error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while building worlds, simulating or reading and writing logs.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A world name that is neither built in nor a map file.
+    #[error("unknown world '{name}' (known: {known})")]
+    UnknownWorld {
+        /// The name asked for.
+        name: String,
+        /// The names that exist.
+        known: String,
+    },
+    /// A place name that the world does not have.
+    #[error("world '{world}' has no place '{place}' (places: {known})")]
+    UnknownPlace {
+        /// The world.
+        world: String,
+        /// The place asked for.
+        place: String,
+        /// The places that exist.
+        known: String,
+    },
+    /// A parameter outside its valid range.
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        name: &'static str,
+        /// Its value, printed.
+        value: String,
+        /// What the valid range is.
+        reason: String,
+    },
+    /// Rejection sampling found no pose in the place that keeps clear of walls.
+    #[error("place '{place}' has no free pose with {clearance_m} m clearance after {attempts} attempts")]
+    NoFreePose {
+        /// The place.
+        place: String,
+        /// The clearance asked for, metres.
+        clearance_m: f64,
+        /// How many poses were tried.
+        attempts: usize,
+    },
+    /// A map_server YAML file that cannot be understood.
+    #[error("map file {path}: line {line}: {reason}")]
+    MapYaml {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line (0 when the problem is not on one line).
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An image that cannot be decoded or has the wrong shape.
+    #[error("image {path}: {reason}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A file that could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// An MCAP file that could not be written or read.
+    #[error("MCAP: {0}")]
+    Mcap(String),
+    /// A CDR message that is malformed.
+    #[error("CDR message on {topic}: {reason}")]
+    Cdr {
+        /// The topic the message came from.
+        topic: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A log that decodes but does not make sense as a sensor log.
+    #[error("sensor log: {0}")]
+    Log(String),
+}
+
+impl From<mcap::McapError> for SimError {
+    fn from(e: mcap::McapError) -> Self {
+        SimError::Mcap(e.to_string())
+    }
+}
+
+/// Shorthand for results of this crate.
+pub type Result<T, E = SimError> = std::result::Result<T, E>;
+
+pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> SimError {
+    SimError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+}

@@ -1,0 +1,50 @@
+//! Range scans: what a sensor reported at one robot pose. Shared by the simulator, the log reader and
+//! the grid builder (which lives in `evgrid` and knows nothing of worlds).
+
+use crate::geom::Pose2;
+use serde::{Deserialize, Serialize};
+
+/// The kind of range sensor, which decides the inverse sensor model a grid builder applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SensorKind {
+    /// An ultrasonic sensor with a wide cone.
+    Sonar,
+    /// A laser range finder with a narrow beam.
+    Laser,
+}
+
+/// One range reading of one beam.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RangeReading {
+    /// The sensor's pose in the robot frame (position of its face, direction of its axis).
+    pub mount: Pose2,
+    /// The measured range, metres, in `[min_range_m, max_range_m]`; `max_range_m` means no echo.
+    pub range_m: f64,
+}
+
+/// The readings taken at one robot pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scan {
+    /// Time stamp, nanoseconds since the start of the log.
+    pub stamp_ns: u64,
+    /// The robot's pose in the case's start frame (odometry plus compass).
+    pub pose: Pose2,
+    /// Sensor kind.
+    pub kind: SensorKind,
+    /// Half of each beam's angular width, radians (the sonar half-cone).
+    pub half_width_rad: f64,
+    /// Smallest reportable range, metres.
+    pub min_range_m: f64,
+    /// Largest reportable range, metres: a reading at this value means nothing was seen.
+    pub max_range_m: f64,
+    /// The readings.
+    pub readings: Vec<RangeReading>,
+}
+
+impl Scan {
+    /// Whether `r` is a max-range (no echo) reading of this scan.
+    pub fn is_max_range(&self, r: &RangeReading) -> bool {
+        r.range_m >= self.max_range_m - 1e-6
+    }
+}

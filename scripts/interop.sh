@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Decodes every kind of file placelearn writes with independent readers (PyPI `mcap` and
+# `mcap-ros2-support`, pinned), in a venv under target/. Usage: scripts/interop.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=target/interop-venv
+if [[ ! -x $venv/bin/python ]] || ! $venv/bin/python -c 'import mcap, mcap_ros2' 2>/dev/null; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check mcap==1.6.0 mcap-ros2-support==0.6.0
+fi
+cargo build --quiet -p placelearn-cli
+bin=target/debug/placelearn
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+
+# Sensor logs: every strategy, and the four-room world with bounces.
+"$bin" simulate --world office --cases 2 --out "$work/office" 2>/dev/null
+"$bin" simulate --world office --cases 1 --strategy two-position --out "$work/two" 2>/dev/null
+"$bin" simulate --world four-rooms --cases 1 --strategy line --specular bounce2 --out "$work/line" 2>/dev/null
+for d in office two line; do
+  "$venv/bin/python" scripts/check_mcap.py sensor-log "$work/$d"/*.mcap --manifest "$work/$d/manifest.json"
+done
+echo "interop: OK"

@@ -1,0 +1,190 @@
+//! End-to-end tests of the `placelearn` binary on temporary folders.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_placelearn"))
+}
+
+fn shared(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(rel)
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().unwrap_or_else(|e| panic!("running placelearn: {e}"))
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn ok(args: &[&str]) -> Output {
+    let o = run(args);
+    assert!(o.status.success(), "placelearn {args:?} failed: {}", stderr(&o));
+    o
+}
+
+/// A command that must fail with a one-line message containing every word of `words`.
+fn fails(args: &[&str], words: &[&str]) {
+    let o = run(args);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "placelearn {args:?} succeeded");
+    assert!(!err.contains("panicked"), "placelearn {args:?} panicked: {err}");
+    assert!(err.starts_with("error: ") && err.trim_end().lines().count() == 1, "{args:?}: {err}");
+    for w in words {
+        assert!(err.contains(w), "placelearn {args:?}: message lacks '{w}': {err}");
+    }
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn worlds_lists_the_paper_places() {
+    let o = ok(&["worlds"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    for w in ["office", "four-rooms", "four-rooms-closed", "building:12"] {
+        assert!(out.contains(w), "{out}");
+    }
+    assert!(out.contains("area left of the octagonal table"));
+    let o = ok(&["worlds", "--world", "four-rooms", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let a = &v[0]["places"][0];
+    assert_eq!(a["name"], "A");
+    assert_eq!(a["neighbours"], serde_json::json!(["B", "C"]));
+}
+
+#[test]
+fn simulate_writes_logs_that_read_back() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("sim");
+    let out_s = out.to_string_lossy().into_owned();
+    ok(&[
+        "simulate",
+        "--world",
+        "office",
+        "--places",
+        "a,e",
+        "--cases",
+        "2",
+        "--strategy",
+        "line",
+        "--out",
+        &out_s,
+    ]);
+    let files = files_in(&out);
+    assert_eq!(files, ["a-000.mcap", "a-001.mcap", "e-000.mcap", "e-001.mcap", "manifest.json"]);
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap_or_default())
+            .unwrap_or_default();
+    assert_eq!(manifest["cases"].as_array().map(Vec::len), Some(4));
+    assert_eq!(manifest["config"]["strategy"]["strategy"], "line");
+    let bytes = std::fs::read(out.join("e-001.mcap")).unwrap_or_default();
+    let log = sonar_sim::log::read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.scans.len(), 45);
+    assert_eq!(log.metadata.get("place").map(String::as_str), Some("e"));
+}
+
+#[test]
+fn simulation_is_identical_with_one_thread_and_two() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut outs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("t{threads}"));
+        let o = bin()
+            .env("RAYON_NUM_THREADS", threads)
+            .args(["simulate", "--world", "four-rooms", "--cases", "3", "--seed", "9", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{}", stderr(&o));
+        outs.push(out);
+    }
+    let names = files_in(&outs[0]);
+    assert_eq!(names.len(), 13);
+    for n in &names {
+        let a = std::fs::read(outs[0].join(n)).unwrap_or_default();
+        let b = std::fs::read(outs[1].join(n)).unwrap_or_default();
+        assert!(!a.is_empty() && a == b, "{n} differs between 1 and 2 threads");
+    }
+}
+
+#[test]
+fn render_writes_a_png() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let png = dir.path().join("plan.png");
+    ok(&["render", "--world", "office", "--size", "300", "--out", &png.to_string_lossy()]);
+    let bytes = std::fs::read(&png).unwrap_or_default();
+    assert!(bytes.starts_with(b"\x89PNG"));
+    let yaml = shared("data/floorplans/Freiburg52_scan.yaml");
+    ok(&["render", "--world", &yaml.to_string_lossy(), "--size", "300", "--out", &png.to_string_lossy()]);
+}
+
+#[test]
+fn bad_input_fails_cleanly_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("never");
+    let out_s = out.to_string_lossy().into_owned();
+    let sim = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> =
+            vec!["simulate".into(), "--out".into(), out_s.clone(), "--cases".into(), "1".into()];
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (sim(&["--world", "atlantis"]), vec!["unknown world 'atlantis'"]),
+        (sim(&["--places", "a,zz"]), vec!["no place 'zz'", "a, b, c"]),
+        (sim(&["--error=-0.1"]), vec!["error", "-0.1"]),
+        (sim(&["--halfcone-deg", "90"]), vec!["halfcone", "90"]),
+        (sim(&["--rays", "0"]), vec!["rays per cone", "0"]),
+        (sim(&["--robot-radius", "4.9", "--places", "b"]), vec!["no free pose", "'b'"]),
+    ];
+    for (args, words) in &cases {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails(&a, words);
+        assert!(!out.exists(), "{args:?} left {out:?} behind");
+    }
+    // Malformed map files.
+    let bad_yaml = dir.path().join("bad.yaml");
+    std::fs::write(&bad_yaml, "image: nothing.png\nresolution: fast\norigin: [0, 0, 0]\n")
+        .unwrap_or_default();
+    fails(
+        &sim(&["--world", &bad_yaml.to_string_lossy()]).iter().map(String::as_str).collect::<Vec<_>>(),
+        &["bad.yaml", "line 2", "resolution"],
+    );
+    let no_image = dir.path().join("noimg.yaml");
+    std::fs::write(&no_image, "image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+        .unwrap_or_default();
+    fails(
+        &sim(&["--world", &no_image.to_string_lossy()]).iter().map(String::as_str).collect::<Vec<_>>(),
+        &["missing.pgm"],
+    );
+    let garbage = dir.path().join("garbage.yaml");
+    std::fs::write(dir.path().join("garbage.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap_or_default();
+    std::fs::write(&garbage, "image: garbage.png\nresolution: 0.05\norigin: [0, 0, 0]\n").unwrap_or_default();
+    fails(
+        &sim(&["--world", &garbage.to_string_lossy()]).iter().map(String::as_str).collect::<Vec<_>>(),
+        &["garbage.png", "PNG"],
+    );
+    let yaml = shared("data/floorplans/Freiburg52_scan.yaml");
+    let labels = shared("data/floorplans/lab_intel_gt_segmentation.png");
+    fails(
+        &sim(&["--world", &yaml.to_string_lossy(), "--labels", &labels.to_string_lossy()])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        &["label image is 763 x 708", "643 x 354"],
+    );
+    assert!(!out.exists());
+    // A render into a folder that does not exist.
+    fails(&["render", "--out", &dir.path().join("no/such/dir/p.png").to_string_lossy()], &["does not exist"]);
+    // No temporary files left anywhere.
+    let leftovers: Vec<String> = files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
