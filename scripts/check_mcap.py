@@ -1,11 +1,14 @@
 #!/usr/bin/env python3
 """Independent check of placelearn's MCAP files with the PyPI `mcap` and `mcap-ros2-support` readers.
 
-Usage: check_mcap.py sensor-log FILE.mcap [--manifest manifest.json]
+Usage:
+  check_mcap.py sensor-log FILE.mcap... [--manifest manifest.json]   simulated sonar logs
+  check_mcap.py laser-log FILE.mcap --scans N                        imported laser logs
+  check_mcap.py occupancy-grid FILE.mcap --grid G.grid.json          exported grids
 
 Reads every record with CRC validation, decodes every message with the ROS 2 decoder built from the
-schema text in the file, and checks message counts, types, frames, range limits and the field of view.
-Exits non-zero with a message on the first failure.
+schema text in the file, and checks message counts, types, frames, range limits and the field of view,
+or that an OccupancyGrid equals the grid file it came from. Exits non-zero on the first failure.
 """
 import json
 import math
@@ -94,10 +97,69 @@ def check_sensor_log(path, expect_scans=None):
     return len(tf), len(sonar)
 
 
+def check_laser_log(path, want_scans):
+    crc_pass(path)
+    meta, msgs = decoded(path)
+    scans = [(s, m, o) for s, c, m, o in msgs if c.topic == "/scan"]
+    tf = [o for s, c, m, o in msgs if c.topic == "/tf"]
+    odom = [o for s, c, m, o in msgs if c.topic == "/odom_pose"]
+    if len(scans) != want_scans or len(tf) != want_scans:
+        fail(f"{path}: want {want_scans} LaserScan and /tf messages, found {len(scans)} and {len(tf)}")
+    for schema, _, s in scans:
+        if schema.name != "sensor_msgs/msg/LaserScan":
+            fail(f"{path}: /scan has type {schema.name}")
+        if not (s.range_min < s.range_max) or any(r < s.range_min or r > s.range_max for r in s.ranges):
+            fail(f"{path}: a range outside [{s.range_min}, {s.range_max}]")
+        n = len(s.ranges)
+        if n < 2 or abs(s.angle_min + (n - 1) * s.angle_increment - s.angle_max) > 1e-4:
+            fail(f"{path}: angles do not span the beams")
+    print(f"check_mcap: {path}: {len(scans)} LaserScan, {len(odom)} odometry poses decoded: OK")
+
+
+def check_occupancy_grid(path, grid_path):
+    crc_pass(path)
+    meta, msgs = decoded(path)
+    grids = [(s, o) for s, c, m, o in msgs if c.topic == "/map"]
+    if len(grids) != 1 or grids[0][0].name != "nav_msgs/msg/OccupancyGrid":
+        fail(f"{path}: want one nav_msgs/msg/OccupancyGrid on /map")
+    g = grids[0][1]
+    ref = json.load(open(grid_path))
+    if (g.info.width, g.info.height) != (ref["cols"], ref["rows"]):
+        fail(f"{path}: {g.info.width} x {g.info.height}, grid file has {ref['cols']} x {ref['rows']}")
+    if abs(g.info.resolution - ref["cell_size_m"]) > 1e-6:
+        fail(f"{path}: resolution {g.info.resolution}")
+    o = g.info.origin.position
+    if abs(o.x - ref["origin_m"][0]) > 1e-9 or abs(o.y - ref["origin_m"][1]) > 1e-9:
+        fail(f"{path}: origin ({o.x}, {o.y})")
+    want = [-1 if p == 0.5 else int(math.floor(p * 100 + 0.5)) for p in ref["probabilities"]]
+    got = list(g.data)
+    bad = [i for i, (a, b) in enumerate(zip(got, want)) if a != b and not (a >= 0 and b >= 0 and abs(a - b) <= 1)]
+    if len(got) != len(want) or bad:
+        fail(f"{path}: {len(bad)} cells differ from {grid_path} (first at {bad[:1]})")
+    print(f"check_mcap: {path}: OccupancyGrid {g.info.width} x {g.info.height} equals {grid_path}: OK")
+
+
+def option(files, name):
+    if name not in files:
+        fail(f"missing {name}\n{__doc__}")
+    i = files.index(name)
+    return files[i + 1], files[:i] + files[i + 2 :]
+
+
 def main(argv):
-    if len(argv) < 3 or argv[1] not in ("sensor-log",):
+    if len(argv) < 3 or argv[1] not in ("sensor-log", "laser-log", "occupancy-grid"):
         fail(__doc__)
     kind, files = argv[1], argv[2:]
+    if kind == "laser-log":
+        n, files = option(files, "--scans")
+        for path in files:
+            check_laser_log(path, int(n))
+        return
+    if kind == "occupancy-grid":
+        grid, files = option(files, "--grid")
+        for path in files:
+            check_occupancy_grid(path, grid)
+        return
     manifest = None
     if "--manifest" in files:
         i = files.index("--manifest")

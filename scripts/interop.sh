@@ -20,4 +20,16 @@ trap 'rm -rf "$work"' EXIT
 for d in office two line; do
   "$venv/bin/python" scripts/check_mcap.py sensor-log "$work/$d"/*.mcap --manifest "$work/$d/manifest.json"
 done
+# Grids: the OccupancyGrid export of a simulated grid and of a grid from the real Intel log.
+"$bin" export "$work/office/a-000.grid.json" --format mcap --out "$work/a.map.mcap"
+"$venv/bin/python" scripts/check_mcap.py occupancy-grid "$work/a.map.mcap" --grid "$work/office/a-000.grid.json"
+"$bin" import carmen ../shared/data/carmen/intel-corrected.log.gz --out "$work/intel.mcap" 2>/dev/null
+"$venv/bin/python" scripts/check_mcap.py laser-log "$work/intel.mcap" --scans 910
+"$bin" grid "$work/intel.mcap" --scans 100..160 --out "$work/intel.grid.json" 2>/dev/null
+"$bin" export "$work/intel.grid.json" --format mcap --out "$work/intel.map.mcap"
+"$venv/bin/python" scripts/check_mcap.py occupancy-grid "$work/intel.map.mcap" --grid "$work/intel.grid.json"
+
+# ROS map export: re-imported as a world by our own map_server reader.
+"$bin" export "$work/office/a-000.grid.json" --format ros-map --out "$work/a.yaml"
+"$bin" worlds --world "$work/a.yaml" >/dev/null
 echo "interop: OK"

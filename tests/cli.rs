@@ -79,7 +79,20 @@ fn simulate_writes_logs_that_read_back() {
         &out_s,
     ]);
     let files = files_in(&out);
-    assert_eq!(files, ["a-000.mcap", "a-001.mcap", "e-000.mcap", "e-001.mcap", "manifest.json"]);
+    assert_eq!(
+        files,
+        [
+            "a-000.grid.json",
+            "a-000.mcap",
+            "a-001.grid.json",
+            "a-001.mcap",
+            "e-000.grid.json",
+            "e-000.mcap",
+            "e-001.grid.json",
+            "e-001.mcap",
+            "manifest.json"
+        ]
+    );
     let manifest: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap_or_default())
             .unwrap_or_default();
@@ -107,7 +120,7 @@ fn simulation_is_identical_with_one_thread_and_two() {
         outs.push(out);
     }
     let names = files_in(&outs[0]);
-    assert_eq!(names.len(), 13);
+    assert_eq!(names.len(), 25, "12 logs, 12 grids and the manifest");
     for n in &names {
         let a = std::fs::read(outs[0].join(n)).unwrap_or_default();
         let b = std::fs::read(outs[1].join(n)).unwrap_or_default();
@@ -185,6 +198,131 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
     // A render into a folder that does not exist.
     fails(&["render", "--out", &dir.path().join("no/such/dir/p.png").to_string_lossy()], &["does not exist"]);
     // No temporary files left anywhere.
+    let leftovers: Vec<String> = files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn grids_from_simulate_and_from_logs_agree() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("sim");
+    ok(&["simulate", "--world", "office", "--places", "d", "--cases", "1", "--out", &out.to_string_lossy()]);
+    let sim_grid = out.join("d-000.grid.json");
+    let rebuilt = dir.path().join("d.grid.json");
+    ok(&["grid", &out.join("d-000.mcap").to_string_lossy(), "--out", &rebuilt.to_string_lossy()]);
+    let read = |p: &Path| {
+        evgrid::io::from_bytes(&std::fs::read(p).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    };
+    let (a, extra) = read(&sim_grid);
+    let (b, _) = read(&rebuilt);
+    assert_eq!(extra.get("place").and_then(|v| v.as_str()), Some("d"));
+    assert!(extra.get("start_in_world").is_some(), "ground truth travels with the grid");
+    assert_eq!(a.geometry(), b.geometry());
+    // The log stores ranges as f32: cells may differ only in the last digits.
+    let pa = a.probabilities();
+    let pb = b.probabilities();
+    let off = pa.iter().zip(&pb).filter(|(x, y)| (*x - *y).abs() > 1e-3).count();
+    assert!(off * 1000 <= pa.len(), "{off} of {} cells differ", pa.len());
+    // Binary form, render and both exports.
+    let bin = dir.path().join("d.grid");
+    ok(&[
+        "grid",
+        &out.join("d-000.mcap").to_string_lossy(),
+        "--scans",
+        "0..20",
+        "--out",
+        &bin.to_string_lossy(),
+    ]);
+    assert!(std::fs::read(&bin).unwrap_or_default().starts_with(b"PLGRID"));
+    let png = dir.path().join("d.png");
+    ok(&["render", &bin.to_string_lossy(), "--ternary", "--out", &png.to_string_lossy()]);
+    assert!(std::fs::read(&png).unwrap_or_default().starts_with(b"\x89PNG"));
+    let yaml = dir.path().join("d.yaml");
+    ok(&["export", &sim_grid.to_string_lossy(), "--format", "ros-map", "--out", &yaml.to_string_lossy()]);
+    assert!(dir.path().join("d.pgm").exists());
+    ok(&["worlds", "--world", &yaml.to_string_lossy()]);
+    let mcap = dir.path().join("d.map.mcap");
+    ok(&["export", &sim_grid.to_string_lossy(), "--format", "mcap", "--out", &mcap.to_string_lossy()]);
+}
+
+#[test]
+fn carmen_import_and_windowed_grids() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mcap = dir.path().join("intel.mcap");
+    let log = shared("data/carmen/intel-corrected.log.gz");
+    let o = ok(&["import", "carmen", &log.to_string_lossy(), "--out", &mcap.to_string_lossy()]);
+    assert!(stderr(&o).contains("910 scans"), "{}", stderr(&o));
+    let g = dir.path().join("w.grid.json");
+    ok(&[
+        "grid",
+        &mcap.to_string_lossy(),
+        "--time",
+        "..30",
+        "--cell-size",
+        "0.2",
+        "--out",
+        &g.to_string_lossy(),
+    ]);
+    let (grid, extra) =
+        evgrid::io::from_bytes(&std::fs::read(&g).unwrap_or_default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(grid.cell_size_m(), 0.2);
+    let n = extra.get("scans").and_then(|v| v.as_u64()).unwrap_or(0);
+    assert!(n > 0 && n < 910, "{n} scans in the first 30 s");
+    fails(
+        &["grid", &mcap.to_string_lossy(), "--scans", "5000..", "--out", &g.to_string_lossy()],
+        &["no scans"],
+    );
+}
+
+#[test]
+fn bad_grid_and_log_files_fail_cleanly() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let good = r#"{"format":"placelearn-grid","version":1,"rows":1,"cols":2,"cell_size_m":0.1,"origin_m":[0,0],"probabilities":[0.5,0.9]}"#;
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        ("nan.grid.json", good.replace("0.9]", "NaN]"), vec!["nan.grid.json", "grid JSON"]),
+        ("range.grid.json", good.replace("0.9]", "1.5]"), vec!["1.5", "[0, 1]"]),
+        ("size.grid.json", good.replace("\"cols\":2", "\"cols\":3"), vec!["1 x 3 = 3 cells but holds 2"]),
+        ("huge.grid.json", good.replace("\"rows\":1", "\"rows\":9999999999"), vec!["exceeds the limit"]),
+        (
+            "future.grid.json",
+            good.replace("\"version\":1", "\"version\":2"),
+            vec!["unsupported grid file version 2"],
+        ),
+        ("empty.grid.json", String::new(), vec!["empty.grid.json", "grid JSON"]),
+        ("kind.grid.json", "{\"format\":\"geojson\"}".into(), vec!["not a placelearn grid file"]),
+    ];
+    let png = dir.path().join("out.png");
+    for (name, text, words) in &cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap_or_default();
+        fails(&["render", &p.to_string_lossy(), "--out", &png.to_string_lossy()], words);
+        fails(&["export", &p.to_string_lossy(), "--format", "mcap", "--out", &png.to_string_lossy()], words);
+    }
+    assert!(!png.exists());
+    // A binary grid with one flipped bit.
+    let (grid, _) = evgrid::io::from_json(good).unwrap_or_else(|e| panic!("{e}"));
+    let mut bin = evgrid::io::to_binary(&grid);
+    bin[50] ^= 4;
+    let bad_bin = dir.path().join("flip.grid");
+    std::fs::write(&bad_bin, &bin).unwrap_or_default();
+    fails(&["render", &bad_bin.to_string_lossy(), "--out", &png.to_string_lossy()], &["checksum"]);
+    // CARMEN logs: a malformed line, a truncated gzip.
+    let carmen = dir.path().join("bad.log");
+    std::fs::write(&carmen, "# x\nODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1.0 oops 3.0 0 0 0 0 0 0 1 h 1\n")
+        .unwrap_or_default();
+    let out = dir.path().join("o.mcap");
+    fails(
+        &["import", "carmen", &carmen.to_string_lossy(), "--out", &out.to_string_lossy()],
+        &["line 3", "oops"],
+    );
+    let gz = std::fs::read(shared("data/carmen/intel-corrected.log.gz")).unwrap_or_default();
+    let cut = dir.path().join("cut.log.gz");
+    std::fs::write(&cut, &gz[..gz.len() / 3]).unwrap_or_default();
+    fails(&["import", "carmen", &cut.to_string_lossy(), "--out", &out.to_string_lossy()], &["gzip"]);
+    // A log that is not MCAP.
+    fails(&["grid", &carmen.to_string_lossy(), "--out", &out.to_string_lossy()], &["reading log", "bad.log"]);
+    assert!(!out.exists());
     let leftovers: Vec<String> = files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }

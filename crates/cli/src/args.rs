@@ -19,8 +19,102 @@ pub enum Command {
     Worlds(WorldsArgs),
     /// Simulate sensing cases: one MCAP sensor log per case, plus manifest.json.
     Simulate(SimulateArgs),
-    /// Draw a world's plan with places coloured and sampled poses marked (PNG).
+    /// Draw a world's plan with places coloured and sampled poses marked, or an evidence grid (PNG).
     Render(RenderArgs),
+    /// Build an evidence grid from a sensor log (MCAP), over all scans or a range of them.
+    Grid(GridArgs),
+    /// Import a log from another format into MCAP.
+    #[command(subcommand)]
+    Import(ImportCommand),
+    /// Export an evidence grid for other tools: a ROS map (YAML + PGM) or MCAP OccupancyGrid.
+    Export(ExportArgs),
+}
+
+/// `placelearn import`.
+#[derive(Debug, Subcommand)]
+pub enum ImportCommand {
+    /// A CARMEN laser log (FLASER and ODOM lines; plain or gzip) to MCAP LaserScan, /tf and /odom_pose.
+    Carmen(CarmenArgs),
+}
+
+/// `placelearn import carmen`.
+#[derive(Debug, Args)]
+pub struct CarmenArgs {
+    /// The CARMEN log (.log or .log.gz).
+    pub log: PathBuf,
+    /// Readings at or beyond this range (metres) count as no return.
+    #[arg(long, default_value_t = 80.0)]
+    pub max_range: f64,
+    /// Output MCAP file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// How evidence grids are built (shared by `simulate` and `grid`).
+#[derive(Debug, Args, Clone)]
+pub struct GridOptions {
+    /// Cell side, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub cell_size: f64,
+    /// Log-odds clamping bounds MIN,MAX (OctoMap: -2,3.5); "none" for no clamping.
+    #[arg(long, default_value = "-2,3.5", allow_hyphen_values = true)]
+    pub clamp: String,
+    /// A fixed extent X0,Y0,ROWS,COLS (metres, metres, cells, cells) instead of the touched cells.
+    #[arg(long, allow_hyphen_values = true)]
+    pub fixed: Option<String>,
+    /// Sonar model: probability at the occupied arc.
+    #[arg(long, default_value_t = 0.7)]
+    pub occupied: f64,
+    /// Sonar model: probability in the free region.
+    #[arg(long, default_value_t = 0.4)]
+    pub free: f64,
+    /// Sonar model: half-thickness of the occupied arc, metres.
+    #[arg(long, default_value_t = 0.075)]
+    pub arc_tolerance: f64,
+    /// Let max-range readings mark their cone (or laser ray) free.
+    #[arg(long)]
+    pub free_on_max_range: bool,
+}
+
+/// `placelearn grid`.
+#[derive(Debug, Args)]
+pub struct GridArgs {
+    /// The sensor log (MCAP, from `simulate` or `import`).
+    pub log: PathBuf,
+    /// Scans to use, as a half-open index range A..B (either end may be left out).
+    #[arg(long)]
+    pub scans: Option<String>,
+    /// Scans to use by time, seconds since the log's first scan, half-open A..B.
+    #[arg(long)]
+    pub time: Option<String>,
+    /// Grid options.
+    #[command(flatten)]
+    pub grid: GridOptions,
+    /// Output grid: .grid.json (JSON, version 1) or .grid (compact binary).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Export formats.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ExportFormat {
+    /// ROS map_server YAML + PGM (trinary at 1/3 and 2/3); --out names the YAML.
+    RosMap,
+    /// MCAP with one nav_msgs/msg/OccupancyGrid on /map.
+    Mcap,
+}
+
+/// `placelearn export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The grid (.grid.json or .grid).
+    pub grid: PathBuf,
+    /// Format.
+    #[arg(long, value_enum)]
+    pub format: ExportFormat,
+    /// Output path (for ros-map, the .yaml; the .pgm goes beside it).
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// Which world, shared by several commands.
@@ -145,6 +239,9 @@ pub struct SimulateArgs {
     /// Simulator parameters.
     #[command(flatten)]
     pub sensor: SensorArgs,
+    /// How each case's evidence grid is built.
+    #[command(flatten)]
+    pub grid: GridOptions,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -153,6 +250,14 @@ pub struct SimulateArgs {
 /// `placelearn render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
+    /// An evidence grid to draw (.grid.json or .grid); without it, the world's plan is drawn.
+    pub grid: Option<PathBuf>,
+    /// For a grid: draw three levels at 1/3 and 2/3 (the LPS metric's view).
+    #[arg(long)]
+    pub ternary: bool,
+    /// For a grid: pixels per cell.
+    #[arg(long, default_value_t = 4)]
+    pub scale: u32,
     /// The world.
     #[command(flatten)]
     pub world: WorldArgs,
@@ -165,7 +270,7 @@ pub struct RenderArgs {
     /// Sensing strategy whose poses to mark.
     #[arg(long, value_enum, default_value = "one-position")]
     pub strategy: StrategyArg,
-    /// Longer image side, pixels.
+    /// For a plan: longer image side, pixels.
     #[arg(long, default_value_t = 1200)]
     pub size: u32,
     /// Output PNG.

@@ -258,6 +258,20 @@ pub fn tf_message_schema() -> String {
     )
 }
 
+/// `ros2msg` schema of `geometry_msgs/msg/PoseStamped`.
+pub fn pose_stamped_schema() -> String {
+    with_deps(
+        "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+        &[
+            HEADER,
+            TIME,
+            ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
+            POINT,
+            QUATERNION,
+        ],
+    )
+}
+
 /// `ros2msg` schema of `nav_msgs/msg/OccupancyGrid`.
 pub fn occupancy_grid_schema() -> String {
     with_deps(

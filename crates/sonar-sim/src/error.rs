@@ -81,6 +81,14 @@ pub enum SimError {
         /// What is wrong.
         reason: String,
     },
+    /// A malformed CARMEN log line (line 0: the file as a whole).
+    #[error("CARMEN log line {line}: {reason}")]
+    Carmen {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// A log that decodes but does not make sense as a sensor log.
     #[error("sensor log: {0}")]
     Log(String),

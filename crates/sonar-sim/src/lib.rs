@@ -10,7 +10,7 @@
 //! - [`strategy`]: the paper's sensing strategies and the simulation of whole cases, reproducible from a
 //!   seed whatever the thread count.
 //! - [`log`]: sensor logs as ROS 2 MCAP files, written and read back into [`Scan`]s; [`cdr`] is the one
-//!   CDR encoder of the workspace.
+//!   CDR encoder of the workspace; [`carmen`] reads real CARMEN laser logs into scans.
 //!
 //! What it does not do: evidence grids (the `evgrid` crate consumes [`Scan`]s) and anything about
 //! recognising places.
@@ -29,6 +29,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod carmen;
 pub mod cdr;
 mod error;
 pub mod geom;

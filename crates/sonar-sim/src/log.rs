@@ -68,6 +68,7 @@ pub struct LogWriter<W: Write + Seek> {
     ch_tf_static: u16,
     ch_sonar: Option<u16>,
     ch_laser: Option<u16>,
+    ch_odom: Option<u16>,
     range_schema: u16,
     laser_schema: u16,
     statics_written: bool,
@@ -111,6 +112,7 @@ impl<W: Write + Seek> LogWriter<W> {
             ch_tf_static,
             ch_sonar: None,
             ch_laser: None,
+            ch_odom: None,
             range_schema,
             laser_schema,
             statics_written: false,
@@ -215,6 +217,32 @@ impl<W: Write + Seek> LogWriter<W> {
         Ok(())
     }
 
+    /// Adds a raw odometry pose on `/odom_pose` (`geometry_msgs/msg/PoseStamped`, frame `odom`); in time
+    /// order with the scans.
+    pub fn write_odometry(&mut self, stamp_ns: u64, pose: Pose2) -> Result<()> {
+        let ch = match self.ch_odom {
+            Some(c) => c,
+            None => {
+                let schema = self.mcap.add_schema(
+                    "geometry_msgs/msg/PoseStamped",
+                    "ros2msg",
+                    cdr::pose_stamped_schema().as_bytes(),
+                )?;
+                let c = self.mcap.add_channel(schema, "/odom_pose", "cdr", &BTreeMap::new())?;
+                self.ch_odom = Some(c);
+                c
+            }
+        };
+        let mut w = CdrWriter::new();
+        w.header(stamp_ns, ODOM);
+        let (z, qw) = quat_z(pose.heading_rad);
+        for v in [pose.x_m, pose.y_m, 0.0, 0.0, 0.0, z, qw] {
+            w.f64(v);
+        }
+        let msg = w.finish();
+        self.write(ch, stamp_ns, &msg)
+    }
+
     /// Writes the summary and footer; the log is complete only after this.
     pub fn finish(mut self) -> Result<()> {
         self.mcap.finish()?;
@@ -230,11 +258,27 @@ fn laser_frame_pose(scan: &Scan) -> Pose2 {
 
 /// Writes a whole log into a byte vector.
 pub fn write_log_bytes(scans: &[Scan], metadata: BTreeMap<String, String>) -> Result<Vec<u8>> {
+    write_log_with_odometry(scans, &[], metadata)
+}
+
+/// Writes scans and raw odometry (each sorted by time) into one log, merged in time order.
+pub fn write_log_with_odometry(
+    scans: &[Scan],
+    odometry: &[(u64, Pose2)],
+    metadata: BTreeMap<String, String>,
+) -> Result<Vec<u8>> {
     let mut cur = std::io::Cursor::new(Vec::new());
     {
         let mut w = LogWriter::new(&mut cur, metadata)?;
+        let mut odo = odometry.iter().peekable();
         for s in scans {
+            while let Some((t, p)) = odo.next_if(|(t, _)| *t <= s.stamp_ns) {
+                w.write_odometry(*t, *p)?;
+            }
             w.write_scan(s)?;
+        }
+        for (t, p) in odo {
+            w.write_odometry(*t, *p)?;
         }
         w.finish()?;
     }

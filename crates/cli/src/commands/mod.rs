@@ -1,12 +1,19 @@
 //! The subcommands: argument conversion (stage two), file I/O and output.
 
+mod export;
+mod grid;
+mod import;
 mod render;
 mod simulate;
 mod worlds;
 
-use crate::args::{Cli, Command, NoiseArg, SensorArgs, SpecularArg, StrategyArg, WorldArgs};
-use anyhow::{Context, Result};
+use crate::args::{Cli, Command, GridOptions, NoiseArg, SensorArgs, SpecularArg, StrategyArg, WorldArgs};
+use crate::fsio::write_atomic;
+use anyhow::{bail, Context, Result};
+use evgrid::{Clamp, EvidenceGrid, Extent, GridConfig, LaserBeamModel, SonarConeModel};
+use serde_json::{Map, Value};
 use sonar_sim::{NoiseModel, SensingStrategy, SimConfig, SonarConfig, SpecularMode, World};
+use std::path::Path;
 
 /// Runs one command.
 pub fn run(cli: Cli) -> Result<()> {
@@ -14,7 +21,72 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Worlds(a) => worlds::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Render(a) => render::run(a),
+        Command::Grid(a) => grid::run(a),
+        Command::Import(a) => import::run(a),
+        Command::Export(a) => export::run(a),
     }
+}
+
+fn numbers(text: &str, n: usize, what: &str) -> Result<Vec<f64>> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<_>>>()
+        .with_context(|| format!("{what} '{text}': expected {n} comma-separated numbers"))?;
+    if v.len() != n {
+        bail!("{what} '{text}': expected {n} comma-separated numbers, found {}", v.len());
+    }
+    Ok(v)
+}
+
+/// The grid configuration of the arguments, validated.
+pub fn grid_config(a: &GridOptions) -> Result<GridConfig> {
+    let clamp = if a.clamp == "none" {
+        Clamp::NONE
+    } else {
+        let v = numbers(&a.clamp, 2, "--clamp")?;
+        Clamp { min: v[0] as f32, max: v[1] as f32 }
+    };
+    let extent = match &a.fixed {
+        None => Extent::Touched,
+        Some(t) => {
+            let v = numbers(t, 4, "--fixed")?;
+            if v[2] < 1.0 || v[3] < 1.0 || v[2].fract() != 0.0 || v[3].fract() != 0.0 {
+                bail!("--fixed '{t}': ROWS and COLS must be whole numbers of at least 1");
+            }
+            Extent::Fixed { origin_m: [v[0], v[1]], rows: v[2] as usize, cols: v[3] as usize }
+        }
+    };
+    let cfg = GridConfig {
+        cell_size_m: a.cell_size,
+        clamp,
+        extent,
+        sonar: SonarConeModel::new(a.occupied, a.free, a.arc_tolerance, a.free_on_max_range)
+            .context("sonar model")?,
+        laser: LaserBeamModel { free_on_max_range: a.free_on_max_range, ..LaserBeamModel::default() },
+    };
+    cfg.validate().context("grid options")?;
+    Ok(cfg)
+}
+
+/// Reads a grid file (JSON or binary) with its extra fields.
+pub fn read_grid(path: &Path) -> Result<(EvidenceGrid, Map<String, Value>)> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading grid {}", path.display()))?;
+    evgrid::io::from_bytes(&bytes).with_context(|| format!("reading grid {}", path.display()))
+}
+
+/// A grid file's bytes: JSON for `.json` paths, binary otherwise.
+fn grid_bytes(path: &Path, grid: &EvidenceGrid, extra: &Map<String, Value>) -> Vec<u8> {
+    if path.extension().is_some_and(|e| e == "json") {
+        evgrid::io::to_json(grid, extra).into_bytes()
+    } else {
+        evgrid::io::to_binary(grid)
+    }
+}
+
+/// Writes a grid atomically (see [`grid_bytes`]).
+pub fn write_grid(path: &Path, grid: &EvidenceGrid, extra: &Map<String, Value>) -> Result<()> {
+    write_atomic(path, &grid_bytes(path, grid, extra))
 }
 
 /// Loads the world named by the arguments.

@@ -1,6 +1,6 @@
 //! `placelearn render`.
 
-use super::{load_world, strategy};
+use super::{load_world, read_grid, strategy};
 use crate::args::RenderArgs;
 use crate::fsio::{check_parent, write_atomic};
 use anyhow::{Context, Result};
@@ -9,6 +9,20 @@ use sonar_sim::{case_poses, SimConfig};
 
 pub fn run(a: RenderArgs) -> Result<()> {
     check_parent(&a.out)?;
+    if let Some(path) = &a.grid {
+        anyhow::ensure!(
+            (1..=64).contains(&a.scale),
+            "--scale must be 1 to 64 pixels per cell, found {}",
+            a.scale
+        );
+        let (grid, _) = read_grid(path)?;
+        let mode = if a.ternary {
+            evgrid::export::RenderMode::Ternary { lo: 1.0 / 3.0, hi: 2.0 / 3.0 }
+        } else {
+            evgrid::export::RenderMode::Shaded
+        };
+        return write_atomic(&a.out, &evgrid::export::render(&grid, a.scale, mode).to_png());
+    }
     anyhow::ensure!((64..=8000).contains(&a.size), "--size must be 64 to 8000 pixels, found {}", a.size);
     let world = load_world(&a.world)?;
     let cfg = SimConfig { strategy: strategy(a.strategy), ..SimConfig::default() };

@@ -1,6 +1,6 @@
 //! `placelearn simulate`.
 
-use super::{load_world, place_indices, sim_config};
+use super::{grid_config, load_world, place_indices, sim_config};
 use crate::args::SimulateArgs;
 use crate::fsio::{create_dir, write_atomic};
 use crate::progress::bar;
@@ -18,6 +18,7 @@ const MAX_CASES: u64 = 1_000_000;
 #[derive(Debug, Serialize)]
 struct ManifestCase {
     log: String,
+    grid: String,
     place: String,
     case_index: u64,
     start_in_world: Pose2,
@@ -32,6 +33,7 @@ struct Manifest<'a> {
     world: &'a str,
     seed: u64,
     config: &'a SimConfig,
+    grid_config: &'a evgrid::GridConfig,
     cases: Vec<ManifestCase>,
 }
 
@@ -49,6 +51,7 @@ pub fn case_metadata(case: &Case, cfg: &SimConfig) -> Result<BTreeMap<String, St
 
 pub fn run(a: SimulateArgs) -> Result<()> {
     let cfg = sim_config(&a.sensor)?;
+    let grid_cfg = grid_config(&a.grid)?;
     let world = load_world(&a.world)?;
     let places = place_indices(&world, &a.places)?;
     anyhow::ensure!(
@@ -64,20 +67,31 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         .map(|&(p, c)| {
             let case = simulate_case(&world, p, &cfg, a.seed, c)
                 .with_context(|| format!("simulating case {c} of place '{}'", world.places[p].name))?;
-            let bytes =
-                write_log_bytes(&case.scans, case_metadata(&case, &cfg)?).context("encoding MCAP log")?;
+            let md = case_metadata(&case, &cfg)?;
+            let bytes = write_log_bytes(&case.scans, md.clone()).context("encoding MCAP log")?;
+            let grid = evgrid::build_grid(&case.scans, &grid_cfg).context("building the grid")?;
+            // The grid carries the log's metadata as provenance (JSON values where they parse).
+            let extra = md
+                .into_iter()
+                .map(|(k, v)| (k, serde_json::from_str(&v).unwrap_or(serde_json::Value::String(v))))
+                .collect();
+            let grid_json = evgrid::io::to_json(&grid, &extra).into_bytes();
             pb.inc(1);
-            Ok((case, bytes))
+            Ok((case, bytes, grid_json))
         })
         .collect::<Result<Vec<_>>>()?;
     pb.finish_and_clear();
     create_dir(&a.out)?;
     let mut cases = Vec::new();
-    for (case, bytes) in &logs {
-        let name = format!("{}-{:03}.mcap", sanitise(&case.place), case.case_index);
+    for (case, bytes, grid_json) in &logs {
+        let stem = format!("{}-{:03}", sanitise(&case.place), case.case_index);
+        let name = format!("{stem}.mcap");
+        let grid = format!("{stem}.grid.json");
         write_atomic(&a.out.join(&name), bytes)?;
+        write_atomic(&a.out.join(&grid), grid_json)?;
         cases.push(ManifestCase {
             log: name,
+            grid,
             place: case.place.clone(),
             case_index: case.case_index,
             start_in_world: case.start_in_world,
@@ -90,10 +104,11 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         world: &world.name,
         seed: a.seed,
         config: &cfg,
+        grid_config: &grid_cfg,
         cases,
     };
     write_atomic(&a.out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
-    eprintln!("wrote {} logs and manifest.json to {}", logs.len(), a.out.display());
+    eprintln!("wrote {} logs, their grids and manifest.json to {}", logs.len(), a.out.display());
     Ok(())
 }
 

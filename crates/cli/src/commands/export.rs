@@ -1,0 +1,36 @@
+//! `placelearn export`.
+
+use super::read_grid;
+use crate::args::{ExportArgs, ExportFormat};
+use crate::fsio::{check_parent, write_atomic};
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+
+pub fn run(a: ExportArgs) -> Result<()> {
+    check_parent(&a.out)?;
+    let (grid, extra) = read_grid(&a.grid)?;
+    match a.format {
+        ExportFormat::RosMap => {
+            anyhow::ensure!(
+                a.out.extension().is_some_and(|e| e == "yaml"),
+                "--out for a ROS map must name the .yaml file, found {}",
+                a.out.display()
+            );
+            let pgm_path = a.out.with_extension("pgm");
+            let name = pgm_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let (yaml, pgm) = evgrid::export::ros_map(&grid, &name, 1.0 / 3.0, 2.0 / 3.0);
+            write_atomic(&pgm_path, &pgm)?;
+            write_atomic(&a.out, yaml.as_bytes())?;
+        }
+        ExportFormat::Mcap => {
+            let mut md = BTreeMap::new();
+            md.insert("source_grid".into(), a.grid.display().to_string());
+            for (k, v) in &extra {
+                md.insert(k.clone(), v.as_str().map(str::to_string).unwrap_or_else(|| v.to_string()));
+            }
+            let bytes = evgrid::export::occupancy_grid_mcap(&grid, md).context("encoding MCAP")?;
+            write_atomic(&a.out, &bytes)?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,50 @@
+//! A grid from a window of the real Intel Research Lab log (../shared/data/carmen).
+
+use evgrid::{build_grid, GridConfig};
+use sonar_sim::carmen::parse_carmen;
+use sonar_sim::Vec2;
+use std::path::PathBuf;
+
+#[test]
+fn intel_window_has_walls_and_free_space_where_the_robot_drove() {
+    let p =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/carmen/intel-corrected.log.gz");
+    let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let log = parse_carmen(&bytes, 80.0).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.scans.len(), 910);
+    let window = &log.scans[100..160];
+    let grid = build_grid(window, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let g = grid.geometry();
+    let start = window[0].pose.position();
+    // Where the robot drove (in the grid frame: shifted so the first scan is the origin) is free.
+    let mut free_on_path = 0;
+    for s in window {
+        let at = s.pose.position() - start;
+        if let Some((r, c)) = g.cell_at(at) {
+            if grid.probability(r, c).get() < 1.0 / 3.0 {
+                free_on_path += 1;
+            }
+        }
+    }
+    assert!(free_on_path >= window.len() * 9 / 10, "{free_on_path} of {} path cells free", window.len());
+    // Beam end points that returned are mostly occupied cells: the walls.
+    let (mut ends, mut occupied) = (0, 0);
+    for s in window.iter().step_by(5) {
+        for rd in s.readings.iter().step_by(7) {
+            if s.is_max_range(rd) || rd.range_m > 20.0 {
+                continue;
+            }
+            let sensor = s.pose.compose(&rd.mount);
+            let end = sensor.position() + Vec2::from_angle(sensor.heading_rad) * rd.range_m - start;
+            if let Some((r, c)) = g.cell_at(end) {
+                ends += 1;
+                if grid.probability(r, c).get() > 2.0 / 3.0 {
+                    occupied += 1;
+                }
+            }
+        }
+    }
+    assert!(ends > 100 && occupied * 10 >= ends * 7, "{occupied} of {ends} end cells occupied");
+    // Far from every beam, cells stay unknown.
+    assert!(grid.known_cells() < g.len());
+}

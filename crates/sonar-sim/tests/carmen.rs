@@ -1,0 +1,30 @@
+//! The real CARMEN logs in ../shared/data/carmen import into MCAP and read back.
+
+use sonar_sim::carmen::parse_carmen;
+use sonar_sim::log::{read_log, write_log_with_odometry};
+use std::path::PathBuf;
+
+fn data(name: &str) -> Vec<u8> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/carmen").join(name);
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn intel_log_imports_with_its_910_scans() {
+    let log = parse_carmen(&data("intel-corrected.log.gz"), 80.0).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.scans.len(), 910);
+    assert_eq!(log.odometry.len(), 14541);
+    assert!(log.scans.iter().all(|s| s.readings.len() == 180));
+    let bytes = write_log_with_odometry(&log.scans, &log.odometry, Default::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let back = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back.scans.len(), 910);
+    for (a, b) in back.scans.iter().zip(&log.scans) {
+        assert_eq!(a.stamp_ns, b.stamp_ns);
+        assert!((a.pose.x_m - b.pose.x_m).abs() < 1e-9 && (a.pose.y_m - b.pose.y_m).abs() < 1e-9);
+        assert_eq!(a.readings.len(), b.readings.len());
+        let (ra, rb) = (&a.readings[37], &b.readings[37]);
+        assert!((ra.range_m - rb.range_m).abs() < 1e-5);
+        assert!((ra.mount.heading_rad - rb.mount.heading_rad).abs() < 1e-5);
+    }
+}
