@@ -326,3 +326,177 @@ fn bad_grid_and_log_files_fail_cleanly() {
     let leftovers: Vec<String> = files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
+
+/// Simulated grids of the office world in `dir/sim`: `cases` per place.
+fn office_grids(dir: &Path, cases: &str) -> PathBuf {
+    let out = dir.join("sim");
+    ok(&["simulate", "--world", "office", "--cases", cases, "--out", &out.to_string_lossy()]);
+    out
+}
+
+#[test]
+fn train_recognize_match_inspect_forget() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "3");
+    let lib = dir.path().join("office.placelib");
+    let lib_s = lib.to_string_lossy().into_owned();
+    for p in ["a", "b", "c", "d", "e", "f"] {
+        let g0 = sim.join(format!("{p}-000.grid.json"));
+        let g1 = sim.join(format!("{p}-001.grid.json"));
+        ok(&["train", "--library", &lib_s, "--place", p, &g0.to_string_lossy(), &g1.to_string_lossy()]);
+    }
+    let o = ok(&["inspect", &lib_s, "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    assert_eq!(v["grids"], 12);
+    assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
+    // A stored grid is recognised as its own place, at its own position (shift 0).
+    let own = sim.join("d-001.grid.json");
+    for extra in [&[][..], &["--metric", "mb"][..], &["--rule", "averaging"][..]] {
+        let mut args = vec!["recognize", "--library", &lib_s, "--json"];
+        let own_s = own.to_string_lossy();
+        args.push(&own_s);
+        args.extend_from_slice(extra);
+        let o = ok(&args);
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+        assert_eq!(r["place"], "d", "{extra:?}: {r}");
+        assert_eq!((r["dx"].as_i64(), r["dy"].as_i64()), (Some(0), Some(0)), "{extra:?}");
+        assert!(r["position_error_m"].as_f64().is_some_and(|e| e < 1e-9), "{r}");
+        let probs: f64 = r["ranked"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|p| p["probability"].as_f64()).sum())
+            .unwrap_or(0.0);
+        assert!(probs <= 1.0 + 1e-9 && probs > 0.0);
+    }
+    // match: JSON with DESIGN's convention.
+    let o = ok(&["match", &own.to_string_lossy(), &own.to_string_lossy(), "--json"]);
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    assert_eq!((m["dx"].as_i64(), m["dy"].as_i64()), (Some(0), Some(0)));
+    assert_eq!(m["offset_m"], serde_json::json!([0.0, 0.0]));
+    assert!(m["score"].as_f64().is_some_and(|s| s > 100.0) && m["overlap"].as_u64().is_some());
+    // naive and fast agree through the CLI too (with a window, to keep the naive quick).
+    let other = sim.join("e-002.grid.json");
+    let f = ok(&["match", &other.to_string_lossy(), &own.to_string_lossy(), "--json", "--window", "6"]);
+    let n = ok(&[
+        "match",
+        &other.to_string_lossy(),
+        &own.to_string_lossy(),
+        "--json",
+        "--window",
+        "6",
+        "--engine",
+        "naive",
+    ]);
+    assert_eq!(f.stdout, n.stdout);
+    // forget
+    ok(&["forget", "--library", &lib_s, "--place", "f"]);
+    let o = ok(&["inspect", &lib_s, "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    assert_eq!(v["grids"], 10);
+    fails(&["forget", "--library", &lib_s, "--place", "nowhere"], &["no place 'nowhere'"]);
+    fails(&["inspect", &lib_s, "--place", "nowhere"], &["no place 'nowhere'"]);
+    fails(&["forget", "--library", &lib_s, "--entry", "999"], &["no entry 999"]);
+}
+
+#[test]
+fn bad_libraries_fail_cleanly_and_stay_unchanged() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "1");
+    let lib = dir.path().join("l.placelib");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &g]);
+    let good = std::fs::read(&lib).unwrap_or_default();
+    // A grid with another cell size: both sizes named, library unchanged.
+    let coarse = dir.path().join("coarse.grid.json");
+    ok(&[
+        "grid",
+        &sim.join("b-000.mcap").to_string_lossy(),
+        "--cell-size",
+        "0.2",
+        "--out",
+        &coarse.to_string_lossy(),
+    ]);
+    fails(&["train", "--library", &lib_s, "--place", "b", &coarse.to_string_lossy()], &["0.2", "0.1"]);
+    fails(&["recognize", "--library", &lib_s, &coarse.to_string_lossy()], &["0.2", "0.1"]);
+    assert_eq!(std::fs::read(&lib).unwrap_or_default(), good, "library changed");
+    fails(&["train", "--library", &lib_s, "--place", "", &g], &["place name"]);
+    // Corrupt, truncated, future and foreign files.
+    let mut flipped = good.clone();
+    flipped[good.len() / 2] ^= 0x20;
+    let mut future = good.clone();
+    future[8] = 9;
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("flip.placelib", flipped, "checksum"),
+        ("cut.placelib", good[..good.len() - 10].to_vec(), "checksum"),
+        ("tiny.placelib", good[..12].to_vec(), "too short"),
+        ("future.placelib", future, "version 9"),
+        ("grid.placelib", std::fs::read(&g).unwrap_or_default(), "not a placelearn library"),
+        ("empty.placelib", Vec::new(), "not a placelearn library"),
+    ];
+    for (name, bytes, word) in &cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap_or_default();
+        let ps = p.to_string_lossy().into_owned();
+        fails(&["inspect", &ps], &[name, word]);
+        fails(&["recognize", "--library", &ps, &g], &[name, word]);
+        fails(&["train", "--library", &ps, "--place", "x", &g], &[name, word]);
+        assert_eq!(&std::fs::read(&p).unwrap_or_default(), bytes, "{name} changed");
+    }
+    // An empty library.
+    ok(&["forget", "--library", &lib_s, "--place", "a"]);
+    fails(&["recognize", "--library", &lib_s, &g], &["library is empty"]);
+    fails(
+        &["recognize", "--library", &dir.path().join("none.placelib").to_string_lossy(), &g],
+        &["none.placelib"],
+    );
+}
+
+#[test]
+fn a_write_interrupted_before_the_rename_leaves_the_old_library() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "1");
+    let lib = dir.path().join("l.placelib");
+    let lib_s = lib.to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
+    let before = std::fs::read(&lib).unwrap_or_default();
+    let o = bin()
+        .env("PLACELEARN_FAULT", "before-rename")
+        .args(["train", "--library", &lib_s, "--place", "b", &sim.join("b-000.grid.json").to_string_lossy()])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(!o.status.success(), "the fault hook should have killed the writer");
+    assert_eq!(std::fs::read(&lib).unwrap_or_default(), before, "old library intact");
+    let o = ok(&["inspect", &lib_s, "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    assert_eq!(v["grids"], 1);
+    let temps = || files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).count();
+    assert_eq!(temps(), 1, "the crashed writer's temp file");
+    // The next writer succeeds, and clears the crashed one's temp file.
+    ok(&["train", "--library", &lib_s, "--place", "b", &sim.join("b-000.grid.json").to_string_lossy()]);
+    assert_eq!(temps(), 0);
+}
+
+#[test]
+fn concurrent_trains_lose_no_grid() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "2");
+    let lib = dir.path().join("l.placelib");
+    let children: Vec<_> = ["a", "b", "c", "d", "e", "f"]
+        .iter()
+        .map(|p| {
+            bin()
+                .args(["train", "--library", &lib.to_string_lossy(), "--place", p])
+                .arg(sim.join(format!("{p}-000.grid.json")))
+                .arg(sim.join(format!("{p}-001.grid.json")))
+                .spawn()
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    for mut c in children {
+        assert!(c.wait().map(|s| s.success()).unwrap_or(false));
+    }
+    let o = ok(&["inspect", &lib.to_string_lossy(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    assert_eq!(v["grids"], 12, "{v}");
+    assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
+}

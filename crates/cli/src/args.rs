@@ -28,6 +28,138 @@ pub enum Command {
     Import(ImportCommand),
     /// Export an evidence grid for other tools: a ROS map (YAML + PGM) or MCAP OccupancyGrid.
     Export(ExportArgs),
+    /// Store labelled grids in a place library (creates it, or appends).
+    Train(TrainArgs),
+    /// Recognise the place of a grid against a library.
+    Recognize(RecognizeArgs),
+    /// Register one grid against another: the best shift and its score.
+    Match(MatchArgs),
+    /// Show what a library holds.
+    Inspect(InspectArgs),
+    /// Remove a place's grids, or one entry, from a library.
+    Forget(ForgetArgs),
+}
+
+/// Cell metrics.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum MetricArg {
+    /// Langley, Pfleger and Sahami's ternary metric (thresholds 1/3, 2/3).
+    Lps,
+    /// Moravec and Blackwell's log metric.
+    Mb,
+}
+
+/// Recognition rules.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum RuleArg {
+    /// The place of the single best-matching grid.
+    BestMatch,
+    /// The place whose grids' summed support is largest.
+    Averaging,
+}
+
+/// Registration engines.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum EngineArg {
+    /// FFT bounds with exact rescoring.
+    Fast,
+    /// The reference loops (slow; for checking).
+    Naive,
+}
+
+/// How grids are registered.
+#[derive(Debug, Args, Clone)]
+pub struct RegisterOptions {
+    /// Cell metric.
+    #[arg(long, value_enum, default_value = "lps")]
+    pub metric: MetricArg,
+    /// Only shifts of at most this many cells in x and in y.
+    #[arg(long)]
+    pub window: Option<u32>,
+    /// Also search rotations MAX,STEP (degrees), for an inexact compass.
+    #[arg(long)]
+    pub rotate: Option<String>,
+    /// Registration engine.
+    #[arg(long, value_enum, default_value = "fast")]
+    pub engine: EngineArg,
+}
+
+/// `placelearn train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The library file (.placelib).
+    #[arg(long)]
+    pub library: PathBuf,
+    /// The place the grids show.
+    #[arg(long)]
+    pub place: String,
+    /// Grid files.
+    #[arg(required = true)]
+    pub grids: Vec<PathBuf>,
+}
+
+/// `placelearn recognize`.
+#[derive(Debug, Args)]
+pub struct RecognizeArgs {
+    /// The library file.
+    #[arg(long)]
+    pub library: PathBuf,
+    /// The grid to recognise.
+    pub grid: PathBuf,
+    /// Registration options.
+    #[command(flatten)]
+    pub register: RegisterOptions,
+    /// Recognition rule.
+    #[arg(long, value_enum, default_value = "best-match")]
+    pub rule: RuleArg,
+    /// Places to list.
+    #[arg(long, default_value_t = 3)]
+    pub top: usize,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `placelearn match`.
+#[derive(Debug, Args)]
+pub struct MatchArgs {
+    /// The query grid.
+    pub query: PathBuf,
+    /// The stored grid.
+    pub stored: PathBuf,
+    /// Registration options.
+    #[command(flatten)]
+    pub register: RegisterOptions,
+    /// Print JSON: {"score", "dx", "dy", "overlap", "offset_m"}.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `placelearn inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The library file.
+    pub library: PathBuf,
+    /// Only this place's entries.
+    #[arg(long)]
+    pub place: Option<String>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `placelearn forget`.
+#[derive(Debug, Args)]
+pub struct ForgetArgs {
+    /// The library file.
+    #[arg(long)]
+    pub library: PathBuf,
+    /// Remove every grid of this place.
+    #[arg(long, conflicts_with = "entry", required_unless_present = "entry")]
+    pub place: Option<String>,
+    /// Remove the entry with this id.
+    #[arg(long)]
+    pub entry: Option<u64>,
 }
 
 /// `placelearn import`.

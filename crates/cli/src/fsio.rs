@@ -18,6 +18,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         let mut f = File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
+        // Test hook: die as a crash would, after the new data is durable but before it replaces the old.
+        if std::env::var_os("PLACELEARN_FAULT").is_some_and(|v| v == "before-rename") {
+            std::process::abort();
+        }
         fs::rename(&tmp, path)?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             // Persist the rename; not every platform can open a folder, so failure here is not fatal.

@@ -1,1 +1,52 @@
-//! The place library (built in the place-library issue).
+//! # placelib
+//!
+//! The place library of Langley, Pfleger and Sahami's lazy place learning: cell metrics (LPS and
+//! Moravec-Blackwell), exhaustive registration of evidence grids over every translation with a naive
+//! reference and fast exact engines, the [`PlaceLibrary`] with best-match and averaging recognition, and
+//! library files as bytes.
+//!
+//! placelib never touches files: [`PlaceLibrary::to_bytes`] and [`PlaceLibrary::from_bytes`] are for the
+//! caller to store.
+//!
+//! ```
+//! use evgrid::{build_grid, GridConfig};
+//! use placelib::{PlaceLibrary, RecognizeConfig};
+//! use sonar_sim::{office, simulate_case, SimConfig};
+//!
+//! let world = office();
+//! let grid = |place: &str, case| -> Result<_, Box<dyn std::error::Error>> {
+//!     let c = simulate_case(&world, world.place_index(place)?, &SimConfig::default(), 7, case)?;
+//!     Ok(build_grid(&c.scans, &GridConfig::default())?)
+//! };
+//! let mut lib = PlaceLibrary::new();
+//! lib.insert("a", grid("a", 0)?, "")?;
+//! lib.insert("b", grid("b", 0)?, "")?;
+//! let r = lib.recognize(&grid("b", 1)?, &RecognizeConfig::default())?;
+//! assert_eq!(r.ranked.len(), 2);
+//! assert!((r.ranked.iter().map(|p| p.probability).sum::<f64>() - 1.0).abs() < 1e-9);
+//! let bytes = lib.to_bytes();
+//! assert_eq!(PlaceLibrary::from_bytes(&bytes)?.len(), 2);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![warn(missing_docs)]
+
+mod error;
+mod fft2;
+mod file;
+mod library;
+mod metric;
+mod prepared;
+pub mod register;
+pub mod rotate;
+pub mod testgrids;
+
+pub use error::{PlaceError, Result};
+pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
+pub use library::{
+    place_probabilities, Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig, Rule,
+};
+pub use metric::{ternary, CellMetric, Metric};
+pub use prepared::PreparedGrid;
+pub use register::{
+    register, register_naive, register_pair, Engine, Query, Registration, RotationSearch, SearchOptions,
+};

@@ -3,6 +3,7 @@
 mod export;
 mod grid;
 mod import;
+mod library;
 mod render;
 mod simulate;
 mod worlds;
@@ -24,6 +25,11 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Grid(a) => grid::run(a),
         Command::Import(a) => import::run(a),
         Command::Export(a) => export::run(a),
+        Command::Train(a) => library::train(a),
+        Command::Recognize(a) => library::recognize(a),
+        Command::Match(a) => library::match_grids(a),
+        Command::Inspect(a) => library::inspect(a),
+        Command::Forget(a) => library::forget(a),
     }
 }
 

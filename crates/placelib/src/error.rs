@@ -1,0 +1,74 @@
+//! The crate's error type.
+
+/// Everything that can go wrong with registration, libraries and recognition.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlaceError {
+    /// Two grids with different cell sizes cannot be registered.
+    #[error("cell sizes differ: query {query_m} m, stored {stored_m} m")]
+    CellSizeMismatch {
+        /// Query cell size, metres.
+        query_m: f64,
+        /// Stored cell size, metres.
+        stored_m: f64,
+    },
+    /// Recognition against a library with no grids.
+    #[error("the library is empty: train it with some grids first")]
+    EmptyLibrary,
+    /// A place name the library does not have.
+    #[error("no place '{place}' in the library (places: {known})")]
+    UnknownPlace {
+        /// The name asked for.
+        place: String,
+        /// The names there are.
+        known: String,
+    },
+    /// No entry with that id.
+    #[error("no entry {id} in the library")]
+    UnknownEntry {
+        /// The id.
+        id: u64,
+    },
+    /// A parameter outside its range.
+    #[error("invalid {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// Which parameter.
+        name: &'static str,
+        /// Its value, printed.
+        value: String,
+        /// The valid range.
+        reason: String,
+    },
+    /// A library file that is not one.
+    #[error("not a placelearn library: {0}")]
+    WrongFormat(String),
+    /// A library file from a newer version.
+    #[error("library file version {found} is newer than this build reads ({supported}); upgrade placelearn")]
+    UnsupportedVersion {
+        /// Version in the file.
+        found: u32,
+        /// Version this build reads.
+        supported: u32,
+    },
+    /// A library file whose checksum does not match.
+    #[error("library checksum mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt or truncated")]
+    Checksum {
+        /// Stored CRC-32.
+        stored: u32,
+        /// Computed CRC-32.
+        computed: u32,
+    },
+    /// A library file that ends early or has inconsistent sizes.
+    #[error("library file is malformed: {0}")]
+    Malformed(String),
+    /// A grid problem.
+    #[error(transparent)]
+    Grid(#[from] evgrid::GridError),
+}
+
+pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> PlaceError {
+    PlaceError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+}
+
+/// Shorthand for results of this crate.
+pub type Result<T, E = PlaceError> = std::result::Result<T, E>;

@@ -1,0 +1,250 @@
+//! Grids prepared for fast registration: ternary or probability crops and cached spectra.
+//!
+//! Only cells that can score are kept: for LPS the bounding box of the cells whose ternary state is not
+//! 0, for MB the bounding box of the cells whose probability is not exactly 0.5. Every other cell scores
+//! exactly 0 under its metric, so cropping changes no score. Spectra are computed once per FFT shape and
+//! cached (the library computes them at insert time).
+
+use crate::fft2::Fft2;
+use crate::metric::ternary;
+use evgrid::{EvidenceGrid, LogOdds};
+use rustfft::num_complex::Complex;
+use std::sync::{Arc, Mutex};
+
+/// A rectangle of cells: rows `r0..r0 + rows`, columns `c0..c0 + cols` (empty when `rows == 0`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) struct Rect {
+    pub r0: usize,
+    pub c0: usize,
+    pub rows: usize,
+    pub cols: usize,
+}
+
+impl Rect {
+    pub fn is_empty(&self) -> bool {
+        self.rows == 0 || self.cols == 0
+    }
+}
+
+fn bbox(rows: usize, cols: usize, keep: impl Fn(usize) -> bool) -> Rect {
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    for r in 0..rows {
+        for c in 0..cols {
+            if keep(r * cols + c) {
+                r0 = r0.min(r);
+                r1 = r1.max(r);
+                c0 = c0.min(c);
+                c1 = c1.max(c);
+            }
+        }
+    }
+    if r0 == usize::MAX {
+        Rect::default()
+    } else {
+        Rect { r0, c0, rows: r1 - r0 + 1, cols: c1 - c0 + 1 }
+    }
+}
+
+fn crop<T: Copy>(all: &[T], cols: usize, rect: Rect) -> Vec<T> {
+    let mut v = Vec::with_capacity(rect.rows * rect.cols);
+    for r in rect.r0..rect.r0 + rect.rows {
+        v.extend_from_slice(&all[r * cols + rect.c0..r * cols + rect.c0 + rect.cols]);
+    }
+    v
+}
+
+type SpectrumCache<const N: usize> = Mutex<Vec<((usize, usize), Arc<[Vec<Complex<f32>>; N]>)>>;
+
+fn cached<const N: usize>(
+    cache: &SpectrumCache<N>,
+    shape: (usize, usize),
+    make: impl FnOnce() -> [Vec<Complex<f32>>; N],
+) -> Arc<[Vec<Complex<f32>>; N]> {
+    if let Some((_, s)) = cache.lock().unwrap_or_else(|e| e.into_inner()).iter().find(|(k, _)| *k == shape) {
+        return s.clone();
+    }
+    let s = Arc::new(make());
+    let mut c = cache.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, existing)) = c.iter().find(|(k, _)| *k == shape) {
+        return existing.clone();
+    }
+    // Keep the two most recent shapes: a library uses one, a growing library briefly two.
+    if c.len() >= 2 {
+        c.remove(0);
+    }
+    c.push((shape, s.clone()));
+    s
+}
+
+/// LPS data of one grid for one pair of thresholds.
+#[derive(Debug)]
+pub(crate) struct LpsData {
+    pub lo: f64,
+    pub hi: f64,
+    pub rect: Rect,
+    /// Ternary states inside `rect`, row-major.
+    pub t: Vec<i8>,
+    /// Sum of squares (number of non-zero cells).
+    pub norm2: f64,
+    spectra: SpectrumCache<1>,
+}
+
+impl LpsData {
+    pub fn spectrum(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 1]> {
+        cached(&self.spectra, (plan.h, plan.w), || {
+            let f: Vec<f32> = self.t.iter().map(|&v| f32::from(v)).collect();
+            [plan.forward(&f, self.rect.rows, self.rect.cols)]
+        })
+    }
+}
+
+/// MB data of one grid: probabilities and the powers of `x = 2p - 1` inside the known bounding box.
+#[derive(Debug)]
+pub(crate) struct MbData {
+    pub rect: Rect,
+    /// Probabilities inside `rect`, row-major, exactly as the naive reference sees them.
+    pub p: Vec<f64>,
+    /// Euclidean norms of `x`, `x^2`, `x^3`.
+    pub norms: [f64; 3],
+    spectra: SpectrumCache<3>,
+}
+
+impl MbData {
+    pub fn spectra(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 3]> {
+        cached(&self.spectra, (plan.h, plan.w), || {
+            let x: Vec<f32> = self.p.iter().map(|&p| (2.0 * p - 1.0) as f32).collect();
+            let x2: Vec<f32> = x.iter().map(|v| v * v).collect();
+            let x3: Vec<f32> = x.iter().zip(&x2).map(|(a, b)| a * b).collect();
+            let (r, c) = (self.rect.rows, self.rect.cols);
+            [plan.forward(&x, r, c), plan.forward(&x2, r, c), plan.forward(&x3, r, c)]
+        })
+    }
+}
+
+/// The smallest f32 log-odds whose probability exceeds `p` (probabilities are monotone in log-odds).
+fn log_odds_above(p: f64) -> f32 {
+    let (mut lo, mut hi) = (-200.0f32, 200.0f32);
+    for _ in 0..200 {
+        let mid = lo + (hi - lo) * 0.5;
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if LogOdds(mid).to_probability().get() > p {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// LPS ternary states of every cell, decided in log-odds (no `exp` per cell) except within a hair of a
+/// threshold, where the probability itself is compared, exactly as the naive reference does.
+fn ternary_cells(grid: &EvidenceGrid, lo: f64, hi: f64) -> Vec<i8> {
+    let (l_hi, l_lo) = (log_odds_above(hi), log_odds_above(lo));
+    let near = |l: f32, t: f32| (l - t).abs() <= 1e-4 * t.abs().max(1.0);
+    grid.log_odds_cells()
+        .iter()
+        .map(|&l| {
+            if near(l, l_hi) || near(l, l_lo) || l.is_infinite() {
+                ternary(LogOdds(l).to_probability().get(), lo, hi)
+            } else if l > l_hi {
+                1
+            } else if l < l_lo {
+                -1
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
+/// A grid with the data the fast engines need, computed on first use and kept.
+#[derive(Debug)]
+pub struct PreparedGrid {
+    grid: EvidenceGrid,
+    lps: Mutex<Vec<Arc<LpsData>>>,
+    mb: std::sync::OnceLock<Arc<MbData>>,
+}
+
+impl PreparedGrid {
+    /// Wraps a grid; nothing is computed yet.
+    pub fn new(grid: EvidenceGrid) -> Self {
+        Self { grid, lps: Mutex::new(Vec::new()), mb: std::sync::OnceLock::new() }
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &EvidenceGrid {
+        &self.grid
+    }
+
+    /// Rows and columns.
+    pub fn size(&self) -> (usize, usize) {
+        (self.grid.rows(), self.grid.cols())
+    }
+
+    /// The LPS crop of this grid (for thresholds `lo`, `hi`).
+    pub(crate) fn lps_rect(&self, lo: f64, hi: f64) -> Rect {
+        self.lps(lo, hi).rect
+    }
+
+    pub(crate) fn lps(&self, lo: f64, hi: f64) -> Arc<LpsData> {
+        let mut v = self.lps.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(d) = v.iter().find(|d| d.lo == lo && d.hi == hi) {
+            return d.clone();
+        }
+        let cols = self.grid.cols();
+        let t = ternary_cells(&self.grid, lo, hi);
+        let rect = bbox(self.grid.rows(), cols, |i| t[i] != 0);
+        let t = crop(&t, cols, rect);
+        let norm2 = t.iter().filter(|&&v| v != 0).count() as f64;
+        let d = Arc::new(LpsData { lo, hi, rect, t, norm2, spectra: Mutex::new(Vec::new()) });
+        v.push(d.clone());
+        d
+    }
+
+    pub(crate) fn mb(&self) -> Arc<MbData> {
+        self.mb
+            .get_or_init(|| {
+                let cols = self.grid.cols();
+                let p = self.grid.probabilities();
+                let rect = bbox(self.grid.rows(), cols, |i| p[i] != 0.5);
+                let p = crop(&p, cols, rect);
+                let mut norms = [0.0f64; 3];
+                for &v in &p {
+                    let x = 2.0 * v - 1.0;
+                    norms[0] += x * x;
+                    norms[1] += x.powi(4);
+                    norms[2] += x.powi(6);
+                }
+                Arc::new(MbData { rect, p, norms: norms.map(f64::sqrt), spectra: Mutex::new(Vec::new()) })
+            })
+            .clone()
+    }
+
+    /// Bytes held by this prepared grid (cells, crops and cached spectra).
+    pub fn memory_bytes(&self) -> usize {
+        let mut n = self.grid.rows() * self.grid.cols() * 4;
+        for d in self.lps.lock().unwrap_or_else(|e| e.into_inner()).iter() {
+            n += d.t.len();
+            n += d
+                .spectra
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .iter()
+                .map(|(_, s)| s[0].len() * 8)
+                .sum::<usize>();
+        }
+        if let Some(m) = self.mb.get() {
+            n += m.p.len() * 8;
+            n += m
+                .spectra
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .iter()
+                .map(|(_, s)| s.iter().map(|v| v.len() * 8).sum::<usize>())
+                .sum::<usize>();
+        }
+        n
+    }
+}

@@ -1,0 +1,632 @@
+//! Registration: the best translation of a query grid against a stored grid (the paper's exhaustive
+//! search over row and column shifts).
+//!
+//! Convention: an offset `(dx, dy)` in cells aligns query cell `(r, c)` with stored cell
+//! `(r + dy, c + dx)`. Every shift with a non-empty overlap is searched (or those with `|dx|, |dy| <=
+//! window`); the score sums `F` over the overlapping cells only. Ties go to the higher score, then the
+//! larger overlap, then the smaller `|dx| + |dy|`, then the smallest `(dy, dx)`.
+//!
+//! Two engines return the same answer:
+//! - [`Engine::Naive`]: loops over shifts and cells, visibly the paper's formula; the reference for tests.
+//! - [`Engine::Fast`]: exact branch and bound over FFT bounds. For LPS, the score at every shift is a 2-D
+//!   cross-correlation of the two ternary images (linear, zero-padded), computed at once by a real FFT in
+//!   f32 (the stored grid's spectrum is cached at insert time); every shift whose FFT value comes within
+//!   the FFT's error bound of the best is rescored exactly in integers. For MB, with `x = 2S - 1` and
+//!   `y = 2L - 1`, `F = log2(1 + x y)`, and `ln(1 + u) <= u - u^2/2 + u^3/3` for every `u > -1`, so three
+//!   correlations (of `x`, `x^2`, `x^3` with `y`, `y^2`, `y^3`), summed in the frequency domain and inverted
+//!   once, bound the MB score at every shift from above; MB is evaluated exactly, with the reference's own
+//!   summation, only where the bound (plus its error) reaches the best exact score found so far. Trade-off:
+//!   the spectra cost memory (about `8 h w / 2` bytes per grid and shape, three times that for MB), and MB
+//!   grids whose cells are certain (p = 0 or 1) make the bound loose, so more shifts are evaluated.
+
+use crate::error::{PlaceError, Result};
+use crate::fft2::{fast_len, Fft2};
+use crate::metric::{CellMetric, Metric};
+use crate::prepared::{PreparedGrid, Rect};
+use evgrid::EvidenceGrid;
+use rustfft::num_complex::Complex;
+use serde::{Deserialize, Serialize};
+
+/// The best alignment found.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Registration {
+    /// Match score `M` at the best shift.
+    pub score: f64,
+    /// Column shift, cells.
+    pub dx: i64,
+    /// Row shift, cells.
+    pub dy: i64,
+    /// Number of overlapping cells at that shift.
+    pub overlap: u64,
+    /// Rotation applied to the query, radians (0 without a rotation search).
+    pub rotation_rad: f64,
+    /// The translation (metres) that maps points of the (rotated) query's frame into the stored grid's
+    /// frame: where the query's origin, the robot at the start of its case, lies in the stored grid.
+    pub offset_m: [f64; 2],
+}
+
+/// `offset_m` of a shift between two grids.
+pub fn offset_m(query: &EvidenceGrid, stored: &EvidenceGrid, dx: i64, dy: i64) -> [f64; 2] {
+    let cs = stored.cell_size_m();
+    let (q, s) = (query.origin_m(), stored.origin_m());
+    [s[0] - q[0] + dx as f64 * cs, s[1] - q[1] + dy as f64 * cs]
+}
+
+impl Cand {
+    fn registration(&self, query: &EvidenceGrid, stored: &EvidenceGrid) -> Registration {
+        Registration {
+            score: self.score,
+            dx: self.dx,
+            dy: self.dy,
+            overlap: self.overlap,
+            rotation_rad: 0.0,
+            offset_m: offset_m(query, stored, self.dx, self.dy),
+        }
+    }
+}
+
+/// Which registration engine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Engine {
+    /// The reference loops.
+    Naive,
+    /// FFT bounds and exact rescoring.
+    #[default]
+    Fast,
+}
+
+/// What to search.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct SearchOptions {
+    /// Only shifts with `|dx| <= window` and `|dy| <= window` (cells); `None` searches every shift.
+    pub window: Option<u32>,
+    /// A small rotation search; `None` uses the compass as it is.
+    pub rotation: Option<RotationSearch>,
+}
+
+/// Rotations tried: `-max_deg, -max_deg + step_deg, ..., max_deg` (always including 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RotationSearch {
+    /// Largest rotation, degrees.
+    pub max_deg: f64,
+    /// Step, degrees.
+    pub step_deg: f64,
+}
+
+impl RotationSearch {
+    /// The angles tried, radians: 0 first, then by growing magnitude, negative before positive.
+    pub fn angles_rad(&self) -> Vec<f64> {
+        let n = (self.max_deg / self.step_deg).floor() as i64;
+        let mut v = vec![0.0];
+        for k in 1..=n {
+            v.push(-(k as f64 * self.step_deg).to_radians());
+            v.push((k as f64 * self.step_deg).to_radians());
+        }
+        v
+    }
+    fn validate(&self) -> Result<()> {
+        if !(self.max_deg.is_finite() && (0.0..=45.0).contains(&self.max_deg)) {
+            return Err(crate::error::invalid("rotation range", self.max_deg, "must be 0 to 45 degrees"));
+        }
+        if !(self.step_deg.is_finite() && self.step_deg >= 0.1 && self.step_deg <= 45.0) {
+            return Err(crate::error::invalid("rotation step", self.step_deg, "must be 0.1 to 45 degrees"));
+        }
+        Ok(())
+    }
+}
+
+/// A scored shift, compared by the tie-breaking rule.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Cand {
+    pub score: f64,
+    pub overlap: u64,
+    pub dx: i64,
+    pub dy: i64,
+}
+
+impl Cand {
+    /// Whether `self` beats `o`: higher score, larger overlap, smaller |dx|+|dy|, smallest (dy, dx).
+    pub fn beats(&self, o: &Cand) -> bool {
+        if self.score != o.score {
+            return self.score > o.score;
+        }
+        if self.overlap != o.overlap {
+            return self.overlap > o.overlap;
+        }
+        let (l1s, l1o) = (self.dx.abs() + self.dy.abs(), o.dx.abs() + o.dy.abs());
+        if l1s != l1o {
+            return l1s < l1o;
+        }
+        (self.dy, self.dx) < (o.dy, o.dx)
+    }
+}
+
+/// The shifts searched between a query of `rq x cq` and a stored grid of `rs x cs` cells.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Domain {
+    pub rq: i64,
+    pub cq: i64,
+    pub rs: i64,
+    pub cs: i64,
+    pub window: Option<i64>,
+}
+
+impl Domain {
+    pub fn new(q: (usize, usize), s: (usize, usize), window: Option<u32>) -> Self {
+        Self { rq: q.0 as i64, cq: q.1 as i64, rs: s.0 as i64, cs: s.1 as i64, window: window.map(i64::from) }
+    }
+    /// Inclusive range of `dy`.
+    pub fn dy_range(&self) -> (i64, i64) {
+        let w = self.window.unwrap_or(i64::MAX);
+        ((-(self.rq - 1)).max(-w), (self.rs - 1).min(w))
+    }
+    /// Inclusive range of `dx`.
+    pub fn dx_range(&self) -> (i64, i64) {
+        let w = self.window.unwrap_or(i64::MAX);
+        ((-(self.cq - 1)).max(-w), (self.cs - 1).min(w))
+    }
+    /// Overlapping cells at a shift.
+    pub fn overlap(&self, dx: i64, dy: i64) -> u64 {
+        let rows = self.rq.min(self.rs - dy) - 0i64.max(-dy);
+        let cols = self.cq.min(self.cs - dx) - 0i64.max(-dx);
+        (rows.max(0) * cols.max(0)) as u64
+    }
+    pub fn count(&self) -> u64 {
+        let (a, b) = self.dy_range();
+        let (c, d) = self.dx_range();
+        ((b - a + 1).max(0) * (d - c + 1).max(0)) as u64
+    }
+}
+
+fn check_cells(q: &EvidenceGrid, s: &EvidenceGrid) -> Result<()> {
+    let (a, b) = (q.cell_size_m(), s.cell_size_m());
+    if (a - b).abs() > 1e-9 * a.max(b) {
+        return Err(PlaceError::CellSizeMismatch { query_m: a, stored_m: b });
+    }
+    Ok(())
+}
+
+/// `M` at one shift: `F` summed over the overlap in row-major order (the reference's summation).
+pub(crate) fn score_at(
+    metric: &dyn CellMetric,
+    q: &[f64],
+    (rq, cq): (i64, i64),
+    s: &[f64],
+    (rs, cs): (i64, i64),
+    dx: i64,
+    dy: i64,
+) -> f64 {
+    let mut sum = 0.0;
+    for r in 0i64.max(-dy)..rq.min(rs - dy) {
+        for c in 0i64.max(-dx)..cq.min(cs - dx) {
+            sum += metric.cell(q[(r * cq + c) as usize], s[((r + dy) * cs + c + dx) as usize]);
+        }
+    }
+    sum
+}
+
+/// The reference engine: every shift, every cell, `F` from the metric.
+pub fn register_naive(
+    query: &EvidenceGrid,
+    stored: &EvidenceGrid,
+    metric: &dyn CellMetric,
+    opts: &SearchOptions,
+) -> Result<Registration> {
+    check_cells(query, stored)?;
+    let d = Domain::new((query.rows(), query.cols()), (stored.rows(), stored.cols()), opts.window);
+    let (q, s) = (query.probabilities(), stored.probabilities());
+    let mut best: Option<Cand> = None;
+    let (y0, y1) = d.dy_range();
+    let (x0, x1) = d.dx_range();
+    for dy in y0..=y1 {
+        for dx in x0..=x1 {
+            let score = score_at(metric, &q, (d.rq, d.cq), &s, (d.rs, d.cs), dx, dy);
+            let c = Cand { score, overlap: d.overlap(dx, dy), dx, dy };
+            if best.is_none_or(|b| c.beats(&b)) {
+                best = Some(c);
+            }
+        }
+    }
+    let b =
+        best.ok_or_else(|| crate::error::invalid("window", format!("{:?}", opts.window), "leaves no shift"))?;
+    Ok(b.registration(query, stored))
+}
+
+/// A query prepared once for many stored grids: its spectra per FFT shape are cached here.
+#[derive(Debug)]
+pub struct Query {
+    grid: PreparedGrid,
+}
+
+impl Query {
+    /// Prepares a query grid.
+    pub fn new(grid: EvidenceGrid) -> Self {
+        Self { grid: PreparedGrid::new(grid) }
+    }
+    /// The grid.
+    pub fn grid(&self) -> &EvidenceGrid {
+        self.grid.grid()
+    }
+    pub(crate) fn prepared(&self) -> &PreparedGrid {
+        &self.grid
+    }
+}
+
+/// The FFT shape for a pair of crops.
+pub(crate) fn shape_for(q: Rect, s: Rect) -> (usize, usize) {
+    (fast_len(q.rows + s.rows - 1), fast_len(q.cols + s.cols - 1))
+}
+
+/// Crop geometry of a pair: crop shift `(ky, kx)` is full shift `(ky - oy, kx - ox)`.
+struct CropPair {
+    q: Rect,
+    s: Rect,
+    oy: i64,
+    ox: i64,
+}
+
+impl CropPair {
+    fn new(q: Rect, s: Rect) -> Self {
+        Self { q, s, oy: q.r0 as i64 - s.r0 as i64, ox: q.c0 as i64 - s.c0 as i64 }
+    }
+    /// Inclusive ranges of crop shifts that overlap and lie in the domain's window.
+    fn ranges(&self, d: &Domain) -> Option<((i64, i64), (i64, i64))> {
+        if self.q.is_empty() || self.s.is_empty() {
+            return None;
+        }
+        let (dy0, dy1) = d.dy_range();
+        let (dx0, dx1) = d.dx_range();
+        let ky0 = (-(self.q.rows as i64 - 1)).max(dy0 + self.oy);
+        let ky1 = (self.s.rows as i64 - 1).min(dy1 + self.oy);
+        let kx0 = (-(self.q.cols as i64 - 1)).max(dx0 + self.ox);
+        let kx1 = (self.s.cols as i64 - 1).min(dx1 + self.ox);
+        (ky0 <= ky1 && kx0 <= kx1).then_some(((ky0, ky1), (kx0, kx1)))
+    }
+}
+
+/// The best shift outside the crops' overlap (all score exactly 0), by the tie-breaking rule.
+fn best_outside(d: &Domain, pair: &CropPair, ranges: Option<((i64, i64), (i64, i64))>) -> Option<Cand> {
+    let (y0, y1) = d.dy_range();
+    let (x0, x1) = d.dx_range();
+    let inside = |dx: i64, dy: i64| {
+        ranges.is_some_and(|((ky0, ky1), (kx0, kx1))| {
+            let (ky, kx) = (dy + pair.oy, dx + pair.ox);
+            ky0 <= ky && ky <= ky1 && kx0 <= kx && kx <= kx1
+        })
+    };
+    let mut best: Option<Cand> = None;
+    for dy in y0..=y1 {
+        for dx in x0..=x1 {
+            if inside(dx, dy) {
+                continue;
+            }
+            let c = Cand { score: 0.0, overlap: d.overlap(dx, dy), dx, dy };
+            if best.is_none_or(|b| c.beats(&b)) {
+                best = Some(c);
+            }
+        }
+    }
+    best
+}
+
+/// Upper bounds of the exact score at every crop shift: `scale * corr[ky mod h][kx mod w] + add`, from
+/// an FFT correlation of shape `h x w` (`corr` is `None` when every bound is `add`).
+struct Bounds<'a> {
+    corr: Option<&'a [f32]>,
+    h: i64,
+    w: i64,
+    scale: f64,
+    add: f64,
+}
+
+impl Bounds<'_> {
+    /// The row segments of `corr` holding crop row `ky`, columns `kx0..=kx1`: `(first kx, values)`.
+    fn segments(&self, ky: i64, kx0: i64, kx1: i64) -> [(i64, std::ops::Range<usize>); 2] {
+        let iy = if ky < 0 { ky + self.h } else { ky };
+        let base = (iy * self.w) as usize;
+        // Negative column shifts wrap to the end of the row.
+        let neg = if kx0 < 0 {
+            let hi = kx1.min(-1);
+            (kx0, base + (self.w + kx0) as usize..base + (self.w + hi) as usize + 1)
+        } else {
+            (0, 0..0)
+        };
+        let pos = if kx1 >= 0 {
+            let lo = kx0.max(0);
+            (lo, base + lo as usize..base + kx1 as usize + 1)
+        } else {
+            (0, 0..0)
+        };
+        [neg, pos]
+    }
+
+    /// The shift with the highest bound and that bound.
+    fn top(&self, ((ky0, ky1), (kx0, kx1)): ((i64, i64), (i64, i64))) -> ((i64, i64), f64) {
+        let Some(corr) = self.corr else {
+            return ((ky0, kx0), self.add);
+        };
+        let (mut best, mut at) = (f32::NEG_INFINITY, (ky0, kx0));
+        for ky in ky0..=ky1 {
+            for (k0, range) in self.segments(ky, kx0, kx1) {
+                let seg = &corr[range];
+                let m = seg.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                if m > best {
+                    best = m;
+                    let i = seg.iter().position(|&v| v == m).unwrap_or(0);
+                    at = (ky, k0 + i as i64);
+                }
+            }
+        }
+        (at, f64::from(best) * self.scale + self.add)
+    }
+
+    /// Every shift whose bound is at least `floor`, with its bound.
+    fn at_least(&self, r: ((i64, i64), (i64, i64)), floor: f64) -> Vec<(f64, i64, i64)> {
+        let ((ky0, ky1), (kx0, kx1)) = r;
+        let mut out = Vec::new();
+        let Some(corr) = self.corr else {
+            if self.add >= floor {
+                for ky in ky0..=ky1 {
+                    for kx in kx0..=kx1 {
+                        out.push((self.add, ky, kx));
+                    }
+                }
+            }
+            return out;
+        };
+        // v * scale + add >= floor  <=>  v >= (floor - add) / scale; compare in f32 a little low, then exactly.
+        let thr = ((floor - self.add) / self.scale) as f32;
+        let thr = thr - thr.abs() * 1e-6 - f32::MIN_POSITIVE;
+        for ky in ky0..=ky1 {
+            for (k0, range) in self.segments(ky, kx0, kx1) {
+                let seg = &corr[range];
+                if seg.iter().copied().fold(f32::NEG_INFINITY, f32::max) < thr {
+                    continue;
+                }
+                for (i, &v) in seg.iter().enumerate() {
+                    if v >= thr {
+                        let u = f64::from(v) * self.scale + self.add;
+                        if u >= floor {
+                            out.push((u, ky, k0 + i as i64));
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Branch and bound over crop shifts: every bound is at least the exact score; `exact` evaluates one
+/// crop shift exactly. Shifts are evaluated by decreasing bound while the bound can still reach the best
+/// exact score found (ties included, since the tie-break may prefer them).
+fn search(d: &Domain, pair: &CropPair, bounds: &Bounds<'_>, exact: impl Fn(i64, i64) -> f64) -> Option<Cand> {
+    let ranges = pair.ranges(d);
+    let inside_count = ranges.map_or(0, |((a, b), (c, e))| ((b - a + 1) * (e - c + 1)) as u64);
+    let outside_exists = d.count() > inside_count;
+    let Some(r) = ranges else {
+        return best_outside(d, pair, None);
+    };
+    let cand = |ky: i64, kx: i64, score: f64| {
+        let (dy, dx) = (ky - pair.oy, kx - pair.ox);
+        Cand { score, overlap: d.overlap(dx, dy), dx, dy }
+    };
+    // Start from the shift with the highest bound.
+    let (top_k, _) = bounds.top(r);
+    let mut best = cand(top_k.0, top_k.1, exact(top_k.0, top_k.1));
+    let zero_floor = if outside_exists { 0.0 } else { f64::NEG_INFINITY };
+    let mut floor = best.score.max(zero_floor);
+    let mut todo = bounds.at_least(r, floor);
+    todo.retain(|&(_, ky, kx)| (ky, kx) != top_k);
+    todo.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+    for (u, ky, kx) in todo {
+        if u < floor {
+            break;
+        }
+        let c = cand(ky, kx, exact(ky, kx));
+        if c.beats(&best) {
+            best = c;
+            floor = best.score.max(zero_floor);
+        }
+    }
+    if outside_exists && best.score <= 0.0 {
+        if let Some(o) = best_outside(d, pair, ranges) {
+            if best.score < 0.0 || o.beats(&best) {
+                best = o;
+            }
+        }
+    }
+    Some(best)
+}
+
+thread_local! {
+    /// Per-thread spectrum product and correlation buffers, reused across registrations.
+    static BUFFERS: std::cell::RefCell<(Vec<Complex<f32>>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+fn with_buffers<T>(f: impl FnOnce(&mut Vec<Complex<f32>>, &mut Vec<f32>) -> T) -> T {
+    BUFFERS.with(|b| {
+        let mut b = b.borrow_mut();
+        let (prod, corr) = &mut *b;
+        prod.clear();
+        f(prod, corr)
+    })
+}
+
+/// Unit roundoff of f32.
+const EPS32: f64 = 5.960_464_5e-8;
+
+/// A bound on the absolute error of an f32 FFT correlation of images with these Euclidean norms.
+fn fft_error(shape: (usize, usize), norm_a: f64, norm_b: f64) -> f64 {
+    let log2n = ((shape.0 * shape.1) as f64).log2().max(1.0);
+    8.0 * EPS32 * log2n * norm_a * norm_b + 1e-6
+}
+
+/// The FFT shape for a pair: `shape` if it is large enough (a library's common shape), else the pair's own.
+fn pick_shape(q: Rect, s: Rect, shape: Option<(usize, usize)>) -> (usize, usize) {
+    match shape {
+        Some((h, w)) if h >= q.rows + s.rows - 1 && w >= q.cols + s.cols - 1 => (h, w),
+        _ => shape_for(q, s),
+    }
+}
+
+fn lps_fast(
+    q: &PreparedGrid,
+    s: &PreparedGrid,
+    lo: f64,
+    hi: f64,
+    d: &Domain,
+    shape: Option<(usize, usize)>,
+) -> Option<Cand> {
+    let (ql, sl) = (q.lps(lo, hi), s.lps(lo, hi));
+    let pair = CropPair::new(ql.rect, sl.rect);
+    let exact = |ky: i64, kx: i64| -> f64 {
+        let (qr, sr) = (ql.rect, sl.rect);
+        let (qh, qw, sh, sw) = (qr.rows as i64, qr.cols as i64, sr.rows as i64, sr.cols as i64);
+        let (j0, j1) = (0i64.max(-kx), qw.min(sw - kx));
+        let mut sum = 0i64;
+        for i in 0i64.max(-ky)..qh.min(sh - ky) {
+            let a = &ql.t[(i * qw + j0) as usize..(i * qw + j1) as usize];
+            let b = &sl.t[((i + ky) * sw + j0 + kx) as usize..((i + ky) * sw + j1 + kx) as usize];
+            sum += a.iter().zip(b).map(|(&x, &y)| i32::from(x * y)).sum::<i32>() as i64;
+        }
+        sum as f64
+    };
+    if pair.ranges(d).is_none() {
+        return search(d, &pair, &Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
+    }
+    let shape = pick_shape(ql.rect, sl.rect, shape);
+    let plan = Fft2::plan(shape.0, shape.1);
+    let fq = ql.spectrum(&plan);
+    let fs = sl.spectrum(&plan);
+    let err = fft_error(shape, ql.norm2.sqrt(), sl.norm2.sqrt());
+    with_buffers(|prod, corr| {
+        prod.extend(fq[0].iter().zip(fs[0].iter()).map(|(a, b)| a.conj() * b));
+        plan.inverse_into(prod, corr);
+        let bounds =
+            Bounds { corr: Some(corr), h: plan.h as i64, w: plan.w as i64, scale: 1.0, add: 2.0 * err };
+        search(d, &pair, &bounds, exact)
+    })
+}
+
+fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize, usize)>) -> Option<Cand> {
+    let (qm, sm) = (q.mb(), s.mb());
+    let pair = CropPair::new(qm.rect, sm.rect);
+    let metric = Metric::Mb;
+    let exact = |ky: i64, kx: i64| -> f64 {
+        let (qr, sr) = (qm.rect, sm.rect);
+        score_at(
+            &metric,
+            &qm.p,
+            (qr.rows as i64, qr.cols as i64),
+            &sm.p,
+            (sr.rows as i64, sr.cols as i64),
+            kx,
+            ky,
+        )
+    };
+    if pair.ranges(d).is_none() {
+        return search(d, &pair, &Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
+    }
+    let shape = pick_shape(qm.rect, sm.rect, shape);
+    let plan = Fft2::plan(shape.0, shape.1);
+    let fq = qm.spectra(&plan);
+    let fs = sm.spectra(&plan);
+    let coef = [1.0f32, -0.5, 1.0 / 3.0];
+    let ln2 = std::f64::consts::LN_2;
+    let err =
+        (0..3).map(|k| f64::from(coef[k].abs()) * fft_error(shape, qm.norms[k], sm.norms[k])).sum::<f64>()
+            / ln2;
+    // Rounding in the exact sums themselves: a few ulps per term, far below this.
+    let slack = 1e-9 * (qm.p.len().min(sm.p.len()) as f64 + 1.0);
+    with_buffers(|prod, corr| {
+        prod.extend(
+            (0..fq[0].len())
+                .map(|i| (0..3).map(|k| fq[k][i].conj() * fs[k][i] * coef[k]).sum::<Complex<f32>>()),
+        );
+        plan.inverse_into(prod, corr);
+        let (h, w) = (plan.h as i64, plan.w as i64);
+        let bounds = Bounds { corr: Some(corr), h, w, scale: 1.0 / ln2, add: 2.0 * err + slack };
+        search(d, &pair, &bounds, exact)
+    })
+}
+
+/// Registers a prepared query against a prepared stored grid with the fast engine (no rotation), with
+/// FFTs of `shape` where it is large enough.
+pub(crate) fn register_prepared(
+    q: &PreparedGrid,
+    s: &PreparedGrid,
+    metric: &Metric,
+    window: Option<u32>,
+    shape: Option<(usize, usize)>,
+) -> Result<Registration> {
+    check_cells(q.grid(), s.grid())?;
+    let d = Domain::new(q.size(), s.size(), window);
+    let best = match *metric {
+        Metric::Lps { lo, hi } => lps_fast(q, s, lo, hi, &d, shape),
+        Metric::Mb => mb_fast(q, s, &d, shape),
+    };
+    let b = best.ok_or_else(|| crate::error::invalid("window", format!("{window:?}"), "leaves no shift"))?;
+    Ok(b.registration(q.grid(), s.grid()))
+}
+
+/// Registers `query` against `stored` with `engine`, searching rotations if asked (the query is rotated
+/// about its origin and resampled; ties in score prefer the smaller rotation).
+pub fn register(
+    query: &EvidenceGrid,
+    stored: &EvidenceGrid,
+    metric: &Metric,
+    engine: Engine,
+    opts: &SearchOptions,
+) -> Result<Registration> {
+    metric.validate()?;
+    let q = Query::new(query.clone());
+    let s = PreparedGrid::new(stored.clone());
+    register_query(&q, &s, metric, engine, opts, None)
+}
+
+/// Registers a prepared query against a prepared stored grid: what a library does per entry, with both
+/// grids' crops and spectra computed once and reused.
+pub fn register_pair(
+    query: &Query,
+    stored: &PreparedGrid,
+    metric: &Metric,
+    engine: Engine,
+    opts: &SearchOptions,
+) -> Result<Registration> {
+    metric.validate()?;
+    register_query(query, stored, metric, engine, opts, None)
+}
+
+pub(crate) fn register_query(
+    q: &Query,
+    s: &PreparedGrid,
+    metric: &Metric,
+    engine: Engine,
+    opts: &SearchOptions,
+    shape: Option<(usize, usize)>,
+) -> Result<Registration> {
+    let one = |qg: &PreparedGrid| match engine {
+        Engine::Naive => register_naive(qg.grid(), s.grid(), metric, opts),
+        Engine::Fast => register_prepared(qg, s, metric, opts.window, shape),
+    };
+    let Some(rot) = opts.rotation else {
+        return one(q.prepared());
+    };
+    rot.validate()?;
+    let mut best: Option<Registration> = None;
+    for a in rot.angles_rad() {
+        let r = if a == 0.0 {
+            one(q.prepared())?
+        } else {
+            let rotated = PreparedGrid::new(crate::rotate::rotate(q.grid(), a)?);
+            one(&rotated)?
+        };
+        let r = Registration { rotation_rad: a, ..r };
+        if best.is_none_or(|b| r.score > b.score) {
+            best = Some(r);
+        }
+    }
+    best.ok_or_else(|| crate::error::invalid("rotation", "none", "no angle"))
+}

@@ -1,0 +1,181 @@
+//! The fast engines against the naive reference, on random grids, and the shift round trip.
+
+use evgrid::{build_grid, EvidenceGrid, GridConfig, GridGeometry};
+use placelib::{register, register_naive, Engine, Metric, PlaceLibrary, RecognizeConfig, SearchOptions};
+use proptest::prelude::*;
+use sonar_sim::{office, simulate_case, SimConfig};
+
+/// A grid whose cells are drawn from a mixture: unknown, certain, near the LPS thresholds, anything.
+fn grid_strategy(max_side: usize) -> impl Strategy<Value = EvidenceGrid> {
+    (1..=max_side, 1..=max_side, any::<u64>(), 0u8..4).prop_map(|(rows, cols, seed, style)| {
+        let mut x = seed | 1;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let p: Vec<f64> = (0..rows * cols)
+            .map(|_| {
+                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                match (style, next() % 8) {
+                    (_, 0) | (_, 1) => 0.5,
+                    (1, 2) => 0.0,
+                    (1, 3) => 1.0,
+                    (2, _) => [0.2, 0.33, 1.0 / 3.0, 0.34, 0.66, 2.0 / 3.0, 0.67, 0.9][(next() % 8) as usize],
+                    (3, _) => 0.12 + 0.85 * u,
+                    _ => u,
+                }
+            })
+            .collect();
+        let g = GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+        EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"))
+    })
+}
+
+fn same(a: &placelib::Registration, b: &placelib::Registration) -> bool {
+    (a.score == b.score || (a.score.is_nan() && b.score.is_nan()))
+        && (a.dx, a.dy, a.overlap) == (b.dx, b.dy, b.overlap)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn fast_lps_equals_naive(q in grid_strategy(24), s in grid_strategy(24), window in prop::option::of(0u32..8)) {
+        let opts = SearchOptions { window, rotation: None };
+        let m = Metric::LPS;
+        let naive = register_naive(&q, &s, &m, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        prop_assert!(same(&naive, &fast), "naive {:?} fast {:?}", naive, fast);
+    }
+
+    #[test]
+    fn fast_mb_equals_naive(q in grid_strategy(20), s in grid_strategy(20), window in prop::option::of(0u32..8)) {
+        let opts = SearchOptions { window, rotation: None };
+        let m = Metric::Mb;
+        let naive = register_naive(&q, &s, &m, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        prop_assert!(same(&naive, &fast), "naive {:?} fast {:?}", naive, fast);
+    }
+
+    #[test]
+    fn lps_thresholds_are_honoured(q in grid_strategy(12), s in grid_strategy(12)) {
+        let m = Metric::Lps { lo: 0.2, hi: 0.9 };
+        let opts = SearchOptions::default();
+        let naive = register_naive(&q, &s, &m, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        prop_assert!(same(&naive, &fast));
+    }
+}
+
+fn sim_grid(place: usize, case: u64) -> EvidenceGrid {
+    let w = office();
+    let c = simulate_case(&w, place, &SimConfig::default(), 5, case).unwrap_or_else(|e| panic!("{e}"));
+    build_grid(&c.scans, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A sub-grid of `g`: rows `r0..r0 + rows`, columns `c0..c0 + cols`.
+fn cut(g: &EvidenceGrid, r0: usize, c0: usize, rows: usize, cols: usize) -> EvidenceGrid {
+    let src = g.log_odds_cells();
+    let mut cells = Vec::new();
+    for r in r0..r0 + rows {
+        cells.extend_from_slice(&src[r * g.cols() + c0..r * g.cols() + c0 + cols]);
+    }
+    let o = g.origin_m();
+    let cs = g.cell_size_m();
+    // The cut keeps its cells but gets a frame of its own (origin at its first cell).
+    let geo = GridGeometry { rows, cols, cell_size_m: cs, origin_m: [0.0, 0.0] };
+    let _ = o;
+    EvidenceGrid::from_log_odds(geo, cells).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_cut_and_shifted_grid_registers_back_to_its_offset() {
+    // After Cartographer's matcher test: known offsets, both metrics, both engines.
+    for (place, r0, c0) in [(0usize, 7usize, 11usize), (3, 15, 4), (4, 0, 9), (2, 12, 12)] {
+        let g = sim_grid(place, 0);
+        let (rows, cols) = (g.rows() - r0 - 3, g.cols() - c0 - 2);
+        let q = cut(&g, r0, c0, rows, cols);
+        for metric in [Metric::LPS, Metric::Mb] {
+            let r = register(&q, &g, &metric, Engine::Fast, &SearchOptions::default())
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!((r.dx, r.dy), (c0 as i64, r0 as i64), "place {place} {metric:?}");
+            assert_eq!(r.overlap, (rows * cols) as u64);
+        }
+    }
+}
+
+#[test]
+fn fast_equals_naive_on_simulated_grids() {
+    let grids: Vec<EvidenceGrid> = (0..3).map(|p| sim_grid(p, 1)).collect();
+    for q in &grids {
+        for s in &grids {
+            for metric in [Metric::LPS, Metric::Mb] {
+                let opts = SearchOptions::default();
+                let n = register_naive(q, s, &metric, &opts).unwrap_or_else(|e| panic!("{e}"));
+                let f = register(q, s, &metric, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+                assert!(same(&n, &f), "{metric:?}: naive {n:?} fast {f:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn serial_equals_parallel_and_runs_repeat() {
+    let mut lib = PlaceLibrary::new();
+    for p in 0..6 {
+        for case in 0..2 {
+            lib.insert(&format!("p{p}"), sim_grid(p, case), "").unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    let q = sim_grid(4, 7);
+    for metric in [Metric::LPS, Metric::Mb] {
+        let par = RecognizeConfig { metric, ..RecognizeConfig::default() };
+        let ser = RecognizeConfig { parallel: false, ..par };
+        let a = lib.recognize(&q, &par).unwrap_or_else(|e| panic!("{e}"));
+        let b = lib.recognize(&q, &ser).unwrap_or_else(|e| panic!("{e}"));
+        let c = lib.recognize(&q, &par).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(a, b);
+        assert_eq!(a, c);
+        let naive = RecognizeConfig { engine: Engine::Naive, ..par };
+        let n = lib.recognize(&q, &naive).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(a, n, "{metric:?}");
+    }
+}
+
+#[test]
+fn ties_follow_the_rule() {
+    // A single occupied cell against a grid with two equal matches: the smaller |dx| + |dy| wins, then the
+    // smaller (dy, dx).
+    let g = |rows, cols, p: &[f64]| {
+        EvidenceGrid::from_probabilities(
+            GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] },
+            p,
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let q = g(1, 1, &[0.9]);
+    let s = g(1, 5, &[0.9, 0.5, 0.5, 0.5, 0.9]);
+    for engine in [Engine::Naive, Engine::Fast] {
+        let r = register(&q, &s, &Metric::LPS, engine, &SearchOptions::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((r.score, r.dx, r.dy), (1.0, 0, 0), "{engine:?}");
+    }
+    let s = g(3, 3, &[0.5, 0.9, 0.5, 0.9, 0.5, 0.9, 0.5, 0.9, 0.5]);
+    for engine in [Engine::Naive, Engine::Fast] {
+        let r = register(&q, &s, &Metric::LPS, engine, &SearchOptions::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        // Candidates (1,0), (0,1), (2,1), (1,2) all score 1 with overlap 1; |dx|+|dy| = 1 for (1,0) and
+        // (0,1); the smallest (dy, dx) is dy = 0, dx = 1.
+        assert_eq!((r.dx, r.dy), (1, 0), "{engine:?}");
+    }
+    // Larger overlap wins among equal scores: nothing known at all, so every shift scores 0.
+    let q = g(2, 2, &[0.5; 4]);
+    let s = g(3, 3, &[0.5; 9]);
+    for engine in [Engine::Naive, Engine::Fast] {
+        let r = register(&q, &s, &Metric::LPS, engine, &SearchOptions::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((r.score, r.overlap, r.dx, r.dy), (0.0, 4, 0, 0), "{engine:?}");
+    }
+}
