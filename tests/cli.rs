@@ -500,3 +500,67 @@ fn concurrent_trains_lose_no_grid() {
     assert_eq!(v["grids"], 12, "{v}");
     assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
 }
+
+#[test]
+fn quick_experiments_write_a_report() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("report");
+    ok(&["experiment", "all", "--quick", "--out", &out.to_string_lossy()]);
+    let files = files_in(&out);
+    for f in [
+        "REPORT.md",
+        "results.json",
+        "learning-curve.csv",
+        "learning-curve.svg",
+        "learning-curve.png",
+        "metric.png",
+        "scaling.svg",
+    ] {
+        assert!(files.contains(&f.to_string()), "{f} missing from {files:?}");
+    }
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap_or_default();
+    for section in [
+        "## 1. Learning curve",
+        "## 2. Sensor noise",
+        "## 3. Similarity metric",
+        "## 4. Number of places",
+        "## 5. History",
+    ] {
+        assert!(report.contains(section), "REPORT.md lacks {section}");
+    }
+    // Every image the report shows exists.
+    for line in report.lines().filter(|l| l.starts_with("![")) {
+        let name = line.split('(').nth(1).and_then(|s| s.strip_suffix(')')).unwrap_or("");
+        assert!(out.join(name).exists(), "{name} is shown but not written");
+    }
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap_or_default())
+            .unwrap_or_default();
+    let curve = &v["experiments"]["learning-curve"]["curves"][0];
+    assert_eq!(curve.as_array().map(Vec::len), Some(33), "33 training sizes");
+    let rows = v["experiments"]["history"]["worlds"][0]["rows"].as_array().map(Vec::len);
+    assert_eq!(rows, Some(8), "4 knowledge conditions x 2 rules");
+}
+
+#[test]
+fn experiments_repeat_byte_for_byte_on_one_or_two_threads() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    for which in ["learning-curve", "history"] {
+        let mut results = Vec::new();
+        for threads in ["1", "2"] {
+            let out = dir.path().join(format!("{which}-{threads}"));
+            let o = bin()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["experiment", which, "--quick", "--seed", "7", "--out"])
+                .arg(&out)
+                .output()
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert!(o.status.success(), "{}", stderr(&o));
+            results.push(std::fs::read(out.join("results.json")).unwrap_or_default());
+        }
+        assert!(
+            !results[0].is_empty() && results[0] == results[1],
+            "{which}: results.json differs between 1 and 2 threads"
+        );
+    }
+}

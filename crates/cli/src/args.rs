@@ -38,6 +38,45 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Remove a place's grids, or one entry, from a library.
     Forget(ForgetArgs),
+    /// Reproduce the paper's experiments: JSON, CSV, plots and REPORT.md.
+    Experiment(ExperimentArgs),
+}
+
+/// Which experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExperimentKind {
+    /// The learning curve, confusion matrix and localisation (office, one-position, error 0.15).
+    LearningCurve,
+    /// Noise 0, 0.15, 0.30, 0.45 x one-position, two-position, line.
+    Noise,
+    /// LPS against MB, under several storage conditions.
+    Metric,
+    /// Every subset of 2..6 places; training size to reach 90%.
+    Places,
+    /// Previous-place knowledge in the four-room worlds (Table 2).
+    History,
+    /// All of them.
+    All,
+}
+
+/// `placelearn experiment`.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Which experiment.
+    #[arg(value_enum)]
+    pub which: ExperimentKind,
+    /// Runs (random partitions) per condition.
+    #[arg(long, default_value_t = 400)]
+    pub runs: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Fewer runs (40 unless --runs is given), one grid set and fewer conditions: for CI.
+    #[arg(long)]
+    pub quick: bool,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// Cell metrics.

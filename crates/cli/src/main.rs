@@ -5,6 +5,7 @@
 
 mod args;
 mod commands;
+mod experiment;
 mod fsio;
 mod progress;
 

@@ -31,6 +31,7 @@
 #![warn(missing_docs)]
 
 mod error;
+pub mod experiment;
 mod fft2;
 mod file;
 mod library;

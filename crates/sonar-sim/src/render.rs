@@ -51,6 +51,37 @@ impl RgbImage {
         }
         out
     }
+    /// A line from `a` to `b` (pixel coordinates), `width_px` wide.
+    pub fn line(&mut self, a: (f64, f64), b: (f64, f64), width_px: f64, rgb: [u8; 3]) {
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let steps = (len.ceil() as usize).max(1);
+        // At least 0.75 px, so that a one-pixel line on whole coordinates still covers pixel centres.
+        let r = (width_px * 0.5).max(0.75);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            self.disc(a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t, r, rgb);
+        }
+    }
+
+    /// A filled disc of radius `r` pixels at (cx, cy).
+    pub fn disc(&mut self, cx: f64, cy: f64, r: f64, rgb: [u8; 3]) {
+        let ri = r.ceil() as i64;
+        for dy in -ri..=ri {
+            for dx in -ri..=ri {
+                let (x, y) = (cx.floor() as i64 + dx, cy.floor() as i64 + dy);
+                let d = ((x as f64 + 0.5 - cx).powi(2) + (y as f64 + 0.5 - cy).powi(2)).sqrt();
+                if d <= r {
+                    self.blend(x, y, rgb, 1.0);
+                }
+            }
+        }
+    }
+
+    /// Width in pixels of `text` drawn at `scale`.
+    pub fn text_width(text: &str, scale: i64) -> i64 {
+        text.chars().count() as i64 * 6 * scale
+    }
+
     /// Draws `text` with the 5 x 7 font, `scale` pixels per font dot, top-left at (x, y).
     pub fn text(&mut self, x: i64, y: i64, text: &str, scale: i64, rgb: [u8; 3]) {
         let mut cx = x;
@@ -118,28 +149,7 @@ pub fn place_colour(i: usize) -> [u8; 3] {
 }
 
 fn draw_line(img: &mut RgbImage, view: &View, a: Vec2, b: Vec2, width_px: f64, rgb: [u8; 3]) {
-    let (ax, ay) = view.to_px(a);
-    let (bx, by) = view.to_px(b);
-    let len = (bx - ax).hypot(by - ay);
-    let steps = (len.ceil() as usize).max(1);
-    let r = (width_px * 0.5).max(0.5);
-    for s in 0..=steps {
-        let t = s as f64 / steps as f64;
-        disc(img, ax + (bx - ax) * t, ay + (by - ay) * t, r, rgb);
-    }
-}
-
-fn disc(img: &mut RgbImage, cx: f64, cy: f64, r: f64, rgb: [u8; 3]) {
-    let ri = r.ceil() as i64;
-    for dy in -ri..=ri {
-        for dx in -ri..=ri {
-            let (x, y) = (cx.floor() as i64 + dx, cy.floor() as i64 + dy);
-            let d = ((x as f64 + 0.5 - cx).powi(2) + (y as f64 + 0.5 - cy).powi(2)).sqrt();
-            if d <= r {
-                img.blend(x, y, rgb, 1.0);
-            }
-        }
-    }
+    img.line(view.to_px(a), view.to_px(b), width_px, rgb);
 }
 
 fn fill_polygon(img: &mut RgbImage, view: &View, poly: &[Vec2], rgb: [u8; 3], alpha: f64) {
@@ -230,7 +240,7 @@ pub fn render_world(world: &World, poses: &[Pose2], max_side_px: u32) -> RgbImag
         let (cx, cy) = view.to_px(p.position());
         for k in 0..64 {
             let a = k as f64 * std::f64::consts::TAU / 64.0;
-            disc(&mut img, cx + r_px * a.cos(), cy - r_px * a.sin(), 0.8, [200, 0, 0]);
+            img.disc(cx + r_px * a.cos(), cy - r_px * a.sin(), 0.8, [200, 0, 0]);
         }
         let tip = p.position() + Vec2::from_angle(p.heading_rad) * 0.4;
         draw_line(&mut img, &view, p.position(), tip, 1.5, [200, 0, 0]);
@@ -294,6 +304,13 @@ fn glyph(c: char) -> Option<[u8; 7]> {
         ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
         '%' => [0x18, 0x19, 0x02, 0x04, 0x08, 0x13, 0x03],
         '/' => [0x00, 0x01, 0x02, 0x04, 0x08, 0x10, 0x00],
+        ',' => [0x00, 0x00, 0x00, 0x00, 0x0C, 0x04, 0x08],
+        '=' => [0x00, 0x00, 0x1F, 0x00, 0x1F, 0x00, 0x00],
+        '+' => [0x00, 0x04, 0x04, 0x1F, 0x04, 0x04, 0x00],
+        '_' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x1F],
+        '[' => [0x0E, 0x08, 0x08, 0x08, 0x08, 0x08, 0x0E],
+        ']' => [0x0E, 0x02, 0x02, 0x02, 0x02, 0x02, 0x0E],
+        '\'' => [0x04, 0x04, 0x08, 0x00, 0x00, 0x00, 0x00],
         ' ' => [0; 7],
         _ => return None,
     };

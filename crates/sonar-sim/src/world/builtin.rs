@@ -157,39 +157,46 @@ pub fn office() -> World {
     World { name: "office".into(), geometry: Geometry::Vector(VectorMap::new(o)), places, adjacency }
 }
 
-/// The four-room world of the paper's Figure 7: rooms of 5 x 5 m, A and C side by side at the bottom,
-/// B above A and D above C. Doors connect B - A - C - D. A (an octagonal table) and C (an L-shaped
-/// counter) are distinctive; B and D are identical (same door position, same shelf). With `closed`
-/// every door is shut, so no sonar sees into a neighbouring room.
+/// The four-room world of the paper's Figure 7: A (6 x 5 m) and C (6 x 5 m) side by side at the bottom,
+/// B (5 x 5 m) above A and D (5 x 5 m) above C, solid building between B and D. Doors connect
+/// B - A - C - D. A (a large table and a row of cabinets) and C (a partition wall and an L-shaped counter)
+/// are distinctive; B and D are identical (same size, same door position, same shelf). With `closed` every
+/// door is shut, so no sonar sees into a neighbouring room.
 pub fn four_rooms(closed: bool) -> World {
     let open = !closed;
     let mut o = Vec::new();
-    o.push(Obstacle { kind: ObstacleKind::Wall, points: rect(0.0, 0.0, 10.0, 10.0), closed: true });
-    // A | C: door in the lower half of x = 5. B | D: solid.
-    wall_with_doors(v(5.0, 0.0), v(5.0, 5.0), &[(2.0, 1.0)], open, &mut o);
-    o.push(wall(vec![v(5.0, 5.0), v(5.0, 10.0)]));
-    // y = 5: B over A and D over C, doors at the same place in each room.
-    wall_with_doors(v(0.0, 5.0), v(10.0, 5.0), &[(2.0, 1.0), (7.0, 1.0)], open, &mut o);
-    // A: octagonal table in the middle.
-    o.push(furniture(regular_polygon(v(2.5, 2.5), 0.8, 8, std::f64::consts::PI / 8.0)));
-    // C: L-shaped counter in the lower-right corner.
-    o.push(furniture(vec![
-        v(7.5, 0.05),
-        v(9.95, 0.05),
-        v(9.95, 2.5),
-        v(9.35, 2.5),
-        v(9.35, 0.65),
-        v(7.5, 0.65),
-    ]));
-    // B and D: the same shelf at the same place.
-    for x0 in [0.0, 5.0] {
+    // A | C along x = 6, door in the lower half.
+    o.push(wall(vec![v(0.0, 5.0), v(0.0, 0.0), v(12.0, 0.0), v(12.0, 5.0)]));
+    // The top walls of A and C outside B's and D's floors (which carry the doors).
+    for (a, b) in [(0.0, 0.5), (5.5, 6.5), (11.5, 12.0)] {
+        o.push(wall(vec![v(a, 5.0), v(b, 5.0)]));
+    }
+    wall_with_doors(v(6.0, 0.0), v(6.0, 5.0), &[(2.0, 1.0)], open, &mut o);
+    // B over A and D over C: 5 x 5 m boxes, each with its door 2 m along its floor.
+    for x0 in [0.5, 6.5] {
+        o.push(wall(vec![v(x0, 5.0), v(x0, 10.0), v(x0 + 5.0, 10.0), v(x0 + 5.0, 5.0)]));
+        wall_with_doors(v(x0, 5.0), v(x0 + 5.0, 5.0), &[(2.0, 1.0)], open, &mut o);
+        // The same shelf against the top wall.
         o.push(furniture(rect(x0 + 1.0, 9.5, x0 + 3.0, 9.9)));
     }
+    // A: a large table and a row of cabinets along the left wall.
+    o.push(furniture(rect(2.2, 1.6, 4.2, 2.8)));
+    o.push(furniture(rect(0.05, 0.5, 0.65, 4.0)));
+    // C: a partition wall from the floor and an L-shaped counter in the lower-right corner.
+    o.push(wall(vec![v(9.0, 0.0), v(9.0, 2.6)]));
+    o.push(furniture(vec![
+        v(10.2, 0.05),
+        v(11.95, 0.05),
+        v(11.95, 3.2),
+        v(11.35, 3.2),
+        v(11.35, 0.65),
+        v(10.2, 0.65),
+    ]));
     let places = vec![
-        place("A", "lower-left room (octagonal table)", rect(0.0, 0.0, 5.0, 5.0)),
-        place("B", "upper-left room (same as D)", rect(0.0, 5.0, 5.0, 10.0)),
-        place("C", "lower-right room (L-shaped counter)", rect(5.0, 0.0, 10.0, 5.0)),
-        place("D", "upper-right room (same as B)", rect(5.0, 5.0, 10.0, 10.0)),
+        place("A", "lower-left room (table, cabinets)", rect(0.0, 0.0, 6.0, 5.0)),
+        place("B", "upper-left room (same as D)", rect(0.5, 5.0, 5.5, 10.0)),
+        place("C", "lower-right room (partition, L-shaped counter)", rect(6.0, 0.0, 12.0, 5.0)),
+        place("D", "upper-right room (same as B)", rect(6.5, 5.0, 11.5, 10.0)),
     ];
     let adjacency = normalise_adjacency([(1, 0), (0, 2), (2, 3)]);
     World {

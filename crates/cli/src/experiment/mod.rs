@@ -1,0 +1,524 @@
+//! `placelearn experiment`: the paper's experiments on simulated data, written as JSON, CSV, SVG/PNG
+//! plots and one REPORT.md. The maths lives in `placelib::experiment`; this module simulates the grid
+//! sets, drives the conditions, and writes the files.
+
+mod plot;
+mod report;
+
+use crate::args::{ExperimentArgs, ExperimentKind};
+use crate::fsio::{create_dir, write_atomic};
+use crate::progress::bar;
+use anyhow::{Context, Result};
+use evgrid::{build_grid, Clamp, EvidenceGrid, GridConfig};
+use placelib::experiment::{
+    confusion_leave_one_out, history_experiment, learning_curve, quantize_grid, score_matrix, subset_curves,
+    CurveConfig, CurvePoint, HistoryConfig, ScoreMatrix,
+};
+use placelib::{Metric, RecognizeConfig, Rule};
+use plot::{Chart, Series};
+use rayon::prelude::*;
+use serde_json::{json, Value};
+use sonar_sim::{simulate_case, NoiseModel, SensingStrategy, SimConfig, World};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+/// How grids of a condition are stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Storage {
+    /// f32 log-odds clamped to OctoMap's [-2, 3.5] (our default).
+    Default,
+    /// f32 log-odds clamped to [-10, 10].
+    Wide,
+    /// Unclamped log-odds stored in 8 bits (probabilities reach exactly 0 and 1).
+    Saturated8Bit,
+}
+
+impl Storage {
+    fn name(self) -> &'static str {
+        match self {
+            Storage::Default => "clamp [-2, 3.5], f32",
+            Storage::Wide => "clamp [-10, 10], f32",
+            Storage::Saturated8Bit => "no clamp, 8-bit storage",
+        }
+    }
+}
+
+/// One simulated condition.
+#[derive(Debug, Clone, PartialEq)]
+struct Condition {
+    world: &'static str,
+    strategy: &'static str,
+    error: f64,
+    set: u64,
+    storage: Storage,
+    metric: Metric,
+}
+
+impl Condition {
+    fn key(&self) -> String {
+        format!(
+            "{}|{}|{}|{}|{:?}|{:?}",
+            self.world, self.strategy, self.error, self.set, self.storage, self.metric
+        )
+    }
+    fn label(&self) -> String {
+        format!(
+            "{} {} error {:.2} set {} {} {}",
+            self.world,
+            self.strategy,
+            self.error,
+            self.set,
+            self.storage.name(),
+            self.metric.name()
+        )
+    }
+}
+
+/// The grids of a condition with their places and ground-truth start positions.
+struct GridSet {
+    grids: Vec<EvidenceGrid>,
+    labels: Vec<usize>,
+    truth: Vec<[f64; 2]>,
+    places: Vec<String>,
+}
+
+/// Shared state of one `experiment` command.
+struct Runner {
+    seed: u64,
+    runs: usize,
+    quick: bool,
+    per_place: usize,
+    matrices: BTreeMap<String, Arc<ScoreMatrix>>,
+}
+
+fn world(name: &str) -> Result<World> {
+    sonar_sim::world_by_name(name, None).with_context(|| format!("world {name}"))
+}
+
+impl Runner {
+    /// The grids of a condition: `per_place` cases of every place, built and stored as the condition says.
+    fn grids(&self, c: &Condition) -> Result<GridSet> {
+        let w = world(c.world)?;
+        let sim = SimConfig {
+            strategy: SensingStrategy::from_name(c.strategy)?,
+            noise: NoiseModel::UniformRelative { error: c.error },
+            ..SimConfig::default()
+        };
+        let grid_cfg = GridConfig {
+            clamp: match c.storage {
+                Storage::Default => Clamp::default(),
+                Storage::Wide => Clamp { min: -10.0, max: 10.0 },
+                Storage::Saturated8Bit => Clamp::NONE,
+            },
+            ..GridConfig::default()
+        };
+        // One seed per grid set; the same grid set under every strategy and noise level draws its own cases.
+        let seed = self.seed.wrapping_add(c.set.wrapping_mul(1_000_003));
+        let jobs: Vec<(usize, u64)> =
+            (0..w.places.len()).flat_map(|p| (0..self.per_place as u64).map(move |k| (p, k))).collect();
+        let built = jobs
+            .par_iter()
+            .map(|&(p, k)| -> Result<(EvidenceGrid, usize, [f64; 2])> {
+                let case = simulate_case(&w, p, &sim, seed, k)?;
+                let mut g = build_grid(&case.scans, &grid_cfg)?;
+                if c.storage == Storage::Saturated8Bit {
+                    g = quantize_grid(&g, 256)?;
+                }
+                Ok((g, p, [case.start_in_world.x_m, case.start_in_world.y_m]))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let places = w.places.iter().map(|p| p.name.clone()).collect();
+        let (mut grids, mut labels, mut truth) = (Vec::new(), Vec::new(), Vec::new());
+        for (g, l, t) in built {
+            grids.push(g);
+            labels.push(l);
+            truth.push(t);
+        }
+        Ok(GridSet { grids, labels, truth, places })
+    }
+
+    /// The score matrix of a condition, computed once per command.
+    fn matrix(&mut self, c: &Condition) -> Result<Arc<ScoreMatrix>> {
+        if let Some(m) = self.matrices.get(&c.key()) {
+            return Ok(m.clone());
+        }
+        let GridSet { grids, labels, truth, places } = self.grids(c)?;
+        let pb = bar(grids.len() as u64, &format!("{} {:.2}", c.strategy, c.error));
+        let cfg = RecognizeConfig { metric: c.metric, ..RecognizeConfig::default() };
+        let m = score_matrix(&grids, &labels, &places, Some(truth), &cfg, &|| pb.inc(1))
+            .with_context(|| format!("scoring {}", c.label()))?;
+        pb.finish_and_clear();
+        let m = Arc::new(m);
+        self.matrices.insert(c.key(), m.clone());
+        Ok(m)
+    }
+
+    fn curve_cfg(&self, test: usize, rule: Rule) -> CurveConfig {
+        CurveConfig { runs: self.runs, test, rule, seed: self.seed }
+    }
+}
+
+fn base(strategy: &'static str, error: f64, set: u64) -> Condition {
+    Condition { world: "office", strategy, error, set, storage: Storage::Default, metric: Metric::LPS }
+}
+
+fn curve_json(c: &[CurvePoint]) -> Value {
+    json!(c)
+}
+
+fn series(name: &str, c: &[CurvePoint], band: bool) -> Series {
+    Series {
+        name: name.to_string(),
+        points: c.iter().map(|p| (p.train as f64, p.accuracy)).collect(),
+        band: band.then(|| c.iter().map(|p| (p.ci95[0], p.ci95[1])).collect()),
+        dashed: false,
+    }
+}
+
+fn accuracy_chart(title: &str, series: Vec<Series>) -> Chart {
+    Chart {
+        title: title.into(),
+        x_label: "training grids stored".into(),
+        y_label: "accuracy".into(),
+        y_range: (0.0, 1.0),
+        series,
+    }
+}
+
+/// Files of one experiment, collected before anything is written.
+#[derive(Default)]
+struct Output {
+    files: Vec<(String, Vec<u8>)>,
+    sections: Vec<String>,
+    json: BTreeMap<String, Value>,
+}
+
+impl Output {
+    fn chart(&mut self, stem: &str, chart: &Chart) {
+        self.files.push((format!("{stem}.svg"), chart.svg().into_bytes()));
+        self.files.push((format!("{stem}.png"), chart.png().to_png()));
+    }
+    fn csv(&mut self, name: &str, rows: &[(String, &[CurvePoint])]) {
+        let mut s = String::from("condition,train,accuracy,se,ci95_low,ci95_high,position_error_m\n");
+        for (cond, curve) in rows {
+            for p in curve.iter() {
+                s.push_str(&format!(
+                    "\"{cond}\",{},{:.6},{:.6},{:.6},{:.6},{}\n",
+                    p.train,
+                    p.accuracy,
+                    p.se,
+                    p.ci95[0],
+                    p.ci95[1],
+                    p.position_error_m.map(|e| format!("{e:.4}")).unwrap_or_default()
+                ));
+            }
+        }
+        self.files.push((name.to_string(), s.into_bytes()));
+    }
+}
+
+fn last(c: &[CurvePoint]) -> f64 {
+    c.last().map_or(f64::NAN, |p| p.accuracy)
+}
+
+fn at(c: &[CurvePoint], train: usize) -> f64 {
+    c.iter().find(|p| p.train == train).map_or(f64::NAN, |p| p.accuracy)
+}
+
+/// Experiment 1: the learning curve, the leave-one-out confusion matrix, localisation.
+fn learning(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let sets = if r.quick { 1 } else { 3 };
+    let mut curves = Vec::new();
+    let mut confusions = Vec::new();
+    for set in 0..sets {
+        let m = r.matrix(&base("one-position", 0.15, set))?;
+        curves.push(learning_curve(&m, None, &r.curve_cfg(3, Rule::BestMatch), set));
+        confusions.push(confusion_leave_one_out(&m, Rule::BestMatch));
+    }
+    let places = confusions[0].places.clone();
+    let k = places.len();
+    let mean_conf: Vec<Vec<f64>> = (0..k)
+        .map(|i| (0..k).map(|j| confusions.iter().map(|c| c.rows[i][j]).sum::<f64>() / sets as f64).collect())
+        .collect();
+    let loo: Vec<f64> = confusions.iter().map(|c| c.accuracy).collect();
+    let mut chart_series: Vec<Series> =
+        curves.iter().enumerate().map(|(i, c)| series(&format!("grid set {i}"), c, i == 0)).collect();
+    chart_series.push(Series {
+        name: "paper: 87% at 33".into(),
+        points: vec![(1.0, 0.87), (33.0, 0.87)],
+        band: None,
+        dashed: true,
+    });
+    out.chart(
+        "learning-curve",
+        &accuracy_chart("Learning curve: office, one-position, error 0.15", chart_series),
+    );
+    let loc: Vec<Series> = curves
+        .iter()
+        .enumerate()
+        .map(|(i, c)| Series {
+            name: format!("grid set {i}"),
+            points: c.iter().filter_map(|p| p.position_error_m.map(|e| (p.train as f64, e))).collect(),
+            band: None,
+            dashed: false,
+        })
+        .collect();
+    let max_err = loc.iter().flat_map(|s| s.points.iter().map(|p| p.1)).fold(0.5f64, f64::max);
+    out.chart(
+        "localisation",
+        &Chart {
+            title: "Localisation error of correct recognitions".into(),
+            x_label: "training grids stored".into(),
+            y_label: "error (m)".into(),
+            y_range: (0.0, (max_err * 1.1).ceil()),
+            series: loc,
+        },
+    );
+    let rows: Vec<(String, &[CurvePoint])> =
+        curves.iter().enumerate().map(|(i, c)| (format!("grid set {i}"), c.as_slice())).collect();
+    out.csv("learning-curve.csv", &rows);
+    out.json.insert(
+        "learning-curve".into(),
+        json!({
+            "condition": {"world": "office", "strategy": "one-position", "error": 0.15, "grids_per_place": r.per_place,
+                          "test_per_run": 3, "runs": r.runs, "grid_sets": sets},
+            "curves": curves.iter().map(|c| curve_json(c)).collect::<Vec<_>>(),
+            "confusion_leave_one_out": {"places": places, "rows": mean_conf, "accuracy_per_set": loo},
+            "paper": {"accuracy_after_33": 0.87, "note": "Figure 5b (LPS, one-position, error 0.15); Table 1 simulated confusions mostly diagonal"},
+        }),
+    );
+    out.sections.push(report::learning(&curves, &places, &mean_conf, &loo));
+    Ok(())
+}
+
+const STRATEGIES: [&str; 3] = ["one-position", "two-position", "line"];
+
+fn noise_levels(quick: bool) -> Vec<f64> {
+    if quick {
+        vec![0.0, 0.15, 0.45]
+    } else {
+        vec![0.0, 0.15, 0.30, 0.45]
+    }
+}
+
+/// Experiment 2: noise x sensing strategy.
+fn noise(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let mut table = Vec::new();
+    let mut rows_json = Vec::new();
+    let mut csv_rows: Vec<(String, Vec<CurvePoint>)> = Vec::new();
+    for s in STRATEGIES {
+        let mut chart = Vec::new();
+        for e in noise_levels(r.quick) {
+            let m = r.matrix(&base(s, e, 0))?;
+            let c = learning_curve(&m, None, &r.curve_cfg(3, Rule::BestMatch), 100);
+            chart.push(series(&format!("error {e:.2}"), &c, false));
+            table.push((s, e, at(&c, 5), at(&c, 15), last(&c), c.last().map_or(0.0, |p| p.se)));
+            rows_json.push(json!({"strategy": s, "error": e, "curve": curve_json(&c)}));
+            csv_rows.push((format!("{s} error {e:.2}"), c));
+        }
+        out.chart(&format!("noise-{s}"), &accuracy_chart(&format!("Noise: {s}"), chart));
+    }
+    let rows: Vec<(String, &[CurvePoint])> =
+        csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
+    out.csv("noise.csv", &rows);
+    out.json.insert(
+        "noise".into(),
+        json!({"runs": r.runs, "conditions": rows_json,
+               "paper": "Figures 4 and 5a: noise lowers the one-position asymptote; two-position learns faster and noise slows it only; line ~ two-position without noise, worse with noise, better than one-position"}),
+    );
+    out.sections.push(report::noise(&table));
+    Ok(())
+}
+
+/// Experiment 3: LPS against MB, under storage conditions.
+fn metric(r: &mut Runner, out: &mut Output) -> Result<()> {
+    // MB's exact branch and bound is the slow part of the whole run; quick mode keeps one storage.
+    let storages = if r.quick {
+        vec![Storage::Default]
+    } else {
+        vec![Storage::Default, Storage::Wide, Storage::Saturated8Bit]
+    };
+    let mut table = Vec::new();
+    let mut chart = Vec::new();
+    let mut rows_json = Vec::new();
+    let mut csv_rows = Vec::new();
+    for st in storages {
+        for m in [Metric::LPS, Metric::Mb] {
+            let cond = Condition { storage: st, metric: m, ..base("one-position", 0.15, 0) };
+            let mat = r.matrix(&cond)?;
+            let c = learning_curve(&mat, None, &r.curve_cfg(3, Rule::BestMatch), 200);
+            chart.push(series(&format!("{} {}", m.name().to_uppercase(), short(st)), &c, false));
+            table.push((st.name(), m.name(), last(&c), c.last().map_or(0.0, |p| p.se)));
+            rows_json.push(json!({"storage": st.name(), "metric": m.name(), "curve": curve_json(&c)}));
+            csv_rows.push((format!("{} {}", m.name(), st.name()), c));
+        }
+    }
+    chart.push(Series {
+        name: "paper LPS 87%".into(),
+        points: vec![(1.0, 0.87), (33.0, 0.87)],
+        band: None,
+        dashed: true,
+    });
+    chart.push(Series {
+        name: "paper MB 39%".into(),
+        points: vec![(1.0, 0.39), (33.0, 0.39)],
+        band: None,
+        dashed: true,
+    });
+    out.chart("metric", &accuracy_chart("Metrics: LPS vs MB", chart));
+    let rows: Vec<(String, &[CurvePoint])> =
+        csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
+    out.csv("metric.csv", &rows);
+    out.json.insert("metric".into(), json!({"runs": r.runs, "conditions": rows_json, "paper": {"lps_after_33": 0.87, "mb_after_33": 0.39}}));
+    out.sections.push(report::metric(&table));
+    Ok(())
+}
+
+fn short(s: Storage) -> &'static str {
+    match s {
+        Storage::Default => "clamped",
+        Storage::Wide => "wide",
+        Storage::Saturated8Bit => "8-bit",
+    }
+}
+
+/// Experiment 4: number of places and the scaling curves.
+fn places(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let mut scaling = Vec::new();
+    let mut js = Vec::new();
+    let mut csv_rows = Vec::new();
+    let mut one_pos_chart = Vec::new();
+    for s in STRATEGIES {
+        let m = r.matrix(&base(s, 0.15, 0))?;
+        let mut pts = Vec::new();
+        for k in 2..=m.places.len() {
+            let sc = subset_curves(&m, k, &r.curve_cfg(1, Rule::BestMatch));
+            if s == "one-position" {
+                one_pos_chart.push(series(&format!("{k} places"), &sc.curve, false));
+            }
+            pts.push((k, sc.crossing_90, placelib::experiment::crossing(&sc.curve, 0.7)));
+            csv_rows.push((format!("{s} {k} places"), sc.curve.clone()));
+            js.push(json!({"strategy": s, "places": k, "subsets": sc.subsets, "crossing_90": sc.crossing_90,
+                "crossing_70": placelib::experiment::crossing(&sc.curve, 0.7), "curve": curve_json(&sc.curve)}));
+        }
+        scaling.push((s, pts));
+    }
+    out.chart("places", &accuracy_chart("Number of places (one-position)", one_pos_chart));
+    let max_y =
+        scaling.iter().flat_map(|(_, p)| p.iter().flat_map(|x| [x.1, x.2]).flatten()).fold(10.0f64, f64::max);
+    out.chart(
+        "scaling",
+        &Chart {
+            title: "Training grids to reach 90% (solid) and 70% (dashed)".into(),
+            x_label: "places".into(),
+            y_label: "training grids".into(),
+            y_range: (0.0, (max_y * 1.15).ceil()),
+            series: scaling
+                .iter()
+                .flat_map(|(s, p)| {
+                    [
+                        Series {
+                            name: format!("{s} 90%"),
+                            points: p.iter().filter_map(|(k, c, _)| c.map(|c| (*k as f64, c))).collect(),
+                            band: None,
+                            dashed: false,
+                        },
+                        Series {
+                            name: format!("{s} 70%"),
+                            points: p.iter().filter_map(|(k, _, c)| c.map(|c| (*k as f64, c))).collect(),
+                            band: None,
+                            dashed: true,
+                        },
+                    ]
+                })
+                .collect(),
+        },
+    );
+    let rows: Vec<(String, &[CurvePoint])> =
+        csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
+    out.csv("places.csv", &rows);
+    out.json.insert(
+        "places".into(),
+        json!({"runs_per_subset": r.runs, "test_per_run": 1, "conditions": js,
+        "paper": "Figure 6: training cases to reach 90% grow about linearly with the number of places"}),
+    );
+    out.sections.push(report::places(&scaling));
+    Ok(())
+}
+
+/// Experiment 5: history (Table 2).
+fn history(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let mut tables = Vec::new();
+    let mut js = Vec::new();
+    for w in ["four-rooms", "four-rooms-closed"] {
+        let cond = Condition { world: w, ..base("one-position", 0.15, 0) };
+        let m = r.matrix(&cond)?;
+        let wd = world(w)?;
+        // Grids are in place order, `per_place` each: fold f holds the f-th grid of every place.
+        let folds: Vec<Vec<usize>> =
+            (0..r.per_place).map(|f| (0..wd.places.len()).map(|p| p * r.per_place + f).collect()).collect();
+        let cfg = HistoryConfig { paths_per_fold: 10, training_paths: 10, seed: r.seed };
+        let rows = history_experiment(&m, &folds, &wd.adjacency, &cfg);
+        js.push(json!({"world": w, "rows": rows}));
+        tables.push((w, rows));
+    }
+    out.json.insert("history".into(), json!({"worlds": js, "paper": report::PAPER_TABLE2_JSON}));
+    out.sections.push(report::history(&tables));
+    Ok(())
+}
+
+/// Runs the asked experiments and writes every file (only after all of them succeeded).
+pub fn run(a: ExperimentArgs) -> Result<()> {
+    anyhow::ensure!((1..=100_000).contains(&a.runs), "--runs must be 1 to 100000, found {}", a.runs);
+    let runs = if a.quick && a.runs == 400 { 40 } else { a.runs };
+    let mut r = Runner { seed: a.seed, runs, quick: a.quick, per_place: 6, matrices: BTreeMap::new() };
+    let mut out = Output::default();
+    let kinds: Vec<ExperimentKind> = match a.which {
+        ExperimentKind::All => vec![
+            ExperimentKind::LearningCurve,
+            ExperimentKind::Noise,
+            ExperimentKind::Metric,
+            ExperimentKind::Places,
+            ExperimentKind::History,
+        ],
+        k => vec![k],
+    };
+    let started = std::time::Instant::now();
+    for k in &kinds {
+        match k {
+            ExperimentKind::LearningCurve => learning(&mut r, &mut out)?,
+            ExperimentKind::Noise => noise(&mut r, &mut out)?,
+            ExperimentKind::Metric => metric(&mut r, &mut out)?,
+            ExperimentKind::Places => places(&mut r, &mut out)?,
+            ExperimentKind::History => history(&mut r, &mut out)?,
+            ExperimentKind::All => {}
+        }
+    }
+    let results = json!({
+        "format": "placelearn-experiments",
+        "version": 1,
+        "seed": a.seed,
+        "runs": runs,
+        "quick": a.quick,
+        "grids_per_place": r.per_place,
+        "simulator": SimConfig::default(),
+        "grid": GridConfig::default(),
+        "experiments": out.json,
+    });
+    create_dir(&a.out)?;
+    for (name, bytes) in &out.files {
+        write_atomic(&a.out.join(name), bytes)?;
+    }
+    write_atomic(&a.out.join("results.json"), serde_json::to_string_pretty(&results)?.as_bytes())?;
+    write_atomic(
+        &a.out.join("REPORT.md"),
+        report::document(&out.sections, a.seed, runs, a.quick).as_bytes(),
+    )?;
+    eprintln!(
+        "wrote {} in {:.1} s",
+        Path::new(&a.out).join("REPORT.md").display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,87 @@
+//! Score matrices: every grid registered against every other.
+
+use crate::error::Result;
+use crate::library::{PlaceLibrary, RecognizeConfig};
+use evgrid::EvidenceGrid;
+use serde::{Deserialize, Serialize};
+
+/// Registration results between every pair of a set of labelled grids.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoreMatrix {
+    /// Number of grids.
+    pub n: usize,
+    /// Place index of each grid.
+    pub labels: Vec<usize>,
+    /// Place names.
+    pub places: Vec<String>,
+    /// `scores[i * n + j]`: grid `i` as the query against grid `j` stored.
+    pub scores: Vec<f64>,
+    /// Overlap at the best shift, same layout.
+    pub overlaps: Vec<u64>,
+    /// Where grid `i`'s origin lies in grid `j`'s frame, metres, same layout.
+    pub offsets_m: Vec<[f64; 2]>,
+    /// Ground-truth start position of each grid's case in the world, when known.
+    pub truth_m: Option<Vec<[f64; 2]>>,
+}
+
+impl ScoreMatrix {
+    /// Score of query `i` against stored `j`.
+    pub fn score(&self, i: usize, j: usize) -> f64 {
+        self.scores[i * self.n + j]
+    }
+    /// Localisation error (metres) of query `i` registered to stored `j`, if ground truth is known.
+    pub fn position_error_m(&self, i: usize, j: usize) -> Option<f64> {
+        let t = self.truth_m.as_ref()?;
+        let want = [t[i][0] - t[j][0], t[i][1] - t[j][1]];
+        let got = self.offsets_m[i * self.n + j];
+        Some((got[0] - want[0]).hypot(got[1] - want[1]))
+    }
+}
+
+/// Registers every grid against every other (`n * n` registrations through a [`PlaceLibrary`], rayon
+/// parallel within each query; the result does not depend on the thread count). `progress` is called
+/// once per query grid.
+pub fn score_matrix(
+    grids: &[EvidenceGrid],
+    labels: &[usize],
+    places: &[String],
+    truth_m: Option<Vec<[f64; 2]>>,
+    cfg: &RecognizeConfig,
+    progress: &(dyn Fn() + Sync),
+) -> Result<ScoreMatrix> {
+    let n = grids.len();
+    let mut lib = PlaceLibrary::new();
+    for (g, &l) in grids.iter().zip(labels) {
+        lib.insert(&format!("#{l}"), g.clone(), "")?;
+    }
+    let mut scores = Vec::with_capacity(n * n);
+    let mut overlaps = Vec::with_capacity(n * n);
+    let mut offsets_m = Vec::with_capacity(n * n);
+    for g in grids {
+        for r in lib.match_all(g, cfg)? {
+            scores.push(r.score);
+            overlaps.push(r.overlap);
+            offsets_m.push(r.offset_m);
+        }
+        progress();
+    }
+    Ok(ScoreMatrix {
+        n,
+        labels: labels.to_vec(),
+        places: places.to_vec(),
+        scores,
+        overlaps,
+        offsets_m,
+        truth_m,
+    })
+}
+
+/// The grid stored with `levels` probability levels (for example 256 for 8-bit storage): each probability
+/// rounded to the nearest `k / (levels - 1)`, so that 0 and 1 become reachable. Unknown cells stay
+/// exactly 0.5 (a reserved code), so that they still score nothing.
+pub fn quantize_grid(grid: &EvidenceGrid, levels: u32) -> Result<EvidenceGrid> {
+    let q = f64::from(levels.max(2) - 1);
+    let p: Vec<f64> =
+        grid.probabilities().iter().map(|&p| if p == 0.5 { 0.5 } else { (p * q).round() / q }).collect();
+    Ok(EvidenceGrid::from_probabilities(*grid.geometry(), &p)?)
+}

@@ -1,0 +1,41 @@
+//! Experiment logic as pure functions (the paper's sections 3 and 4): every run of a condition only needs
+//! the match scores between pairs of grids, so a condition's N x N [`ScoreMatrix`] is computed once and
+//! the runs (random partitions, random training orders) are replayed from it.
+//!
+//! Replay rules (the same as [`crate::PlaceLibrary`] recognition): best match predicts the place of the
+//! stored grid with the highest score (ties: larger overlap, then the grid stored first); averaging
+//! predicts the place with the largest summed support `max(score, 0)` (ties: the higher best raw score,
+//! then the lower place index).
+
+mod curves;
+mod history;
+mod matrix;
+
+pub use curves::{
+    confusion_leave_one_out, crossing, learning_curve, subset_curves, Confusion, CurveConfig, CurvePoint,
+    SubsetCurves,
+};
+pub use history::{history_experiment, random_path, HistoryConfig, HistoryRow, Knowledge};
+pub use matrix::{quantize_grid, score_matrix, ScoreMatrix};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The random stream of run `run` of an experiment seeded `seed` (independent of every other run).
+pub fn run_rng(seed: u64, stream: u64, run: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    r.set_stream(run);
+    r
+}
+
+/// Mean, standard error of the mean and the 95% normal interval of `v`.
+pub fn mean_se(v: &[f64]) -> (f64, f64, [f64; 2]) {
+    let n = v.len() as f64;
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN, [f64::NAN, f64::NAN]);
+    }
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    let se = (var / n).sqrt();
+    (m, se, [m - 1.96 * se, m + 1.96 * se])
+}
