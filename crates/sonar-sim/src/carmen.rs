@@ -10,8 +10,9 @@ use crate::geom::Pose2;
 use crate::scan::{RangeReading, Scan, SensorKind};
 use std::io::Read;
 
-/// Largest decompressed log accepted (1 GiB), so that a gzip bomb cannot exhaust memory.
-pub const MAX_LOG_BYTES: u64 = 1 << 30;
+/// Largest decompressed log accepted (256 MiB; real logs are tens of MB), so that a gzip bomb cannot
+/// exhaust memory.
+pub const MAX_LOG_BYTES: u64 = 256 << 20;
 /// Most beams per FLASER line accepted.
 pub const MAX_BEAMS: usize = 10_000;
 

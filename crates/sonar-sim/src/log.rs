@@ -324,10 +324,44 @@ fn finite(v: f64, what: &str) -> Result<f64> {
     }
 }
 
+/// Checks the CRC-32 that the DataEnd record keeps of everything before it (when it is not 0), so that a
+/// corrupted record outside a chunk (metadata, schemas) is caught too; chunk CRCs are checked while reading.
+pub fn check_data_section_crc(bytes: &[u8]) -> Result<()> {
+    let mut pos = 8usize;
+    while pos + 9 <= bytes.len() {
+        let op = bytes[pos];
+        let mut len = [0u8; 8];
+        len.copy_from_slice(&bytes[pos + 1..pos + 9]);
+        let len = u64::from_le_bytes(len);
+        let body = pos + 9;
+        let Some(end) =
+            usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
+        else {
+            return Err(SimError::Mcap(format!("record at offset {pos} runs past the end of the file")));
+        };
+        if op == 0x0F {
+            if len >= 4 {
+                let stored =
+                    u32::from_le_bytes([bytes[body], bytes[body + 1], bytes[body + 2], bytes[body + 3]]);
+                let computed = crc32fast::hash(&bytes[..pos]);
+                if stored != 0 && stored != computed {
+                    return Err(SimError::Mcap(format!(
+                        "data section CRC mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt"
+                    )));
+                }
+            }
+            return Ok(());
+        }
+        pos = end;
+    }
+    Err(SimError::Mcap("no DataEnd record: the file is truncated".into()))
+}
+
 /// Reads a sensor log (ours, or any ROS 2 MCAP with `/tf`, `/tf_static` and `Range` or `LaserScan`
 /// messages) into scans. Readings are grouped into one scan per time stamp; each scan's pose is the latest
 /// `odom -> base_link` transform at or before it.
 pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
+    check_data_section_crc(bytes)?;
     let mut metadata = BTreeMap::new();
     for rec in mcap::read::LinearReader::new(bytes)? {
         if let mcap::records::Record::Metadata(m) = rec? {
@@ -340,7 +374,7 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
     let mut poses: Vec<(u64, Pose2)> = Vec::new();
     let mut ranges: BTreeMap<u64, Vec<RangeMsg>> = BTreeMap::new();
     let mut lasers: Vec<LaserMsg> = Vec::new();
-    for msg in mcap::MessageStream::new(bytes)? {
+    for msg in mcap::MessageStream::new_with_options(bytes, mcap::read::Options::ValidateChunkCrcs.into())? {
         let msg = msg?;
         let topic = msg.channel.topic.as_str();
         let schema = msg.channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");

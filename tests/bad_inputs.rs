@@ -1,0 +1,332 @@
+//! The bad-input corpus: for every format we read, files that are truncated, bit-flipped, of a wrong
+//! version, with wrong sizes, NaN and infinity, negative and absurd dimensions, empty, of the wrong kind,
+//! and a gzip bomb; every command that reads the format runs on every one of them and must fail with a
+//! one-line message naming the file, without a panic and without leaving an output file behind. The corpus
+//! is made from valid files at test time (so it follows the formats as they change), under a temp folder.
+//! Also: `train` killed at random moments always leaves a loadable library with the old or the new content.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_placelearn"))
+}
+
+fn shared(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(rel)
+}
+
+fn run(args: &[String]) -> std::process::Output {
+    bin().args(args).output().unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn ok(args: &[&str]) {
+    let a: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+    let o = run(&a);
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Variants of a valid file. Bit flips are only certain to break a checksummed format (a flipped digit in
+/// JSON or text can be another valid number), so text formats get them only where `checksummed`.
+fn variants(good: &[u8], checksummed: bool) -> Vec<(&'static str, Vec<u8>)> {
+    let n = good.len();
+    let mut flipped = good.to_vec();
+    flipped[n / 2] ^= 0x5a;
+    let mut flipped_head = good.to_vec();
+    flipped_head[n.min(12) - 1] ^= 0x01;
+    let mut v = vec![
+        ("empty", Vec::new()),
+        ("truncated-1", good[..n - 1].to_vec()),
+        ("truncated-half", good[..n / 2].to_vec()),
+        ("truncated-head", good[..n.min(10)].to_vec()),
+        ("png", std::fs::read(shared("data/floorplans/Freiburg52_scan.png")).unwrap_or_default()),
+        ("text", b"hello, this is not the file you are looking for\n".to_vec()),
+    ];
+    if checksummed {
+        v.push(("flipped", flipped));
+        v.push(("flipped-head", flipped_head));
+    }
+    v
+}
+
+struct Corpus {
+    dir: PathBuf,
+    tried: usize,
+}
+
+impl Corpus {
+    fn write(&self, name: &str, bytes: &[u8]) -> String {
+        let p = self.dir.join(name);
+        std::fs::write(&p, bytes).unwrap_or_else(|e| panic!("{e}"));
+        p.to_string_lossy().into_owned()
+    }
+
+    /// Runs `args` (with `{}` replaced by the bad file) and checks the failure.
+    fn fails(&mut self, bad: &str, args: &[&str], out: Option<&Path>) {
+        let a: Vec<String> =
+            args.iter().map(|s| if *s == "{}" { bad.to_string() } else { s.to_string() }).collect();
+        let o = run(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        let name = Path::new(bad).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        assert!(!o.status.success(), "{a:?} succeeded on {name}");
+        assert!(!err.contains("panicked"), "{a:?} panicked: {err}");
+        assert!(err.starts_with("error: ") && err.trim_end().lines().count() == 1, "{a:?}: {err}");
+        assert!(err.contains(&name), "{a:?}: message does not name {name}: {err}");
+        if let Some(p) = out {
+            assert!(!p.exists(), "{a:?} left {}", p.display());
+        }
+        self.tried += 1;
+    }
+}
+
+#[test]
+fn every_command_on_every_bad_file() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut c = Corpus { dir: tmp.path().join("corpus"), tried: 0 };
+    std::fs::create_dir_all(&c.dir).unwrap_or_default();
+    let work = tmp.path().join("work");
+    ok(&[
+        "simulate",
+        "--world",
+        "office",
+        "--places",
+        "a,b",
+        "--cases",
+        "1",
+        "--out",
+        &work.to_string_lossy(),
+    ]);
+    let good_grid = std::fs::read(work.join("a-000.grid.json")).unwrap_or_default();
+    let good_log = std::fs::read(work.join("a-000.mcap")).unwrap_or_default();
+    let lib = tmp.path().join("good.placelib");
+    let lib_s = lib.to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &work.join("a-000.grid.json").to_string_lossy()]);
+    let good_lib = std::fs::read(&lib).unwrap_or_default();
+    let out = tmp.path().join("out.file");
+    let out_s = out.to_string_lossy().into_owned();
+    let out_yaml = tmp.path().join("out.yaml");
+    let out_yaml_s = out_yaml.to_string_lossy().into_owned();
+    let g = work.join("b-000.grid.json").to_string_lossy().into_owned();
+
+    // Grid files (JSON and binary).
+    let text = String::from_utf8_lossy(&good_grid).into_owned();
+    let mut grids: Vec<(String, Vec<u8>)> =
+        variants(&good_grid, false).into_iter().map(|(n, b)| (format!("grid-{n}.grid.json"), b)).collect();
+    let edits = [
+        ("nan", "\"probabilities\":[", "\"probabilities\":[NaN,"),
+        ("inf", "\"probabilities\":[", "\"probabilities\":[1e999,"),
+        ("above-one", "\"probabilities\":[", "\"probabilities\":[1.5,"),
+        ("negative-p", "\"probabilities\":[", "\"probabilities\":[-0.1,"),
+        ("negative-rows", "\"rows\":", "\"rows\":-"),
+        ("huge-rows", "\"rows\":", "\"rows\":99999999"),
+        ("zero-cols", "\"cols\":", "\"cols\":0,\"x\":"),
+        ("future", "\"version\":1", "\"version\":2"),
+        ("other-format", "placelearn-grid", "placelearn-gird"),
+        ("nan-cell-size", "\"cell_size_m\":0.1", "\"cell_size_m\":-0.1"),
+    ];
+    for (n, from, to) in edits {
+        grids.push((format!("grid-{n}.grid.json"), text.replacen(from, to, 1).into_bytes()));
+    }
+    let (grid, _) = evgrid::io::from_bytes(&good_grid).unwrap_or_else(|e| panic!("{e}"));
+    let bin_grid = evgrid::io::to_binary(&grid);
+    for (n, b) in variants(&bin_grid, true) {
+        if n != "empty" && n != "png" && n != "text" {
+            grids.push((format!("grid-{n}.grid"), b));
+        }
+    }
+    let mut huge = bin_grid.clone();
+    huge[12..16].copy_from_slice(&u32::MAX.to_le_bytes());
+    grids.push(("grid-huge-dims.grid".into(), huge));
+    for (name, bytes) in &grids {
+        let bad = c.write(name, bytes);
+        c.fails(&bad, &["render", "{}", "--out", &out_s], Some(&out));
+        c.fails(&bad, &["export", "{}", "--format", "mcap", "--out", &out_s], Some(&out));
+        c.fails(&bad, &["export", "{}", "--format", "ros-map", "--out", &out_yaml_s], Some(&out_yaml));
+        c.fails(&bad, &["match", "{}", &g], None);
+        c.fails(&bad, &["match", &g, "{}"], None);
+        c.fails(&bad, &["recognize", "--library", &lib_s, "{}"], None);
+        c.fails(&bad, &["train", "--library", &lib_s, "--place", "z", "{}"], None);
+        assert_eq!(std::fs::read(&lib).unwrap_or_default(), good_lib, "library changed by a bad grid");
+    }
+
+    // Libraries.
+    let mut libs: Vec<(String, Vec<u8>)> =
+        variants(&good_lib, true).into_iter().map(|(n, b)| (format!("lib-{n}.placelib"), b)).collect();
+    let mut future = good_lib.clone();
+    future[8..12].copy_from_slice(&7u32.to_le_bytes());
+    libs.push(("lib-future.placelib".into(), future));
+    let mut count = good_lib.clone();
+    count[24..28].copy_from_slice(&u32::MAX.to_le_bytes());
+    libs.push(("lib-absurd-count.placelib".into(), count));
+    for (name, bytes) in &libs {
+        let bad = c.write(name, bytes);
+        c.fails(&bad, &["inspect", "{}"], None);
+        c.fails(&bad, &["recognize", "--library", "{}", &g], None);
+        c.fails(&bad, &["train", "--library", "{}", "--place", "z", &g], None);
+        c.fails(&bad, &["forget", "--library", "{}", "--place", "a"], None);
+        assert_eq!(&std::fs::read(&bad).unwrap_or_default(), bytes, "{name} was changed");
+    }
+
+    // Sensor logs.
+    for (n, b) in variants(&good_log, true) {
+        let bad = c.write(&format!("log-{n}.mcap"), &b);
+        c.fails(&bad, &["grid", "{}", "--out", &out_s], Some(&out));
+    }
+
+    // Map worlds: YAML and images.
+    let yaml = "image: plan.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n";
+    let plan = std::fs::read(shared("data/floorplans/Freiburg52_scan.png")).unwrap_or_default();
+    let labels = std::fs::read(shared("data/floorplans/lab_intel_gt_segmentation.png")).unwrap_or_default();
+    // (name, YAML text, files beside it)
+    type MapCase<'a> = (String, String, Vec<(&'a str, Vec<u8>)>);
+    let mut maps: Vec<MapCase> = Vec::new();
+    for (n, y) in [
+        ("map-bad-resolution", yaml.replace("0.05", "-1")),
+        ("map-nan-origin", yaml.replace("[0.0, 0.0, 0.0]", "[nan, 0.0, 0.0]")),
+        ("map-short-origin", yaml.replace("[0.0, 0.0, 0.0]", "[0.0, 0.0]")),
+        ("map-no-image", yaml.replace("image: plan.png\n", "")),
+        ("map-garbage", "{{{ not yaml at all".to_string()),
+        ("map-thresholds", yaml.replace("0.65", "0.1")),
+        ("map-missing-image", yaml.replace("plan.png", "nowhere.png")),
+    ] {
+        maps.push((n.into(), y, vec![("plan.png", plan.clone())]));
+    }
+    for (n, img) in variants(&plan, true) {
+        // A PNG missing only the last byte of its end chunk still holds every pixel: not bad input.
+        if n != "png" && n != "truncated-1" {
+            maps.push((format!("map-image-{n}"), yaml.to_string(), vec![("plan.png", img)]));
+        }
+    }
+    maps.push((
+        "map-pgm-truncated".into(),
+        yaml.replace("plan.png", "plan.pgm"),
+        vec![("plan.pgm", b"P5\n100 100\n255\n\x00\x01".to_vec())],
+    ));
+    maps.push((
+        "map-pgm-huge".into(),
+        yaml.replace("plan.png", "plan.pgm"),
+        vec![("plan.pgm", b"P5\n99999999 99999999\n255\n".to_vec())],
+    ));
+    maps.push((
+        "map-labels-size".into(),
+        yaml.to_string(),
+        vec![("plan.png", plan.clone()), ("plan_gt_segmentation.png", labels.clone())],
+    ));
+    for (name, y, files) in &maps {
+        let d = c.dir.join(name);
+        std::fs::create_dir_all(&d).unwrap_or_default();
+        for (f, b) in files {
+            std::fs::write(d.join(f), b).unwrap_or_default();
+        }
+        let yp = d.join(format!("{name}.yaml"));
+        std::fs::write(&yp, y).unwrap_or_default();
+        let bad = yp.to_string_lossy().into_owned();
+        let sim_out = tmp.path().join("sim-out");
+        // The message names the YAML or the image it points at; check the YAML's own folder name appears.
+        let a: Vec<String> =
+            ["simulate", "--world", &bad, "--cases", "1", "--out", &sim_out.to_string_lossy()]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        let o = run(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && !err.contains("panicked") && err.contains(name.as_str()),
+            "{name}: {err}"
+        );
+        assert!(!sim_out.exists());
+        for cmd in [vec!["worlds", "--world", &bad], vec!["render", "--world", &bad, "--out", &out_s]] {
+            let a: Vec<String> = cmd.iter().map(|s| s.to_string()).collect();
+            let o = run(&a);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                !o.status.success() && !err.contains("panicked") && err.contains(name.as_str()),
+                "{name}: {err}"
+            );
+            c.tried += 1;
+        }
+        assert!(!out.exists());
+        c.tried += 1;
+    }
+
+    // CARMEN logs, including a gzip bomb (300 MB of zeros, past the 256 MiB limit).
+    let good_carmen =
+        b"ODOM 0 0 0 0 0 0 0.5 h 0.5\nFLASER 3 1.0 2.0 3.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\n".to_vec();
+    let mut carmens: Vec<(String, Vec<u8>)> = variants(&good_carmen, false)
+        .into_iter()
+        .filter(|(n, _)| *n != "truncated-1")
+        .map(|(n, b)| (format!("carmen-{n}.log"), b))
+        .collect();
+    carmens.push(("carmen-nan.log".into(), b"FLASER 2 nan 1.0 0 0 0 0 0 0 1.0 h 1\n".to_vec()));
+    carmens.push(("carmen-count.log".into(), b"FLASER 99999999999 1.0\n".to_vec()));
+    carmens.push(("carmen-negative.log".into(), b"FLASER 2 -1.0 1.0 0 0 0 0 0 0 1.0 h 1\n".to_vec()));
+    let gz = std::fs::read(shared("data/carmen/intel-corrected.log.gz")).unwrap_or_default();
+    carmens.push(("carmen-cut.log.gz".into(), gz[..gz.len() / 2].to_vec()));
+    let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    let zeros = vec![b' '; 1 << 20];
+    for _ in 0..300 {
+        let _ = enc.write_all(&zeros);
+    }
+    carmens.push(("carmen-bomb.log.gz".into(), enc.finish().unwrap_or_default()));
+    for (name, bytes) in &carmens {
+        let bad = c.write(name, bytes);
+        c.fails(&bad, &["import", "carmen", "{}", "--out", &out_s], Some(&out));
+    }
+    assert!(c.tried > 250, "only {} bad inputs tried", c.tried);
+    eprintln!("bad inputs tried: {}", c.tried);
+    let leftovers: Vec<String> = std::fs::read_dir(tmp.path())
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".tmp"))
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn train_killed_at_random_moments_leaves_the_old_or_the_new_library() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = tmp.path().join("sim");
+    ok(&["simulate", "--world", "office", "--cases", "4", "--out", &sim.to_string_lossy()]);
+    let lib = tmp.path().join("l.placelib");
+    let lib_s = lib.to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
+    let count = || -> u64 {
+        let o = bin().args(["inspect", &lib_s, "--json"]).output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "library does not load: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+        v["grids"].as_u64().unwrap_or(u64::MAX)
+    };
+    let places = ["a", "b", "c", "d", "e", "f"];
+    let mut x = 88172645463325252u64;
+    let (mut killed, mut finished) = (0, 0);
+    for i in 0..40 {
+        let before = count();
+        let p = places[i % 6];
+        let mut child = bin()
+            .args(["train", "--library", &lib_s, "--place", p])
+            .args((0..4).map(|k| sim.join(format!("{p}-{k:03}.grid.json"))))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{e}"));
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        std::thread::sleep(std::time::Duration::from_micros(x % 60_000));
+        let _ = child.kill(); // SIGKILL
+        let status = child.wait().unwrap_or_else(|e| panic!("{e}"));
+        if status.success() {
+            finished += 1;
+        } else {
+            killed += 1;
+        }
+        let after = count();
+        assert!(after == before || after == before + 4, "run {i}: {before} grids became {after}");
+    }
+    eprintln!("train runs killed: {killed}, finished: {finished}");
+    assert!(killed > 0, "no run was killed: the kill window missed");
+}
