@@ -525,6 +525,7 @@ fn quick_experiments_write_a_report() {
         "## 3. Similarity metric",
         "## 4. Number of places",
         "## 5. History",
+        "## 6. The parameters we chose",
     ] {
         assert!(report.contains(section), "REPORT.md lacks {section}");
     }

@@ -55,6 +55,8 @@ pub enum ExperimentKind {
     Places,
     /// Previous-place knowledge in the four-room worlds (Table 2).
     History,
+    /// How the learning curve moves with the simulator and sensor-model parameters we chose.
+    Sensitivity,
     /// All of them.
     All,
 }

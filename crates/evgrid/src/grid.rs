@@ -33,6 +33,18 @@ impl GridGeometry {
         }
         Ok(())
     }
+    /// `Err` unless `n` values fill exactly this many cells.
+    fn check_len(&self, n: usize) -> Result<()> {
+        if n != self.len() {
+            return Err(GridError::SizeMismatch {
+                rows: self.rows as u64,
+                cols: self.cols as u64,
+                expected: self.len() as u64,
+                got: n as u64,
+            });
+        }
+        Ok(())
+    }
     /// Number of cells.
     pub fn len(&self) -> usize {
         self.rows * self.cols
@@ -85,14 +97,7 @@ impl EvidenceGrid {
     /// A grid from row-major log-odds; NaN is rejected.
     pub fn from_log_odds(geometry: GridGeometry, cells: Vec<f32>) -> Result<Self> {
         geometry.validate()?;
-        if cells.len() != geometry.len() {
-            return Err(GridError::SizeMismatch {
-                rows: geometry.rows as u64,
-                cols: geometry.cols as u64,
-                expected: geometry.len() as u64,
-                got: cells.len() as u64,
-            });
-        }
+        geometry.check_len(cells.len())?;
         if let Some(index) = cells.iter().position(|v| v.is_nan()) {
             return Err(GridError::NanLogOdds { index });
         }
@@ -102,14 +107,7 @@ impl EvidenceGrid {
     /// A grid from row-major probabilities, each in [0, 1].
     pub fn from_probabilities(geometry: GridGeometry, probabilities: &[f64]) -> Result<Self> {
         geometry.validate()?;
-        if probabilities.len() != geometry.len() {
-            return Err(GridError::SizeMismatch {
-                rows: geometry.rows as u64,
-                cols: geometry.cols as u64,
-                expected: geometry.len() as u64,
-                got: probabilities.len() as u64,
-            });
-        }
+        geometry.check_len(probabilities.len())?;
         let cells = probabilities
             .iter()
             .enumerate()

@@ -44,6 +44,23 @@ impl Storage {
     }
 }
 
+/// Simulator and grid parameters that the sensitivity study moves (defaults otherwise).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Params {
+    rays: usize,
+    cell_size_m: f64,
+    occupied: f64,
+    free: f64,
+    halfcone_deg: f64,
+    critical_deg: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self { rays: 13, cell_size_m: 0.1, occupied: 0.7, free: 0.4, halfcone_deg: 12.5, critical_deg: 30.0 }
+    }
+}
+
 /// One simulated condition.
 #[derive(Debug, Clone, PartialEq)]
 struct Condition {
@@ -53,13 +70,14 @@ struct Condition {
     set: u64,
     storage: Storage,
     metric: Metric,
+    params: Params,
 }
 
 impl Condition {
     fn key(&self) -> String {
         format!(
-            "{}|{}|{}|{}|{:?}|{:?}",
-            self.world, self.strategy, self.error, self.set, self.storage, self.metric
+            "{}|{}|{}|{}|{:?}|{:?}|{:?}",
+            self.world, self.strategy, self.error, self.set, self.storage, self.metric, self.params
         )
     }
     fn label(&self) -> String {
@@ -100,12 +118,18 @@ impl Runner {
     /// The grids of a condition: `per_place` cases of every place, built and stored as the condition says.
     fn grids(&self, c: &Condition) -> Result<GridSet> {
         let w = world(c.world)?;
-        let sim = SimConfig {
+        let p = c.params;
+        let mut sim = SimConfig {
             strategy: SensingStrategy::from_name(c.strategy)?,
             noise: NoiseModel::UniformRelative { error: c.error },
             ..SimConfig::default()
         };
+        sim.sonar.rays_per_cone = p.rays;
+        sim.sonar.half_cone_rad = p.halfcone_deg.to_radians();
+        sim.sonar.critical_rad = p.critical_deg.to_radians();
         let grid_cfg = GridConfig {
+            cell_size_m: p.cell_size_m,
+            sonar: evgrid::SonarConeModel::new(p.occupied, p.free, 0.075, false)?,
             clamp: match c.storage {
                 Storage::Default => Clamp::default(),
                 Storage::Wide => Clamp { min: -10.0, max: 10.0 },
@@ -160,7 +184,15 @@ impl Runner {
 }
 
 fn base(strategy: &'static str, error: f64, set: u64) -> Condition {
-    Condition { world: "office", strategy, error, set, storage: Storage::Default, metric: Metric::LPS }
+    Condition {
+        world: "office",
+        strategy,
+        error,
+        set,
+        storage: Storage::Default,
+        metric: Metric::LPS,
+        params: Params::default(),
+    }
 }
 
 fn curve_json(c: &[CurvePoint]) -> Value {
@@ -468,6 +500,48 @@ fn history(r: &mut Runner, out: &mut Output) -> Result<()> {
     Ok(())
 }
 
+/// Experiment 6: how the learning curve moves with the parameters we chose (one at a time).
+fn sensitivity(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let d = Params::default();
+    let mut variants: Vec<(String, Params)> = vec![("defaults".into(), d)];
+    let rays: &[usize] = if r.quick { &[1] } else { &[1, 5, 25] };
+    for &v in rays {
+        variants.push((format!("rays per cone {v}"), Params { rays: v, ..d }));
+    }
+    if !r.quick {
+        for v in [0.15, 0.2] {
+            variants.push((format!("cell size {v} m"), Params { cell_size_m: v, ..d }));
+        }
+        for (o, f) in [(0.6, 0.45), (0.8, 0.3)] {
+            variants
+                .push((format!("sonar model occupied {o}, free {f}"), Params { occupied: o, free: f, ..d }));
+        }
+        for v in [7.5, 17.5] {
+            variants.push((format!("halfcone {v} deg"), Params { halfcone_deg: v, ..d }));
+        }
+        for v in [15.0, 45.0] {
+            variants.push((format!("critical {v} deg"), Params { critical_deg: v, ..d }));
+        }
+    }
+    let mut rows = Vec::new();
+    let mut js = Vec::new();
+    let mut csv_rows = Vec::new();
+    for (name, p) in variants {
+        let cond = Condition { params: p, ..base("one-position", 0.15, 0) };
+        let m = r.matrix(&cond)?;
+        let c = learning_curve(&m, None, &r.curve_cfg(3, Rule::BestMatch), 300);
+        rows.push((name.clone(), at(&c, 6), last(&c), c.last().map_or(0.0, |x| x.se)));
+        js.push(json!({"variant": name, "curve": curve_json(&c)}));
+        csv_rows.push((name, c));
+    }
+    let rows_csv: Vec<(String, &[CurvePoint])> =
+        csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
+    out.csv("sensitivity.csv", &rows_csv);
+    out.json.insert("sensitivity".into(), json!({"runs": r.runs, "condition": "office, one-position, error 0.15, grid set 0, LPS", "variants": js}));
+    out.sections.push(report::sensitivity(&rows));
+    Ok(())
+}
+
 /// Runs the asked experiments and writes every file (only after all of them succeeded).
 pub fn run(a: ExperimentArgs) -> Result<()> {
     anyhow::ensure!((1..=100_000).contains(&a.runs), "--runs must be 1 to 100000, found {}", a.runs);
@@ -481,6 +555,7 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             ExperimentKind::Metric,
             ExperimentKind::Places,
             ExperimentKind::History,
+            ExperimentKind::Sensitivity,
         ],
         k => vec![k],
     };
@@ -492,6 +567,7 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             ExperimentKind::Metric => metric(&mut r, &mut out)?,
             ExperimentKind::Places => places(&mut r, &mut out)?,
             ExperimentKind::History => history(&mut r, &mut out)?,
+            ExperimentKind::Sensitivity => sensitivity(&mut r, &mut out)?,
             ExperimentKind::All => {}
         }
     }

@@ -301,6 +301,32 @@ pub fn history(tables: &[(&str, Vec<HistoryRow>)]) -> String {
     s
 }
 
+pub fn sensitivity(rows: &[(String, f64, f64, f64)]) -> String {
+    let mut s = String::from("## 6. The parameters we chose, and how the results move with them\n\nThe paper does not give its simulator's internals or its sensor model; we chose physically meaningful values (the defaults above). Here each is moved alone, office world, one-position, error 0.15, grid set 0, LPS:\n\n| variant | after 6 | after 33 (se) | change after 33 |\n| --- | --- | --- | --- |\n");
+    let base = rows.first().map_or(f64::NAN, |r| r.2);
+    for (name, a6, a33, se) in rows {
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} ({:.1}) | {:+.1} points |",
+            pct(*a6),
+            pct(*a33),
+            100.0 * se,
+            100.0 * (a33 - base)
+        );
+    }
+    let mut moved: Vec<&(String, f64, f64, f64)> = rows.iter().skip(1).collect();
+    moved.sort_by(|a, b| (b.2 - base).abs().total_cmp(&(a.2 - base).abs()));
+    if let Some(m) = moved.first() {
+        let _ = writeln!(
+            s,
+            "\nThe largest change comes from {} ({:+.1} points). Differences of a few points are within the spread between grid sets seen in section 1.\n",
+            m.0,
+            100.0 * (m.2 - base)
+        );
+    }
+    s
+}
+
 pub fn document(sections: &[String], seed: u64, runs: usize, quick: bool) -> String {
     let mut s = String::from("# placelearn: the paper's experiments reproduced\n\n");
     let _ = writeln!(
