@@ -75,19 +75,26 @@ impl Fft2 {
     pub fn forward(&self, data: &[f32], rows: usize, cols: usize) -> Vec<Complex<f32>> {
         debug_assert!(rows <= self.h && cols <= self.w && data.len() == rows * cols);
         let (h, wc) = (self.h, self.wc);
+        // Row transforms into a reused row-major buffer, then one cache-blocked transpose to column-major.
         let mut spec = vec![Complex::new(0.0, 0.0); wc * h];
-        let mut row = vec![0.0f32; self.w];
-        let mut out = vec![Complex::new(0.0, 0.0); wc];
-        let mut scratch = vec![Complex::new(0.0, 0.0); self.r2c.get_scratch_len()];
-        for r in 0..rows {
-            row[..cols].copy_from_slice(&data[r * cols..(r + 1) * cols]);
-            row[cols..].iter_mut().for_each(|v| *v = 0.0);
-            // Lengths are right by construction; an error here would be a bug.
-            let _ = self.r2c.process_with_scratch(&mut row, &mut out, &mut scratch);
-            for (c, v) in out.iter().enumerate() {
-                spec[c * h + r] = *v;
+        ROWMAJOR.with(|buf| {
+            let mut rowmajor = buf.borrow_mut();
+            rowmajor.clear();
+            rowmajor.resize(rows * wc, Complex::new(0.0, 0.0));
+            let mut row = vec![0.0f32; self.w];
+            let mut scratch = vec![Complex::new(0.0, 0.0); self.r2c.get_scratch_len()];
+            for r in 0..rows {
+                row[..cols].copy_from_slice(&data[r * cols..(r + 1) * cols]);
+                row[cols..].iter_mut().for_each(|v| *v = 0.0);
+                // Lengths are right by construction; an error here would be a bug.
+                let _ = self.r2c.process_with_scratch(
+                    &mut row,
+                    &mut rowmajor[r * wc..(r + 1) * wc],
+                    &mut scratch,
+                );
             }
-        }
+            transpose(&rowmajor, rows, wc, &mut spec, h);
+        });
         self.col_fwd.process(&mut spec);
         spec
     }
@@ -108,20 +115,52 @@ impl Fft2 {
         let scale = 1.0 / (h * w) as f32;
         out.clear();
         out.resize(h * w, 0.0);
-        let mut row = vec![Complex::new(0.0, 0.0); wc];
+        // Back to row-major with one cache-blocked transpose (into a reused per-thread buffer, so no fresh
+        // pages are faulted in per call), then the row transforms.
+        ROWMAJOR.with(|buf| {
+            let mut rowmajor = buf.borrow_mut();
+            rowmajor.clear();
+            rowmajor.resize(h * wc, Complex::new(0.0, 0.0));
+            transpose(spec, wc, h, &mut rowmajor, wc);
+            self.rows_inverse(&mut rowmajor, out, scale);
+        });
+    }
+
+    fn rows_inverse(&self, rowmajor: &mut [Complex<f32>], out: &mut [f32], scale: f32) {
+        let (h, w, wc) = (self.h, self.w, self.wc);
         let mut scratch = vec![Complex::new(0.0, 0.0); self.c2r.get_scratch_len()];
         for r in 0..h {
-            for (c, v) in row.iter_mut().enumerate() {
-                *v = spec[c * h + r];
-            }
+            let row = &mut rowmajor[r * wc..(r + 1) * wc];
             // A real image's spectrum has real DC and Nyquist terms; drop rounding noise there.
             row[0].im = 0.0;
             if w % 2 == 0 {
                 row[wc - 1].im = 0.0;
             }
             let dst = &mut out[r * w..(r + 1) * w];
-            let _ = self.c2r.process_with_scratch(&mut row, dst, &mut scratch);
+            let _ = self.c2r.process_with_scratch(row, dst, &mut scratch);
             dst.iter_mut().for_each(|v| *v *= scale);
+        }
+    }
+}
+
+thread_local! {
+    static ROWMAJOR: std::cell::RefCell<Vec<Complex<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Writes the transpose of the `rows` x `cols` row-major `src` into `dst`, whose rows are `dst_stride`
+/// long (`dst[c * dst_stride + r] = src[r * cols + c]`), in cache-sized tiles.
+fn transpose(src: &[Complex<f32>], rows: usize, cols: usize, dst: &mut [Complex<f32>], dst_stride: usize) {
+    const T: usize = 16;
+    for r0 in (0..rows).step_by(T) {
+        let r1 = (r0 + T).min(rows);
+        for c0 in (0..cols).step_by(T) {
+            let c1 = (c0 + T).min(cols);
+            for (r, src_row) in src[r0 * cols..r1 * cols].chunks_exact(cols).enumerate() {
+                let r = r0 + r;
+                for (c, v) in src_row[c0..c1].iter().enumerate() {
+                    dst[(c0 + c) * dst_stride + r] = *v;
+                }
+            }
         }
     }
 }
