@@ -105,14 +105,16 @@ impl Fft2 {
     pub fn inverse(&self, spec: &mut [Complex<f32>]) -> Vec<f32> {
         let mut out = Vec::new();
         self.inverse_into(spec, &mut out);
+        let scale = 1.0 / (self.h * self.w) as f32;
+        out.iter_mut().for_each(|v| *v *= scale);
         out
     }
 
-    /// [`Fft2::inverse`] into a reused buffer.
+    /// The inverse transform into a reused buffer, *not* scaled: the caller folds `1 / (h w)` into what
+    /// it does with the values.
     pub fn inverse_into(&self, spec: &mut [Complex<f32>], out: &mut Vec<f32>) {
         let (h, w, wc) = (self.h, self.w, self.wc);
         self.col_inv.process(spec);
-        let scale = 1.0 / (h * w) as f32;
         out.clear();
         out.resize(h * w, 0.0);
         // Back to row-major with one cache-blocked transpose (into a reused per-thread buffer, so no fresh
@@ -122,11 +124,11 @@ impl Fft2 {
             rowmajor.clear();
             rowmajor.resize(h * wc, Complex::new(0.0, 0.0));
             transpose(spec, wc, h, &mut rowmajor, wc);
-            self.rows_inverse(&mut rowmajor, out, scale);
+            self.rows_inverse(&mut rowmajor, out);
         });
     }
 
-    fn rows_inverse(&self, rowmajor: &mut [Complex<f32>], out: &mut [f32], scale: f32) {
+    fn rows_inverse(&self, rowmajor: &mut [Complex<f32>], out: &mut [f32]) {
         let (h, w, wc) = (self.h, self.w, self.wc);
         let mut scratch = vec![Complex::new(0.0, 0.0); self.c2r.get_scratch_len()];
         for r in 0..h {
@@ -138,7 +140,6 @@ impl Fft2 {
             }
             let dst = &mut out[r * w..(r + 1) * w];
             let _ = self.c2r.process_with_scratch(row, dst, &mut scratch);
-            dst.iter_mut().for_each(|v| *v *= scale);
         }
     }
 }

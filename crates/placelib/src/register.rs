@@ -310,6 +310,24 @@ fn best_outside(d: &Domain, pair: &CropPair, ranges: Option<((i64, i64), (i64, i
     best
 }
 
+/// The largest value of a slice, in lanes of 8 so that it vectorises (values are never NaN).
+fn seg_max(s: &[f32]) -> f32 {
+    let mut acc = [f32::NEG_INFINITY; 8];
+    let chunks = s.chunks_exact(8);
+    let mut m = chunks.remainder().iter().fold(f32::NEG_INFINITY, |a, &b| if b > a { b } else { a });
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a = if v > *a { v } else { *a };
+        }
+    }
+    for a in acc {
+        if a > m {
+            m = a;
+        }
+    }
+    m
+}
+
 /// Upper bounds of the exact score at every crop shift: `scale * corr[ky mod h][kx mod w] + add`, from
 /// an FFT correlation of shape `h x w` (`corr` is `None` when every bound is `add`).
 struct Bounds<'a> {
@@ -350,7 +368,7 @@ impl Bounds<'_> {
         for ky in ky0..=ky1 {
             for (k0, range) in self.segments(ky, kx0, kx1) {
                 let seg = &corr[range];
-                let m = seg.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let m = seg_max(seg);
                 if m > best {
                     best = m;
                     let i = seg.iter().position(|&v| v == m).unwrap_or(0);
@@ -381,7 +399,7 @@ impl Bounds<'_> {
         for ky in ky0..=ky1 {
             for (k0, range) in self.segments(ky, kx0, kx1) {
                 let seg = &corr[range];
-                if seg.iter().copied().fold(f32::NEG_INFINITY, f32::max) < thr {
+                if seg_max(seg) < thr {
                     continue;
                 }
                 for (i, &v) in seg.iter().enumerate() {
@@ -504,8 +522,9 @@ fn lps_fast(
     with_buffers(|prod, corr| {
         prod.extend(fq[0].iter().zip(fs[0].iter()).map(|(a, b)| a.conj() * b));
         plan.inverse_into(prod, corr);
-        let bounds =
-            Bounds { corr: Some(corr), h: plan.h as i64, w: plan.w as i64, scale: 1.0, add: 2.0 * err };
+        // `corr` is unscaled: fold the inverse transform's 1 / (h w) into the bound.
+        let scale = 1.0 / (plan.h * plan.w) as f64;
+        let bounds = Bounds { corr: Some(corr), h: plan.h as i64, w: plan.w as i64, scale, add: 2.0 * err };
         search(d, &pair, &bounds, exact)
     })
 }
@@ -547,7 +566,8 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         );
         plan.inverse_into(prod, corr);
         let (h, w) = (plan.h as i64, plan.w as i64);
-        let bounds = Bounds { corr: Some(corr), h, w, scale: 1.0 / ln2, add: 2.0 * err + slack };
+        let bounds =
+            Bounds { corr: Some(corr), h, w, scale: 1.0 / (ln2 * (h * w) as f64), add: 2.0 * err + slack };
         search(d, &pair, &bounds, exact)
     })
 }
