@@ -82,11 +82,8 @@ fn cut(g: &EvidenceGrid, r0: usize, c0: usize, rows: usize, cols: usize) -> Evid
     for r in r0..r0 + rows {
         cells.extend_from_slice(&src[r * g.cols() + c0..r * g.cols() + c0 + cols]);
     }
-    let o = g.origin_m();
-    let cs = g.cell_size_m();
     // The cut keeps its cells but gets a frame of its own (origin at its first cell).
-    let geo = GridGeometry { rows, cols, cell_size_m: cs, origin_m: [0.0, 0.0] };
-    let _ = o;
+    let geo = GridGeometry { rows, cols, cell_size_m: g.cell_size_m(), origin_m: [0.0, 0.0] };
     EvidenceGrid::from_log_odds(geo, cells).unwrap_or_else(|e| panic!("{e}"))
 }
 
