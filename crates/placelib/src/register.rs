@@ -237,12 +237,25 @@ pub fn register_naive(
 #[derive(Debug)]
 pub struct Query {
     grid: PreparedGrid,
+    /// Rotated copies for a rotation search, prepared once per angle and shared by every stored grid.
+    rotated: std::sync::Mutex<Vec<(u64, std::sync::Arc<PreparedGrid>)>>,
 }
 
 impl Query {
     /// Prepares a query grid.
     pub fn new(grid: EvidenceGrid) -> Self {
-        Self { grid: PreparedGrid::new(grid) }
+        Self { grid: PreparedGrid::new(grid), rotated: std::sync::Mutex::new(Vec::new()) }
+    }
+    /// The query rotated by `angle_rad`, resampled (and its spectra computed) only the first time.
+    fn rotated(&self, angle_rad: f64) -> Result<std::sync::Arc<PreparedGrid>> {
+        let key = angle_rad.to_bits();
+        let mut v = self.rotated.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, g)) = v.iter().find(|(k, _)| *k == key) {
+            return Ok(g.clone());
+        }
+        let g = std::sync::Arc::new(PreparedGrid::new(crate::rotate::rotate(self.grid(), angle_rad)?));
+        v.push((key, g.clone()));
+        Ok(g)
     }
     /// The grid.
     pub fn grid(&self) -> &EvidenceGrid {
@@ -637,12 +650,7 @@ pub(crate) fn register_query(
     rot.validate()?;
     let mut best: Option<Registration> = None;
     for a in rot.angles_rad() {
-        let r = if a == 0.0 {
-            one(q.prepared())?
-        } else {
-            let rotated = PreparedGrid::new(crate::rotate::rotate(q.grid(), a)?);
-            one(&rotated)?
-        };
+        let r = if a == 0.0 { one(q.prepared())? } else { one(q.rotated(a)?.as_ref())? };
         let r = Registration { rotation_rad: a, ..r };
         if best.is_none_or(|b| r.score > b.score) {
             best = Some(r);

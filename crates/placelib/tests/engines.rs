@@ -176,3 +176,17 @@ fn ties_follow_the_rule() {
         assert_eq!((r.score, r.overlap, r.dx, r.dy), (0.0, 4, 0, 0), "{engine:?}");
     }
 }
+
+#[test]
+fn a_rotation_search_undoes_a_known_rotation() {
+    let g = sim_grid(3, 0);
+    let q = placelib::rotate::rotate(&g, 4f64.to_radians()).unwrap_or_else(|e| panic!("{e}"));
+    let opts = SearchOptions {
+        window: None,
+        rotation: Some(placelib::RotationSearch { max_deg: 6.0, step_deg: 2.0 }),
+    };
+    let r = register(&q, &g, &Metric::LPS, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+    assert!((r.rotation_rad.to_degrees() + 4.0).abs() < 1e-9, "found {} deg", r.rotation_rad.to_degrees());
+    // The robot (origin of the query frame) lies at the origin of the stored frame, to within a cell.
+    assert!(r.offset_m[0].hypot(r.offset_m[1]) <= 0.15, "{:?}", r.offset_m);
+}
