@@ -1,6 +1,12 @@
 //! Two-dimensional real FFTs (f32): rows with `realfft`, columns with `rustfft`. Spectra are kept in a
 //! column-major layout (`w / 2 + 1` columns of `h` complex values) so that the column transforms work on
 //! contiguous memory. Plans are cached per shape.
+//!
+//!
+//! The inverse transform can stop half way: after the column transforms ([`Fft2::inverse_columns`]) each
+//! row's spectrum is known, and Parseval's theorem bounds the largest value the row can hold before it
+//! is inverted ([`Fft2::row_bounds`]), so a search can skip the rows that cannot reach its best score
+//! and invert only the rest ([`Fft2::inverse_rows`]).
 
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex;
@@ -18,6 +24,9 @@ pub(crate) struct Fft2 {
     col_fwd: Arc<dyn Fft<f32>>,
     col_inv: Arc<dyn Fft<f32>>,
 }
+
+/// Rows per tile of the inverse's transpose.
+pub(crate) const TILE: usize = 16;
 
 impl std::fmt::Debug for Fft2 {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -103,48 +112,101 @@ impl Fft2 {
     /// scratch.
     #[cfg(test)]
     pub fn inverse(&self, spec: &mut [Complex<f32>]) -> Vec<f32> {
-        let mut out = Vec::new();
-        self.inverse_into(spec, &mut out);
+        self.inverse_columns(spec);
+        let mut out = vec![0.0; self.h * self.w];
+        self.inverse_rows(spec, &vec![true; self.h], &mut out);
         let scale = 1.0 / (self.h * self.w) as f32;
         out.iter_mut().for_each(|v| *v *= scale);
         out
     }
 
-    /// The inverse transform into a reused buffer, *not* scaled: the caller folds `1 / (h w)` into what
-    /// it does with the values.
-    pub fn inverse_into(&self, spec: &mut [Complex<f32>], out: &mut Vec<f32>) {
-        let (h, w, wc) = (self.h, self.w, self.wc);
+    /// The first half of the inverse, in place: every column's inverse transform, so that `spec[fx * h
+    /// + r]` is frequency `fx` of row `r`'s spectrum.
+    pub fn inverse_columns(&self, spec: &mut [Complex<f32>]) {
+        debug_assert_eq!(spec.len(), self.h * self.wc);
         self.col_inv.process(spec);
-        out.clear();
-        out.resize(h * w, 0.0);
-        // Back to row-major with one cache-blocked transpose (into a reused per-thread buffer, so no fresh
-        // pages are faulted in per call), then the row transforms.
-        ROWMAJOR.with(|buf| {
-            let mut rowmajor = buf.borrow_mut();
-            rowmajor.clear();
-            rowmajor.resize(h * wc, Complex::new(0.0, 0.0));
-            transpose(spec, wc, h, &mut rowmajor, wc);
-            self.rows_inverse(&mut rowmajor, out);
-        });
     }
 
-    fn rows_inverse(&self, rowmajor: &mut [Complex<f32>], out: &mut [f32]) {
+    /// For each row of a column-inverted spectrum, an upper bound on the largest value of the row's
+    /// (unscaled, real) inverse: with mean `mu = Re G(0)` and Parseval's `sum x^2 <= w T` over the `w`
+    /// values (`T` the energy of the Hermitian-extended row spectrum `G`), every value is at most
+    /// `mu + sqrt((T - mu^2) (w - 1))`.
+    pub fn row_bounds(&self, spec: &[Complex<f32>]) -> Vec<f64> {
         let (h, w, wc) = (self.h, self.w, self.wc);
-        let mut scratch = vec![Complex::new(0.0, 0.0); self.c2r.get_scratch_len()];
-        for r in 0..h {
-            let row = &mut rowmajor[r * wc..(r + 1) * wc];
-            // A real image's spectrum has real DC and Nyquist terms; drop rounding noise there.
-            row[0].im = 0.0;
-            if w % 2 == 0 {
-                row[wc - 1].im = 0.0;
+        let mut energy = vec![0.0f32; h];
+        let mut total = vec![0.0f64; h];
+        for (fx, col) in spec.chunks_exact(h).enumerate() {
+            // The mirrored half of the spectrum counts the interior columns twice.
+            let weight = if fx == 0 || (w % 2 == 0 && fx == wc - 1) { 1.0 } else { 2.0 };
+            for (e, v) in energy.iter_mut().zip(col) {
+                *e += weight * (v.re * v.re + v.im * v.im);
             }
-            let dst = &mut out[r * w..(r + 1) * w];
-            let _ = self.c2r.process_with_scratch(row, dst, &mut scratch);
+            // Flush the f32 partial sums every few columns, so that their rounding stays tiny.
+            if fx % 16 == 15 || fx == wc - 1 {
+                for (t, e) in total.iter_mut().zip(energy.iter_mut()) {
+                    *t += f64::from(*e);
+                    *e = 0.0;
+                }
+            }
         }
+        let w1 = (w - 1) as f64;
+        total
+            .iter()
+            .zip(spec)
+            .map(|(&t, g0)| {
+                let mu = f64::from(g0.re);
+                // Each f32 partial sum of at most 16 non-negative terms is within a relative 16 * 2^-24.
+                let t = t * (1.0 + 1e-5);
+                mu + ((t - mu * mu).max(0.0) * w1).sqrt()
+            })
+            .collect()
+    }
+
+    /// The second half of the inverse: the rows `r` with `rows[r]` of a column-inverted spectrum into
+    /// `out` (`h x w`, row-major, unscaled); the other rows of `out` are left as they are.
+    pub fn inverse_rows(&self, spec: &[Complex<f32>], rows: &[bool], out: &mut [f32]) {
+        let (h, w, wc) = (self.h, self.w, self.wc);
+        debug_assert!(out.len() == h * w && rows.len() == h);
+        ROWMAJOR.with(|buf| {
+            let mut tile = buf.borrow_mut();
+            resize(&mut tile, TILE * wc);
+            let mut scratch = vec![Complex::new(0.0, 0.0); self.c2r.get_scratch_len()];
+            for r0 in (0..h).step_by(TILE) {
+                let r1 = (r0 + TILE).min(h);
+                if !rows[r0..r1].iter().any(|&v| v) {
+                    continue;
+                }
+                // This tile of rows, row-major.
+                for (fx, col) in spec.chunks_exact(h).enumerate() {
+                    for (i, v) in col[r0..r1].iter().enumerate() {
+                        tile[i * wc + fx] = *v;
+                    }
+                }
+                for r in (r0..r1).filter(|&r| rows[r]) {
+                    let row = &mut tile[(r - r0) * wc..(r - r0 + 1) * wc];
+                    // A real image's spectrum has real DC and Nyquist terms; drop rounding noise there.
+                    row[0].im = 0.0;
+                    if w % 2 == 0 {
+                        row[wc - 1].im = 0.0;
+                    }
+                    // Lengths are right by construction; an error here would be a bug.
+                    let _ = self.c2r.process_with_scratch(row, &mut out[r * w..(r + 1) * w], &mut scratch);
+                }
+            }
+        });
+    }
+}
+
+/// Sets a reused buffer's length, zeroing only when it grows.
+fn resize<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
+    if v.len() != n {
+        v.clear();
+        v.resize(n, T::default());
     }
 }
 
 thread_local! {
+    /// Row-major rows (of a forward transform, or a tile of an inverse), reused across calls.
     static ROWMAJOR: std::cell::RefCell<Vec<Complex<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
@@ -178,30 +240,104 @@ mod tests {
         assert_eq!(fast_len(1), 2);
     }
 
+    /// Pseudo-random small integers, as the ternary images are.
+    fn image(n: usize, seed: u64) -> Vec<f32> {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                (x % 3) as f32 - 1.0
+            })
+            .collect()
+    }
+
+    /// The linear correlation `sum q(i, j) s(i + ky, j + kx)` by its definition.
+    fn direct(
+        q: &[f32],
+        (hq, wq): (usize, usize),
+        s: &[f32],
+        (hs, ws): (usize, usize),
+        ky: i64,
+        kx: i64,
+    ) -> f32 {
+        let mut want = 0.0;
+        for i in 0..hq as i64 {
+            for j in 0..wq as i64 {
+                let (si, sj) = (i + ky, j + kx);
+                if si >= 0 && sj >= 0 && si < hs as i64 && sj < ws as i64 {
+                    want += q[(i * wq as i64 + j) as usize] * s[(si * ws as i64 + sj) as usize];
+                }
+            }
+        }
+        want
+    }
+
     #[test]
     fn correlation_matches_direct_sum() {
-        let (hq, wq, hs, ws) = (3, 4, 5, 2);
-        let q: Vec<f32> = (0..hq * wq).map(|i| (i % 3) as f32 - 1.0).collect();
-        let s: Vec<f32> = (0..hs * ws).map(|i| ((i * 7) % 5) as f32 - 2.0).collect();
-        let p = Fft2::plan(fast_len(hq + hs - 1), fast_len(wq + ws - 1));
-        let fq = p.forward(&q, hq, wq);
-        let fs = p.forward(&s, hs, ws);
-        let mut prod: Vec<_> = fq.iter().zip(&fs).map(|(a, b)| a.conj() * b).collect();
-        let c = p.inverse(&mut prod);
-        for ky in -(hq as i64 - 1)..hs as i64 {
-            for kx in -(wq as i64 - 1)..ws as i64 {
-                let mut want = 0.0;
-                for i in 0..hq as i64 {
-                    for j in 0..wq as i64 {
-                        let (si, sj) = (i + ky, j + kx);
-                        if si >= 0 && sj >= 0 && si < hs as i64 && sj < ws as i64 {
-                            want += q[(i * wq as i64 + j) as usize] * s[(si * ws as i64 + sj) as usize];
-                        }
-                    }
+        // Shapes with no split (h = 8, 6), one (h = 16) and three (h = 64) splits, even and odd (9) widths.
+        for (hq, wq, hs, ws) in [(3, 4, 5, 2), (7, 3, 10, 9), (30, 20, 33, 17), (5, 1, 1, 6), (4, 5, 6, 5)] {
+            let q = image(hq * wq, 1);
+            let s = image(hs * ws, 2);
+            let p = Fft2::plan(fast_len(hq + hs - 1), fast_len(wq + ws - 1));
+            let fq = p.forward(&q, hq, wq);
+            let fs = p.forward(&s, hs, ws);
+            let mut prod: Vec<_> = fq.iter().zip(&fs).map(|(a, b)| a.conj() * b).collect();
+            let c = p.inverse(&mut prod);
+            for ky in -(hq as i64 - 1)..hs as i64 {
+                for kx in -(wq as i64 - 1)..ws as i64 {
+                    let want = direct(&q, (hq, wq), &s, (hs, ws), ky, kx);
+                    let iy = ky.rem_euclid(p.h as i64) as usize;
+                    let ix = kx.rem_euclid(p.w as i64) as usize;
+                    assert!((c[iy * p.w + ix] - want).abs() < 1e-3, "{:?} ({ky}, {kx})", (p.h, p.w));
                 }
-                let iy = ky.rem_euclid(p.h as i64) as usize;
-                let ix = kx.rem_euclid(p.w as i64) as usize;
-                assert!((c[iy * p.w + ix] - want).abs() < 1e-4, "({ky}, {kx})");
+            }
+        }
+    }
+
+    #[test]
+    fn row_bounds_hold_and_rows_invert_alone() {
+        for (hq, wq, hs, ws) in [(40, 30, 50, 33), (3, 4, 6, 6), (9, 2, 4, 5)] {
+            let q = image(hq * wq, 3);
+            let mut s = image(hs * ws, 4);
+            // A copy of part of the query inside the stored image makes the row of its shift stand out.
+            let (cy, cx) = (hq.min(hs) * 3 / 4, wq.min(ws) * 3 / 4);
+            let (oy, ox) = ((hs - cy) / 2, (ws - cx) / 2);
+            for i in 0..cy {
+                for j in 0..cx {
+                    s[(i + oy) * ws + j + ox] = q[i * wq + j];
+                }
+            }
+            let p = Fft2::plan(fast_len(hq + hs - 1), fast_len(wq + ws - 1));
+            let (fq, fs) = (p.forward(&q, hq, wq), p.forward(&s, hs, ws));
+            let mut spec: Vec<_> = fq.iter().zip(&fs).map(|(a, b)| a.conj() * b).collect();
+            p.inverse_columns(&mut spec);
+            let bounds = p.row_bounds(&spec);
+            let scale = (p.h * p.w) as f64;
+            let mut out = vec![f32::NAN; p.h * p.w];
+            // Rows one at a time, in an odd order: each fills its own row only.
+            for r in (0..p.h).rev() {
+                let mut want = vec![false; p.h];
+                want[r] = true;
+                p.inverse_rows(&spec, &want, &mut out);
+                assert!(out[..r * p.w].iter().all(|v| v.is_nan()), "row {r} wrote another row");
+                let ky = if r >= hs { r as i64 - p.h as i64 } else { r as i64 };
+                let mut max = f64::NEG_INFINITY;
+                for ix in 0..p.w {
+                    let kx = if ix >= ws { ix as i64 - p.w as i64 } else { ix as i64 };
+                    let want = f64::from(direct(&q, (hq, wq), &s, (hs, ws), ky, kx));
+                    let got = f64::from(out[r * p.w + ix]) / scale;
+                    assert!((got - want).abs() < 1e-3, "({ky}, {kx}): {got} vs {want}");
+                    max = max.max(want);
+                }
+                assert!(bounds[r] / scale >= max - 1e-3, "row {r}: bound {} < max {max}", bounds[r] / scale);
+            }
+            if (hq, wq) == (40, 30) {
+                // Only the row holding the copy's shift cannot be ruled out by its bound.
+                let peak = f64::from(direct(&q, (hq, wq), &s, (hs, ws), oy as i64, ox as i64));
+                let open = (0..p.h).filter(|&r| bounds[r] / scale >= peak).collect::<Vec<_>>();
+                assert_eq!(open, vec![oy]);
             }
         }
     }

@@ -15,9 +15,18 @@
 //!   `y = 2L - 1`, `F = log2(1 + x y)`, and `ln(1 + u) <= u - u^2/2 + u^3/3` for every `u > -1`, so three
 //!   correlations (of `x`, `x^2`, `x^3` with `y`, `y^2`, `y^3`), summed in the frequency domain and inverted
 //!   once, bound the MB score at every shift from above; MB is evaluated exactly, with the reference's own
-//!   summation, only where the bound (plus its error) reaches the best exact score found so far. Trade-off:
-//!   the spectra cost memory (about `8 h w / 2` bytes per grid and shape, three times that for MB), and MB
-//!   grids whose cells are certain (p = 0 or 1) make the bound loose, so more shifts are evaluated.
+//!   summation, only where the bound (plus its error) reaches the best exact score found so far.
+//!
+//! The inverse FFT is itself pruned: after its column pass each row of the correlation has a known
+//! spectrum, whose mean and energy (Parseval) bound the row's largest value, so only the rows whose bound
+//! reaches the best exact score found are inverted and scanned (the most promising tile of rows first, to
+//! find that score). A sharp peak (a distinctive match) leaves one tile of rows; a flat correlation
+//! surface still prunes the rows of small overlap, about half of them on simulated office grids.
+//!
+//! Trade-off: the spectra cost memory (about `8 h w / 2` bytes per grid and shape, three times that for
+//! MB), and MB grids whose cells are certain (p near 0 or 1) make the bound loose (`ln(1 + u)` falls to
+//! minus infinity as `u -> -1`, the cubic does not), so more shifts are evaluated exactly, each costing a
+//! `log2` per overlapping known cell.
 
 use crate::error::{PlaceError, Result};
 use crate::fft2::{fast_len, Fft2};
@@ -188,8 +197,8 @@ fn check_cells(q: &EvidenceGrid, s: &EvidenceGrid) -> Result<()> {
 }
 
 /// `M` at one shift: `F` summed over the overlap in row-major order (the reference's summation).
-pub(crate) fn score_at(
-    metric: &dyn CellMetric,
+pub(crate) fn score_at<M: CellMetric + ?Sized>(
+    metric: &M,
     q: &[f64],
     (rq, cq): (i64, i64),
     s: &[f64],
@@ -342,13 +351,87 @@ fn seg_max(s: &[f32]) -> f32 {
 }
 
 /// Upper bounds of the exact score at every crop shift: `scale * corr[ky mod h][kx mod w] + add`, from
-/// an FFT correlation of shape `h x w` (`corr` is `None` when every bound is `add`).
+/// an FFT correlation of shape `h x w` (`corr` is `None` when every bound is `add`). The correlation's
+/// rows are inverted lazily (see [`crate::fft2`]), only those whose Parseval bound reaches the search's
+/// floor: a row that was never inverted holds no shift that can win.
 struct Bounds<'a> {
-    corr: Option<&'a [f32]>,
+    corr: Option<Lazy<'a>>,
     h: i64,
     w: i64,
     scale: f64,
     add: f64,
+}
+
+/// A column-inverted correlation spectrum whose rows are inverted on demand.
+struct Lazy<'a> {
+    plan: &'a Fft2,
+    spec: &'a [Complex<f32>],
+    out: &'a mut [f32],
+    /// Per correlation row: a bound on every score in it (score units), `-inf` when it is not searched.
+    row_bound: Vec<f64>,
+    /// Per correlation row: inverted yet.
+    ready: Vec<bool>,
+}
+
+impl<'a> Lazy<'a> {
+    /// Inverts the columns of the spectrum `spec` (consumed) and bounds its rows; `rows` are the crop row
+    /// shifts searched.
+    fn new(
+        plan: &'a Fft2,
+        spec: &'a mut [Complex<f32>],
+        out: &'a mut Vec<f32>,
+        (scale, add): (f64, f64),
+        (ky0, ky1): (i64, i64),
+    ) -> Self {
+        let (h, w) = (plan.h, plan.w);
+        plan.inverse_columns(spec);
+        let mut row_bound = vec![f64::NEG_INFINITY; h];
+        let all = plan.row_bounds(spec);
+        for ky in ky0..=ky1 {
+            let iy = ky.rem_euclid(h as i64) as usize;
+            row_bound[iy] = all[iy] * scale + add;
+        }
+        if out.len() != h * w {
+            out.clear();
+            out.resize(h * w, 0.0);
+        }
+        Self { plan, spec, out, row_bound, ready: vec![false; h] }
+    }
+
+    /// Inverts the rows marked in `want` that are not inverted yet.
+    fn invert(&mut self, mut want: Vec<bool>) {
+        for (w, r) in want.iter_mut().zip(&self.ready) {
+            *w &= !r;
+        }
+        if want.iter().any(|&v| v) {
+            #[cfg(test)]
+            tests::INVERTED.with(|n| n.set(n.get() + want.iter().filter(|&&v| v).count()));
+            self.plan.inverse_rows(self.spec, &want, self.out);
+            for (r, w) in self.ready.iter_mut().zip(&want) {
+                *r |= w;
+            }
+        }
+    }
+
+    /// If no row is inverted yet: the searched rows of the transpose tile holding the row with the highest
+    /// bound.
+    fn first(&mut self) {
+        if self.ready.iter().any(|&v| v) {
+            return;
+        }
+        let h = self.row_bound.len();
+        let top = (0..h).max_by(|&a, &b| self.row_bound[a].total_cmp(&self.row_bound[b])).unwrap_or(0);
+        let t0 = top / crate::fft2::TILE * crate::fft2::TILE;
+        let want = (0..h)
+            .map(|r| (t0..t0 + crate::fft2::TILE).contains(&r) && self.row_bound[r] > f64::NEG_INFINITY);
+        self.invert(want.collect());
+    }
+
+    /// Inverts every row whose bound reaches `floor`.
+    fn ensure(&mut self, floor: f64) {
+        let want = self.row_bound.iter().map(|&b| b >= floor).collect();
+        self.invert(want);
+    }
 }
 
 impl Bounds<'_> {
@@ -372,15 +455,25 @@ impl Bounds<'_> {
         [neg, pos]
     }
 
-    /// The shift with the highest bound and that bound.
-    fn top(&self, ((ky0, ky1), (kx0, kx1)): ((i64, i64), (i64, i64))) -> ((i64, i64), f64) {
-        let Some(corr) = self.corr else {
+    /// Whether crop row `ky` has been inverted.
+    fn ready(lazy: &Lazy<'_>, ky: i64) -> bool {
+        lazy.ready[ky.rem_euclid(lazy.ready.len() as i64) as usize]
+    }
+
+    /// The shift with the highest bound among the inverted rows (inverting the most promising class of
+    /// rows first), and that bound.
+    fn top(&mut self, ((ky0, ky1), (kx0, kx1)): ((i64, i64), (i64, i64))) -> ((i64, i64), f64) {
+        let Some(lazy) = self.corr.as_mut() else {
+            return ((ky0, kx0), self.add);
+        };
+        lazy.first();
+        let Some(lazy) = self.corr.as_ref() else {
             return ((ky0, kx0), self.add);
         };
         let (mut best, mut at) = (f32::NEG_INFINITY, (ky0, kx0));
-        for ky in ky0..=ky1 {
+        for ky in (ky0..=ky1).filter(|&ky| Self::ready(lazy, ky)) {
             for (k0, range) in self.segments(ky, kx0, kx1) {
-                let seg = &corr[range];
+                let seg = &lazy.out[range];
                 let m = seg_max(seg);
                 if m > best {
                     best = m;
@@ -392,11 +485,19 @@ impl Bounds<'_> {
         (at, f64::from(best) * self.scale + self.add)
     }
 
-    /// Every shift whose bound is at least `floor`, with its bound.
+    /// Inverts every row class that can hold a bound of at least `floor`.
+    fn ensure(&mut self, floor: f64) {
+        if let Some(lazy) = self.corr.as_mut() {
+            lazy.ensure(floor);
+        }
+    }
+
+    /// Every shift whose bound is at least `floor`, with its bound (after [`Bounds::ensure`] with a floor
+    /// no higher).
     fn at_least(&self, r: ((i64, i64), (i64, i64)), floor: f64) -> Vec<(f64, i64, i64)> {
         let ((ky0, ky1), (kx0, kx1)) = r;
         let mut out = Vec::new();
-        let Some(corr) = self.corr else {
+        let Some(lazy) = self.corr.as_ref() else {
             if self.add >= floor {
                 for ky in ky0..=ky1 {
                     for kx in kx0..=kx1 {
@@ -409,9 +510,9 @@ impl Bounds<'_> {
         // v * scale + add >= floor  <=>  v >= (floor - add) / scale; compare in f32 a little low, then exactly.
         let thr = ((floor - self.add) / self.scale) as f32;
         let thr = thr - thr.abs() * 1e-6 - f32::MIN_POSITIVE;
-        for ky in ky0..=ky1 {
+        for ky in (ky0..=ky1).filter(|&ky| Self::ready(lazy, ky)) {
             for (k0, range) in self.segments(ky, kx0, kx1) {
-                let seg = &corr[range];
+                let seg = &lazy.out[range];
                 if seg_max(seg) < thr {
                     continue;
                 }
@@ -432,7 +533,12 @@ impl Bounds<'_> {
 /// Branch and bound over crop shifts: every bound is at least the exact score; `exact` evaluates one
 /// crop shift exactly. Shifts are evaluated by decreasing bound while the bound can still reach the best
 /// exact score found (ties included, since the tie-break may prefer them).
-fn search(d: &Domain, pair: &CropPair, bounds: &Bounds<'_>, exact: impl Fn(i64, i64) -> f64) -> Option<Cand> {
+fn search(
+    d: &Domain,
+    pair: &CropPair,
+    bounds: &mut Bounds<'_>,
+    exact: impl Fn(i64, i64) -> f64,
+) -> Option<Cand> {
     let ranges = pair.ranges(d);
     let inside_count = ranges.map_or(0, |((a, b), (c, e))| ((b - a + 1) * (e - c + 1)) as u64);
     let outside_exists = d.count() > inside_count;
@@ -448,6 +554,7 @@ fn search(d: &Domain, pair: &CropPair, bounds: &Bounds<'_>, exact: impl Fn(i64, 
     let mut best = cand(top_k.0, top_k.1, exact(top_k.0, top_k.1));
     let zero_floor = if outside_exists { 0.0 } else { f64::NEG_INFINITY };
     let mut floor = best.score.max(zero_floor);
+    bounds.ensure(floor);
     let mut todo = bounds.at_least(r, floor);
     todo.retain(|&(_, ky, kx)| (ky, kx) != top_k);
     todo.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
@@ -525,20 +632,21 @@ fn lps_fast(
         sum as f64
     };
     if pair.ranges(d).is_none() {
-        return search(d, &pair, &Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
+        return search(d, &pair, &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
     }
     let shape = pick_shape(ql.rect, sl.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
     let fq = ql.spectrum(&plan);
     let fs = sl.spectrum(&plan);
     let err = fft_error(shape, ql.norm2.sqrt(), sl.norm2.sqrt());
+    let rows = pair.ranges(d).map_or((0, 0), |r| r.0);
     with_buffers(|prod, corr| {
         prod.extend(fq[0].iter().zip(fs[0].iter()).map(|(a, b)| a.conj() * b));
-        plan.inverse_into(prod, corr);
-        // `corr` is unscaled: fold the inverse transform's 1 / (h w) into the bound.
-        let scale = 1.0 / (plan.h * plan.w) as f64;
-        let bounds = Bounds { corr: Some(corr), h: plan.h as i64, w: plan.w as i64, scale, add: 2.0 * err };
-        search(d, &pair, &bounds, exact)
+        // The correlation is unscaled: fold the inverse transform's 1 / (h w) into the bound.
+        let (scale, add) = (1.0 / (plan.h * plan.w) as f64, 2.0 * err);
+        let lazy = Lazy::new(&plan, prod, corr, (scale, add), rows);
+        let mut bounds = Bounds { corr: Some(lazy), h: plan.h as i64, w: plan.w as i64, scale, add };
+        search(d, &pair, &mut bounds, exact)
     })
 }
 
@@ -559,7 +667,7 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         )
     };
     if pair.ranges(d).is_none() {
-        return search(d, &pair, &Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
+        return search(d, &pair, &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
     }
     let shape = pick_shape(qm.rect, sm.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -572,16 +680,28 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
             / ln2;
     // Rounding in the exact sums themselves: a few ulps per term, far below this.
     let slack = 1e-9 * (qm.p.len().min(sm.p.len()) as f64 + 1.0);
+    let rows = pair.ranges(d).map_or((0, 0), |r| r.0);
     with_buffers(|prod, corr| {
-        prod.extend(
-            (0..fq[0].len())
-                .map(|i| (0..3).map(|k| fq[k][i].conj() * fs[k][i] * coef[k]).sum::<Complex<f32>>()),
-        );
-        plan.inverse_into(prod, corr);
+        // One pass over equal-length slices (no bounds checks), so that it vectorises.
+        let n = fq[0].len();
+        let (a0, a1, a2) = (&fq[0][..n], &fq[1][..n], &fq[2][..n]);
+        let (b0, b1, b2) = (&fs[0][..n], &fs[1][..n], &fs[2][..n]);
+        // conj(a) b = (a.re b.re + a.im b.im) + i (a.re b.im - a.im b.re), written out per term.
+        let dot = |a: Complex<f32>, b: Complex<f32>| a.re * b.re + a.im * b.im;
+        let cross = |a: Complex<f32>, b: Complex<f32>| a.re * b.im - a.im * b.re;
+        prod.extend((0..n).map(|i| {
+            let (x, y, z) = (a0[i], a1[i], a2[i]);
+            let (u, v, t) = (b0[i], b1[i], b2[i]);
+            Complex::new(
+                dot(x, u) + coef[1] * dot(y, v) + coef[2] * dot(z, t),
+                cross(x, u) + coef[1] * cross(y, v) + coef[2] * cross(z, t),
+            )
+        }));
         let (h, w) = (plan.h as i64, plan.w as i64);
-        let bounds =
-            Bounds { corr: Some(corr), h, w, scale: 1.0 / (ln2 * (h * w) as f64), add: 2.0 * err + slack };
-        search(d, &pair, &bounds, exact)
+        let (scale, add) = (1.0 / (ln2 * (h * w) as f64), 2.0 * err + slack);
+        let lazy = Lazy::new(&plan, prod, corr, (scale, add), rows);
+        let mut bounds = Bounds { corr: Some(lazy), h, w, scale, add };
+        search(d, &pair, &mut bounds, exact)
     })
 }
 
@@ -657,4 +777,32 @@ pub(crate) fn register_query(
         }
     }
     best.ok_or_else(|| crate::error::invalid("rotation", "none", "no angle"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testgrids::synthetic_pair;
+
+    thread_local! {
+        /// Correlation rows inverted by this thread.
+        pub(super) static INVERTED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    }
+
+    #[test]
+    fn a_sharp_peak_leaves_one_tile_of_rows_to_invert() {
+        for ternary in [true, false] {
+            let metric = if ternary { Metric::LPS } else { Metric::Mb };
+            let (q, s) = synthetic_pair(64, 7, ternary).unwrap_or_else(|e| panic!("{e}"));
+            let opts = SearchOptions::default();
+            INVERTED.with(|n| n.set(0));
+            let fast = register(&q, &s, &metric, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let rows = INVERTED.with(|n| n.get());
+            let naive = register_naive(&q, &s, &metric, &opts).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!((fast.score, fast.dx, fast.dy), (naive.score, naive.dx, naive.dy));
+            assert_eq!((fast.dx, fast.dy), (8, 8));
+            // Of the 128 rows of the 128 x 128 correlation, the tile holding the peak's row.
+            assert_eq!(rows, crate::fft2::TILE, "{metric:?}");
+        }
+    }
 }

@@ -33,6 +33,36 @@ fn grid_strategy(max_side: usize) -> impl Strategy<Value = EvidenceGrid> {
     })
 }
 
+/// A query cut from a random stored grid at a random offset, with a fraction of its cells redrawn: one
+/// shift stands far above the rest, so the fast engines skip most of the correlation's rows.
+fn peaked_pair(max_side: usize) -> impl Strategy<Value = (EvidenceGrid, EvidenceGrid)> {
+    (grid_strategy(max_side), 0.0..0.4f64, any::<u64>()).prop_flat_map(move |(s, noise, seed)| {
+        let (rows, cols) = (s.rows(), s.cols());
+        (1..=rows, 1..=cols).prop_flat_map(move |(qr, qc)| {
+            let s = s.clone();
+            (0..=rows - qr, 0..=cols - qc).prop_map(move |(r0, c0)| {
+                let mut x = seed | 1;
+                let p = s.probabilities();
+                let cells: Vec<f64> = (0..qr * qc)
+                    .map(|i| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                        if u < noise {
+                            1.0 - u / noise
+                        } else {
+                            p[(r0 + i / qc) * cols + c0 + i % qc]
+                        }
+                    })
+                    .collect();
+                let g = GridGeometry { rows: qr, cols: qc, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+                (EvidenceGrid::from_probabilities(g, &cells).unwrap_or_else(|e| panic!("{e}")), s.clone())
+            })
+        })
+    })
+}
+
 fn same(a: &placelib::Registration, b: &placelib::Registration) -> bool {
     (a.score == b.score || (a.score.is_nan() && b.score.is_nan()))
         && (a.dx, a.dy, a.overlap) == (b.dx, b.dy, b.overlap)
@@ -57,6 +87,16 @@ proptest! {
         let naive = register_naive(&q, &s, &m, &opts).unwrap_or_else(|e| panic!("{e}"));
         let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
         prop_assert!(same(&naive, &fast), "naive {:?} fast {:?}", naive, fast);
+    }
+
+    #[test]
+    fn fast_equals_naive_on_peaked_pairs((q, s) in peaked_pair(40), window in prop::option::of(0u32..12)) {
+        let opts = SearchOptions { window, rotation: None };
+        for m in [Metric::LPS, Metric::Mb] {
+            let naive = register_naive(&q, &s, &m, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+            prop_assert!(same(&naive, &fast), "{:?}: naive {:?} fast {:?}", m, naive, fast);
+        }
     }
 
     #[test]
