@@ -24,9 +24,11 @@
 //! surface still prunes the rows of small overlap, about half of them on simulated office grids.
 //!
 //! Trade-off: the spectra cost memory (about `8 h w / 2` bytes per grid and shape, three times that for
-//! MB), and MB grids whose cells are certain (p near 0 or 1) make the bound loose (`ln(1 + u)` falls to
-//! minus infinity as `u -> -1`, the cubic does not), so more shifts are evaluated exactly, each costing a
-//! `log2` per overlapping known cell.
+//! MB), and MB grids whose cells are near-certain (p near 0 or 1) make the cubic bound loose (`ln(1 + u)`
+//! falls to minus infinity as `u -> -1`, the cubic does not), so more shifts reach the exact stage. There
+//! each is first bounded cell by cell without `log2` (exponent plus a tangent of the mantissa, within
+//! 7e-4 a cell, and exactly minus infinity where a certain cell meets its opposite), and only the few that
+//! survive pay a `log2` per overlapping known cell.
 
 use crate::error::{PlaceError, Result};
 use crate::fft2::{fast_len, Fft2};
@@ -213,6 +215,67 @@ pub(crate) fn score_at<M: CellMetric + ?Sized>(
         }
     }
     sum
+}
+
+/// Tangents of `log2` on `[1, 2)` at the midpoints of 16 equal buckets: since `log2` is concave,
+/// `log2(m) <= a + b m` for every `m`, and within `ln(2) / 2 * (1/32)^2 < 7e-4` of it inside the bucket.
+static TANGENTS: std::sync::LazyLock<[(f64, f64); 16]> = std::sync::LazyLock::new(|| {
+    std::array::from_fn(|k| {
+        let m = 1.0 + (k as f64 + 0.5) / 16.0;
+        let b = 1.0 / (m * std::f64::consts::LN_2);
+        (m.log2() - b * m, b)
+    })
+});
+
+/// An upper bound of the MB cell metric, without `log2`: the exponent of `v = S L + (1 - S)(1 - L)`
+/// plus the tangent of its mantissa's bucket. Within `7e-4` of `F` when `v` is a normal number; about
+/// -1022 where `F` is minus infinity (`v = 0`).
+pub(crate) fn mb_upper(s: f64, l: f64) -> f64 {
+    if s == 0.5 || l == 0.5 {
+        return 0.0;
+    }
+    // The same expression as the metric's, so the same `v`.
+    let v = s * l + (1.0 - s) * (1.0 - l);
+    let bits = v.to_bits();
+    let e = ((bits >> 52) & 0x7ff) as f64 - 1023.0;
+    let (a, b) = TANGENTS[((bits >> 48) & 15) as usize];
+    let m = f64::from_bits((bits & ((1u64 << 52) - 1)) | 0x3ff0_0000_0000_0000);
+    e + a + b * m + 1.0
+}
+
+/// An upper bound of the MB score at one shift: [`mb_upper`] summed over the overlap, plus a margin for
+/// the rounding of this sum, of the tangents and of the reference's own sum; minus infinity, which is
+/// then the exact score, when a certain cell meets its certain opposite (`v = 0` exactly).
+pub(crate) fn mb_upper_at(
+    q: &[f64],
+    (rq, cq): (i64, i64),
+    s: &[f64],
+    (rs, cs): (i64, i64),
+    dx: i64,
+    dy: i64,
+) -> f64 {
+    let (mut sum, mut abs, mut n) = (0.0f64, 0.0f64, 0.0f64);
+    for r in 0i64.max(-dy)..rq.min(rs - dy) {
+        let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
+        let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
+        let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
+        let mut certain_miss = false;
+        for (&x, &y) in a.iter().zip(b) {
+            let u = mb_upper(x, y);
+            sum += u;
+            abs += u.abs();
+            certain_miss |= (x == 0.0 && y == 1.0) || (x == 1.0 && y == 0.0);
+        }
+        if certain_miss {
+            // F = log2(0) + 1 = -inf for that cell, and no cell scores +inf.
+            return f64::NEG_INFINITY;
+        }
+        n += a.len() as f64;
+    }
+    // Recursive summation errs by at most (n - 1) eps times the sum of magnitudes, for this sum and for the
+    // reference's (whose terms are within 52 of these, subnormal `v` included); 1e-12 a term covers the
+    // tangents' and log2's own rounding.
+    sum + n * (2.3e-16 * (2.0 * abs + 53.0 * n) + 1e-12) + 1e-9
 }
 
 /// The reference engine: every shift, every cell, `F` from the metric.
@@ -530,14 +593,15 @@ impl Bounds<'_> {
     }
 }
 
-/// Branch and bound over crop shifts: every bound is at least the exact score; `exact` evaluates one
-/// crop shift exactly. Shifts are evaluated by decreasing bound while the bound can still reach the best
+/// Branch and bound over crop shifts: every bound is at least the exact score; `exact(ky, kx, floor)`
+/// evaluates one crop shift exactly, or returns `None` when it can show the score is below `floor` (the
+/// first shift, evaluated to find a floor, gets `None`). Shifts are evaluated by decreasing bound while the bound can still reach the best
 /// exact score found (ties included, since the tie-break may prefer them).
 fn search(
     d: &Domain,
     pair: &CropPair,
     bounds: &mut Bounds<'_>,
-    exact: impl Fn(i64, i64) -> f64,
+    exact: impl Fn(i64, i64, Option<f64>) -> Option<f64>,
 ) -> Option<Cand> {
     let ranges = pair.ranges(d);
     let inside_count = ranges.map_or(0, |((a, b), (c, e))| ((b - a + 1) * (e - c + 1)) as u64);
@@ -551,7 +615,8 @@ fn search(
     };
     // Start from the shift with the highest bound.
     let (top_k, _) = bounds.top(r);
-    let mut best = cand(top_k.0, top_k.1, exact(top_k.0, top_k.1));
+    let top_score = exact(top_k.0, top_k.1, None).unwrap_or(f64::NEG_INFINITY);
+    let mut best = cand(top_k.0, top_k.1, top_score);
     let zero_floor = if outside_exists { 0.0 } else { f64::NEG_INFINITY };
     let mut floor = best.score.max(zero_floor);
     bounds.ensure(floor);
@@ -562,7 +627,10 @@ fn search(
         if u < floor {
             break;
         }
-        let c = cand(ky, kx, exact(ky, kx));
+        let Some(score) = exact(ky, kx, Some(floor)) else {
+            continue;
+        };
+        let c = cand(ky, kx, score);
         if c.beats(&best) {
             best = c;
             floor = best.score.max(zero_floor);
@@ -619,7 +687,7 @@ fn lps_fast(
 ) -> Option<Cand> {
     let (ql, sl) = (q.lps(lo, hi), s.lps(lo, hi));
     let pair = CropPair::new(ql.rect, sl.rect);
-    let exact = |ky: i64, kx: i64| -> f64 {
+    let exact = |ky: i64, kx: i64, _floor: Option<f64>| -> Option<f64> {
         let (qr, sr) = (ql.rect, sl.rect);
         let (qh, qw, sh, sw) = (qr.rows as i64, qr.cols as i64, sr.rows as i64, sr.cols as i64);
         let (j0, j1) = (0i64.max(-kx), qw.min(sw - kx));
@@ -629,7 +697,7 @@ fn lps_fast(
             let b = &sl.t[((i + ky) * sw + j0 + kx) as usize..((i + ky) * sw + j1 + kx) as usize];
             sum += a.iter().zip(b).map(|(&x, &y)| i32::from(x * y)).sum::<i32>() as i64;
         }
-        sum as f64
+        Some(sum as f64)
     };
     if pair.ranges(d).is_none() {
         return search(d, &pair, &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
@@ -654,17 +722,22 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
     let (qm, sm) = (q.mb(), s.mb());
     let pair = CropPair::new(qm.rect, sm.rect);
     let metric = Metric::Mb;
-    let exact = |ky: i64, kx: i64| -> f64 {
-        let (qr, sr) = (qm.rect, sm.rect);
-        score_at(
-            &metric,
-            &qm.p,
-            (qr.rows as i64, qr.cols as i64),
-            &sm.p,
-            (sr.rows as i64, sr.cols as i64),
-            kx,
-            ky,
-        )
+    let exact = |ky: i64, kx: i64, floor: Option<f64>| -> Option<f64> {
+        let (qd, sd) =
+            ((qm.rect.rows as i64, qm.rect.cols as i64), (sm.rect.rows as i64, sm.rect.cols as i64));
+        // A shift the FFT bound cannot rule out is first bounded cell by cell (a few flops a cell, no
+        // log2), which rules out most of them when the grids hold near-certain cells, and finds the
+        // shifts whose score is exactly minus infinity.
+        if let Some(floor) = floor {
+            let upper = mb_upper_at(&qm.p, qd, &sm.p, sd, kx, ky);
+            if upper == f64::NEG_INFINITY {
+                return Some(upper);
+            }
+            if upper < floor {
+                return None;
+            }
+        }
+        Some(score_at(&metric, &qm.p, qd, &sm.p, sd, kx, ky))
     };
     if pair.ranges(d).is_none() {
         return search(d, &pair, &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
@@ -787,6 +860,32 @@ mod tests {
     thread_local! {
         /// Correlation rows inverted by this thread.
         pub(super) static INVERTED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    }
+
+    #[test]
+    fn the_mb_cell_bound_is_above_and_close() {
+        let m = Metric::Mb;
+        let mut probs: Vec<f64> = vec![0.0, 1.0, 0.5, 1e-300, 1.0 - 1e-16, 5e-324, 0.25, 0.75, 1.0 / 3.0];
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for _ in 0..2000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            // Uniform, and crowding 0 and 1 as saturated grids do.
+            probs.push(if x.is_multiple_of(2) { u } else { u.powi(8) });
+            probs.push(1.0 - u.powi(12));
+        }
+        for &a in &probs {
+            for &b in probs.iter().step_by(7) {
+                let (f, up) = (m.cell(a, b), mb_upper(a, b));
+                assert!(up >= f, "F({a}, {b}) = {f} > {up}");
+                let v = a * b + (1.0 - a) * (1.0 - b);
+                if v.is_normal() {
+                    assert!(up - f < 7e-4, "F({a}, {b}) = {f}, bound {up}");
+                }
+            }
+        }
     }
 
     #[test]
