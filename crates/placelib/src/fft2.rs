@@ -3,10 +3,10 @@
 //! contiguous memory. Plans are cached per shape.
 //!
 //!
-//! The inverse transform can stop half way: after the column transforms ([`Fft2::inverse_columns`]) each
-//! row's spectrum is known, and Parseval's theorem bounds the largest value the row can hold before it
-//! is inverted ([`Fft2::row_bounds`]), so a search can skip the rows that cannot reach its best score
-//! and invert only the rest ([`Fft2::inverse_rows`]).
+//! The inverse transform can stop half way: after the column transforms ([`Fft2::inverse_columns`], which
+//! also takes the spectrum product column by column, in cache) each row's spectrum is known, and
+//! Parseval's theorem bounds the largest value the row can hold before it is inverted, so a search can
+//! skip the rows that cannot reach its best score and invert only the rest ([`Fft2::inverse_rows`]).
 
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex;
@@ -108,37 +108,42 @@ impl Fft2 {
         spec
     }
 
-    /// The real `h` x `w` image (row-major) of a spectrum, scaled by `1 / (h w)`. `spec` is consumed as
-    /// scratch.
+    /// The real `h` x `w` image (row-major) of a spectrum, scaled by `1 / (h w)`.
     #[cfg(test)]
-    pub fn inverse(&self, spec: &mut [Complex<f32>]) -> Vec<f32> {
-        self.inverse_columns(spec);
+    pub fn inverse(&self, spec: &[Complex<f32>]) -> Vec<f32> {
+        let mut cols = Vec::new();
+        let h = self.h;
+        self.inverse_columns(&mut cols, |fx, col| col.copy_from_slice(&spec[fx * h..(fx + 1) * h]));
         let mut out = vec![0.0; self.h * self.w];
-        self.inverse_rows(spec, &vec![true; self.h], &mut out);
+        self.inverse_rows(&cols, &vec![true; self.h], &mut out);
         let scale = 1.0 / (self.h * self.w) as f32;
         out.iter_mut().for_each(|v| *v *= scale);
         out
     }
 
-    /// The first half of the inverse, in place: every column's inverse transform, so that `spec[fx * h
-    /// + r]` is frequency `fx` of row `r`'s spectrum.
-    pub fn inverse_columns(&self, spec: &mut [Complex<f32>]) {
-        debug_assert_eq!(spec.len(), self.h * self.wc);
-        self.col_inv.process(spec);
-    }
-
-    /// For each row of a column-inverted spectrum, an upper bound on the largest value of the row's
-    /// (unscaled, real) inverse: with mean `mu = Re G(0)` and Parseval's `sum x^2 <= w T` over the `w`
-    /// values (`T` the energy of the Hermitian-extended row spectrum `G`), every value is at most
-    /// `mu + sqrt((T - mu^2) (w - 1))`.
-    pub fn row_bounds(&self, spec: &[Complex<f32>]) -> Vec<f64> {
+    /// The first half of the inverse, one column at a time while it is in cache: `fill(fx, column)`
+    /// writes column `fx` of the spectrum (`h` values), which is then inverted in place, so that
+    /// afterwards `spec[fx * h + r]` is frequency `fx` of row `r`'s spectrum.
+    ///
+    /// Returns, for each row, an upper bound on the largest value of the row's (unscaled, real) inverse:
+    /// with mean `mu = Re G(0)` and Parseval's `sum x^2 <= w T` over the `w` values (`T` the energy of the
+    /// Hermitian-extended row spectrum `G`), every value is at most `mu + sqrt((T - mu^2) (w - 1))`.
+    pub fn inverse_columns(
+        &self,
+        spec: &mut Vec<Complex<f32>>,
+        mut fill: impl FnMut(usize, &mut [Complex<f32>]),
+    ) -> Vec<f64> {
         let (h, w, wc) = (self.h, self.w, self.wc);
+        resize(spec, h * wc);
+        let mut scratch = vec![Complex::new(0.0, 0.0); self.col_inv.get_inplace_scratch_len()];
         let mut energy = vec![0.0f32; h];
         let mut total = vec![0.0f64; h];
-        for (fx, col) in spec.chunks_exact(h).enumerate() {
+        for (fx, col) in spec.chunks_exact_mut(h).enumerate() {
+            fill(fx, col);
+            self.col_inv.process_with_scratch(col, &mut scratch);
             // The mirrored half of the spectrum counts the interior columns twice.
             let weight = if fx == 0 || (w % 2 == 0 && fx == wc - 1) { 1.0 } else { 2.0 };
-            for (e, v) in energy.iter_mut().zip(col) {
+            for (e, v) in energy.iter_mut().zip(col.iter()) {
                 *e += weight * (v.re * v.re + v.im * v.im);
             }
             // Flush the f32 partial sums every few columns, so that their rounding stays tiny.
@@ -152,7 +157,7 @@ impl Fft2 {
         let w1 = (w - 1) as f64;
         total
             .iter()
-            .zip(spec)
+            .zip(spec.iter())
             .map(|(&t, g0)| {
                 let mu = f64::from(g0.re);
                 // Each f32 partial sum of at most 16 non-negative terms is within a relative 16 * 2^-24.
@@ -283,8 +288,8 @@ mod tests {
             let p = Fft2::plan(fast_len(hq + hs - 1), fast_len(wq + ws - 1));
             let fq = p.forward(&q, hq, wq);
             let fs = p.forward(&s, hs, ws);
-            let mut prod: Vec<_> = fq.iter().zip(&fs).map(|(a, b)| a.conj() * b).collect();
-            let c = p.inverse(&mut prod);
+            let prod: Vec<_> = fq.iter().zip(&fs).map(|(a, b)| a.conj() * b).collect();
+            let c = p.inverse(&prod);
             for ky in -(hq as i64 - 1)..hs as i64 {
                 for kx in -(wq as i64 - 1)..ws as i64 {
                     let want = direct(&q, (hq, wq), &s, (hs, ws), ky, kx);
@@ -311,9 +316,12 @@ mod tests {
             }
             let p = Fft2::plan(fast_len(hq + hs - 1), fast_len(wq + ws - 1));
             let (fq, fs) = (p.forward(&q, hq, wq), p.forward(&s, hs, ws));
-            let mut spec: Vec<_> = fq.iter().zip(&fs).map(|(a, b)| a.conj() * b).collect();
-            p.inverse_columns(&mut spec);
-            let bounds = p.row_bounds(&spec);
+            let mut spec = Vec::new();
+            let bounds = p.inverse_columns(&mut spec, |fx, col| {
+                for (i, v) in col.iter_mut().enumerate() {
+                    *v = fq[fx * p.h + i].conj() * fs[fx * p.h + i];
+                }
+            });
             let scale = (p.h * p.w) as f64;
             let mut out = vec![f32::NAN; p.h * p.w];
             // Rows one at a time, in an odd order: each fills its own row only.

@@ -26,17 +26,18 @@ impl Rect {
     }
 }
 
-fn bbox(rows: usize, cols: usize, keep: impl Fn(usize) -> bool) -> Rect {
+fn bbox<T>(cells: &[T], cols: usize, keep: impl Fn(&T) -> bool) -> Rect {
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for r in 0..rows {
-        for c in 0..cols {
-            if keep(r * cols + c) {
-                r0 = r0.min(r);
-                r1 = r1.max(r);
-                c0 = c0.min(c);
-                c1 = c1.max(c);
-            }
-        }
+    for (r, row) in cells.chunks_exact(cols.max(1)).enumerate() {
+        // The first and last kept cells of the row, if any.
+        let Some(first) = row.iter().position(&keep) else {
+            continue;
+        };
+        let last = row.iter().rposition(&keep).unwrap_or(first);
+        r0 = r0.min(r);
+        r1 = r;
+        c0 = c0.min(first);
+        c1 = c1.max(last);
     }
     if r0 == usize::MAX {
         Rect::default()
@@ -142,21 +143,25 @@ fn log_odds_above(p: f64) -> f32 {
 /// threshold, where the probability itself is compared, exactly as the naive reference does.
 fn ternary_cells(grid: &EvidenceGrid, lo: f64, hi: f64) -> Vec<i8> {
     let (l_hi, l_lo) = (log_odds_above(hi), log_odds_above(lo));
-    let near = |l: f32, t: f32| (l - t).abs() <= 1e-4 * t.abs().max(1.0);
-    grid.log_odds_cells()
-        .iter()
-        .map(|&l| {
-            if near(l, l_hi) || near(l, l_lo) || l.is_infinite() {
-                ternary(LogOdds(l).to_probability().get(), lo, hi)
-            } else if l > l_hi {
-                1
-            } else if l < l_lo {
-                -1
-            } else {
-                0
+    // Outside these hairs around each threshold, log-odds decide; inside, the probability does.
+    let hair = |t: f32| 1e-4 * t.abs().max(1.0);
+    let (a, b) = (l_lo - hair(l_lo), l_lo + hair(l_lo));
+    let (c, d) = (l_hi - hair(l_hi), l_hi + hair(l_hi));
+    let cells = grid.log_odds_cells();
+    // A branch-free first pass (it vectorises), then the few cells near a threshold or infinite.
+    let mut t: Vec<i8> = cells.iter().map(|&l| i8::from(l > d) - i8::from(l < a)).collect();
+    // Non-short-circuit `&` and `|`, so that the test of a whole chunk vectorises too.
+    let near = |l: f32| ((a <= l) & (l <= b)) | ((c <= l) & (l <= d)) | (l.abs() == f32::INFINITY);
+    for (tc, lc) in t.chunks_mut(64).zip(cells.chunks(64)) {
+        if lc.iter().fold(false, |any, &l| any | near(l)) {
+            for (v, &l) in tc.iter_mut().zip(lc) {
+                if near(l) {
+                    *v = ternary(LogOdds(l).to_probability().get(), lo, hi);
+                }
             }
-        })
-        .collect()
+        }
+    }
+    t
 }
 
 /// A grid with the data the fast engines need, computed on first use and kept.
@@ -195,7 +200,7 @@ impl PreparedGrid {
         }
         let cols = self.grid.cols();
         let t = ternary_cells(&self.grid, lo, hi);
-        let rect = bbox(self.grid.rows(), cols, |i| t[i] != 0);
+        let rect = bbox(&t, cols, |&v| v != 0);
         let t = crop(&t, cols, rect);
         let norm2 = t.iter().filter(|&&v| v != 0).count() as f64;
         let d = Arc::new(LpsData { lo, hi, rect, t, norm2, spectra: Mutex::new(Vec::new()) });
@@ -208,7 +213,7 @@ impl PreparedGrid {
             .get_or_init(|| {
                 let cols = self.grid.cols();
                 let p = self.grid.probabilities();
-                let rect = bbox(self.grid.rows(), cols, |i| p[i] != 0.5);
+                let rect = bbox(&p, cols, |&v| v != 0.5);
                 let p = crop(&p, cols, rect);
                 let mut norms = [0.0f64; 3];
                 for &v in &p {
@@ -246,5 +251,46 @@ impl PreparedGrid {
                 .sum::<usize>();
         }
         n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use evgrid::GridGeometry;
+
+    #[test]
+    fn ternary_cells_agree_with_the_metric_at_and_near_every_threshold() {
+        let thresholds = [(1.0 / 3.0, 2.0 / 3.0), (0.0, 1.0), (0.5, 0.5), (0.2, 0.9), (0.0, 0.5)];
+        for (lo, hi) in thresholds {
+            // Cells at, just below and just above each threshold (in f32 log-odds), certain and unknown.
+            let mut l: Vec<f32> = vec![f32::NEG_INFINITY, f32::INFINITY, 0.0, -100.0, 100.0, 1e-30];
+            for p in [lo, hi] {
+                let t = log_odds_above(p);
+                let mut v = t;
+                for _ in 0..40 {
+                    l.push(v);
+                    l.push(-v);
+                    v = f32::from_bits(v.to_bits().wrapping_sub(1));
+                }
+                l.extend((-50..50).map(|k| t + k as f32 * 1e-5));
+            }
+            l.extend((0..2000).map(|k| (k as f32 - 1000.0) * 0.013));
+            let g = GridGeometry { rows: 1, cols: l.len(), cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+            let grid = EvidenceGrid::from_log_odds(g, l.clone()).unwrap_or_else(|e| panic!("{e}"));
+            let got = ternary_cells(&grid, lo, hi);
+            for (i, p) in grid.probabilities().iter().enumerate() {
+                assert_eq!(got[i], ternary(*p, lo, hi), "log-odds {} p {p} thresholds {lo} {hi}", l[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_bounding_box_holds_exactly_the_kept_cells() {
+        let cells = [0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0];
+        assert_eq!(bbox(&cells, 5, |&v| v != 0), Rect { r0: 1, c0: 0, rows: 2, cols: 3 });
+        assert_eq!(bbox(&cells, 4, |&v| v != 0), Rect { r0: 1, c0: 0, rows: 3, cols: 2 });
+        assert!(bbox(&[0; 6], 3, |&v: &i32| v != 0).is_empty());
+        assert_eq!(bbox(&[7], 1, |&v| v != 0), Rect { r0: 0, c0: 0, rows: 1, cols: 1 });
     }
 }

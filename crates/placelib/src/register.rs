@@ -437,19 +437,19 @@ struct Lazy<'a> {
 }
 
 impl<'a> Lazy<'a> {
-    /// Inverts the columns of the spectrum `spec` (consumed) and bounds its rows; `rows` are the crop row
-    /// shifts searched.
+    /// Fills the spectrum `spec` column by column with `fill` (see [`Fft2::inverse_columns`]), inverts
+    /// its columns and bounds its rows; `rows` are the crop row shifts searched.
     fn new(
         plan: &'a Fft2,
-        spec: &'a mut [Complex<f32>],
+        spec: &'a mut Vec<Complex<f32>>,
         out: &'a mut Vec<f32>,
+        fill: impl FnMut(usize, &mut [Complex<f32>]),
         (scale, add): (f64, f64),
         (ky0, ky1): (i64, i64),
     ) -> Self {
         let (h, w) = (plan.h, plan.w);
-        plan.inverse_columns(spec);
+        let all = plan.inverse_columns(spec, fill);
         let mut row_bound = vec![f64::NEG_INFINITY; h];
-        let all = plan.row_bounds(spec);
         for ky in ky0..=ky1 {
             let iy = ky.rem_euclid(h as i64) as usize;
             row_bound[iy] = all[iy] * scale + add;
@@ -655,7 +655,6 @@ fn with_buffers<T>(f: impl FnOnce(&mut Vec<Complex<f32>>, &mut Vec<f32>) -> T) -
     BUFFERS.with(|b| {
         let mut b = b.borrow_mut();
         let (prod, corr) = &mut *b;
-        prod.clear();
         f(prod, corr)
     })
 }
@@ -709,10 +708,16 @@ fn lps_fast(
     let err = fft_error(shape, ql.norm2.sqrt(), sl.norm2.sqrt());
     let rows = pair.ranges(d).map_or((0, 0), |r| r.0);
     with_buffers(|prod, corr| {
-        prod.extend(fq[0].iter().zip(fs[0].iter()).map(|(a, b)| a.conj() * b));
+        let (fq, fs, h) = (&fq[0], &fs[0], plan.h);
+        let fill = |fx: usize, col: &mut [Complex<f32>]| {
+            let (a, b) = (&fq[fx * h..(fx + 1) * h], &fs[fx * h..(fx + 1) * h]);
+            for ((p, x), y) in col.iter_mut().zip(a).zip(b) {
+                *p = x.conj() * y;
+            }
+        };
         // The correlation is unscaled: fold the inverse transform's 1 / (h w) into the bound.
         let (scale, add) = (1.0 / (plan.h * plan.w) as f64, 2.0 * err);
-        let lazy = Lazy::new(&plan, prod, corr, (scale, add), rows);
+        let lazy = Lazy::new(&plan, prod, corr, fill, (scale, add), rows);
         let mut bounds = Bounds { corr: Some(lazy), h: plan.h as i64, w: plan.w as i64, scale, add };
         search(d, &pair, &mut bounds, exact)
     })
@@ -755,24 +760,27 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
     let slack = 1e-9 * (qm.p.len().min(sm.p.len()) as f64 + 1.0);
     let rows = pair.ranges(d).map_or((0, 0), |r| r.0);
     with_buffers(|prod, corr| {
-        // One pass over equal-length slices (no bounds checks), so that it vectorises.
-        let n = fq[0].len();
-        let (a0, a1, a2) = (&fq[0][..n], &fq[1][..n], &fq[2][..n]);
-        let (b0, b1, b2) = (&fs[0][..n], &fs[1][..n], &fs[2][..n]);
-        // conj(a) b = (a.re b.re + a.im b.im) + i (a.re b.im - a.im b.re), written out per term.
+        let hh = plan.h;
+        // conj(a) b = (a.re b.re + a.im b.im) + i (a.re b.im - a.im b.re), written out per term over
+        // equal-length slices, so that it vectorises.
         let dot = |a: Complex<f32>, b: Complex<f32>| a.re * b.re + a.im * b.im;
         let cross = |a: Complex<f32>, b: Complex<f32>| a.re * b.im - a.im * b.re;
-        prod.extend((0..n).map(|i| {
-            let (x, y, z) = (a0[i], a1[i], a2[i]);
-            let (u, v, t) = (b0[i], b1[i], b2[i]);
-            Complex::new(
-                dot(x, u) + coef[1] * dot(y, v) + coef[2] * dot(z, t),
-                cross(x, u) + coef[1] * cross(y, v) + coef[2] * cross(z, t),
-            )
-        }));
+        let fill = |fx: usize, col: &mut [Complex<f32>]| {
+            let c = fx * hh..(fx + 1) * hh;
+            let (a0, a1, a2) = (&fq[0][c.clone()], &fq[1][c.clone()], &fq[2][c.clone()]);
+            let (b0, b1, b2) = (&fs[0][c.clone()], &fs[1][c.clone()], &fs[2][c]);
+            for (i, p) in col.iter_mut().enumerate().take(hh) {
+                let (x, y, z) = (a0[i], a1[i], a2[i]);
+                let (u, v, t) = (b0[i], b1[i], b2[i]);
+                *p = Complex::new(
+                    dot(x, u) + coef[1] * dot(y, v) + coef[2] * dot(z, t),
+                    cross(x, u) + coef[1] * cross(y, v) + coef[2] * cross(z, t),
+                );
+            }
+        };
         let (h, w) = (plan.h as i64, plan.w as i64);
         let (scale, add) = (1.0 / (ln2 * (h * w) as f64), 2.0 * err + slack);
-        let lazy = Lazy::new(&plan, prod, corr, (scale, add), rows);
+        let lazy = Lazy::new(&plan, prod, corr, fill, (scale, add), rows);
         let mut bounds = Bounds { corr: Some(lazy), h, w, scale, add };
         search(d, &pair, &mut bounds, exact)
     })
