@@ -88,8 +88,8 @@ impl Fft2 {
         let mut spec = vec![Complex::new(0.0, 0.0); wc * h];
         ROWMAJOR.with(|buf| {
             let mut rowmajor = buf.borrow_mut();
-            rowmajor.clear();
-            rowmajor.resize(rows * wc, Complex::new(0.0, 0.0));
+            // Every row is written in full below: no need to zero it.
+            resize(&mut rowmajor, rows * wc);
             let mut row = vec![0.0f32; self.w];
             let mut scratch = vec![Complex::new(0.0, 0.0); self.r2c.get_scratch_len()];
             for r in 0..rows {

@@ -99,6 +99,9 @@ impl LpsData {
     }
 }
 
+/// A cell is *hard* (near-certain) when `|2p - 1| >= HARD`: p below 0.0005 or above 0.9995.
+pub(crate) const HARD: f64 = 0.999;
+
 /// MB data of one grid: probabilities and the powers of `x = 2p - 1` inside the known bounding box.
 #[derive(Debug)]
 pub(crate) struct MbData {
@@ -107,7 +110,11 @@ pub(crate) struct MbData {
     pub p: Vec<f64>,
     /// Euclidean norms of `x`, `x^2`, `x^3`.
     pub norms: [f64; 3],
+    /// Euclidean norms of the indicator images of the hard occupied (`x >= HARD`) and hard free
+    /// (`x <= -HARD`) cells: the square roots of their counts.
+    pub hard_norms: [f64; 2],
     spectra: SpectrumCache<3>,
+    hard_spectra: SpectrumCache<2>,
 }
 
 impl MbData {
@@ -118,6 +125,22 @@ impl MbData {
             let x3: Vec<f32> = x.iter().zip(&x2).map(|(a, b)| a * b).collect();
             let (r, c) = (self.rect.rows, self.rect.cols);
             [plan.forward(&x, r, c), plan.forward(&x2, r, c), plan.forward(&x3, r, c)]
+        })
+    }
+
+    /// Whether the grid holds a hard cell.
+    pub fn has_hard(&self) -> bool {
+        self.hard_norms.iter().any(|&n| n > 0.0)
+    }
+
+    /// Spectra of the hard occupied and hard free indicator images.
+    pub fn hard_spectra(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 2]> {
+        cached(&self.hard_spectra, (plan.h, plan.w), || {
+            let ind = |sign: f64| -> Vec<f32> {
+                self.p.iter().map(|&p| f32::from(u8::from(sign * (2.0 * p - 1.0) >= HARD))).collect()
+            };
+            let (r, c) = (self.rect.rows, self.rect.cols);
+            [plan.forward(&ind(1.0), r, c), plan.forward(&ind(-1.0), r, c)]
         })
     }
 }
@@ -162,6 +185,11 @@ fn ternary_cells(grid: &EvidenceGrid, lo: f64, hi: f64) -> Vec<i8> {
         }
     }
     t
+}
+
+fn spectra_bytes<const N: usize>(cache: &SpectrumCache<N>) -> usize {
+    let c = cache.lock().unwrap_or_else(|e| e.into_inner());
+    c.iter().map(|(_, s)| s.iter().map(|v| v.len() * 8).sum::<usize>()).sum()
 }
 
 /// A grid with the data the fast engines need, computed on first use and kept.
@@ -216,13 +244,23 @@ impl PreparedGrid {
                 let rect = bbox(&p, cols, |&v| v != 0.5);
                 let p = crop(&p, cols, rect);
                 let mut norms = [0.0f64; 3];
+                let mut hard = [0.0f64; 2];
                 for &v in &p {
                     let x = 2.0 * v - 1.0;
                     norms[0] += x * x;
                     norms[1] += x.powi(4);
                     norms[2] += x.powi(6);
+                    hard[0] += f64::from(u8::from(x >= HARD));
+                    hard[1] += f64::from(u8::from(-x >= HARD));
                 }
-                Arc::new(MbData { rect, p, norms: norms.map(f64::sqrt), spectra: Mutex::new(Vec::new()) })
+                Arc::new(MbData {
+                    rect,
+                    p,
+                    norms: norms.map(f64::sqrt),
+                    hard_norms: hard.map(f64::sqrt),
+                    spectra: Mutex::new(Vec::new()),
+                    hard_spectra: Mutex::new(Vec::new()),
+                })
             })
             .clone()
     }
@@ -242,13 +280,7 @@ impl PreparedGrid {
         }
         if let Some(m) = self.mb.get() {
             n += m.p.len() * 8;
-            n += m
-                .spectra
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .iter()
-                .map(|(_, s)| s.iter().map(|v| v.len() * 8).sum::<usize>())
-                .sum::<usize>();
+            n += spectra_bytes(&m.spectra) + spectra_bytes(&m.hard_spectra);
         }
         n
     }

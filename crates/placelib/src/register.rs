@@ -753,9 +753,20 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
     let fs = sm.spectra(&plan);
     let coef = [1.0f32, -0.5, 1.0 / 3.0];
     let ln2 = std::f64::consts::LN_2;
-    let err =
-        (0..3).map(|k| f64::from(coef[k].abs()) * fft_error(shape, qm.norms[k], sm.norms[k])).sum::<f64>()
-            / ln2;
+    let mut err =
+        (0..3).map(|k| f64::from(coef[k].abs()) * fft_error(shape, qm.norms[k], sm.norms[k])).sum::<f64>();
+    // Where a hard cell meets a hard cell of the other sign, u <= -HARD^2 and ln(1 + u) <= ln(1 - HARD^2),
+    // which is below the cubic by at least -kappa = -(ln(1 - HARD^2) - cubic(-1)): the count of such pairs
+    // (one more correlation, of indicator images) times kappa tightens the bound.
+    let hard = (qm.has_hard() && sm.has_hard()).then(|| {
+        let kappa = (1.0 - crate::prepared::HARD * crate::prepared::HARD).ln() + 11.0 / 6.0;
+        // Rounded up, so the bound stays a bound.
+        let kappa = (kappa + 1e-6) as f32;
+        let (hq, hs) = (qm.hard_norms, sm.hard_norms);
+        err += f64::from(kappa.abs()) * (fft_error(shape, hq[0], hs[1]) + fft_error(shape, hq[1], hs[0]));
+        (qm.hard_spectra(&plan), sm.hard_spectra(&plan), kappa)
+    });
+    let err = err / ln2;
     // Rounding in the exact sums themselves: a few ulps per term, far below this.
     let slack = 1e-9 * (qm.p.len().min(sm.p.len()) as f64 + 1.0);
     let rows = pair.ranges(d).map_or((0, 0), |r| r.0);
@@ -768,7 +779,7 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         let fill = |fx: usize, col: &mut [Complex<f32>]| {
             let c = fx * hh..(fx + 1) * hh;
             let (a0, a1, a2) = (&fq[0][c.clone()], &fq[1][c.clone()], &fq[2][c.clone()]);
-            let (b0, b1, b2) = (&fs[0][c.clone()], &fs[1][c.clone()], &fs[2][c]);
+            let (b0, b1, b2) = (&fs[0][c.clone()], &fs[1][c.clone()], &fs[2][c.clone()]);
             for (i, p) in col.iter_mut().enumerate().take(hh) {
                 let (x, y, z) = (a0[i], a1[i], a2[i]);
                 let (u, v, t) = (b0[i], b1[i], b2[i]);
@@ -776,6 +787,15 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
                     dot(x, u) + coef[1] * dot(y, v) + coef[2] * dot(z, t),
                     cross(x, u) + coef[1] * cross(y, v) + coef[2] * cross(z, t),
                 );
+            }
+            if let Some((hq, hs, kappa)) = &hard {
+                // Hard occupied in the query against hard free in the stored grid, and the reverse.
+                let (o, f) = (&hq[0][c.clone()], &hq[1][c.clone()]);
+                let (so, sf) = (&hs[0][c.clone()], &hs[1][c]);
+                for (i, p) in col.iter_mut().enumerate().take(hh) {
+                    p.re += kappa * (dot(o[i], sf[i]) + dot(f[i], so[i]));
+                    p.im += kappa * (cross(o[i], sf[i]) + cross(f[i], so[i]));
+                }
             }
         };
         let (h, w) = (plan.h as i64, plan.w as i64);
@@ -894,6 +914,48 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn hard_mismatches_keep_the_mb_bound_a_bound() {
+        // The query matches two places of the stored grid: one exactly but for three hard cells of the
+        // opposite sign (score A), one with its hard cells right but 29 soft cells flipped (score B, a
+        // little below A). A bound that over-credited the hard mismatches would let B hide A.
+        let n = 16;
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut soft = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            if x.is_multiple_of(2) {
+                0.2
+            } else {
+                0.8
+            }
+        };
+        let mut q: Vec<f64> = (0..n * n).map(|_| soft()).collect();
+        let hard = [17, 100, 201];
+        for &i in &hard {
+            q[i] = 0.9996;
+        }
+        let (cols, gap) = (3 * n, n);
+        let mut s = vec![0.5; n * cols];
+        for (i, &v) in q.iter().enumerate() {
+            let (r, c) = (i / n, i % n);
+            s[r * cols + c] = if hard.contains(&i) { 0.0004 } else { v };
+            let flip = i % 8 == 3 && !hard.contains(&i) && (i / 8) < 29;
+            s[r * cols + c + gap + n / 2] = if flip { 1.0 - v } else { v };
+        }
+        let geo = |c| evgrid::GridGeometry { rows: n, cols: c, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+        let q = EvidenceGrid::from_probabilities(geo(n), &q).unwrap_or_else(|e| panic!("{e}"));
+        let s = EvidenceGrid::from_probabilities(geo(cols), &s).unwrap_or_else(|e| panic!("{e}"));
+        let opts = SearchOptions::default();
+        let naive = register_naive(&q, &s, &Metric::Mb, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let b = score_at(&Metric::Mb, &q.probabilities(), (16, 16), &s.probabilities(), (16, 48), 24, 0);
+        assert_eq!((naive.dx, naive.dy), (0, 0), "A wins");
+        assert!(naive.score > b && naive.score - b < 2.0, "A {} just above B {b}", naive.score);
+        let fast = register(&q, &s, &Metric::Mb, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((fast.score, fast.dx, fast.dy), (naive.score, naive.dx, naive.dy));
     }
 
     #[test]

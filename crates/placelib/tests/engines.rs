@@ -5,7 +5,8 @@ use placelib::{register, register_naive, Engine, Metric, PlaceLibrary, Recognize
 use proptest::prelude::*;
 use sonar_sim::{office, simulate_case, SimConfig};
 
-/// A grid whose cells are drawn from a mixture: unknown, certain, near the LPS thresholds, anything.
+/// A grid whose cells are drawn from a mixture: unknown, certain or nearly, near the LPS thresholds,
+/// anything.
 fn grid_strategy(max_side: usize) -> impl Strategy<Value = EvidenceGrid> {
     (1..=max_side, 1..=max_side, any::<u64>(), 0u8..4).prop_map(|(rows, cols, seed, style)| {
         let mut x = seed | 1;
@@ -22,6 +23,9 @@ fn grid_strategy(max_side: usize) -> impl Strategy<Value = EvidenceGrid> {
                     (_, 0) | (_, 1) => 0.5,
                     (1, 2) => 0.0,
                     (1, 3) => 1.0,
+                    // Near-certain ("hard") cells, as a wide clamp leaves them.
+                    (1, 4) => 1e-3 * u,
+                    (1, 5) => 1.0 - 1e-3 * u,
                     (2, _) => [0.2, 0.33, 1.0 / 3.0, 0.34, 0.66, 2.0 / 3.0, 0.67, 0.9][(next() % 8) as usize],
                     (3, _) => 0.12 + 0.85 * u,
                     _ => u,
