@@ -209,9 +209,16 @@ pub(crate) fn score_at<M: CellMetric + ?Sized>(
     dy: i64,
 ) -> f64 {
     let mut sum = 0.0;
+    let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
+    if c1 <= c0 {
+        return sum;
+    }
     for r in 0i64.max(-dy)..rq.min(rs - dy) {
-        for c in 0i64.max(-dx)..cq.min(cs - dx) {
-            sum += metric.cell(q[(r * cq + c) as usize], s[((r + dy) * cs + c + dx) as usize]);
+        // Query row r, columns c0..c1, against stored row r + dy, columns c0 + dx..c1 + dx.
+        let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
+        let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
+        for (&x, &y) in a.iter().zip(b) {
+            sum += metric.cell(x, y);
         }
     }
     sum

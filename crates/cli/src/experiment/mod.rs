@@ -365,7 +365,7 @@ fn noise(r: &mut Runner, out: &mut Output) -> Result<()> {
 
 /// Experiment 3: LPS against MB, under storage conditions.
 fn metric(r: &mut Runner, out: &mut Output) -> Result<()> {
-    // MB's exact branch and bound is the slow part of the whole run; quick mode keeps one storage.
+    // MB on saturated storage is still the costliest matrix of the run; quick mode keeps one storage.
     let storages = if r.quick {
         vec![Storage::Default]
     } else {
