@@ -1,4 +1,5 @@
-//! Exhaustive registration per pair (fast vs naive, LPS and MB) and recognition against a library.
+//! Exhaustive registration per pair (fast vs naive, LPS and MB, on synthetic pairs and on simulated
+//! office grids) and recognition against a library.
 //! The peer comparison with OpenCV and scipy on the same inputs is `benches/peers.sh`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -43,6 +44,31 @@ fn per_pair(c: &mut Criterion) {
     g.finish();
 }
 
+/// Simulated office grids (one-position, error 0.15, about 90 x 90 cells): the grids the experiments
+/// register, where correlation surfaces are smooth and MB meets clamped, near-certain cells.
+fn office(c: &mut Criterion) {
+    let w = sonar_sim::office();
+    let grid = |place: usize, case: u64| {
+        let case = sonar_sim::simulate_case(&w, place, &sonar_sim::SimConfig::default(), 5, case)
+            .unwrap_or_else(|e| panic!("{e}"));
+        evgrid::build_grid(&case.scans, &evgrid::GridConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let opts = SearchOptions::default();
+    let mut g = c.benchmark_group("office_pair");
+    g.sample_size(20);
+    for (name, q, s) in [("same_place", grid(0, 0), grid(0, 1)), ("other_place", grid(0, 0), grid(3, 1))] {
+        let (query, stored) = (Query::new(q), PreparedGrid::new(s));
+        for (mname, m) in [("lps", Metric::LPS), ("mb", Metric::Mb)] {
+            // Warm both grids' spectra, as in a library.
+            let _ = register_pair(&query, &stored, &m, Engine::Fast, &opts);
+            g.bench_function(BenchmarkId::new(format!("{mname}_fast"), name), |b| {
+                b.iter(|| register_pair(&query, &stored, &m, Engine::Fast, &opts))
+            });
+        }
+    }
+    g.finish();
+}
+
 fn library(c: &mut Criterion) {
     let mut lib = PlaceLibrary::new();
     for i in 0..1000u64 {
@@ -64,5 +90,5 @@ fn library(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, per_pair, library);
+criterion_group!(benches, per_pair, office, library);
 criterion_main!(benches);
