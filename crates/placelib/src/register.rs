@@ -236,18 +236,23 @@ static TANGENTS: std::sync::LazyLock<[(f64, f64); 16]> = std::sync::LazyLock::ne
 
 /// An upper bound of the MB cell metric, without `log2`: the exponent of `v = S L + (1 - S)(1 - L)`
 /// plus the tangent of its mantissa's bucket. Within `7e-4` of `F` when `v` is a normal number; about
-/// -1022 where `F` is minus infinity (`v = 0`).
+/// -1022 where `F` is minus infinity (`v = 0`). [`mb_upper_at`] sums the same per cell.
+#[cfg(test)]
 pub(crate) fn mb_upper(s: f64, l: f64) -> f64 {
     if s == 0.5 || l == 0.5 {
         return 0.0;
     }
-    // The same expression as the metric's, so the same `v`.
-    let v = s * l + (1.0 - s) * (1.0 - l);
+    log2_upper(&TANGENTS, s * l + (1.0 - s) * (1.0 - l)) + 1.0
+}
+
+/// `log2(v) <= e + a + b m` for `v = m 2^e`, `m` in `[1, 2)`, with the tangent of `m`'s bucket.
+#[inline]
+fn log2_upper(tangents: &[(f64, f64); 16], v: f64) -> f64 {
     let bits = v.to_bits();
     let e = ((bits >> 52) & 0x7ff) as f64 - 1023.0;
-    let (a, b) = TANGENTS[((bits >> 48) & 15) as usize];
+    let (a, b) = tangents[((bits >> 48) & 15) as usize];
     let m = f64::from_bits((bits & ((1u64 << 52) - 1)) | 0x3ff0_0000_0000_0000);
-    e + a + b * m + 1.0
+    e + a + b * m
 }
 
 /// An upper bound of the MB score at one shift: [`mb_upper`] summed over the overlap, plus a margin for
@@ -262,20 +267,27 @@ pub(crate) fn mb_upper_at(
     dy: i64,
 ) -> f64 {
     let (mut sum, mut abs, mut n) = (0.0f64, 0.0f64, 0.0f64);
+    let tangents = &*TANGENTS;
+    let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
+    if c1 <= c0 {
+        return 1e-9;
+    }
     for r in 0i64.max(-dy)..rq.min(rs - dy) {
-        let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
         let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
         let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
-        let mut certain_miss = false;
         for (&x, &y) in a.iter().zip(b) {
-            let u = mb_upper(x, y);
+            if x == 0.5 || y == 0.5 {
+                continue;
+            }
+            // The same expression as the metric's, so the same `v`; it is 0 exactly when a certain cell
+            // meets its certain opposite, and then F = log2(0) + 1 = -inf (and no cell scores +inf).
+            let v = x * y + (1.0 - x) * (1.0 - y);
+            if v == 0.0 {
+                return f64::NEG_INFINITY;
+            }
+            let u = log2_upper(tangents, v) + 1.0;
             sum += u;
             abs += u.abs();
-            certain_miss |= (x == 0.0 && y == 1.0) || (x == 1.0 && y == 0.0);
-        }
-        if certain_miss {
-            // F = log2(0) + 1 = -inf for that cell, and no cell scores +inf.
-            return f64::NEG_INFINITY;
         }
         n += a.len() as f64;
     }
