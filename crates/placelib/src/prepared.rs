@@ -108,13 +108,14 @@ pub(crate) struct MbData {
     pub rect: Rect,
     /// Probabilities inside `rect`, row-major, exactly as the naive reference sees them.
     pub p: Vec<f64>,
-    /// Euclidean norms of `x`, `x^2`, `x^3`.
-    pub norms: [f64; 3],
+    /// Euclidean norms of `x`, `x^2`, `x^3`, `x^4`, `x^5`.
+    pub norms: [f64; 5],
     /// Euclidean norms of the indicator images of the hard occupied (`x >= HARD`) and hard free
     /// (`x <= -HARD`) cells: the square roots of their counts.
     pub hard_norms: [f64; 2],
     spectra: SpectrumCache<3>,
     hard_spectra: SpectrumCache<2>,
+    high_spectra: SpectrumCache<2>,
 }
 
 impl MbData {
@@ -125,6 +126,16 @@ impl MbData {
             let x3: Vec<f32> = x.iter().zip(&x2).map(|(a, b)| a * b).collect();
             let (r, c) = (self.rect.rows, self.rect.cols);
             [plan.forward(&x, r, c), plan.forward(&x2, r, c), plan.forward(&x3, r, c)]
+        })
+    }
+
+    /// Spectra of `x^4` and `x^5`, for the quintic bound (computed only when a pair needs it).
+    pub fn high_spectra(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 2]> {
+        cached(&self.high_spectra, (plan.h, plan.w), || {
+            let x4: Vec<f32> = self.p.iter().map(|&p| (2.0 * p - 1.0).powi(4) as f32).collect();
+            let x5: Vec<f32> = self.p.iter().map(|&p| (2.0 * p - 1.0).powi(5) as f32).collect();
+            let (r, c) = (self.rect.rows, self.rect.cols);
+            [plan.forward(&x4, r, c), plan.forward(&x5, r, c)]
         })
     }
 
@@ -243,13 +254,15 @@ impl PreparedGrid {
                 let p = self.grid.probabilities();
                 let rect = bbox(&p, cols, |&v| v != 0.5);
                 let p = crop(&p, cols, rect);
-                let mut norms = [0.0f64; 3];
+                let mut norms = [0.0f64; 5];
                 let mut hard = [0.0f64; 2];
                 for &v in &p {
                     let x = 2.0 * v - 1.0;
                     norms[0] += x * x;
                     norms[1] += x.powi(4);
                     norms[2] += x.powi(6);
+                    norms[3] += x.powi(8);
+                    norms[4] += x.powi(10);
                     hard[0] += f64::from(u8::from(x >= HARD));
                     hard[1] += f64::from(u8::from(-x >= HARD));
                 }
@@ -260,6 +273,7 @@ impl PreparedGrid {
                     hard_norms: hard.map(f64::sqrt),
                     spectra: Mutex::new(Vec::new()),
                     hard_spectra: Mutex::new(Vec::new()),
+                    high_spectra: Mutex::new(Vec::new()),
                 })
             })
             .clone()
@@ -280,7 +294,7 @@ impl PreparedGrid {
         }
         if let Some(m) = self.mb.get() {
             n += m.p.len() * 8;
-            n += spectra_bytes(&m.spectra) + spectra_bytes(&m.hard_spectra);
+            n += spectra_bytes(&m.spectra) + spectra_bytes(&m.hard_spectra) + spectra_bytes(&m.high_spectra);
         }
         n
     }

@@ -23,12 +23,20 @@
 //! find that score). A sharp peak (a distinctive match) leaves one tile of rows; a flat correlation
 //! surface still prunes the rows of small overlap, about half of them on simulated office grids.
 //!
-//! Trade-off: the spectra cost memory (about `8 h w / 2` bytes per grid and shape, three times that for
-//! MB), and MB grids whose cells are near-certain (p near 0 or 1) make the cubic bound loose (`ln(1 + u)`
-//! falls to minus infinity as `u -> -1`, the cubic does not), so more shifts reach the exact stage. There
-//! each is first bounded cell by cell without `log2` (exponent plus a tangent of the mantissa, within
-//! 7e-4 a cell, and exactly minus infinity where a certain cell meets its opposite), and only the few that
-//! survive pay a `log2` per overlapping known cell.
+//! MB's cubic is loose where cells disagree strongly (`ln(1 + u)` falls to minus infinity as `u -> -1`,
+//! the cubic does not), so three more steps keep the exact stage small:
+//! - pairs of near-certain ("hard", `|x| >= 0.999`) cells of opposite signs are counted per shift by one
+//!   more correlation of indicator images (only when both grids hold such cells), and each lowers the
+//!   bound by at least 4.38;
+//! - when eight or more shifts are still left after the cubic bound, one more correlation (of `x^4` and
+//!   `x^5`) tightens them to the quintic `u - u^2/2 + u^3/3 - u^4/4 + u^5/5`, also a bound for every
+//!   `u > -1`;
+//! - each shift still left is bounded cell by cell without `log2` (exponent plus a tangent of the
+//!   mantissa, within 7e-4 a cell, and exactly minus infinity where a certain cell meets its opposite),
+//!   and only those that survive pay a `log2` per overlapping known cell.
+//!
+//! Trade-off: the spectra cost memory, about `8 h w / 2` bytes per grid and shape for LPS; for MB three
+//! times that, two more with hard cells, and two more once a pair has needed the quintic.
 
 use crate::error::{PlaceError, Result};
 use crate::fft2::{fast_len, Fft2};
@@ -614,13 +622,15 @@ impl Bounds<'_> {
 
 /// Branch and bound over crop shifts: every bound is at least the exact score; `exact(ky, kx, floor)`
 /// evaluates one crop shift exactly, or returns `None` when it can show the score is below `floor` (the
-/// first shift, evaluated to find a floor, gets `None`). Shifts are evaluated by decreasing bound while the bound can still reach the best
+/// first shift, evaluated to find a floor, gets `None`). `refine(todo, floor)` may tighten the bounds of
+/// the shifts left to evaluate, and drop those that fall below `floor`. Shifts are evaluated by decreasing bound while the bound can still reach the best
 /// exact score found (ties included, since the tie-break may prefer them).
 fn search(
     d: &Domain,
     pair: &CropPair,
     bounds: &mut Bounds<'_>,
     exact: impl Fn(i64, i64, Option<f64>) -> Option<f64>,
+    refine: impl FnOnce(&mut Vec<(f64, i64, i64)>, f64),
 ) -> Option<Cand> {
     let ranges = pair.ranges(d);
     let inside_count = ranges.map_or(0, |((a, b), (c, e))| ((b - a + 1) * (e - c + 1)) as u64);
@@ -641,6 +651,7 @@ fn search(
     bounds.ensure(floor);
     let mut todo = bounds.at_least(r, floor);
     todo.retain(|&(_, ky, kx)| (ky, kx) != top_k);
+    refine(&mut todo, floor);
     todo.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
     for (u, ky, kx) in todo {
         if u < floor {
@@ -718,7 +729,13 @@ fn lps_fast(
         Some(sum as f64)
     };
     if pair.ranges(d).is_none() {
-        return search(d, &pair, &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
+        return search(
+            d,
+            &pair,
+            &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 },
+            exact,
+            |_, _| {},
+        );
     }
     let shape = pick_shape(ql.rect, sl.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -738,7 +755,7 @@ fn lps_fast(
         let (scale, add) = (1.0 / (plan.h * plan.w) as f64, 2.0 * err);
         let lazy = Lazy::new(&plan, prod, corr, fill, (scale, add), rows);
         let mut bounds = Bounds { corr: Some(lazy), h: plan.h as i64, w: plan.w as i64, scale, add };
-        search(d, &pair, &mut bounds, exact)
+        search(d, &pair, &mut bounds, exact, |_, _| {})
     })
 }
 
@@ -764,7 +781,13 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         Some(score_at(&metric, &qm.p, qd, &sm.p, sd, kx, ky))
     };
     if pair.ranges(d).is_none() {
-        return search(d, &pair, &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }, exact);
+        return search(
+            d,
+            &pair,
+            &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 },
+            exact,
+            |_, _| {},
+        );
     }
     let shape = pick_shape(qm.rect, sm.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -821,8 +844,100 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         let (scale, add) = (1.0 / (ln2 * (h * w) as f64), 2.0 * err + slack);
         let lazy = Lazy::new(&plan, prod, corr, fill, (scale, add), rows);
         let mut bounds = Bounds { corr: Some(lazy), h, w, scale, add };
-        search(d, &pair, &mut bounds, exact)
+        let hard_spectra = hard.as_ref().map(|(hq, hs, _)| (hq.clone(), hs.clone()));
+        let refine = |todo: &mut Vec<(f64, i64, i64)>, floor: f64| {
+            if todo.len() >= quintic_min_candidates() {
+                quintic_refine(&plan, &qm, &sm, hard_spectra, scale, todo, floor);
+            }
+        };
+        search(d, &pair, &mut bounds, exact, refine)
     })
+}
+
+/// Shifts left after the cubic bound from which the quintic one is worth its extra correlation.
+const QUINTIC_MIN_CANDIDATES: usize = 8;
+
+fn quintic_min_candidates() -> usize {
+    #[cfg(test)]
+    if tests::QUINTIC_ALWAYS.with(|c| c.get()) {
+        return 0;
+    }
+    QUINTIC_MIN_CANDIDATES
+}
+
+type HardSpectra = (std::sync::Arc<[Vec<Complex<f32>>; 2]>, std::sync::Arc<[Vec<Complex<f32>>; 2]>);
+
+thread_local! {
+    /// Per-thread buffers of the quintic correction (the cubic bound's are in use meanwhile).
+    static QUINTIC: std::cell::RefCell<(Vec<Complex<f32>>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Tightens MB bounds from the cubic to the quintic `ln(1 + u) <= u - u^2/2 + u^3/3 - u^4/4 + u^5/5`
+/// (valid for every `u > -1`: past `u^5` the series' terms are all negative when `u < 0`, and alternate
+/// and shrink when `0 <= u <= 1`): one more correlation, of `-x^4/4 y^4 + x^5/5 y^5`, is added to each
+/// shift's bound, and the shifts that fall below `floor` are dropped. With hard cells the hard pairs'
+/// credit moves from `ln(1 - HARD^2) - cubic(-1)` to `ln(1 - HARD^2) - quintic(-1)`, `0.45` more.
+fn quintic_refine(
+    plan: &Fft2,
+    qm: &crate::prepared::MbData,
+    sm: &crate::prepared::MbData,
+    hard: Option<HardSpectra>,
+    scale: f64,
+    todo: &mut Vec<(f64, i64, i64)>,
+    floor: f64,
+) {
+    let shape = (plan.h, plan.w);
+    let (fq, fs) = (qm.high_spectra(plan), sm.high_spectra(plan));
+    let coef = [-0.25f32, 0.2];
+    // 27/60 = cubic(-1) - quintic(-1), rounded up.
+    let shift = (0.45f64 + 1e-6) as f32;
+    let mut err =
+        0.25 * fft_error(shape, qm.norms[3], sm.norms[3]) + 0.2 * fft_error(shape, qm.norms[4], sm.norms[4]);
+    if hard.is_some() {
+        let (hq, hs) = (qm.hard_norms, sm.hard_norms);
+        err += f64::from(shift) * (fft_error(shape, hq[0], hs[1]) + fft_error(shape, hq[1], hs[0]));
+    }
+    let add = 2.0 * err / std::f64::consts::LN_2;
+    let h = plan.h;
+    let dot = |a: Complex<f32>, b: Complex<f32>| a.re * b.re + a.im * b.im;
+    let cross = |a: Complex<f32>, b: Complex<f32>| a.re * b.im - a.im * b.re;
+    let fill = |fx: usize, col: &mut [Complex<f32>]| {
+        let c = fx * h..(fx + 1) * h;
+        let (a4, a5, b4, b5) = (&fq[0][c.clone()], &fq[1][c.clone()], &fs[0][c.clone()], &fs[1][c.clone()]);
+        for (i, p) in col.iter_mut().enumerate().take(h) {
+            *p = Complex::new(
+                coef[0] * dot(a4[i], b4[i]) + coef[1] * dot(a5[i], b5[i]),
+                coef[0] * cross(a4[i], b4[i]) + coef[1] * cross(a5[i], b5[i]),
+            );
+        }
+        if let Some((hq, hs)) = &hard {
+            let (o, f) = (&hq[0][c.clone()], &hq[1][c.clone()]);
+            let (so, sf) = (&hs[0][c.clone()], &hs[1][c]);
+            for (i, p) in col.iter_mut().enumerate().take(h) {
+                p.re += shift * (dot(o[i], sf[i]) + dot(f[i], so[i]));
+                p.im += shift * (cross(o[i], sf[i]) + cross(f[i], so[i]));
+            }
+        }
+    };
+    QUINTIC.with(|b| {
+        let mut b = b.borrow_mut();
+        let (spec, out) = &mut *b;
+        plan.inverse_columns(spec, fill);
+        let index = |k: i64, n: usize| k.rem_euclid(n as i64) as usize;
+        let mut rows = vec![false; h];
+        for &(_, ky, _) in todo.iter() {
+            rows[index(ky, h)] = true;
+        }
+        if out.len() != h * plan.w {
+            out.clear();
+            out.resize(h * plan.w, 0.0);
+        }
+        plan.inverse_rows(spec, &rows, out);
+        for t in todo.iter_mut() {
+            t.0 += f64::from(out[index(t.1, h) * plan.w + index(t.2, plan.w)]) * scale + add;
+        }
+        todo.retain(|t| t.0 >= floor);
+    });
 }
 
 /// Registers a prepared query against a prepared stored grid with the fast engine (no rotation), with
@@ -907,6 +1022,8 @@ mod tests {
     thread_local! {
         /// Correlation rows inverted by this thread.
         pub(super) static INVERTED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+        /// Take the quintic MB bound whatever the number of candidates.
+        pub(super) static QUINTIC_ALWAYS: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
     }
 
     #[test]
@@ -937,9 +1054,11 @@ mod tests {
 
     #[test]
     fn hard_mismatches_keep_the_mb_bound_a_bound() {
-        // The query matches two places of the stored grid: one exactly but for three hard cells of the
-        // opposite sign (score A), one with its hard cells right but 29 soft cells flipped (score B, a
-        // little below A). A bound that over-credited the hard mismatches would let B hide A.
+        // The query matches two places of the stored grid: A exactly but for three hard cells of the
+        // opposite sign, B with its hard cells right but eight strong (p = 0.97) cells flipped. A scores
+        // a little higher, B's bound is higher (the cubic is loose on strong mismatches), so B is
+        // evaluated first and A must survive on its bound: one that over-credited the hard mismatches
+        // would let B hide A.
         let n = 16;
         let mut x = 0x9e37_79b9_7f4a_7c15u64;
         let mut soft = || {
@@ -953,17 +1072,19 @@ mod tests {
             }
         };
         let mut q: Vec<f64> = (0..n * n).map(|_| soft()).collect();
-        let hard = [17, 100, 201];
+        let (hard, strong) = ([17, 100, 201], [5, 40, 66, 90, 130, 170, 222, 250]);
         for &i in &hard {
             q[i] = 0.9996;
+        }
+        for &i in &strong {
+            q[i] = 0.97;
         }
         let (cols, gap) = (3 * n, n);
         let mut s = vec![0.5; n * cols];
         for (i, &v) in q.iter().enumerate() {
             let (r, c) = (i / n, i % n);
             s[r * cols + c] = if hard.contains(&i) { 0.0004 } else { v };
-            let flip = i % 8 == 3 && !hard.contains(&i) && (i / 8) < 29;
-            s[r * cols + c + gap + n / 2] = if flip { 1.0 - v } else { v };
+            s[r * cols + c + gap + n / 2] = if strong.contains(&i) { 0.03 } else { v };
         }
         let geo = |c| evgrid::GridGeometry { rows: n, cols: c, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
         let q = EvidenceGrid::from_probabilities(geo(n), &q).unwrap_or_else(|e| panic!("{e}"));
@@ -973,8 +1094,60 @@ mod tests {
         let b = score_at(&Metric::Mb, &q.probabilities(), (16, 16), &s.probabilities(), (16, 48), 24, 0);
         assert_eq!((naive.dx, naive.dy), (0, 0), "A wins");
         assert!(naive.score > b && naive.score - b < 2.0, "A {} just above B {b}", naive.score);
-        let fast = register(&q, &s, &Metric::Mb, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((fast.score, fast.dx, fast.dy), (naive.score, naive.dx, naive.dy));
+        for quintic in [false, true] {
+            QUINTIC_ALWAYS.with(|c| c.set(quintic));
+            let fast = register(&q, &s, &Metric::Mb, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+            QUINTIC_ALWAYS.with(|c| c.set(false));
+            assert_eq!(
+                (fast.score, fast.dx, fast.dy),
+                (naive.score, naive.dx, naive.dy),
+                "quintic {quintic}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_quintic_mb_bound_keeps_the_answer() {
+        // Random grids with soft, hard, certain and unknown cells, the quintic bound taken every time.
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..60 {
+            let (rq, cq, rs, cs) = (
+                1 + (next() % 14) as usize,
+                1 + (next() % 14) as usize,
+                1 + (next() % 14) as usize,
+                1 + (next() % 14) as usize,
+            );
+            let mut grid = |rows: usize, cols: usize| {
+                let p: Vec<f64> = (0..rows * cols)
+                    .map(|_| {
+                        let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                        match next() % 7 {
+                            0 => 0.5,
+                            1 => 2e-4 * u,
+                            2 => 1.0 - 2e-4 * u,
+                            3 => [0.0, 1.0][(next() % 2) as usize],
+                            _ => u,
+                        }
+                    })
+                    .collect();
+                let g = evgrid::GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+                EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"))
+            };
+            let (q, s) = (grid(rq, cq), grid(rs, cs));
+            let opts = SearchOptions::default();
+            let naive = register_naive(&q, &s, &Metric::Mb, &opts).unwrap_or_else(|e| panic!("{e}"));
+            QUINTIC_ALWAYS.with(|c| c.set(true));
+            let fast = register(&q, &s, &Metric::Mb, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+            QUINTIC_ALWAYS.with(|c| c.set(false));
+            let same = fast.score == naive.score || (fast.score.is_nan() && naive.score.is_nan());
+            assert!(same && (fast.dx, fast.dy) == (naive.dx, naive.dy), "fast {fast:?} naive {naive:?}");
+        }
     }
 
     #[test]
