@@ -206,6 +206,26 @@ fn check_cells(q: &EvidenceGrid, s: &EvidenceGrid) -> Result<()> {
     Ok(())
 }
 
+/// The overlapping rows of a query (`rq x cq`, row-major) and a stored grid (`rs x cs`) at shift
+/// `(dx, dy)`, in row order: query row `r`, columns `c0..c1`, with stored row `r + dy`, columns
+/// `c0 + dx..c1 + dx`.
+fn overlap_rows<'a, T>(
+    q: &'a [T],
+    (rq, cq): (i64, i64),
+    s: &'a [T],
+    (rs, cs): (i64, i64),
+    dx: i64,
+    dy: i64,
+) -> impl Iterator<Item = (&'a [T], &'a [T])> {
+    let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
+    let rows = if c1 > c0 { 0i64.max(-dy)..rq.min(rs - dy) } else { 0..0 };
+    rows.map(move |r| {
+        let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
+        let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
+        (a, b)
+    })
+}
+
 /// `M` at one shift: `F` summed over the overlap in row-major order (the reference's summation).
 pub(crate) fn score_at<M: CellMetric + ?Sized>(
     metric: &M,
@@ -217,14 +237,7 @@ pub(crate) fn score_at<M: CellMetric + ?Sized>(
     dy: i64,
 ) -> f64 {
     let mut sum = 0.0;
-    let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
-    if c1 <= c0 {
-        return sum;
-    }
-    for r in 0i64.max(-dy)..rq.min(rs - dy) {
-        // Query row r, columns c0..c1, against stored row r + dy, columns c0 + dx..c1 + dx.
-        let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
-        let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
+    for (a, b) in overlap_rows(q, (rq, cq), s, (rs, cs), dx, dy) {
         for (&x, &y) in a.iter().zip(b) {
             sum += metric.cell(x, y);
         }
@@ -276,13 +289,7 @@ pub(crate) fn mb_upper_at(
 ) -> f64 {
     let (mut sum, mut abs, mut n) = (0.0f64, 0.0f64, 0.0f64);
     let tangents = &*TANGENTS;
-    let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
-    if c1 <= c0 {
-        return 1e-9;
-    }
-    for r in 0i64.max(-dy)..rq.min(rs - dy) {
-        let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
-        let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
+    for (a, b) in overlap_rows(q, (rq, cq), s, (rs, cs), dx, dy) {
         for (&x, &y) in a.iter().zip(b) {
             if x == 0.5 || y == 0.5 {
                 continue;
@@ -718,12 +725,9 @@ fn lps_fast(
     let pair = CropPair::new(ql.rect, sl.rect);
     let exact = |ky: i64, kx: i64, _floor: Option<f64>| -> Option<f64> {
         let (qr, sr) = (ql.rect, sl.rect);
-        let (qh, qw, sh, sw) = (qr.rows as i64, qr.cols as i64, sr.rows as i64, sr.cols as i64);
-        let (j0, j1) = (0i64.max(-kx), qw.min(sw - kx));
+        let (qd, sd) = ((qr.rows as i64, qr.cols as i64), (sr.rows as i64, sr.cols as i64));
         let mut sum = 0i64;
-        for i in 0i64.max(-ky)..qh.min(sh - ky) {
-            let a = &ql.t[(i * qw + j0) as usize..(i * qw + j1) as usize];
-            let b = &sl.t[((i + ky) * sw + j0 + kx) as usize..((i + ky) * sw + j1 + kx) as usize];
+        for (a, b) in overlap_rows(&ql.t, qd, &sl.t, sd, kx, ky) {
             sum += a.iter().zip(b).map(|(&x, &y)| i32::from(x * y)).sum::<i32>() as i64;
         }
         Some(sum as f64)
