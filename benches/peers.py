@@ -46,15 +46,18 @@ def main(work, repeats):
         t_cv = median_s(lambda: cv2.matchTemplate(np.pad(s, ((n - 1, n - 1), (n - 1, n - 1))), q, cv2.TM_CCORR), repeats)
         t_sp = median_s(lambda: scipy.signal.correlate(s, q, mode="full", method="fft"), repeats)
         rows.append((n, ours, t_cv, t_sp))
-    print("| size | ours, in a library | ours, query prepared too | ours, cold | MB, in a library | naive | OpenCV | scipy | OpenCV / ours | scipy / ours |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| size | ours, in a library | ours, query prepared too | ours, cold | ours, no match | MB, in a library | naive | OpenCV | scipy | OpenCV / ours | scipy / ours |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     ms = lambda v: "-" if v is None else f"{v * 1e3:.3f} ms"
     for n, o, t_cv, t_sp in rows:
-        lib, wq = o["ours_in_library_s"], o["ours_with_query_s"]
+        lib, wq, nm = o["ours_in_library_s"], o["ours_with_query_s"], o["ours_no_match_s"]
         print(
-            f"| {n}x{n} | {ms(lib)} | {ms(wq)} | {ms(o['ours_cold_s'])} | {ms(o['ours_mb_in_library_s'])} | {ms(o['naive_s'])} "
-            f"| {ms(t_cv)} | {ms(t_sp)} | {t_cv / lib:.1f}x ({t_cv / wq:.1f}x) | {t_sp / lib:.1f}x ({t_sp / wq:.1f}x) |"
+            f"| {n}x{n} | {ms(lib)} | {ms(wq)} | {ms(o['ours_cold_s'])} | {ms(nm)} | {ms(o['ours_mb_in_library_s'])} | {ms(o['naive_s'])} "
+            f"| {ms(t_cv)} | {ms(t_sp)} | {t_cv / lib:.1f}x ({t_cv / wq:.1f}x; {t_cv / nm:.1f}x) "
+            f"| {t_sp / lib:.1f}x ({t_sp / wq:.1f}x; {t_sp / nm:.1f}x) |"
         )
+    print("Ratios: in a library (query prepared too; no match). MB / LPS in a library: "
+          + ", ".join(f"{n}: {o['ours_mb_in_library_s'] / o['ours_in_library_s']:.1f}x" for n, o, _, _ in rows))
     print("peers agree with our best scores: OK")
 
 

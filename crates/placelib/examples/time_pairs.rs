@@ -1,5 +1,6 @@
-//! Times exhaustive LPS registration per pair on the synthetic pairs of `placelib::testgrids`, and writes
-//! the pairs' ternary images for `benches/peers.py` to time OpenCV and scipy on the same inputs.
+//! Times exhaustive LPS registration per pair on the synthetic pairs of `placelib::testgrids` (and against
+//! a stored grid the query does not match), and writes the pairs' ternary images for `benches/peers.py`
+//! to time OpenCV and scipy on the same inputs.
 //!
 //! `cargo run --release -p placelib --example time_pairs -- OUT_DIR [REPEATS]`; prints one JSON object a
 //! line: size, our best score and shift, and median seconds per pair for each way of running it.
@@ -57,10 +58,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             },
             repeats,
         );
+        // A stored grid the query does not match (another seed): a flat correlation, little to prune.
+        let other = PreparedGrid::new(synthetic_pair(n, n as u64 + 1000, true)?.1);
+        let _ = register_pair(&query, &other, &lps, Engine::Fast, &opts)?;
+        let no_match = median_s(|| drop(register_pair(&query, &other, &lps, Engine::Fast, &opts)), repeats);
         let qm = Query::new(synthetic_pair(n, n as u64, false)?.0);
         let sm = PreparedGrid::new(synthetic_pair(n, n as u64, false)?.1);
         let mb_in_library =
-            median_s(|| drop(register_pair(&qm, &sm, &Metric::Mb, Engine::Fast, &opts)), repeats.min(10));
+            median_s(|| drop(register_pair(&qm, &sm, &Metric::Mb, Engine::Fast, &opts)), repeats);
         let naive = if n <= 64 {
             let t = Instant::now();
             let nr = register_naive(&q, &s, &lps, &opts)?;
@@ -74,6 +79,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             serde_json::json!({
                 "n": n, "score": r.score, "dx": r.dx, "dy": r.dy,
                 "ours_in_library_s": in_library, "ours_with_query_s": with_query, "ours_cold_s": cold,
+                "ours_no_match_s": no_match,
                 "ours_mb_in_library_s": mb_in_library, "naive_s": naive,
             })
         );
