@@ -102,7 +102,8 @@ impl LpsData {
 /// A cell is *hard* (near-certain) when `|2p - 1| >= HARD`: p below 0.0005 or above 0.9995.
 pub(crate) const HARD: f64 = 0.999;
 
-/// MB data of one grid: probabilities and the powers of `x = 2p - 1` inside the known bounding box.
+/// MB data of one grid: probabilities inside the known bounding box, and the spectra of the powers of
+/// `x = 2p - 1` there.
 #[derive(Debug)]
 pub(crate) struct MbData {
     pub rect: Rect,
@@ -113,29 +114,27 @@ pub(crate) struct MbData {
     /// Euclidean norms of the indicator images of the hard occupied (`x >= HARD`) and hard free
     /// (`x <= -HARD`) cells: the square roots of their counts.
     pub hard_norms: [f64; 2],
-    spectra: SpectrumCache<3>,
+    spectra: SpectrumCache<1>,
     hard_spectra: SpectrumCache<2>,
-    high_spectra: SpectrumCache<2>,
+    high_spectra: SpectrumCache<4>,
 }
 
 impl MbData {
-    pub fn spectra(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 3]> {
+    /// The spectrum of `x`, for the first, linear bound.
+    pub fn spectrum(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 1]> {
         cached(&self.spectra, (plan.h, plan.w), || {
             let x: Vec<f32> = self.p.iter().map(|&p| (2.0 * p - 1.0) as f32).collect();
-            let x2: Vec<f32> = x.iter().map(|v| v * v).collect();
-            let x3: Vec<f32> = x.iter().zip(&x2).map(|(a, b)| a * b).collect();
-            let (r, c) = (self.rect.rows, self.rect.cols);
-            [plan.forward(&x, r, c), plan.forward(&x2, r, c), plan.forward(&x3, r, c)]
+            [plan.forward(&x, self.rect.rows, self.rect.cols)]
         })
     }
 
-    /// Spectra of `x^4` and `x^5`, for the quintic bound (computed only when a pair needs it).
-    pub fn high_spectra(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 2]> {
+    /// Spectra of `x^2` to `x^5`, for the quintic bound (computed only when a pair needs it).
+    pub fn high_spectra(&self, plan: &Fft2) -> Arc<[Vec<Complex<f32>>; 4]> {
         cached(&self.high_spectra, (plan.h, plan.w), || {
-            let x4: Vec<f32> = self.p.iter().map(|&p| (2.0 * p - 1.0).powi(4) as f32).collect();
-            let x5: Vec<f32> = self.p.iter().map(|&p| (2.0 * p - 1.0).powi(5) as f32).collect();
             let (r, c) = (self.rect.rows, self.rect.cols);
-            [plan.forward(&x4, r, c), plan.forward(&x5, r, c)]
+            let power =
+                |k: i32| -> Vec<f32> { self.p.iter().map(|&p| (2.0 * p - 1.0).powi(k) as f32).collect() };
+            [2, 3, 4, 5].map(|k| plan.forward(&power(k), r, c))
         })
     }
 

@@ -12,10 +12,10 @@
 //!   cross-correlation of the two ternary images (linear, zero-padded), computed at once by a real FFT in
 //!   f32 (the stored grid's spectrum is cached at insert time); every shift whose FFT value comes within
 //!   the FFT's error bound of the best is rescored exactly in integers. For MB, with `x = 2S - 1` and
-//!   `y = 2L - 1`, `F = log2(1 + x y)`, and `ln(1 + u) <= u - u^2/2 + u^3/3` for every `u > -1`, so three
-//!   correlations (of `x`, `x^2`, `x^3` with `y`, `y^2`, `y^3`), summed in the frequency domain and inverted
-//!   once, bound the MB score at every shift from above; MB is evaluated exactly, with the reference's own
-//!   summation, only where the bound (plus its error) reaches the best exact score found so far.
+//!   `y = 2L - 1`, `F = log2(1 + x y)`; polynomial upper bounds of `ln(1 + u)` turn into correlations of
+//!   powers of `x` with powers of `y`, summed in the frequency domain and inverted once, that bound the
+//!   MB score at every shift from above, and MB is evaluated exactly, with the reference's own summation,
+//!   only where the bound (plus its error) reaches the best exact score found so far.
 //!
 //! The inverse FFT is itself pruned: after its column pass each row of the correlation has a known
 //! spectrum, whose mean and energy (Parseval) bound the row's largest value, so only the rows whose bound
@@ -23,20 +23,22 @@
 //! find that score). A sharp peak (a distinctive match) leaves one tile of rows; a flat correlation
 //! surface still prunes the rows of small overlap, about half of them on simulated office grids.
 //!
-//! MB's cubic is loose where cells disagree strongly (`ln(1 + u)` falls to minus infinity as `u -> -1`,
-//! the cubic does not), so three more steps keep the exact stage small:
-//! - pairs of near-certain ("hard", `|x| >= 0.999`) cells of opposite signs are counted per shift by one
-//!   more correlation of indicator images (only when both grids hold such cells), and each lowers the
-//!   bound by at least 4.38;
-//! - when eight or more shifts are still left after the cubic bound, one more correlation (of `x^4` and
-//!   `x^5`) tightens them to the quintic `u - u^2/2 + u^3/3 - u^4/4 + u^5/5`, also a bound for every
-//!   `u > -1`;
+//! MB in stages, each only when the one before leaves work:
+//! - the linear bound `ln(1 + u) <= u`: one correlation, of `x` with `y`, enough when one shift stands
+//!   out; pairs of near-certain ("hard", `|x| >= 0.999`) cells of opposite signs are counted per shift by
+//!   one more correlation of indicator images (only when both grids hold such cells), each lowering the
+//!   bound by at least 5.2;
+//! - when eight or more shifts are left, one more correlation (of `x^2` to `x^5`) tightens them to the
+//!   quintic `u - u^2/2 + u^3/3 - u^4/4 + u^5/5`, also a bound for every `u > -1` and much closer
+//!   (0.06 at `u = -0.72`, where clamped free meets clamped occupied), with the hard credit adjusted;
 //! - each shift still left is bounded cell by cell without `log2` (exponent plus a tangent of the
 //!   mantissa, within 7e-4 a cell, and exactly minus infinity where a certain cell meets its opposite),
 //!   and only those that survive pay a `log2` per overlapping known cell.
 //!
-//! Trade-off: the spectra cost memory, about `8 h w / 2` bytes per grid and shape for LPS; for MB three
-//! times that, two more with hard cells, and two more once a pair has needed the quintic.
+//! Trade-off: the spectra cost memory, about `8 h w / 2` bytes per grid and shape for LPS; as much for
+//! MB, two more with hard cells, and four more once a pair has needed the quintic. `ln(1 + u)` falls to
+//! minus infinity as `u -> -1` and no polynomial does, so grids that disagree with certainty still leave
+//! more shifts to the cell-by-cell stage than grids that agree.
 
 use crate::error::{PlaceError, Result};
 use crate::fft2::{fast_len, Fft2};
@@ -795,17 +797,16 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
     }
     let shape = pick_shape(qm.rect, sm.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
-    let fq = qm.spectra(&plan);
-    let fs = sm.spectra(&plan);
-    let coef = [1.0f32, -0.5, 1.0 / 3.0];
+    let fq = qm.spectrum(&plan);
+    let fs = sm.spectrum(&plan);
     let ln2 = std::f64::consts::LN_2;
-    let mut err =
-        (0..3).map(|k| f64::from(coef[k].abs()) * fft_error(shape, qm.norms[k], sm.norms[k])).sum::<f64>();
+    // First the linear bound ln(1 + u) <= u: one correlation, of x with y.
+    let mut err = fft_error(shape, qm.norms[0], sm.norms[0]);
     // Where a hard cell meets a hard cell of the other sign, u <= -HARD^2 and ln(1 + u) <= ln(1 - HARD^2),
-    // which is below the cubic by at least -kappa = -(ln(1 - HARD^2) - cubic(-1)): the count of such pairs
-    // (one more correlation, of indicator images) times kappa tightens the bound.
+    // below u by at least -kappa = -(ln(1 - HARD^2) - (-1)): the count of such pairs (one more
+    // correlation, of indicator images) times kappa tightens the bound.
     let hard = (qm.has_hard() && sm.has_hard()).then(|| {
-        let kappa = (1.0 - crate::prepared::HARD * crate::prepared::HARD).ln() + 11.0 / 6.0;
+        let kappa = (1.0 - crate::prepared::HARD * crate::prepared::HARD).ln() + 1.0;
         // Rounded up, so the bound stays a bound.
         let kappa = (kappa + 1e-6) as f32;
         let (hq, hs) = (qm.hard_norms, sm.hard_norms);
@@ -818,21 +819,11 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
     let rows = pair.ranges(d).map_or((0, 0), |r| r.0);
     with_buffers(|prod, corr| {
         let hh = plan.h;
-        // conj(a) b = (a.re b.re + a.im b.im) + i (a.re b.im - a.im b.re), written out per term over
-        // equal-length slices, so that it vectorises.
-        let dot = |a: Complex<f32>, b: Complex<f32>| a.re * b.re + a.im * b.im;
-        let cross = |a: Complex<f32>, b: Complex<f32>| a.re * b.im - a.im * b.re;
         let fill = |fx: usize, col: &mut [Complex<f32>]| {
             let c = fx * hh..(fx + 1) * hh;
-            let (a0, a1, a2) = (&fq[0][c.clone()], &fq[1][c.clone()], &fq[2][c.clone()]);
-            let (b0, b1, b2) = (&fs[0][c.clone()], &fs[1][c.clone()], &fs[2][c.clone()]);
-            for (i, p) in col.iter_mut().enumerate().take(hh) {
-                let (x, y, z) = (a0[i], a1[i], a2[i]);
-                let (u, v, t) = (b0[i], b1[i], b2[i]);
-                *p = Complex::new(
-                    dot(x, u) + coef[1] * dot(y, v) + coef[2] * dot(z, t),
-                    cross(x, u) + coef[1] * cross(y, v) + coef[2] * cross(z, t),
-                );
+            let (a, b) = (&fq[0][c.clone()], &fs[0][c.clone()]);
+            for ((p, x), y) in col.iter_mut().zip(a).zip(b) {
+                *p = x.conj() * y;
             }
             if let Some((hq, hs, kappa)) = &hard {
                 // Hard occupied in the query against hard free in the stored grid, and the reverse.
@@ -858,7 +849,19 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
     })
 }
 
-/// Shifts left after the cubic bound from which the quintic one is worth its extra correlation.
+/// `Re(conj(a) b)`, written out so that loops over it vectorise.
+#[inline]
+fn dot(a: Complex<f32>, b: Complex<f32>) -> f32 {
+    a.re * b.re + a.im * b.im
+}
+
+/// `Im(conj(a) b)`.
+#[inline]
+fn cross(a: Complex<f32>, b: Complex<f32>) -> f32 {
+    a.re * b.im - a.im * b.re
+}
+
+/// Shifts left after the linear bound from which the quintic one is worth its extra correlation.
 const QUINTIC_MIN_CANDIDATES: usize = 8;
 
 fn quintic_min_candidates() -> usize {
@@ -872,15 +875,16 @@ fn quintic_min_candidates() -> usize {
 type HardSpectra = (std::sync::Arc<[Vec<Complex<f32>>; 2]>, std::sync::Arc<[Vec<Complex<f32>>; 2]>);
 
 thread_local! {
-    /// Per-thread buffers of the quintic correction (the cubic bound's are in use meanwhile).
+    /// Per-thread buffers of the quintic correction (the linear bound's are in use meanwhile).
     static QUINTIC: std::cell::RefCell<(Vec<Complex<f32>>, Vec<f32>)> = const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
-/// Tightens MB bounds from the cubic to the quintic `ln(1 + u) <= u - u^2/2 + u^3/3 - u^4/4 + u^5/5`
-/// (valid for every `u > -1`: past `u^5` the series' terms are all negative when `u < 0`, and alternate
-/// and shrink when `0 <= u <= 1`): one more correlation, of `-x^4/4 y^4 + x^5/5 y^5`, is added to each
-/// shift's bound, and the shifts that fall below `floor` are dropped. With hard cells the hard pairs'
-/// credit moves from `ln(1 - HARD^2) - cubic(-1)` to `ln(1 - HARD^2) - quintic(-1)`, `0.45` more.
+/// Tightens MB bounds from the linear `ln(1 + u) <= u` to the quintic `ln(1 + u) <= u - u^2/2 + u^3/3 -
+/// u^4/4 + u^5/5` (valid for every `u > -1`: past `u^5` the series' terms are all negative when `u < 0`,
+/// and alternate and shrink when `0 <= u <= 1`): one more correlation, of `-x^2/2 y^2 + x^3/3 y^3 -
+/// x^4/4 y^4 + x^5/5 y^5`, is added to each shift's bound, and the shifts that fall below `floor` are
+/// dropped. With hard cells the hard pairs' credit moves from `ln(1 - HARD^2) + 1` to `ln(1 - HARD^2) -
+/// quintic(-1)`, 77/60 less.
 fn quintic_refine(
     plan: &Fft2,
     qm: &crate::prepared::MbData,
@@ -892,27 +896,35 @@ fn quintic_refine(
 ) {
     let shape = (plan.h, plan.w);
     let (fq, fs) = (qm.high_spectra(plan), sm.high_spectra(plan));
-    let coef = [-0.25f32, 0.2];
-    // 27/60 = cubic(-1) - quintic(-1), rounded up.
-    let shift = (0.45f64 + 1e-6) as f32;
-    let mut err =
-        0.25 * fft_error(shape, qm.norms[3], sm.norms[3]) + 0.2 * fft_error(shape, qm.norms[4], sm.norms[4]);
+    let exact_coef = [-0.5f64, 1.0 / 3.0, -0.25, 0.2];
+    let coef = exact_coef.map(|c| c as f32);
+    // 77/60 = -1 - quintic(-1), rounded up.
+    let shift = (77.0f64 / 60.0 + 1e-6) as f32;
+    // FFT error, and what rounding the coefficients to f32 can take from the bound (|sum x^k y^k| is at
+    // most the product of the norms).
+    let mut err = 0.0;
+    for k in 0..4 {
+        let (nq, ns) = (qm.norms[k + 1], sm.norms[k + 1]);
+        err += exact_coef[k].abs() * fft_error(shape, nq, ns)
+            + (f64::from(coef[k]) - exact_coef[k]).abs() * nq * ns;
+    }
     if hard.is_some() {
         let (hq, hs) = (qm.hard_norms, sm.hard_norms);
         err += f64::from(shift) * (fft_error(shape, hq[0], hs[1]) + fft_error(shape, hq[1], hs[0]));
     }
     let add = 2.0 * err / std::f64::consts::LN_2;
     let h = plan.h;
-    let dot = |a: Complex<f32>, b: Complex<f32>| a.re * b.re + a.im * b.im;
-    let cross = |a: Complex<f32>, b: Complex<f32>| a.re * b.im - a.im * b.re;
     let fill = |fx: usize, col: &mut [Complex<f32>]| {
         let c = fx * h..(fx + 1) * h;
-        let (a4, a5, b4, b5) = (&fq[0][c.clone()], &fq[1][c.clone()], &fs[0][c.clone()], &fs[1][c.clone()]);
+        let a: [&[Complex<f32>]; 4] = std::array::from_fn(|k| &fq[k][c.clone()]);
+        let b: [&[Complex<f32>]; 4] = std::array::from_fn(|k| &fs[k][c.clone()]);
         for (i, p) in col.iter_mut().enumerate().take(h) {
-            *p = Complex::new(
-                coef[0] * dot(a4[i], b4[i]) + coef[1] * dot(a5[i], b5[i]),
-                coef[0] * cross(a4[i], b4[i]) + coef[1] * cross(a5[i], b5[i]),
-            );
+            let (mut re, mut im) = (0.0, 0.0);
+            for k in 0..4 {
+                re += coef[k] * dot(a[k][i], b[k][i]);
+                im += coef[k] * cross(a[k][i], b[k][i]);
+            }
+            *p = Complex::new(re, im);
         }
         if let Some((hq, hs)) = &hard {
             let (o, f) = (&hq[0][c.clone()], &hq[1][c.clone()]);
@@ -1060,7 +1072,7 @@ mod tests {
     fn hard_mismatches_keep_the_mb_bound_a_bound() {
         // The query matches two places of the stored grid: A exactly but for three hard cells of the
         // opposite sign, B with its hard cells right but eight strong (p = 0.97) cells flipped. A scores
-        // a little higher, B's bound is higher (the cubic is loose on strong mismatches), so B is
+        // a little higher, B's bound is higher (the bound is loose on strong mismatches), so B is
         // evaluated first and A must survive on its bound: one that over-credited the hard mismatches
         // would let B hide A.
         let n = 16;
