@@ -2,7 +2,6 @@
 //! column-major layout (`w / 2 + 1` columns of `h` complex values) so that the column transforms work on
 //! contiguous memory. Plans are cached per shape.
 //!
-//!
 //! The inverse transform can stop half way: after the column transforms ([`Fft2::inverse_columns`], which
 //! also takes the spectrum product column by column, in cache) each row's spectrum is known, and
 //! Parseval's theorem bounds the largest value the row can hold before it is inverted, so a search can
@@ -202,7 +201,8 @@ impl Fft2 {
     }
 }
 
-/// Sets a reused buffer's length, zeroing only when it grows.
+/// Sets a reused buffer's length; its values are zeroed only when the length changes (callers overwrite
+/// what they read).
 fn resize<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
     if v.len() != n {
         v.clear();
@@ -281,7 +281,7 @@ mod tests {
 
     #[test]
     fn correlation_matches_direct_sum() {
-        // Shapes with no split (h = 8, 6), one (h = 16) and three (h = 64) splits, even and odd (9) widths.
+        // Heights 8, 6, 16 and 64; even widths and an odd one (9).
         for (hq, wq, hs, ws) in [(3, 4, 5, 2), (7, 3, 10, 9), (30, 20, 33, 17), (5, 1, 1, 6), (4, 5, 6, 5)] {
             let q = image(hq * wq, 1);
             let s = image(hs * ws, 2);

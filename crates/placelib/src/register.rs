@@ -559,7 +559,7 @@ impl Bounds<'_> {
         lazy.ready[ky.rem_euclid(lazy.ready.len() as i64) as usize]
     }
 
-    /// The shift with the highest bound among the inverted rows (inverting the most promising class of
+    /// The shift with the highest bound among the inverted rows (inverting the most promising tile of
     /// rows first), and that bound.
     fn top(&mut self, ((ky0, ky1), (kx0, kx1)): ((i64, i64), (i64, i64))) -> ((i64, i64), f64) {
         let Some(lazy) = self.corr.as_mut() else {
@@ -584,7 +584,7 @@ impl Bounds<'_> {
         (at, f64::from(best) * self.scale + self.add)
     }
 
-    /// Inverts every row class that can hold a bound of at least `floor`.
+    /// Inverts every row that can hold a bound of at least `floor`.
     fn ensure(&mut self, floor: f64) {
         if let Some(lazy) = self.corr.as_mut() {
             lazy.ensure(floor);
@@ -632,8 +632,9 @@ impl Bounds<'_> {
 /// Branch and bound over crop shifts: every bound is at least the exact score; `exact(ky, kx, floor)`
 /// evaluates one crop shift exactly, or returns `None` when it can show the score is below `floor` (the
 /// first shift, evaluated to find a floor, gets `None`). `refine(todo, floor)` may tighten the bounds of
-/// the shifts left to evaluate, and drop those that fall below `floor`. Shifts are evaluated by decreasing bound while the bound can still reach the best
-/// exact score found (ties included, since the tie-break may prefer them).
+/// the shifts left to evaluate, and drop those that fall below `floor`. Shifts are evaluated by
+/// decreasing bound while the bound can still reach the best exact score found (ties included, since
+/// the tie-break may prefer them).
 fn search(
     d: &Domain,
     pair: &CropPair,
