@@ -203,7 +203,7 @@ impl Fft2 {
 
 /// Sets a reused buffer's length; its values are zeroed only when the length changes (callers overwrite
 /// what they read).
-fn resize<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
+pub(crate) fn resize<T: Copy + Default>(v: &mut Vec<T>, n: usize) {
     if v.len() != n {
         v.clear();
         v.resize(n, T::default());
@@ -247,15 +247,8 @@ mod tests {
 
     /// Pseudo-random small integers, as the ternary images are.
     fn image(n: usize, seed: u64) -> Vec<f32> {
-        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                (x % 3) as f32 - 1.0
-            })
-            .collect()
+        let mut x = crate::testgrids::Xorshift::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        (0..n).map(|_| (x.next_u64() % 3) as f32 - 1.0).collect()
     }
 
     /// The linear correlation `sum q(i, j) s(i + ky, j + kx)` by its definition.

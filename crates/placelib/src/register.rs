@@ -257,15 +257,21 @@ static TANGENTS: std::sync::LazyLock<[(f64, f64); 16]> = std::sync::LazyLock::ne
     })
 });
 
-/// An upper bound of the MB cell metric, without `log2`: the exponent of `v = S L + (1 - S)(1 - L)`
-/// plus the tangent of its mantissa's bucket. Within `7e-4` of `F` when `v` is a normal number; about
-/// -1022 where `F` is minus infinity (`v = 0`). [`mb_upper_at`] sums the same per cell.
-#[cfg(test)]
-pub(crate) fn mb_upper(s: f64, l: f64) -> f64 {
+/// An upper bound of the MB cell metric `F(s, l)`, without `log2`: 0 where a cell is unknown, minus
+/// infinity (which is then `F` itself) where `v = S L + (1 - S)(1 - L)` is 0, that is where a certain cell
+/// meets its certain opposite, else the exponent of `v` plus the tangent of its mantissa's bucket,
+/// within `7e-4` of `F` when `v` is a normal number.
+#[inline]
+fn mb_cell_upper(tangents: &[(f64, f64); 16], s: f64, l: f64) -> f64 {
     if s == 0.5 || l == 0.5 {
         return 0.0;
     }
-    log2_upper(&TANGENTS, s * l + (1.0 - s) * (1.0 - l)) + 1.0
+    // The same expression as the metric's, so the same `v`.
+    let v = s * l + (1.0 - s) * (1.0 - l);
+    if v == 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    log2_upper(tangents, v) + 1.0
 }
 
 /// `log2(v) <= e + a + b m` for `v = m 2^e`, `m` in `[1, 2)`, with the tangent of `m`'s bucket.
@@ -278,7 +284,7 @@ fn log2_upper(tangents: &[(f64, f64); 16], v: f64) -> f64 {
     e + a + b * m
 }
 
-/// An upper bound of the MB score at one shift: [`mb_upper`] summed over the overlap, plus a margin for
+/// An upper bound of the MB score at one shift: [`mb_cell_upper`] summed over the overlap, plus a margin for
 /// the rounding of this sum, of the tangents and of the reference's own sum; minus infinity, which is
 /// then the exact score, when a certain cell meets its certain opposite (`v = 0` exactly).
 pub(crate) fn mb_upper_at(
@@ -293,16 +299,11 @@ pub(crate) fn mb_upper_at(
     let tangents = &*TANGENTS;
     for (a, b) in overlap_rows(q, (rq, cq), s, (rs, cs), dx, dy) {
         for (&x, &y) in a.iter().zip(b) {
-            if x == 0.5 || y == 0.5 {
-                continue;
+            let u = mb_cell_upper(tangents, x, y);
+            if u == f64::NEG_INFINITY {
+                // F = log2(0) + 1 for that cell, and no cell scores +inf: the exact score.
+                return u;
             }
-            // The same expression as the metric's, so the same `v`; it is 0 exactly when a certain cell
-            // meets its certain opposite, and then F = log2(0) + 1 = -inf (and no cell scores +inf).
-            let v = x * y + (1.0 - x) * (1.0 - y);
-            if v == 0.0 {
-                return f64::NEG_INFINITY;
-            }
-            let u = log2_upper(tangents, v) + 1.0;
             sum += u;
             abs += u.abs();
         }
@@ -490,10 +491,7 @@ impl<'a> Lazy<'a> {
             let iy = ky.rem_euclid(h as i64) as usize;
             row_bound[iy] = all[iy] * scale + add;
         }
-        if out.len() != h * w {
-            out.clear();
-            out.resize(h * w, 0.0);
-        }
+        crate::fft2::resize(out, h * w);
         Self { plan, spec, out, row_bound, ready: vec![false; h] }
     }
 
@@ -534,6 +532,11 @@ impl<'a> Lazy<'a> {
 }
 
 impl Bounds<'_> {
+    /// No correlation: the crops do not overlap, and every bound is 0.
+    fn none() -> Self {
+        Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 }
+    }
+
     /// The row segments of `corr` holding crop row `ky`, columns `kx0..=kx1`: `(first kx, values)`.
     fn segments(&self, ky: i64, kx0: i64, kx1: i64) -> [(i64, std::ops::Range<usize>); 2] {
         let iy = if ky < 0 { ky + self.h } else { ky };
@@ -736,13 +739,7 @@ fn lps_fast(
         Some(sum as f64)
     };
     if pair.ranges(d).is_none() {
-        return search(
-            d,
-            &pair,
-            &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 },
-            exact,
-            |_, _| {},
-        );
+        return search(d, &pair, &mut Bounds::none(), exact, |_, _| {});
     }
     let shape = pick_shape(ql.rect, sl.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -788,13 +785,7 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         Some(score_at(&metric, &qm.p, qd, &sm.p, sd, kx, ky))
     };
     if pair.ranges(d).is_none() {
-        return search(
-            d,
-            &pair,
-            &mut Bounds { corr: None, h: 1, w: 1, scale: 0.0, add: 0.0 },
-            exact,
-            |_, _| {},
-        );
+        return search(d, &pair, &mut Bounds::none(), exact, |_, _| {});
     }
     let shape = pick_shape(qm.rect, sm.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -810,8 +801,7 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
         let kappa = (1.0 - crate::prepared::HARD * crate::prepared::HARD).ln() + 1.0;
         // Rounded up, so the bound stays a bound.
         let kappa = (kappa + 1e-6) as f32;
-        let (hq, hs) = (qm.hard_norms, sm.hard_norms);
-        err += f64::from(kappa.abs()) * (fft_error(shape, hq[0], hs[1]) + fft_error(shape, hq[1], hs[0]));
+        err += f64::from(kappa.abs()) * hard_pairs_error(shape, &qm, &sm);
         (qm.hard_spectra(&plan), sm.hard_spectra(&plan), kappa)
     });
     let err = err / ln2;
@@ -827,13 +817,7 @@ fn mb_fast(q: &PreparedGrid, s: &PreparedGrid, d: &Domain, shape: Option<(usize,
                 *p = x.conj() * y;
             }
             if let Some((hq, hs, kappa)) = &hard {
-                // Hard occupied in the query against hard free in the stored grid, and the reverse.
-                let (o, f) = (&hq[0][c.clone()], &hq[1][c.clone()]);
-                let (so, sf) = (&hs[0][c.clone()], &hs[1][c]);
-                for (i, p) in col.iter_mut().enumerate().take(hh) {
-                    p.re += kappa * (dot(o[i], sf[i]) + dot(f[i], so[i]));
-                    p.im += kappa * (cross(o[i], sf[i]) + cross(f[i], so[i]));
-                }
+                add_hard_pairs(col, c, hq, hs, *kappa);
             }
         };
         let (h, w) = (plan.h as i64, plan.w as i64);
@@ -873,6 +857,33 @@ fn quintic_min_candidates() -> usize {
     QUINTIC_MIN_CANDIDATES
 }
 
+/// Adds `coef` times the correlation spectrum of hard opposite-sign pairs (hard occupied in the query
+/// against hard free in the stored grid, and the reverse) to one column, `c`, of a spectrum.
+fn add_hard_pairs(
+    col: &mut [Complex<f32>],
+    c: std::ops::Range<usize>,
+    hq: &[Vec<Complex<f32>>; 2],
+    hs: &[Vec<Complex<f32>>; 2],
+    coef: f32,
+) {
+    let (o, f) = (&hq[0][c.clone()], &hq[1][c.clone()]);
+    let (so, sf) = (&hs[0][c.clone()], &hs[1][c]);
+    for (i, p) in col.iter_mut().enumerate().take(o.len()) {
+        p.re += coef * (dot(o[i], sf[i]) + dot(f[i], so[i]));
+        p.im += coef * (cross(o[i], sf[i]) + cross(f[i], so[i]));
+    }
+}
+
+/// The FFT error of the hard opposite-sign pairs' correlation (per unit of its coefficient).
+fn hard_pairs_error(
+    shape: (usize, usize),
+    qm: &crate::prepared::MbData,
+    sm: &crate::prepared::MbData,
+) -> f64 {
+    let (hq, hs) = (qm.hard_norms, sm.hard_norms);
+    fft_error(shape, hq[0], hs[1]) + fft_error(shape, hq[1], hs[0])
+}
+
 type HardSpectra = (std::sync::Arc<[Vec<Complex<f32>>; 2]>, std::sync::Arc<[Vec<Complex<f32>>; 2]>);
 
 thread_local! {
@@ -910,8 +921,7 @@ fn quintic_refine(
             + (f64::from(coef[k]) - exact_coef[k]).abs() * nq * ns;
     }
     if hard.is_some() {
-        let (hq, hs) = (qm.hard_norms, sm.hard_norms);
-        err += f64::from(shift) * (fft_error(shape, hq[0], hs[1]) + fft_error(shape, hq[1], hs[0]));
+        err += f64::from(shift) * hard_pairs_error(shape, qm, sm);
     }
     let add = 2.0 * err / std::f64::consts::LN_2;
     let h = plan.h;
@@ -928,12 +938,7 @@ fn quintic_refine(
             *p = Complex::new(re, im);
         }
         if let Some((hq, hs)) = &hard {
-            let (o, f) = (&hq[0][c.clone()], &hq[1][c.clone()]);
-            let (so, sf) = (&hs[0][c.clone()], &hs[1][c]);
-            for (i, p) in col.iter_mut().enumerate().take(h) {
-                p.re += shift * (dot(o[i], sf[i]) + dot(f[i], so[i]));
-                p.im += shift * (cross(o[i], sf[i]) + cross(f[i], so[i]));
-            }
+            add_hard_pairs(col, c, hq, hs, shift);
         }
     };
     QUINTIC.with(|b| {
@@ -945,10 +950,7 @@ fn quintic_refine(
         for &(_, ky, _) in todo.iter() {
             rows[index(ky, h)] = true;
         }
-        if out.len() != h * plan.w {
-            out.clear();
-            out.resize(h * plan.w, 0.0);
-        }
+        crate::fft2::resize(out, h * plan.w);
         plan.inverse_rows(spec, &rows, out);
         for t in todo.iter_mut() {
             t.0 += f64::from(out[index(t.1, h) * plan.w + index(t.2, plan.w)]) * scale + add;
@@ -1034,7 +1036,7 @@ pub(crate) fn register_query(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testgrids::synthetic_pair;
+    use crate::testgrids::{synthetic_pair, Xorshift};
 
     thread_local! {
         /// Correlation rows inverted by this thread.
@@ -1047,19 +1049,17 @@ mod tests {
     fn the_mb_cell_bound_is_above_and_close() {
         let m = Metric::Mb;
         let mut probs: Vec<f64> = vec![0.0, 1.0, 0.5, 1e-300, 1.0 - 1e-16, 5e-324, 0.25, 0.75, 1.0 / 3.0];
-        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut x = Xorshift::new(0x2545_f491_4f6c_dd1d);
         for _ in 0..2000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            let bits = x.next_u64();
+            let u = (bits >> 11) as f64 / (1u64 << 53) as f64;
             // Uniform, and crowding 0 and 1 as saturated grids do.
-            probs.push(if x.is_multiple_of(2) { u } else { u.powi(8) });
+            probs.push(if bits.is_multiple_of(2) { u } else { u.powi(8) });
             probs.push(1.0 - u.powi(12));
         }
         for &a in &probs {
             for &b in probs.iter().step_by(7) {
-                let (f, up) = (m.cell(a, b), mb_upper(a, b));
+                let (f, up) = (m.cell(a, b), mb_cell_upper(&TANGENTS, a, b));
                 assert!(up >= f, "F({a}, {b}) = {f} > {up}");
                 let v = a * b + (1.0 - a) * (1.0 - b);
                 if v.is_normal() {
@@ -1077,12 +1077,9 @@ mod tests {
         // evaluated first and A must survive on its bound: one that over-credited the hard mismatches
         // would let B hide A.
         let n = 16;
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut x = Xorshift::new(0x9e37_79b9_7f4a_7c15);
         let mut soft = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            if x.is_multiple_of(2) {
+            if x.next_u64().is_multiple_of(2) {
                 0.2
             } else {
                 0.8
@@ -1126,13 +1123,8 @@ mod tests {
     #[test]
     fn the_quintic_mb_bound_keeps_the_answer() {
         // Random grids with soft, hard, certain and unknown cells, the quintic bound taken every time.
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut x = Xorshift::new(0x2545_f491_4f6c_dd1d);
+        let mut next = move || x.next_u64();
         for _ in 0..60 {
             let (rq, cq, rs, cs) = (
                 1 + (next() % 14) as usize,

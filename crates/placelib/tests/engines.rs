@@ -1,6 +1,7 @@
 //! The fast engines against the naive reference, on random grids, and the shift round trip.
 
 use evgrid::{build_grid, EvidenceGrid, GridConfig, GridGeometry};
+use placelib::testgrids::Xorshift;
 use placelib::{register, register_naive, Engine, Metric, PlaceLibrary, RecognizeConfig, SearchOptions};
 use proptest::prelude::*;
 use sonar_sim::{office, simulate_case, SimConfig};
@@ -9,24 +10,20 @@ use sonar_sim::{office, simulate_case, SimConfig};
 /// anything.
 fn grid_strategy(max_side: usize) -> impl Strategy<Value = EvidenceGrid> {
     (1..=max_side, 1..=max_side, any::<u64>(), 0u8..4).prop_map(|(rows, cols, seed, style)| {
-        let mut x = seed | 1;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut x = Xorshift::new(seed);
         let p: Vec<f64> = (0..rows * cols)
             .map(|_| {
-                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
-                match (style, next() % 8) {
+                let u = x.uniform();
+                match (style, x.next_u64() % 8) {
                     (_, 0) | (_, 1) => 0.5,
                     (1, 2) => 0.0,
                     (1, 3) => 1.0,
                     // Near-certain ("hard") cells, as a wide clamp leaves them.
                     (1, 4) => 1e-3 * u,
                     (1, 5) => 1.0 - 1e-3 * u,
-                    (2, _) => [0.2, 0.33, 1.0 / 3.0, 0.34, 0.66, 2.0 / 3.0, 0.67, 0.9][(next() % 8) as usize],
+                    (2, _) => {
+                        [0.2, 0.33, 1.0 / 3.0, 0.34, 0.66, 2.0 / 3.0, 0.67, 0.9][(x.next_u64() % 8) as usize]
+                    }
                     (3, _) => 0.12 + 0.85 * u,
                     _ => u,
                 }
@@ -45,14 +42,11 @@ fn peaked_pair(max_side: usize) -> impl Strategy<Value = (EvidenceGrid, Evidence
         (1..=rows, 1..=cols).prop_flat_map(move |(qr, qc)| {
             let s = s.clone();
             (0..=rows - qr, 0..=cols - qc).prop_map(move |(r0, c0)| {
-                let mut x = seed | 1;
+                let mut x = Xorshift::new(seed);
                 let p = s.probabilities();
                 let cells: Vec<f64> = (0..qr * qc)
                     .map(|i| {
-                        x ^= x << 13;
-                        x ^= x >> 7;
-                        x ^= x << 17;
-                        let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                        let u = x.uniform();
                         if u < noise {
                             1.0 - u / noise
                         } else {
