@@ -99,7 +99,7 @@ fn simulate_writes_logs_that_read_back() {
     assert_eq!(manifest["cases"].as_array().map(Vec::len), Some(4));
     assert_eq!(manifest["config"]["strategy"]["strategy"], "line");
     let bytes = std::fs::read(out.join("e-001.mcap")).unwrap_or_default();
-    let log = sonar_sim::log::read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    let log = sensorlog::bag::read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(log.scans.len(), 45);
     assert_eq!(log.metadata.get("place").map(String::as_str), Some("e"));
 }

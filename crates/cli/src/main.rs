@@ -5,6 +5,7 @@
 
 mod args;
 mod commands;
+mod draw;
 mod experiment;
 mod fsio;
 mod progress;

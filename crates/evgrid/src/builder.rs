@@ -10,8 +10,8 @@ use crate::error::{invalid, GridError, Result};
 use crate::grid::{check_dims, EvidenceGrid, GridGeometry};
 use crate::model::{Beam, InverseSensorModel, LaserBeamModel, SonarConeModel};
 use crate::prob::Clamp;
+use sensorlog::{Pose2, Scan, SensorKind, Vec2};
 use serde::{Deserialize, Serialize};
-use sonar_sim::{Pose2, Scan, SensorKind, Vec2};
 
 /// Which cells a grid covers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

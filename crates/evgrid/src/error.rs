@@ -85,9 +85,9 @@ pub enum GridError {
     /// A binary grid shorter than its header says.
     #[error("binary grid truncated: {0}")]
     Truncated(String),
-    /// Writing MCAP failed.
-    #[error("MCAP: {0}")]
-    Mcap(String),
+    /// Writing a file format of `sensorlog` failed.
+    #[error(transparent)]
+    Sensor(#[from] sensorlog::LogError),
     /// No scans to build from.
     #[error("no scans to build a grid from")]
     NoScans,

@@ -2,7 +2,7 @@
 
 use crate::error::{invalid, GridError, Result};
 use crate::prob::{Clamp, LogOdds, Probability};
-use sonar_sim::Vec2;
+use sensorlog::Vec2;
 
 /// Largest grid accepted anywhere (64 Mi cells, 256 MiB of f32), checked before allocating.
 pub const MAX_CELLS: u64 = 64 * 1024 * 1024;

@@ -7,8 +7,8 @@
 //!   `l += logit(p_reading) - logit(prior)` with clamping ([`Clamp`], OctoMap's -2.0 / 3.5 by default).
 //!   The API speaks [`Probability`]; [`LogOdds`] is a separate type.
 //! - [`InverseSensorModel`] with [`SonarConeModel`] and [`LaserBeamModel`], apart from the grid.
-//! - [`build_grid`]: fuses a case's [`sonar_sim::Scan`]s in the case's start frame.
-//! - [`io`]: the grid JSON format (version 1) and a checksummed binary form; [`export`]: PNG, ROS map and
+//! - [`build_grid`]: fuses a case's [`sensorlog::Scan`]s in the case's start frame.
+//! - [`io`]: the grid JSON format (version 1) and a checksummed binary form; [`export`]: ROS map and
 //!   MCAP `nav_msgs/msg/OccupancyGrid`.
 //!
 //! It knows nothing of places or matching (that is `placelib`).
@@ -21,7 +21,7 @@
 //! let case = simulate_case(&world, world.place_index("a")?, &SimConfig::default(), 1, 0)?;
 //! let grid = build_grid(&case.scans, &GridConfig::default())?;
 //! // The robot stood at the origin of the grid's frame, in free space.
-//! let (r, c) = grid.geometry().cell_at(sonar_sim::Vec2::new(0.3, 0.0)).expect("inside");
+//! let (r, c) = grid.geometry().cell_at(sensorlog::Vec2::new(0.3, 0.0)).expect("inside");
 //! assert!(grid.probability(r, c).get() < 1.0 / 3.0);
 //! let text = evgrid::io::to_json(&grid, &Default::default());
 //! let (back, _) = evgrid::io::from_json(&text)?;

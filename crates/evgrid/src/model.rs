@@ -14,8 +14,8 @@
 use crate::error::{invalid, Result};
 use crate::grid::GridGeometry;
 use crate::prob::{LogOdds, Probability};
+use sensorlog::Vec2;
 use serde::{Deserialize, Serialize};
-use sonar_sim::Vec2;
 
 /// One beam in the grid's frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -178,7 +178,7 @@ impl InverseSensorModel for SonarConeModel {
         }
         for k in 0..4 {
             let a = k as f64 * std::f64::consts::FRAC_PI_2;
-            if sonar_sim::geom::wrap_angle(a - beam.heading_rad).abs() <= half {
+            if sensorlog::wrap_angle(a - beam.heading_rad).abs() <= half {
                 pts.push(beam.origin + Vec2::from_angle(a) * reach);
             }
         }
@@ -404,7 +404,7 @@ mod tests {
             let mut bad = None;
             m.evidence(&b, &g, &mut |row, col, _| {
                 let v = g.cell_center(row, col) - b.origin;
-                let ang = sonar_sim::geom::wrap_angle(v.y.atan2(v.x) - h).abs();
+                let ang = sensorlog::wrap_angle(v.y.atan2(v.x) - h).abs();
                 if v.norm() > r + m.arc_tolerance_m + 1e-9 || ang > half + 1e-9 {
                     bad = Some((row, col));
                 }

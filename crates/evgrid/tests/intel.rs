@@ -1,8 +1,8 @@
 //! A grid from a window of the real Intel Research Lab log (../shared/data/carmen).
 
 use evgrid::{build_grid, GridConfig};
-use sonar_sim::carmen::parse_carmen;
-use sonar_sim::Vec2;
+use sensorlog::carmen::parse_carmen;
+use sensorlog::Vec2;
 use std::path::PathBuf;
 
 #[test]

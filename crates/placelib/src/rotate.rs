@@ -3,7 +3,7 @@
 
 use crate::error::Result;
 use evgrid::{EvidenceGrid, GridGeometry};
-use sonar_sim::Vec2;
+use sensorlog::Vec2;
 
 /// The grid rotated by `angle_rad` (counter-clockwise) about the point (0, 0) of its frame, on the same
 /// cell lattice; cells that come from outside the input are unknown.

@@ -1,9 +1,13 @@
 //! Library bytes and grid files on mutated valid input: errors, never panics, and a library that loads
 //! after a mutation is one whose checksum still matched (so only the trailing bytes changed).
 
+#[path = "../../../tests/support/mutate.rs"]
+mod support;
+
 use evgrid::{EvidenceGrid, GridGeometry};
 use placelib::PlaceLibrary;
 use proptest::prelude::*;
+use support::{assert_one_line, mutate};
 
 fn lib_bytes() -> Vec<u8> {
     let g = GridGeometry { rows: 4, cols: 5, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
@@ -16,23 +20,6 @@ fn lib_bytes() -> Vec<u8> {
     lib.to_bytes()
 }
 
-fn mutate(mut b: Vec<u8>, ops: &[(u8, usize, u8)]) -> Vec<u8> {
-    for &(op, at, v) in ops {
-        if b.is_empty() {
-            b.push(v);
-            continue;
-        }
-        let i = at % b.len();
-        match op % 4 {
-            0 => b[i] ^= 1 << (v % 8),
-            1 => b.truncate(i),
-            2 => b.insert(i, v),
-            _ => b[i] = v,
-        }
-    }
-    b
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(500))]
 
@@ -40,9 +27,10 @@ proptest! {
     fn library_bytes(ops in prop::collection::vec((any::<u8>(), any::<usize>(), any::<u8>()), 1..5)) {
         let good = lib_bytes();
         let b = mutate(good.clone(), &ops);
-        if let Ok(l) = PlaceLibrary::from_bytes(&b) {
+        match PlaceLibrary::from_bytes(&b) {
             // Only a mutation that leaves the bytes as they were can load.
-            prop_assert_eq!(l.to_bytes(), good);
+            Ok(l) => prop_assert_eq!(l.to_bytes(), good),
+            Err(e) => assert_one_line(&e.to_string(), ""),
         }
     }
 
@@ -51,8 +39,12 @@ proptest! {
         let g = GridGeometry { rows: 3, cols: 2, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
         let grid = EvidenceGrid::from_probabilities(g, &[0.5, 0.1, 0.9, 0.3, 0.7, 0.5]).unwrap_or_else(|e| panic!("{e}"));
         let base = if json { evgrid::io::to_json(&grid, &Default::default()).into_bytes() } else { evgrid::io::to_binary(&grid) };
-        if let Ok((g2, _)) = evgrid::io::from_bytes(&mutate(base, &ops)) {
-            prop_assert!(g2.probabilities().iter().all(|p| (0.0..=1.0).contains(p)));
+        match evgrid::io::from_bytes(&mutate(base, &ops)) {
+            Ok((g2, _)) => {
+                prop_assert_eq!(g2.probabilities().len(), g2.rows() * g2.cols());
+                prop_assert!(g2.probabilities().iter().all(|p| (0.0..=1.0).contains(p)));
+            }
+            Err(e) => assert_one_line(&e.to_string(), ""),
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-/// Everything that can go wrong while building worlds, simulating or reading and writing logs.
+/// Everything that can go wrong while building worlds or simulating.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SimError {
@@ -44,24 +44,6 @@ pub enum SimError {
         /// How many poses were tried.
         attempts: usize,
     },
-    /// A map_server YAML file that cannot be understood.
-    #[error("map file {path}: line {line}: {reason}")]
-    MapYaml {
-        /// The file.
-        path: PathBuf,
-        /// 1-based line (0 when the problem is not on one line).
-        line: usize,
-        /// What is wrong.
-        reason: String,
-    },
-    /// An image that cannot be decoded or has the wrong shape.
-    #[error("image {path}: {reason}")]
-    Image {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        reason: String,
-    },
     /// A file that could not be read or written.
     #[error("{path}: {source}")]
     Io {
@@ -70,34 +52,9 @@ pub enum SimError {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// An MCAP file that could not be written or read.
-    #[error("MCAP: {0}")]
-    Mcap(String),
-    /// A CDR message that is malformed.
-    #[error("CDR message on {topic}: {reason}")]
-    Cdr {
-        /// The topic the message came from.
-        topic: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// A malformed CARMEN log line (line 0: the file as a whole).
-    #[error("CARMEN log line {line}: {reason}")]
-    Carmen {
-        /// 1-based line number.
-        line: usize,
-        /// What is wrong.
-        reason: String,
-    },
-    /// A log that decodes but does not make sense as a sensor log.
-    #[error("sensor log: {0}")]
-    Log(String),
-}
-
-impl From<mcap::McapError> for SimError {
-    fn from(e: mcap::McapError) -> Self {
-        SimError::Mcap(e.to_string())
-    }
+    /// Sensor data or a map file that cannot be read (from [`sensorlog`]).
+    #[error(transparent)]
+    Sensor(#[from] sensorlog::LogError),
 }
 
 /// Shorthand for results of this crate.

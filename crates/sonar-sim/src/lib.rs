@@ -9,11 +9,10 @@
 //! - [`sonar`]: the ring, specular reflection and pluggable range noise.
 //! - [`strategy`]: the paper's sensing strategies and the simulation of whole cases, reproducible from a
 //!   seed whatever the thread count.
-//! - [`log`]: sensor logs as ROS 2 MCAP files, written and read back into [`Scan`]s; [`cdr`] is the one
-//!   CDR encoder of the workspace; [`carmen`] reads real CARMEN laser logs into scans.
 //!
-//! What it does not do: evidence grids (the `evgrid` crate consumes [`Scan`]s) and anything about
-//! recognising places.
+//! Cases come out as [`sensorlog::Scan`]s, in the case's start frame. What it does not do: sensor log
+//! files (the `sensorlog` crate writes and reads them), pictures (the CLI draws them), evidence grids
+//! (`evgrid`) and anything about recognising places.
 //!
 //! ```
 //! use sonar_sim::{office, simulate_case, SimConfig};
@@ -29,20 +28,13 @@
 //! ```
 #![warn(missing_docs)]
 
-pub mod carmen;
-pub mod cdr;
 mod error;
 pub mod geom;
-pub mod log;
-pub mod render;
-mod scan;
 pub mod sonar;
 pub mod strategy;
 pub mod world;
 
 pub use error::{Result, SimError};
-pub use geom::{Pose2, Vec2};
-pub use scan::{RangeReading, Scan, SensorKind};
 pub use sonar::{NoiseModel, RangeNoise, SonarConfig, SpecularMode};
 pub use strategy::{case_poses, simulate_case, Case, SensingStrategy, SimConfig};
 pub use world::{building, four_rooms, office, world_by_name, Place, RayCaster, World};

@@ -14,11 +14,11 @@
 //! paper's relative error `z = z* (1 + error u)`, `u ~ U(-1, 1)`, applied before clamping and quantising.
 
 use crate::error::{invalid, Result};
-use crate::geom::{Pose2, Vec2};
-use crate::scan::{RangeReading, Scan, SensorKind};
 use crate::world::RayCaster;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use sensorlog::{Pose2, Vec2};
+use sensorlog::{RangeReading, Scan, SensorKind};
 use serde::{Deserialize, Serialize};
 
 /// The random generator used per simulated case.

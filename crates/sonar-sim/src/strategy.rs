@@ -6,11 +6,11 @@
 //! odometry and the compass.
 
 use crate::error::{invalid, Result};
-use crate::geom::{Pose2, Vec2};
-use crate::scan::Scan;
 use crate::sonar::{fire_ring, CaseRng, NoiseModel, SonarConfig};
 use crate::world::World;
 use rand::{Rng, SeedableRng};
+use sensorlog::Scan;
+use sensorlog::{Pose2, Vec2};
 use serde::{Deserialize, Serialize};
 
 /// How the robot moves while it senses one case.
@@ -358,7 +358,6 @@ pub fn simulate_case(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::write_log_bytes;
     use crate::world::{four_rooms, office};
 
     fn cfg(strategy: SensingStrategy) -> SimConfig {
@@ -422,15 +421,14 @@ mod tests {
     fn same_seed_same_log_other_seed_other_log() {
         let w = four_rooms(false);
         let c = cfg(SensingStrategy::one_position());
-        let a = ok(write_log_bytes(&ok(simulate_case(&w, 1, &c, 11, 2)).scans, Default::default()));
-        let b = ok(write_log_bytes(&ok(simulate_case(&w, 1, &c, 11, 2)).scans, Default::default()));
-        let other = ok(write_log_bytes(&ok(simulate_case(&w, 1, &c, 12, 2)).scans, Default::default()));
+        let a = ok(simulate_case(&w, 1, &c, 11, 2));
+        let b = ok(simulate_case(&w, 1, &c, 11, 2));
+        let other = ok(simulate_case(&w, 1, &c, 12, 2));
         assert_eq!(a, b);
-        assert_ne!(a, other);
+        assert_ne!(a.scans, other.scans);
         // Cases are independent streams: simulating case 3 first does not change case 2.
-        let _ = ok(simulate_case(&w, 1, &c, 11, 3));
-        let again = ok(write_log_bytes(&ok(simulate_case(&w, 1, &c, 11, 2)).scans, Default::default()));
-        assert_eq!(a, again);
+        assert_ne!(ok(simulate_case(&w, 1, &c, 11, 3)).scans, a.scans);
+        assert_eq!(ok(simulate_case(&w, 1, &c, 11, 2)), a);
     }
 
     #[test]

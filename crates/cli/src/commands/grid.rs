@@ -25,7 +25,7 @@ pub fn run(a: GridArgs) -> Result<()> {
     let cfg = grid_config(&a.grid)?;
     check_parent(&a.out)?;
     let bytes = std::fs::read(&a.log).with_context(|| format!("reading log {}", a.log.display()))?;
-    let log = sonar_sim::log::read_log(&bytes).with_context(|| format!("reading log {}", a.log.display()))?;
+    let log = sensorlog::bag::read_log(&bytes).with_context(|| format!("reading log {}", a.log.display()))?;
     let total = log.scans.len();
     if total == 0 {
         bail!("log {} holds no scans", a.log.display());
@@ -42,7 +42,7 @@ pub fn run(a: GridArgs) -> Result<()> {
         None => selected,
         Some(r) => {
             let (s, e) = parse_range::<f64>(r, "--time")?;
-            let secs = |x: &sonar_sim::Scan| (x.stamp_ns - t0) as f64 * 1e-9;
+            let secs = |x: &sensorlog::Scan| (x.stamp_ns - t0) as f64 * 1e-9;
             selected
                 .into_iter()
                 .filter(|x| s.is_none_or(|s| secs(x) >= s) && e.is_none_or(|e| secs(x) < e))

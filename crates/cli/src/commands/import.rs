@@ -10,13 +10,13 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
         ImportCommand::Carmen(a) => {
             check_parent(&a.out)?;
             let bytes = std::fs::read(&a.log).with_context(|| format!("reading {}", a.log.display()))?;
-            let log = sonar_sim::carmen::parse_carmen(&bytes, a.max_range)
+            let log = sensorlog::carmen::parse_carmen(&bytes, a.max_range)
                 .with_context(|| format!("reading CARMEN log {}", a.log.display()))?;
             let mut md = BTreeMap::new();
             md.insert("source".into(), a.log.display().to_string());
             md.insert("source_format".into(), "carmen".into());
             md.insert("max_range_m".into(), a.max_range.to_string());
-            let out = sonar_sim::log::write_log_with_odometry(&log.scans, &log.odometry, md)
+            let out = sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, md)
                 .context("encoding MCAP log")?;
             write_atomic(&a.out, &out)?;
             eprintln!(

@@ -2,9 +2,10 @@
 
 use super::{load_world, read_grid, strategy};
 use crate::args::RenderArgs;
+use crate::draw::grid::{render_grid, GridStyle};
+use crate::draw::plan::render_world;
 use crate::fsio::{check_parent, write_atomic};
 use anyhow::{Context, Result};
-use sonar_sim::render::render_world;
 use sonar_sim::{case_poses, SimConfig};
 
 pub fn run(a: RenderArgs) -> Result<()> {
@@ -16,12 +17,9 @@ pub fn run(a: RenderArgs) -> Result<()> {
             a.scale
         );
         let (grid, _) = read_grid(path)?;
-        let mode = if a.ternary {
-            evgrid::export::RenderMode::Ternary { lo: 1.0 / 3.0, hi: 2.0 / 3.0 }
-        } else {
-            evgrid::export::RenderMode::Shaded
-        };
-        return write_atomic(&a.out, &evgrid::export::render(&grid, a.scale, mode).to_png());
+        let style =
+            if a.ternary { GridStyle::Ternary { lo: 1.0 / 3.0, hi: 2.0 / 3.0 } } else { GridStyle::Shaded };
+        return write_atomic(&a.out, &render_grid(&grid, a.scale, style).to_png()?);
     }
     anyhow::ensure!((64..=8000).contains(&a.size), "--size must be 64 to 8000 pixels, found {}", a.size);
     let world = load_world(&a.world)?;
@@ -38,12 +36,12 @@ pub fn run(a: RenderArgs) -> Result<()> {
                 if last != Some(pos) {
                     last = Some(pos);
                     let w = start.compose(&p);
-                    poses.push(sonar_sim::Pose2::new(w.x_m, w.y_m, start.heading_rad));
+                    poses.push(sensorlog::Pose2::new(w.x_m, w.y_m, start.heading_rad));
                 }
             }
         }
     }
     let img = render_world(&world, &poses, a.size);
-    write_atomic(&a.out, &img.to_png())?;
+    write_atomic(&a.out, &img.to_png()?)?;
     Ok(())
 }

@@ -6,9 +6,10 @@ use crate::fsio::{create_dir, write_atomic};
 use crate::progress::bar;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
+use sensorlog::bag::write_log_bytes;
+use sensorlog::Pose2;
 use serde::Serialize;
-use sonar_sim::log::write_log_bytes;
-use sonar_sim::{simulate_case, Case, Pose2, SimConfig};
+use sonar_sim::{simulate_case, Case, SimConfig};
 use std::collections::BTreeMap;
 
 /// Largest number of cases one command simulates.

@@ -227,9 +227,10 @@ struct Output {
 }
 
 impl Output {
-    fn chart(&mut self, stem: &str, chart: &Chart) {
+    fn chart(&mut self, stem: &str, chart: &Chart) -> Result<()> {
         self.files.push((format!("{stem}.svg"), chart.svg().into_bytes()));
-        self.files.push((format!("{stem}.png"), chart.png().to_png()));
+        self.files.push((format!("{stem}.png"), chart.png().to_png()?));
+        Ok(())
     }
     fn csv(&mut self, name: &str, rows: &[(String, &[CurvePoint])]) {
         let mut s = String::from("condition,train,accuracy,se,ci95_low,ci95_high,position_error_m\n");
@@ -285,7 +286,7 @@ fn learning(r: &mut Runner, out: &mut Output) -> Result<()> {
     out.chart(
         "learning-curve",
         &accuracy_chart("Learning curve: office, one-position, error 0.15", chart_series),
-    );
+    )?;
     let loc: Vec<Series> = curves
         .iter()
         .enumerate()
@@ -306,7 +307,7 @@ fn learning(r: &mut Runner, out: &mut Output) -> Result<()> {
             y_range: (0.0, (max_err * 1.1).ceil()),
             series: loc,
         },
-    );
+    )?;
     let rows: Vec<(String, &[CurvePoint])> =
         curves.iter().enumerate().map(|(i, c)| (format!("grid set {i}"), c.as_slice())).collect();
     out.csv("learning-curve.csv", &rows);
@@ -349,7 +350,7 @@ fn noise(r: &mut Runner, out: &mut Output) -> Result<()> {
             rows_json.push(json!({"strategy": s, "error": e, "curve": curve_json(&c)}));
             csv_rows.push((format!("{s} error {e:.2}"), c));
         }
-        out.chart(&format!("noise-{s}"), &accuracy_chart(&format!("Noise: {s}"), chart));
+        out.chart(&format!("noise-{s}"), &accuracy_chart(&format!("Noise: {s}"), chart))?;
     }
     let rows: Vec<(String, &[CurvePoint])> =
         csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
@@ -398,7 +399,7 @@ fn metric(r: &mut Runner, out: &mut Output) -> Result<()> {
         band: None,
         dashed: true,
     });
-    out.chart("metric", &accuracy_chart("Metrics: LPS vs MB", chart));
+    out.chart("metric", &accuracy_chart("Metrics: LPS vs MB", chart))?;
     let rows: Vec<(String, &[CurvePoint])> =
         csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
     out.csv("metric.csv", &rows);
@@ -436,7 +437,7 @@ fn places(r: &mut Runner, out: &mut Output) -> Result<()> {
         }
         scaling.push((s, pts));
     }
-    out.chart("places", &accuracy_chart("Number of places (one-position)", one_pos_chart));
+    out.chart("places", &accuracy_chart("Number of places (one-position)", one_pos_chart))?;
     let max_y =
         scaling.iter().flat_map(|(_, p)| p.iter().flat_map(|x| [x.1, x.2]).flatten()).fold(10.0f64, f64::max);
     out.chart(
@@ -466,7 +467,7 @@ fn places(r: &mut Runner, out: &mut Output) -> Result<()> {
                 })
                 .collect(),
         },
-    );
+    )?;
     let rows: Vec<(String, &[CurvePoint])> =
         csv_rows.iter().map(|(n, c)| (n.clone(), c.as_slice())).collect();
     out.csv("places.csv", &rows);

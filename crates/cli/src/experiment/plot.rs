@@ -1,7 +1,7 @@
 //! Line charts as SVG and PNG, drawn by hand (the PNG with sonar-sim's rasteriser and bitmap font), so
 //! nothing depends on system fonts or a plotting library.
 
-use sonar_sim::render::RgbImage;
+use crate::draw::canvas::RgbImage;
 use std::fmt::Write;
 
 /// One curve: points, and optionally a band (low, high) at the same x.

@@ -8,9 +8,10 @@
 use super::vector::{Obstacle, ObstacleKind, VectorMap};
 use super::{normalise_adjacency, Geometry, Place, Region, World};
 use crate::error::{Result, SimError};
-use crate::geom::{polygon_area, rect, regular_polygon, Vec2};
+use crate::geom::{polygon_area, rect, regular_polygon};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sensorlog::Vec2;
 use std::path::Path;
 
 /// Largest room count for `building:N`.

@@ -9,12 +9,13 @@ mod raster;
 mod vector;
 
 pub use builtin::{building, builtin_names, four_rooms, office, world_by_name, MAX_BUILDING_ROOMS};
-pub use raster::{load_map_world, MapYaml, RasterMap, MIN_PLACE_AREA_M2};
+pub use raster::{load_map_world, RasterMap, MIN_PLACE_AREA_M2};
 pub use vector::{Obstacle, ObstacleKind, VectorMap};
 
 use crate::error::{Result, SimError};
-use crate::geom::{point_in_polygon, Vec2};
+use crate::geom::point_in_polygon;
 use rand::Rng;
+use sensorlog::Vec2;
 use serde::Serialize;
 
 /// Where a ray met a surface.

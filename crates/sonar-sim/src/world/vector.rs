@@ -1,7 +1,8 @@
 //! Vector worlds: wall segments, furniture polygons and doors, with a uniform grid for fast ray casts.
 
 use super::{Hit, RayCaster};
-use crate::geom::{Segment, Vec2};
+use crate::geom::Segment;
+use sensorlog::Vec2;
 use serde::Serialize;
 
 /// What an obstacle is, for drawing and for doors that open.

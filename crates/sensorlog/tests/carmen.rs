@@ -1,7 +1,7 @@
 //! The real CARMEN logs in ../shared/data/carmen import into MCAP and read back.
 
-use sonar_sim::carmen::parse_carmen;
-use sonar_sim::log::{read_log, write_log_with_odometry};
+use sensorlog::bag::{read_log, write_log_with_odometry};
+use sensorlog::carmen::parse_carmen;
 use std::path::PathBuf;
 
 fn data(name: &str) -> Vec<u8> {

@@ -13,7 +13,7 @@
 //! channels. [`read_log`] turns any such log back into [`Scan`]s.
 
 use crate::cdr::{self, CdrReader, CdrWriter};
-use crate::error::{Result, SimError};
+use crate::error::{LogError, Result};
 use crate::geom::Pose2;
 use crate::scan::{RangeReading, Scan, SensorKind};
 use std::collections::{BTreeMap, HashMap};
@@ -56,6 +56,26 @@ fn tf_message(stamp_ns: u64, transforms: &[(&str, &str, Pose2)]) -> Vec<u8> {
     w.finish()
 }
 
+/// Starts an MCAP file in the ROS 2 profile (chunked, uncompressed) and writes its `placelearn` metadata
+/// record: `metadata` plus `format` and `version`. The one place where placelearn's MCAP writers start.
+pub fn create_writer<W: Write + Seek>(
+    out: W,
+    format: &str,
+    version: &str,
+    metadata: BTreeMap<String, String>,
+) -> Result<mcap::Writer<W>> {
+    let mut mcap = mcap::WriteOptions::new()
+        .compression(None)
+        .profile("ros2")
+        .library(concat!("placelearn ", env!("CARGO_PKG_VERSION")))
+        .create(out)?;
+    let mut md = metadata;
+    md.insert("format".into(), format.into());
+    md.insert("version".into(), version.into());
+    mcap.write_metadata(&mcap::records::Metadata { name: METADATA_NAME.into(), metadata: md })?;
+    Ok(mcap)
+}
+
 /// Name of the frame of sonar `i`.
 pub fn sonar_frame(i: usize) -> String {
     format!("sonar_{i:02}")
@@ -84,15 +104,7 @@ impl<W: Write + Seek> std::fmt::Debug for LogWriter<W> {
 impl<W: Write + Seek> LogWriter<W> {
     /// Starts a log, writing the metadata record first (`format` and `version` are added).
     pub fn new(out: W, metadata: BTreeMap<String, String>) -> Result<Self> {
-        let opts = mcap::WriteOptions::new()
-            .compression(None)
-            .profile("ros2")
-            .library(concat!("placelearn sonar-sim ", env!("CARGO_PKG_VERSION")));
-        let mut mcap = opts.create(out)?;
-        let mut md = metadata;
-        md.insert("format".into(), LOG_FORMAT.into());
-        md.insert("version".into(), LOG_VERSION.into());
-        mcap.write_metadata(&mcap::records::Metadata { name: METADATA_NAME.into(), metadata: md })?;
+        let mut mcap = create_writer(out, LOG_FORMAT, LOG_VERSION, metadata)?;
         let tf_schema =
             mcap.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", cdr::tf_message_schema().as_bytes())?;
         let range_schema =
@@ -122,7 +134,7 @@ impl<W: Write + Seek> LogWriter<W> {
 
     fn write(&mut self, channel_id: u16, time: u64, data: &[u8]) -> Result<()> {
         if time < self.last_time {
-            return Err(SimError::Log(format!(
+            return Err(LogError::Log(format!(
                 "scans must be written in time order ({time} ns after {} ns)",
                 self.last_time
             )));
@@ -312,15 +324,15 @@ struct RangeMsg {
     range: f64,
 }
 
-fn cdr_err(topic: &str) -> impl Fn(cdr::CdrError) -> SimError + '_ {
-    move |e| SimError::Cdr { topic: topic.to_string(), reason: e.0 }
+fn cdr_err(topic: &str) -> impl Fn(cdr::CdrError) -> LogError + '_ {
+    move |e| LogError::Cdr { topic: topic.to_string(), reason: e.0 }
 }
 
 fn finite(v: f64, what: &str) -> Result<f64> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(SimError::Log(format!("{what} is not finite ({v})")))
+        Err(LogError::Log(format!("{what} is not finite ({v})")))
     }
 }
 
@@ -337,7 +349,7 @@ pub fn check_data_section_crc(bytes: &[u8]) -> Result<()> {
         let Some(end) =
             usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
         else {
-            return Err(SimError::Mcap(format!("record at offset {pos} runs past the end of the file")));
+            return Err(LogError::Mcap(format!("record at offset {pos} runs past the end of the file")));
         };
         if op == 0x0F {
             if len >= 4 {
@@ -345,7 +357,7 @@ pub fn check_data_section_crc(bytes: &[u8]) -> Result<()> {
                     u32::from_le_bytes([bytes[body], bytes[body + 1], bytes[body + 2], bytes[body + 3]]);
                 let computed = crc32fast::hash(&bytes[..pos]);
                 if stored != 0 && stored != computed {
-                    return Err(SimError::Mcap(format!(
+                    return Err(LogError::Mcap(format!(
                         "data section CRC mismatch (stored {stored:08x}, computed {computed:08x}): the file is corrupt"
                     )));
                 }
@@ -354,7 +366,7 @@ pub fn check_data_section_crc(bytes: &[u8]) -> Result<()> {
         }
         pos = end;
     }
-    Err(SimError::Mcap("no DataEnd record: the file is truncated".into()))
+    Err(LogError::Mcap("no DataEnd record: the file is truncated".into()))
 }
 
 /// Reads a sensor log (ours, or any ROS 2 MCAP with `/tf`, `/tf_static` and `Range` or `LaserScan`
@@ -417,7 +429,7 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
                 let max = f64::from(r.f32().map_err(&e)?);
                 let range = f64::from(r.f32().map_err(&e)?);
                 if !(fov.is_finite() && min.is_finite() && max.is_finite()) || min < 0.0 || max <= min {
-                    return Err(SimError::Log(format!(
+                    return Err(LogError::Log(format!(
                         "{topic}: invalid Range limits (fov {fov}, min {min}, max {max})"
                     )));
                 }
@@ -435,7 +447,7 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
                 let max = f64::from(r.f32().map_err(&e)?);
                 let v = r.f32_seq().map_err(&e)?;
                 if !(a0.is_finite() && inc.is_finite() && min.is_finite() && max.is_finite()) || max <= min {
-                    return Err(SimError::Log(format!("{topic}: invalid LaserScan header")));
+                    return Err(LogError::Log(format!("{topic}: invalid LaserScan header")));
                 }
                 lasers.push(LaserMsg {
                     time: msg.log_time,
@@ -454,7 +466,7 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
     let pose_at = |t: u64| -> Result<Pose2> {
         let i = poses.partition_point(|p| p.0 <= t);
         if i == 0 {
-            return Err(SimError::Log(format!("no odom -> base_link pose at or before {t} ns")));
+            return Err(LogError::Log(format!("no odom -> base_link pose at or before {t} ns")));
         }
         Ok(poses[i - 1].1)
     };
@@ -462,7 +474,7 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
         statics
             .get(frame)
             .copied()
-            .ok_or_else(|| SimError::Log(format!("no /tf_static transform base_link -> {frame}")))
+            .ok_or_else(|| LogError::Log(format!("no /tf_static transform base_link -> {frame}")))
     };
     let mut scans = Vec::new();
     for (t, msgs) in &ranges {
@@ -514,20 +526,42 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{office, simulate_case, SimConfig};
+
+    /// A sonar ring's scans: 16 sonars every 22.5 degrees on a 0.225 m ring, the robot turning 1 degree a
+    /// scan (what the simulator writes, made here without it).
+    fn ring_scans(n: usize) -> Vec<Scan> {
+        (0..n)
+            .map(|k| Scan {
+                stamp_ns: 1_000_000 * k as u64,
+                pose: Pose2::new(0.01 * k as f64, -0.02 * k as f64, (k as f64).to_radians()),
+                kind: SensorKind::Sonar,
+                half_width_rad: 12.5f64.to_radians(),
+                min_range_m: 0.15,
+                max_range_m: 6.477,
+                readings: (0..16)
+                    .map(|i| {
+                        let a = i as f64 * 22.5f64.to_radians();
+                        RangeReading {
+                            mount: Pose2::new(0.225 * a.cos(), 0.225 * a.sin(), a),
+                            range_m: 0.0254 * (20 + 7 * i + k) as f64,
+                        }
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
 
     #[test]
     fn sonar_log_round_trip() {
-        let w = office();
-        let case = simulate_case(&w, 3, &SimConfig::default(), 4, 0).unwrap_or_else(|e| panic!("{e}"));
+        let case_scans = ring_scans(45);
         let mut md = BTreeMap::new();
         md.insert("world".to_string(), "office".to_string());
-        let bytes = write_log_bytes(&case.scans, md).unwrap_or_else(|e| panic!("{e}"));
+        let bytes = write_log_bytes(&case_scans, md).unwrap_or_else(|e| panic!("{e}"));
         let log = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(log.metadata.get("world").map(String::as_str), Some("office"));
         assert_eq!(log.metadata.get("format").map(String::as_str), Some(LOG_FORMAT));
-        assert_eq!(log.scans.len(), case.scans.len());
-        for (a, b) in log.scans.iter().zip(&case.scans) {
+        assert_eq!(log.scans.len(), case_scans.len());
+        for (a, b) in log.scans.iter().zip(&case_scans) {
             assert_eq!(a.stamp_ns, b.stamp_ns);
             assert_eq!(a.kind, SensorKind::Sonar);
             assert!((a.pose.heading_rad - b.pose.heading_rad).abs() < 1e-12);
@@ -574,8 +608,7 @@ mod tests {
     #[test]
     fn garbage_is_an_error_not_a_panic() {
         assert!(read_log(b"not an mcap file").is_err());
-        let case = simulate_case(&office(), 0, &SimConfig::default(), 1, 0).unwrap_or_else(|e| panic!("{e}"));
-        let bytes = write_log_bytes(&case.scans, BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+        let bytes = write_log_bytes(&ring_scans(45), BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
         for cut in [8, bytes.len() / 2, bytes.len() - 3] {
             assert!(read_log(&bytes[..cut]).is_err(), "truncated at {cut}");
         }

@@ -5,7 +5,7 @@
 //! `ODOM x y theta tv rv accel timestamp host logger_timestamp`. Other lines (`PARAM`, `NEFF`, `SYNC`,
 //! comments) are skipped. Readings at or beyond `max_range_m` count as no return.
 
-use crate::error::{Result, SimError};
+use crate::error::{LogError, Result};
 use crate::geom::Pose2;
 use crate::scan::{RangeReading, Scan, SensorKind};
 use std::io::Read;
@@ -25,8 +25,8 @@ pub struct CarmenLog {
     pub odometry: Vec<(u64, Pose2)>,
 }
 
-fn err(line: usize, reason: impl Into<String>) -> SimError {
-    SimError::Carmen { line, reason: reason.into() }
+fn err(line: usize, reason: impl Into<String>) -> LogError {
+    LogError::Carmen { line, reason: reason.into() }
 }
 
 /// Decompresses (if gzip) with the size limit, and checks the text is UTF-8.

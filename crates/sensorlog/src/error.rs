@@ -1,0 +1,72 @@
+//! The crate's error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while reading or writing sensor data and its files.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LogError {
+    /// A parameter outside its valid range.
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        name: &'static str,
+        /// Its value, printed.
+        value: String,
+        /// What the valid range is.
+        reason: String,
+    },
+    /// A map_server YAML file that cannot be understood.
+    #[error("map file {path}: line {line}: {reason}")]
+    MapYaml {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line (0 when the problem is not on one line).
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An image that cannot be decoded or has the wrong shape.
+    #[error("image {path}: {reason}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An MCAP file that could not be written or read.
+    #[error("MCAP: {0}")]
+    Mcap(String),
+    /// A CDR message that is malformed.
+    #[error("CDR message on {topic}: {reason}")]
+    Cdr {
+        /// The topic the message came from.
+        topic: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A malformed CARMEN log line (line 0: the file as a whole).
+    #[error("CARMEN log line {line}: {reason}")]
+    Carmen {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A log that decodes but does not make sense as a sensor log.
+    #[error("sensor log: {0}")]
+    Log(String),
+}
+
+impl From<mcap::McapError> for LogError {
+    fn from(e: mcap::McapError) -> Self {
+        LogError::Mcap(e.to_string())
+    }
+}
+
+/// Shorthand for results of this crate.
+pub type Result<T, E = LogError> = std::result::Result<T, E>;
+
+pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> LogError {
+    LogError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+}
