@@ -247,8 +247,9 @@ mod tests {
 
     /// Pseudo-random small integers, as the ternary images are.
     fn image(n: usize, seed: u64) -> Vec<f32> {
-        let mut x = crate::testgrids::Xorshift::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        (0..n).map(|_| (x.next_u64() % 3) as f32 - 1.0).collect()
+        use rand::{Rng, SeedableRng};
+        let mut x = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n).map(|_| x.random_range(-1i8..=1) as f32).collect()
     }
 
     /// The linear correlation `sum q(i, j) s(i + ky, j + kx)` by its definition.

@@ -2,39 +2,18 @@
 //! (`benches/peers.py` times the same pairs through `examples/time_pairs.rs`).
 
 use evgrid::{EvidenceGrid, GridGeometry};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
-/// A deterministic xorshift64 stream, for synthetic grids in benchmarks and tests.
-#[derive(Debug, Clone)]
-pub struct Xorshift(u64);
-
-impl Xorshift {
-    /// A stream from `seed` (its lowest bit is set: the state must not be 0).
-    pub fn new(seed: u64) -> Self {
-        Self(seed | 1)
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        let x = &mut self.0;
-        *x ^= *x << 13;
-        *x ^= *x >> 7;
-        *x ^= *x << 17;
-        *x
-    }
-
-    /// The next uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn cell(&mut self, ternary: bool) -> f64 {
-        if ternary {
-            [0.1, 0.5, 0.9][((self.uniform() * 3.0) as usize).min(2)]
-        } else if self.uniform() < 0.25 {
-            0.5
-        } else {
-            0.12 + 0.85 * self.uniform()
-        }
+/// One cell of a synthetic grid: 0.1, 0.5 or 0.9 when `ternary`, else a quarter unknown and the rest
+/// uniform in (0.12, 0.97).
+fn cell(rng: &mut ChaCha8Rng, ternary: bool) -> f64 {
+    if ternary {
+        [0.1, 0.5, 0.9][rng.random_range(0..3)]
+    } else if rng.random::<f64>() < 0.25 {
+        0.5
+    } else {
+        0.12 + 0.85 * rng.random::<f64>()
     }
 }
 
@@ -43,16 +22,16 @@ impl Xorshift {
 /// or 0.9 when `ternary`, else drawn from (0.12, 0.97) with a quarter unknown. The best shift is
 /// `dx = dy = n / 8`.
 pub fn synthetic_pair(n: usize, seed: u64, ternary: bool) -> evgrid::Result<(EvidenceGrid, EvidenceGrid)> {
-    let mut u = Xorshift::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    let stored: Vec<f64> = (0..n * n).map(|_| u.cell(ternary)).collect();
+    let mut u = ChaCha8Rng::seed_from_u64(seed);
+    let stored: Vec<f64> = (0..n * n).map(|_| cell(&mut u, ternary)).collect();
     let k = n / 8;
     let query: Vec<f64> = (0..n * n)
         .map(|i| {
             let (r, c) = (i / n + k, i % n + k);
-            if r < n && c < n && u.uniform() >= 0.1 {
+            if r < n && c < n && u.random::<f64>() >= 0.1 {
                 stored[r * n + c]
             } else {
-                u.cell(ternary)
+                cell(&mut u, ternary)
             }
         })
         .collect();

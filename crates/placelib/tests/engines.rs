@@ -1,29 +1,28 @@
 //! The fast engines against the naive reference, on random grids, and the shift round trip.
 
 use evgrid::{build_grid, EvidenceGrid, GridConfig, GridGeometry};
-use placelib::testgrids::Xorshift;
 use placelib::{register, register_naive, Engine, Metric, PlaceLibrary, RecognizeConfig, SearchOptions};
 use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use sonar_sim::{office, simulate_case, SimConfig};
 
 /// A grid whose cells are drawn from a mixture: unknown, certain or nearly, near the LPS thresholds,
 /// anything.
 fn grid_strategy(max_side: usize) -> impl Strategy<Value = EvidenceGrid> {
     (1..=max_side, 1..=max_side, any::<u64>(), 0u8..4).prop_map(|(rows, cols, seed, style)| {
-        let mut x = Xorshift::new(seed);
+        let mut x = ChaCha8Rng::seed_from_u64(seed);
         let p: Vec<f64> = (0..rows * cols)
             .map(|_| {
-                let u = x.uniform();
-                match (style, x.next_u64() % 8) {
+                let u: f64 = x.random();
+                match (style, x.random_range(0..8)) {
                     (_, 0) | (_, 1) => 0.5,
                     (1, 2) => 0.0,
                     (1, 3) => 1.0,
                     // Near-certain ("hard") cells, as a wide clamp leaves them.
                     (1, 4) => 1e-3 * u,
                     (1, 5) => 1.0 - 1e-3 * u,
-                    (2, _) => {
-                        [0.2, 0.33, 1.0 / 3.0, 0.34, 0.66, 2.0 / 3.0, 0.67, 0.9][(x.next_u64() % 8) as usize]
-                    }
+                    (2, _) => [0.2, 0.33, 1.0 / 3.0, 0.34, 0.66, 2.0 / 3.0, 0.67, 0.9][x.random_range(0..8)],
                     (3, _) => 0.12 + 0.85 * u,
                     _ => u,
                 }
@@ -42,11 +41,11 @@ fn peaked_pair(max_side: usize) -> impl Strategy<Value = (EvidenceGrid, Evidence
         (1..=rows, 1..=cols).prop_flat_map(move |(qr, qc)| {
             let s = s.clone();
             (0..=rows - qr, 0..=cols - qc).prop_map(move |(r0, c0)| {
-                let mut x = Xorshift::new(seed);
+                let mut x = ChaCha8Rng::seed_from_u64(seed);
                 let p = s.probabilities();
                 let cells: Vec<f64> = (0..qr * qc)
                     .map(|i| {
-                        let u = x.uniform();
+                        let u: f64 = x.random();
                         if u < noise {
                             1.0 - u / noise
                         } else {
@@ -143,11 +142,20 @@ fn a_cut_and_shifted_grid_registers_back_to_its_offset() {
 
 #[test]
 fn fast_equals_naive_on_simulated_grids() {
+    // Grids of realistic size (about 90 x 90 cells): one full search per metric, of two places, and
+    // every other pair within a window (the full naive search is O(N^4): a second each at this size).
     let grids: Vec<EvidenceGrid> = (0..3).map(|p| sim_grid(p, 1)).collect();
+    for (metric, (a, b)) in [(Metric::LPS, (0, 1)), (Metric::Mb, (2, 0))] {
+        let opts = SearchOptions::default();
+        let n = register_naive(&grids[a], &grids[b], &metric, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let f =
+            register(&grids[a], &grids[b], &metric, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        assert!(same(&n, &f), "{metric:?}: naive {n:?} fast {f:?}");
+    }
     for q in &grids {
         for s in &grids {
             for metric in [Metric::LPS, Metric::Mb] {
-                let opts = SearchOptions::default();
+                let opts = SearchOptions { window: Some(6), rotation: None };
                 let n = register_naive(q, s, &metric, &opts).unwrap_or_else(|e| panic!("{e}"));
                 let f = register(q, s, &metric, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
                 assert!(same(&n, &f), "{metric:?}: naive {n:?} fast {f:?}");
@@ -173,9 +181,14 @@ fn serial_equals_parallel_and_runs_repeat() {
         let c = lib.recognize(&q, &par).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(a, b);
         assert_eq!(a, c);
-        let naive = RecognizeConfig { engine: Engine::Naive, ..par };
+        // The naive engine through the whole library, within a window (the unwindowed pairs are checked
+        // above and in the property tests).
+        let search = SearchOptions { window: Some(5), rotation: None };
+        let fast = RecognizeConfig { search, ..par };
+        let naive = RecognizeConfig { engine: Engine::Naive, ..fast };
+        let f = lib.recognize(&q, &fast).unwrap_or_else(|e| panic!("{e}"));
         let n = lib.recognize(&q, &naive).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(a, n, "{metric:?}");
+        assert_eq!(f, n, "{metric:?}");
     }
 }
 
