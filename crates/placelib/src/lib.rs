@@ -30,6 +30,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod decision;
 mod error;
 pub mod experiment;
 mod fft2;
@@ -41,11 +42,10 @@ pub mod register;
 pub mod rotate;
 pub mod testgrids;
 
+pub use decision::{Match, Rule, Tally};
 pub use error::{PlaceError, Result};
 pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
-pub use library::{
-    place_probabilities, Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig, Rule,
-};
+pub use library::{Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig};
 pub use metric::{ternary, CellMetric, Metric};
 pub use prepared::PreparedGrid;
 pub use register::{

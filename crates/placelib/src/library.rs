@@ -1,12 +1,8 @@
 //! The place library: lazy learning stores labelled grids; recognition registers a query against every
-//! stored grid (rayon-parallel, deterministic) and applies a recognition rule.
-//!
-//! Scores to probabilities: match scores can be negative (LPS) or minus infinity (MB), so a grid's
-//! *support* is `max(score, 0)`. Best match (the paper's section 2.2): a place's weight is the largest
-//! support of its grids; averaging (section 4.1): the sum of its grids' supports. Probabilities are the
-//! weights normalised over places; when every weight is 0 they are uniform. The predicted place is the one
-//! with the highest probability; ties go to the higher best raw score, then to the place first inserted.
+//! stored grid (rayon-parallel, deterministic) and applies a recognition rule through the one decision of
+//! [`crate::decision`] (scores to probabilities and tie-breaking are stated there).
 
+use crate::decision::{Match, Rule, Tally};
 use crate::error::{invalid, PlaceError, Result};
 use crate::fft2::fast_len;
 use crate::metric::Metric;
@@ -15,17 +11,6 @@ use crate::register::{register_query, Engine, Query, Registration, SearchOptions
 use evgrid::EvidenceGrid;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-
-/// How scores become a decision.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Rule {
-    /// The place of the best-matching grid.
-    #[default]
-    BestMatch,
-    /// The place whose grids' summed support is largest.
-    Averaging,
-}
 
 /// Recognition settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -290,28 +275,25 @@ impl PlaceLibrary {
     /// Recognises the place of `query`.
     pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {
         let regs = self.match_all(query, cfg)?;
-        let scores: Vec<(usize, f64)> =
-            self.entries.iter().zip(&regs).map(|(e, r)| (e.place, r.score)).collect();
-        let (probs, best) = place_probabilities(&scores, self.places.len(), cfg.rule);
-        let mut order: Vec<usize> = (0..self.places.len()).filter(|&p| best[p].is_some()).collect();
-        order.sort_by(|&a, &b| {
-            let (sa, sb) =
-                (best[a].map_or(f64::NEG_INFINITY, |x| x.1), best[b].map_or(f64::NEG_INFINITY, |x| x.1));
-            probs[b].total_cmp(&probs[a]).then(sb.total_cmp(&sa)).then(a.cmp(&b))
-        });
-        let ranked: Vec<RankedPlace> = order
-            .iter()
-            .filter_map(|&p| {
-                best[p].map(|(i, s)| RankedPlace {
+        let mut tally = Tally::new(self.places.len(), cfg.rule);
+        for (e, r) in self.entries.iter().zip(&regs) {
+            tally.add(Match { place: e.place, score: r.score, overlap: r.overlap });
+        }
+        let probs = tally.probabilities();
+        let ranked: Vec<RankedPlace> = tally
+            .ranked()
+            .into_iter()
+            .filter_map(|p| {
+                tally.best()[p].map(|b| RankedPlace {
                     place: self.places[p].clone(),
                     probability: probs[p],
-                    best_score: s,
-                    best_entry: self.entries[i].id,
+                    best_score: b.matched.score,
+                    best_entry: self.entries[b.index].id,
                 })
             })
             .collect();
-        let top = order.first().copied().ok_or(PlaceError::EmptyLibrary)?;
-        let (i, _) = best[top].ok_or(PlaceError::EmptyLibrary)?;
+        let top = tally.predicted().ok_or(PlaceError::EmptyLibrary)?;
+        let i = tally.best()[top].ok_or(PlaceError::EmptyLibrary)?.index;
         let registration = regs[i];
         Ok(Recognition {
             place: self.places[top].clone(),
@@ -323,41 +305,4 @@ impl PlaceLibrary {
             matches: self.entries.iter().map(|e| e.id).zip(regs.iter().copied()).collect(),
         })
     }
-}
-
-/// Place probabilities from `(place, score)` pairs under a rule (see the module docs), and each place's
-/// best `(pair index, raw score)`; ties in the best raw score go to the earlier pair.
-pub fn place_probabilities(
-    scores: &[(usize, f64)],
-    places: usize,
-    rule: Rule,
-) -> (Vec<f64>, Vec<Option<(usize, f64)>>) {
-    let mut weight = vec![0.0f64; places];
-    let mut best: Vec<Option<(usize, f64)>> = vec![None; places];
-    for (i, &(p, s)) in scores.iter().enumerate() {
-        let support = if s > 0.0 { s } else { 0.0 };
-        match rule {
-            Rule::BestMatch => weight[p] = weight[p].max(support),
-            Rule::Averaging => weight[p] += support,
-        }
-        if best[p].is_none_or(|(_, b)| s > b) {
-            best[p] = Some((i, s));
-        }
-    }
-    let present = best.iter().filter(|b| b.is_some()).count();
-    let total: f64 = weight.iter().sum();
-    let probs = weight
-        .iter()
-        .zip(&best)
-        .map(|(&w, b)| {
-            if b.is_none() {
-                0.0
-            } else if total > 0.0 {
-                w / total
-            } else {
-                1.0 / present as f64
-            }
-        })
-        .collect();
-    (probs, best)
 }

@@ -1,7 +1,7 @@
 //! Learning curves, confusion matrices and training sizes to reach an accuracy.
 
 use super::{mean_se, run_rng, ScoreMatrix};
-use crate::library::Rule;
+use crate::decision::{Match, Rule, Tally};
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
@@ -33,45 +33,19 @@ pub struct CurvePoint {
     pub position_error_m: Option<f64>,
 }
 
-/// What the stored grids so far say about one query.
-struct Tally {
-    /// Best-match: (score, overlap, stored index) of the best grid so far.
-    best: Option<(f64, u64, usize)>,
-    /// Averaging: summed support and best raw score per place.
-    sums: Vec<f64>,
-    tops: Vec<f64>,
+/// A match of the matrix: query `q` against stored `j`.
+fn matched(m: &ScoreMatrix, q: usize, j: usize) -> Match {
+    Match { place: m.labels[j], score: m.score(q, j), overlap: m.overlaps[q * m.n + j] }
 }
 
-impl Tally {
-    fn new(places: usize) -> Self {
-        Self { best: None, sums: vec![0.0; places], tops: vec![f64::NEG_INFINITY; places] }
+/// The place the library would predict for query `q` with the grids `stored` (in storage order), under
+/// `rule`: the same decision as [`crate::PlaceLibrary::recognize`].
+pub fn predict(m: &ScoreMatrix, q: usize, stored: &[usize], rule: Rule) -> Option<usize> {
+    let mut t = Tally::new(m.places.len(), rule);
+    for &j in stored {
+        t.add(matched(m, q, j));
     }
-    fn add(&mut self, m: &ScoreMatrix, q: usize, j: usize) {
-        let (s, o) = (m.score(q, j), m.overlaps[q * m.n + j]);
-        if self.best.is_none_or(|(bs, bo, _)| s > bs || (s == bs && o > bo)) {
-            self.best = Some((s, o, j));
-        }
-        let p = m.labels[j];
-        self.sums[p] += s.max(0.0);
-        self.tops[p] = self.tops[p].max(s);
-    }
-    /// Predicted place.
-    fn predict(&self, m: &ScoreMatrix, rule: Rule) -> Option<usize> {
-        let (_, _, j) = self.best?;
-        match rule {
-            Rule::BestMatch => Some(m.labels[j]),
-            Rule::Averaging => {
-                let mut best = 0;
-                for p in 1..self.sums.len() {
-                    let (a, b) = ((self.sums[p], self.tops[p]), (self.sums[best], self.tops[best]));
-                    if a.0 > b.0 || (a.0 == b.0 && a.1 > b.1) {
-                        best = p;
-                    }
-                }
-                Some(best)
-            }
-        }
-    }
+    t.predicted()
 }
 
 /// The learning curve of `grids` (indices into the matrix; all of them when `None`): each run draws
@@ -93,19 +67,18 @@ pub fn learning_curve(
         let mut order = all.clone();
         order.shuffle(&mut rng);
         let (test, train) = order.split_at(cfg.test.min(order.len()));
-        let mut tallies: Vec<Tally> = test.iter().map(|_| Tally::new(places)).collect();
+        let mut tallies: Vec<Tally> = test.iter().map(|_| Tally::new(places, cfg.rule)).collect();
         for (k, &j) in train.iter().enumerate() {
             let mut correct = 0;
             for (t, &q) in tallies.iter_mut().zip(test) {
-                t.add(m, q, j);
-                if t.predict(m, cfg.rule) == Some(m.labels[q]) {
+                t.add(matched(m, q, j));
+                let truth = m.labels[q];
+                if t.predicted() == Some(truth) {
                     correct += 1;
                     // Localise with the best grid of the (right) place.
-                    if m.truth_m.is_some() {
-                        let best_j = best_of_place(m, q, &train[..=k], m.labels[q]);
-                        if let Some(e) = best_j.and_then(|bj| m.position_error_m(q, bj)) {
-                            err[k].push(e);
-                        }
+                    let best_j = t.best()[truth].map(|b| train[b.index]);
+                    if let Some(e) = best_j.and_then(|bj| m.position_error_m(q, bj)) {
+                        err[k].push(e);
                     }
                 }
             }
@@ -121,21 +94,6 @@ pub fn learning_curve(
             CurvePoint { train: k + 1, accuracy, se, ci95, position_error_m }
         })
         .collect()
-}
-
-/// The stored grid of place `p` that best matches query `q` among `stored`.
-fn best_of_place(m: &ScoreMatrix, q: usize, stored: &[usize], p: usize) -> Option<usize> {
-    let mut best: Option<(f64, u64, usize)> = None;
-    for &j in stored {
-        if m.labels[j] != p {
-            continue;
-        }
-        let (s, o) = (m.score(q, j), m.overlaps[q * m.n + j]);
-        if best.is_none_or(|(bs, bo, _)| s > bs || (s == bs && o > bo)) {
-            best = Some((s, o, j));
-        }
-    }
-    best.map(|b| b.2)
 }
 
 /// A leave-one-out confusion matrix (the paper's Table 1): rows true place, columns predicted, each
@@ -156,11 +114,8 @@ pub fn confusion_leave_one_out(m: &ScoreMatrix, rule: Rule) -> Confusion {
     let mut counts = vec![vec![0.0; k]; k];
     let mut correct = 0;
     for q in 0..m.n {
-        let mut t = Tally::new(k);
-        for j in (0..m.n).filter(|&j| j != q) {
-            t.add(m, q, j);
-        }
-        if let Some(p) = t.predict(m, rule) {
+        let others: Vec<usize> = (0..m.n).filter(|&j| j != q).collect();
+        if let Some(p) = predict(m, q, &others, rule) {
             counts[m.labels[q]][p] += 1.0;
             if p == m.labels[q] {
                 correct += 1;

@@ -10,7 +10,7 @@
 //! `P(B)`, "start place only" from the true start, "certain" is told every previous place.
 
 use super::{mean_se, run_rng, ScoreMatrix};
-use crate::library::{place_probabilities, Rule};
+use crate::decision::{Match, Rule, Tally};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -139,8 +139,11 @@ pub fn history_experiment(
         // P(C|E) for each place's test grid, per rule.
         let p_ce = |place: usize, rule: Rule| -> Vec<f64> {
             let q = test[place];
-            let scores: Vec<(usize, f64)> = stored.iter().map(|&j| (m.labels[j], m.score(q, j))).collect();
-            place_probabilities(&scores, k, rule).0
+            let mut t = Tally::new(k, rule);
+            for &j in &stored {
+                t.add(Match { place: m.labels[j], score: m.score(q, j), overlap: m.overlaps[q * m.n + j] });
+            }
+            t.probabilities()
         };
         let paths: Vec<Vec<usize>> = (0..cfg.paths_per_fold).filter_map(|_| draw(&mut rng)).collect();
         for (knowledge, rule, acc) in &mut results {

@@ -2,18 +2,15 @@
 //! the match scores between pairs of grids, so a condition's N x N [`ScoreMatrix`] is computed once and
 //! the runs (random partitions, random training orders) are replayed from it.
 //!
-//! Replay rules (the same as [`crate::PlaceLibrary`] recognition): best match predicts the place of the
-//! stored grid with the highest score (ties: larger overlap, then the grid stored first); averaging
-//! predicts the place with the largest summed support `max(score, 0)` (ties: the higher best raw score,
-//! then the lower place index).
+//! Replays decide through the same [`crate::decision::Tally`] as [`crate::PlaceLibrary`] recognition.
 
 mod curves;
 mod history;
 mod matrix;
 
 pub use curves::{
-    confusion_leave_one_out, crossing, learning_curve, subset_curves, Confusion, CurveConfig, CurvePoint,
-    SubsetCurves,
+    confusion_leave_one_out, crossing, learning_curve, predict, subset_curves, Confusion, CurveConfig,
+    CurvePoint, SubsetCurves,
 };
 pub use history::{history_experiment, random_path, HistoryConfig, HistoryRow, Knowledge};
 pub use matrix::{quantize_grid, score_matrix, ScoreMatrix};
