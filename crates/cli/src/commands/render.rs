@@ -41,7 +41,7 @@ pub fn run(a: RenderArgs) -> Result<()> {
             }
         }
     }
-    let img = render_world(&world, &poses, a.size);
+    let img = render_world(&world, &poses, a.size)?;
     write_atomic(&a.out, &img.to_png()?)?;
     Ok(())
 }

@@ -1,5 +1,7 @@
-//! Pictures: a small canvas with a bitmap font, plans of worlds and evidence grids.
+//! Pictures: a small canvas, the embedded font, plans of worlds and evidence grids (charts are
+//! `experiment::plot`'s).
 
 pub mod canvas;
+pub mod font;
 pub mod grid;
 pub mod plan;

@@ -1,6 +1,7 @@
 //! Pictures of worlds: the plan with places coloured, names written and poses marked.
 
 use super::canvas::RgbImage;
+use anyhow::Result;
 use sensorlog::{Pose2, Vec2};
 use sonar_sim::geom::point_in_polygon;
 use sonar_sim::world::{Geometry, ObstacleKind, Region, World};
@@ -33,19 +34,20 @@ impl View {
 
 /// A distinct colour for place `i`.
 pub fn place_colour(i: usize) -> [u8; 3] {
+    // Tableau's 10 categorical colours and two light ones: neighbours in the list are far apart.
     const C: [[u8; 3]; 12] = [
-        [230, 97, 1],
-        [94, 60, 153],
-        [27, 158, 119],
-        [217, 95, 2],
-        [231, 41, 138],
-        [102, 166, 30],
-        [230, 171, 2],
-        [31, 120, 180],
-        [166, 118, 29],
-        [251, 154, 153],
-        [51, 160, 44],
-        [177, 89, 40],
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [214, 39, 40],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [127, 127, 127],
+        [188, 189, 34],
+        [23, 190, 207],
+        [174, 199, 232],
+        [255, 187, 120],
     ];
     C[i % C.len()]
 }
@@ -75,7 +77,7 @@ fn fill_polygon(img: &mut RgbImage, view: &View, poly: &[Vec2], rgb: [u8; 3], al
 /// Draws the world: places tinted and named, walls black, furniture grey, doors (open: light, closed:
 /// brown), and `poses` (world frame) as circles with a heading tick. The longer image side is at most
 /// `max_side_px`.
-pub fn render_world(world: &World, poses: &[Pose2], max_side_px: u32) -> RgbImage {
+pub fn render_world(world: &World, poses: &[Pose2], max_side_px: u32) -> Result<RgbImage> {
     let (lo, hi) = world.geometry.bounds();
     let margin = 0.5;
     let lo = lo - Vec2::new(margin, margin);
@@ -147,15 +149,13 @@ pub fn render_world(world: &World, poses: &[Pose2], max_side_px: u32) -> RgbImag
         let tip = p.position() + Vec2::from_angle(p.heading_rad) * 0.4;
         draw_line(&mut img, &view, p.position(), tip, 1.5, [200, 0, 0]);
     }
-    let scale = ((px_per_m / 20.0).round() as i64).clamp(1, 4);
+    let size_px = (px_per_m * 0.7).clamp(12.0, 48.0);
     for (i, place) in world.places.iter().enumerate() {
         let c = (place.bbox.0 + place.bbox.1) * 0.5;
         let (x, y) = view.px_of_world(c);
-        let label = &place.name;
-        let tw = label.chars().count() as i64 * 6 * scale;
         let col = place_colour(i);
-        let dark = [col[0] / 2, col[1] / 2, col[2] / 2];
-        img.text(x as i64 - tw / 2, y as i64 - 3 * scale, label, scale, dark);
+        let dark = [col[0] / 3, col[1] / 3, col[2] / 3];
+        img.text_centred(x, y, &place.name, size_px, dark)?;
     }
-    img
+    Ok(img)
 }

@@ -228,8 +228,8 @@ struct Output {
 
 impl Output {
     fn chart(&mut self, stem: &str, chart: &Chart) -> Result<()> {
-        self.files.push((format!("{stem}.svg"), chart.svg().into_bytes()));
-        self.files.push((format!("{stem}.png"), chart.png().to_png()?));
+        self.files.push((format!("{stem}.svg"), chart.svg()?.into_bytes()));
+        self.files.push((format!("{stem}.png"), chart.png()?));
         Ok(())
     }
     fn csv(&mut self, name: &str, rows: &[(String, &[CurvePoint])]) {

@@ -1,8 +1,10 @@
-//! Line charts as SVG and PNG, drawn by hand (the PNG with sonar-sim's rasteriser and bitmap font), so
-//! nothing depends on system fonts or a plotting library.
+//! Line charts as SVG and PNG through plotters, with DejaVu Sans embedded in the binary (no system
+//! fonts). The legend sits in its own column beside the plot, so it never hides data; confidence bands
+//! are shaded; reference values (the paper's) are dashed.
 
-use crate::draw::canvas::RgbImage;
-use std::fmt::Write;
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 
 /// One curve: points, and optionally a band (low, high) at the same x.
 #[derive(Debug, Clone)]
@@ -24,28 +26,37 @@ pub struct Chart {
     pub series: Vec<Series>,
 }
 
-const W: f64 = 720.0;
-const H: f64 = 440.0;
-const L: f64 = 70.0;
-const R: f64 = 190.0;
-const T: f64 = 40.0;
-const B: f64 = 55.0;
+/// Image size, pixels.
+const SIZE: (u32, u32) = (800, 460);
+/// Width of the legend column, pixels.
+const LEGEND_W: u32 = 210;
+/// The font family of every text.
+const FONT: &str = crate::draw::font::FAMILY;
 
-fn colour(i: usize) -> [u8; 3] {
-    const C: [[u8; 3]; 8] = [
-        [31, 119, 180],
-        [214, 39, 40],
-        [44, 160, 44],
-        [255, 127, 14],
-        [148, 103, 189],
-        [140, 86, 75],
-        [227, 119, 194],
-        [23, 190, 207],
+/// The colour of series `i` (matplotlib's tab10, which prints and projects well).
+fn colour(i: usize) -> RGBColor {
+    const C: [(u8, u8, u8); 10] = [
+        (31, 119, 180),
+        (214, 39, 40),
+        (44, 160, 44),
+        (255, 127, 14),
+        (148, 103, 189),
+        (140, 86, 75),
+        (227, 119, 194),
+        (127, 127, 127),
+        (188, 189, 34),
+        (23, 190, 207),
     ];
-    C[i % C.len()]
+    let (r, g, b) = C[i % C.len()];
+    RGBColor(r, g, b)
+}
+
+fn draw_err<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> anyhow::Error {
+    anyhow!("drawing a chart: {e}")
 }
 
 impl Chart {
+    /// The x range of the data (a unit range around a single value).
     fn x_range(&self) -> (f64, f64) {
         let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let (lo, hi) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
@@ -57,209 +68,153 @@ impl Chart {
             (lo, hi)
         }
     }
-    fn map(&self, x: f64, y: f64) -> (f64, f64) {
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        root.fill(&WHITE).map_err(draw_err)?;
+        let (plot, legend) = root.split_horizontally(SIZE.0 - LEGEND_W);
         let (x0, x1) = self.x_range();
         let (y0, y1) = self.y_range;
-        (L + (x - x0) / (x1 - x0) * (W - L - R), H - B - (y.clamp(y0, y1) - y0) / (y1 - y0) * (H - T - B))
-    }
-    fn ticks(lo: f64, hi: f64) -> Vec<f64> {
-        let span = hi - lo;
-        let raw = span / 6.0;
-        let mag = 10f64.powf(raw.log10().floor());
-        let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(mag * 10.0);
-        let mut v = Vec::new();
-        let mut t = (lo / step).ceil() * step;
-        while t <= hi + 1e-9 {
-            v.push(t);
-            t += step;
+        let mut chart = ChartBuilder::on(&plot)
+            .caption(&self.title, (FONT, 20))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(58)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(draw_err)?;
+        let is_whole = |v: f64| (v - v.round()).abs() < 1e-9;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .axis_desc_style((FONT, 15))
+            .label_style((FONT, 13))
+            .light_line_style(WHITE)
+            .bold_line_style(RGBColor(225, 225, 225))
+            .x_label_formatter(&|v| if is_whole(*v) { format!("{}", v.round()) } else { format!("{v:.1}") })
+            .y_label_formatter(&|v| if is_whole(*v) { format!("{}", v.round()) } else { format!("{v:.2}") })
+            .draw()
+            .map_err(draw_err)?;
+        for (i, s) in self.series.iter().enumerate() {
+            let c = colour(i);
+            if let Some(band) = &s.band {
+                let mut outline: Vec<(f64, f64)> =
+                    s.points.iter().zip(band).map(|(p, b)| (p.0, b.1)).collect();
+                outline.extend(s.points.iter().zip(band).rev().map(|(p, b)| (p.0, b.0)));
+                chart.draw_series([Polygon::new(outline, c.mix(0.18).filled())]).map_err(draw_err)?;
+            }
+            let clamped: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (x, y.clamp(y0, y1))).collect();
+            if s.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(clamped, 7, 5, c.stroke_width(2)))
+                    .map_err(draw_err)?;
+            } else {
+                chart.draw_series(LineSeries::new(clamped, c.stroke_width(2))).map_err(draw_err)?;
+            }
         }
-        v
+        self.draw_legend(&legend)
     }
-    fn fmt_tick(v: f64) -> String {
-        if (v - v.round()).abs() < 1e-9 {
-            format!("{}", v.round() as i64)
-        } else {
-            format!("{v:.2}")
+
+    /// The legend: one row a series (a line sample, dashed for references, and the name), in the column
+    /// right of the plot.
+    fn draw_legend<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
+        let style = TextStyle::from((FONT, 13).into_font()).color(&BLACK);
+        let top = 52;
+        for (i, s) in self.series.iter().enumerate() {
+            let y = top + 20 * i as i32;
+            let c = colour(i);
+            if s.dashed {
+                for k in 0..3 {
+                    let x = 4 + 10 * k;
+                    area.draw(&PathElement::new(vec![(x, y), (x + 6, y)], c.stroke_width(2)))
+                        .map_err(draw_err)?;
+                }
+            } else {
+                if s.band.is_some() {
+                    area.draw(&Rectangle::new([(4, y - 6), (30, y + 6)], c.mix(0.18).filled()))
+                        .map_err(draw_err)?;
+                }
+                area.draw(&PathElement::new(vec![(4, y), (30, y)], c.stroke_width(2))).map_err(draw_err)?;
+            }
+            area.draw(&Text::new(s.name.clone(), (38, y - 7), style.clone())).map_err(draw_err)?;
         }
+        if self.series.iter().any(|s| s.band.is_some()) {
+            let y = top + 20 * self.series.len() as i32 + 6;
+            area.draw(&Text::new("shaded: 95% interval", (4, y), style.clone())).map_err(draw_err)?;
+        }
+        Ok(())
     }
 
     /// The chart as SVG text.
-    pub fn svg(&self) -> String {
-        let mut s = String::new();
-        let _ = write!(
-            s,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
-        );
-        let _ = write!(s, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
-        let _ = write!(
-            s,
-            r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#,
-            (L + W - R) / 2.0,
-            esc(&self.title)
-        );
-        let (x0, x1) = self.x_range();
-        for t in Self::ticks(self.y_range.0, self.y_range.1) {
-            let (_, y) = self.map(x0, t);
-            let _ = write!(
-                s,
-                r##"<line x1="{L}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"##,
-                W - R,
-                L - 6.0,
-                y + 4.0,
-                Self::fmt_tick(t)
-            );
+    pub fn svg(&self) -> Result<String> {
+        crate::draw::font::ensure_registered()?;
+        let mut out = String::new();
+        {
+            let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
+            self.draw(&root)?;
+            root.present().map_err(draw_err)?;
         }
-        for t in Self::ticks(x0, x1) {
-            let (x, _) = self.map(t, self.y_range.0);
-            let _ = write!(
-                s,
-                r##"<line x1="{x:.1}" y1="{T}" x2="{x:.1}" y2="{:.1}" stroke="#eee"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"##,
-                H - B,
-                H - B + 16.0,
-                Self::fmt_tick(t)
-            );
-        }
-        let _ = write!(
-            s,
-            r#"<rect x="{L}" y="{T}" width="{}" height="{}" fill="none" stroke="black"/>"#,
-            W - L - R,
-            H - T - B
-        );
-        let _ = write!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
-            (L + W - R) / 2.0,
-            H - 12.0,
-            esc(&self.x_label)
-        );
-        let _ = write!(
-            s,
-            r#"<text transform="translate(18 {}) rotate(-90)" text-anchor="middle">{}</text>"#,
-            (T + H - B) / 2.0,
-            esc(&self.y_label)
-        );
-        for (i, se) in self.series.iter().enumerate() {
-            let [r, g, b] = colour(i);
-            if let Some(band) = &se.band {
-                let mut d = String::new();
-                for (k, (p, (lo, _))) in se.points.iter().zip(band).enumerate() {
-                    let (x, y) = self.map(p.0, *lo);
-                    let _ = write!(d, "{}{x:.1},{y:.1} ", if k == 0 { "M" } else { "L" });
-                }
-                for (p, (_, hi)) in se.points.iter().zip(band).rev() {
-                    let (x, y) = self.map(p.0, *hi);
-                    let _ = write!(d, "L{x:.1},{y:.1} ");
-                }
-                let _ = write!(
-                    s,
-                    r#"<path d="{d}Z" fill="rgb({r},{g},{b})" fill-opacity="0.15" stroke="none"/>"#
-                );
-            }
-            let pts: Vec<String> = se
-                .points
-                .iter()
-                .map(|p| {
-                    let (x, y) = self.map(p.0, p.1);
-                    format!("{x:.1},{y:.1}")
-                })
-                .collect();
-            let dash = if se.dashed { r#" stroke-dasharray="6 4""# } else { "" };
-            let _ = write!(
-                s,
-                r#"<polyline points="{}" fill="none" stroke="rgb({r},{g},{b})" stroke-width="2"{dash}/>"#,
-                pts.join(" ")
-            );
-            let ly = T + 14.0 + i as f64 * 18.0;
-            let _ = write!(
-                s,
-                r#"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="rgb({r},{g},{b})" stroke-width="3"{dash}/><text x="{:.1}" y="{:.1}">{}</text>"#,
-                W - R + 12.0,
-                W - R + 34.0,
-                W - R + 40.0,
-                ly + 4.0,
-                esc(&se.name)
-            );
-        }
-        s.push_str("</svg>\n");
-        s
+        Ok(out)
     }
 
-    /// The chart as a PNG image.
-    pub fn png(&self) -> RgbImage {
-        let mut img = RgbImage::new(W as u32, H as u32, [255, 255, 255]);
-        let black = [0, 0, 0];
-        let (x0, x1) = self.x_range();
-        let tw = |t: &str| RgbImage::text_width(t, 1) as f64;
-        for t in Self::ticks(self.y_range.0, self.y_range.1) {
-            let (_, y) = self.map(x0, t);
-            img.line((L, y), (W - R, y), 1.0, [221, 221, 221]);
-            let label = Self::fmt_tick(t);
-            img.text((L - 6.0 - tw(&label)) as i64, (y - 3.0) as i64, &label, 1, black);
+    /// The chart as PNG bytes.
+    pub fn png(&self) -> Result<Vec<u8>> {
+        crate::draw::font::ensure_registered()?;
+        let mut rgb = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+            self.draw(&root)?;
+            root.present().map_err(draw_err)?;
         }
-        for t in Self::ticks(x0, x1) {
-            let (x, _) = self.map(t, self.y_range.0);
-            img.line((x, T), (x, H - B), 1.0, [238, 238, 238]);
-            let label = Self::fmt_tick(t);
-            img.text((x - tw(&label) / 2.0) as i64, (H - B + 8.0) as i64, &label, 1, black);
-        }
-        for (i, se) in self.series.iter().enumerate() {
-            let c = colour(i);
-            if let Some(band) = &se.band {
-                let light = [
-                    (c[0] as u16 * 3 / 10 + 178) as u8,
-                    (c[1] as u16 * 3 / 10 + 178) as u8,
-                    (c[2] as u16 * 3 / 10 + 178) as u8,
-                ];
-                for (p, (lo, hi)) in se.points.iter().zip(band) {
-                    img.line(self.map(p.0, *lo), self.map(p.0, *hi), 3.0, light);
-                }
-            }
-            for w in se.points.windows(2) {
-                let (a, b) = (self.map(w[0].0, w[0].1), self.map(w[1].0, w[1].1));
-                if se.dashed {
-                    dashed(&mut img, a, b, c);
-                } else {
-                    img.line(a, b, 2.0, c);
-                }
-            }
-            let ly = T + 14.0 + i as f64 * 18.0;
-            img.line((W - R + 12.0, ly), (W - R + 34.0, ly), 3.0, c);
-            img.text((W - R + 40.0) as i64, (ly - 3.0) as i64, &se.name, 1, black);
-        }
-        for (a, b) in [
-            ((L, T), (W - R, T)),
-            ((W - R, T), (W - R, H - B)),
-            ((W - R, H - B), (L, H - B)),
-            ((L, H - B), (L, T)),
-        ] {
-            img.line(a, b, 1.0, black);
-        }
-        let title_w = RgbImage::text_width(&self.title, 2) as f64;
-        img.text((((L + W - R) - title_w) / 2.0).max(2.0) as i64, 12, &self.title, 2, black);
-        img.text(
-            ((L + W - R) / 2.0 - tw(&self.x_label) / 2.0) as i64,
-            (H - 22.0) as i64,
-            &self.x_label,
-            1,
-            black,
-        );
-        img.text(4, (T - 14.0) as i64, &self.y_label, 1, black);
-        img
+        crate::draw::canvas::encode_png(SIZE.0, SIZE.1, &rgb).context("encoding a chart")
     }
 }
 
-/// A dashed line: 6 px drawn, 4 px left out.
-fn dashed(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
-    let len = (b.0 - a.0).hypot(b.1 - a.1);
-    let mut s = 0.0;
-    while s < len {
-        let e = (s + 6.0).min(len);
-        let p = |t: f64| (a.0 + (b.0 - a.0) * t / len, a.1 + (b.1 - a.1) * t / len);
-        img.line(p(s), p(e), 2.0, c);
-        s += 10.0;
-    }
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-fn esc(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    fn chart() -> Chart {
+        Chart {
+            title: "Learning curve".into(),
+            x_label: "training grids stored".into(),
+            y_label: "accuracy".into(),
+            y_range: (0.0, 1.0),
+            series: vec![
+                Series {
+                    name: "grid set 0".into(),
+                    points: vec![(1.0, 0.2), (10.0, 0.6), (33.0, 0.8)],
+                    band: Some(vec![(0.1, 0.3), (0.5, 0.7), (0.75, 0.85)]),
+                    dashed: false,
+                },
+                Series {
+                    name: "paper: 87% at 33".into(),
+                    points: vec![(1.0, 0.87), (33.0, 0.87)],
+                    band: None,
+                    dashed: true,
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn svg_has_real_text_and_every_series() {
+        let svg = chart().svg().unwrap_or_else(|e| panic!("{e}"));
+        for text in ["Learning curve", "training grids stored", "accuracy", "grid set 0", "paper: 87% at 33"]
+        {
+            assert!(svg.contains(text), "{text} missing");
+        }
+        assert!(svg.contains("stroke-dasharray") || svg.matches("<polyline").count() >= 3);
+    }
+
+    #[test]
+    fn png_decodes_at_its_size_with_ink_in_the_legend_column() {
+        let png = chart().png().unwrap_or_else(|e| panic!("{e}"));
+        let img = image::load_from_memory(&png).unwrap_or_else(|e| panic!("{e}")).to_rgb8();
+        assert_eq!(img.dimensions(), SIZE);
+        // The legend column holds the series' colours; the plot holds the first series' line.
+        let blue =
+            |x0: u32, x1: u32| (x0..x1).any(|x| (0..SIZE.1).any(|y| img.get_pixel(x, y).0 == [31, 119, 180]));
+        assert!(blue(SIZE.0 - LEGEND_W, SIZE.0), "legend sample");
+        assert!(blue(80, SIZE.0 - LEGEND_W), "plotted line");
+    }
 }
