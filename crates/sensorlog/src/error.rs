@@ -17,12 +17,12 @@ pub enum LogError {
         reason: String,
     },
     /// A map_server YAML file that cannot be understood.
-    #[error("map file {path}: line {line}: {reason}")]
+    #[error("map file {path}: {}{reason}", line.map(|l| format!("line {l}: ")).unwrap_or_default())]
     MapYaml {
         /// The file.
         path: PathBuf,
-        /// 1-based line (0 when the problem is not on one line).
-        line: usize,
+        /// 1-based line, when the problem is on one.
+        line: Option<usize>,
         /// What is wrong.
         reason: String,
     },

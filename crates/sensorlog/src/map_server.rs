@@ -7,6 +7,7 @@
 //! This module only turns bytes into values and back; the caller reads and writes the files.
 
 use crate::error::{LogError, Result};
+use serde_saphyr::{MessageFormatter, Spanned};
 use std::path::{Path, PathBuf};
 
 /// map_server's default occupied threshold (also what exported YAML states).
@@ -36,98 +37,105 @@ pub struct MapYaml {
     pub mode: String,
 }
 
+/// The file as YAML says it, each value with where it stands.
+#[derive(serde::Deserialize)]
+struct RawMapYaml {
+    image: Spanned<String>,
+    resolution: Spanned<f64>,
+    origin: Spanned<Vec<f64>>,
+    negate: Option<Spanned<Negate>>,
+    occupied_thresh: Option<Spanned<f64>>,
+    free_thresh: Option<Spanned<f64>>,
+    mode: Option<Spanned<String>>,
+}
+
+/// map_server writes `negate` as 0 or 1; YAML's booleans mean the same.
+#[derive(serde::Deserialize)]
+#[serde(untagged)]
+enum Negate {
+    Flag(bool),
+    Number(i64),
+}
+
 impl MapYaml {
-    /// Parses the flat `key: value` subset of YAML that map_server files use.
+    /// Parses a map_server YAML file (one document; keys other than map_server's are ignored, as
+    /// map_server does). Errors name the file and, where the YAML tells, the line.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let err = |line: usize, reason: String| LogError::MapYaml { path: path.to_path_buf(), line, reason };
-        let mut image = None;
-        let mut resolution = None;
-        let mut origin = None;
-        let mut negate = false;
-        let mut occ = DEFAULT_OCCUPIED_THRESH;
-        let mut free = DEFAULT_FREE_THRESH;
-        let mut mode = "trinary".to_string();
-        for (i, raw) in text.lines().enumerate() {
-            let ln = i + 1;
-            let line = strip_comment(raw).trim();
-            if line.is_empty() || line == "---" {
-                continue;
-            }
-            let (key, value) = line
-                .split_once(':')
-                .ok_or_else(|| err(ln, format!("expected 'key: value', found '{line}'")))?;
-            let key = key.trim();
-            let value = value.trim().trim_matches('"').trim_matches('\'');
-            let num = |v: &str| -> Result<f64> {
-                v.trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| err(ln, format!("{key}: '{v}' is not a finite number")))
-            };
-            match key {
-                "image" => {
-                    if value.is_empty() {
-                        return Err(err(ln, "image: empty path".into()));
-                    }
-                    image = Some(PathBuf::from(value));
-                }
-                "resolution" => {
-                    let r = num(value)?;
-                    if r <= 0.0 {
-                        return Err(err(ln, format!("resolution must be positive, found {r}")));
-                    }
-                    resolution = Some(r);
-                }
-                "origin" => {
-                    let inner = value
-                        .strip_prefix('[')
-                        .and_then(|v| v.strip_suffix(']'))
-                        .ok_or_else(|| err(ln, format!("origin must be [x, y, yaw], found '{value}'")))?;
-                    let parts: Vec<&str> = inner.split(',').collect();
-                    if parts.len() != 3 {
-                        return Err(err(ln, format!("origin needs 3 numbers, found {}", parts.len())));
-                    }
-                    origin = Some([num(parts[0])?, num(parts[1])?, num(parts[2])?]);
-                }
-                "negate" => {
-                    negate = match value {
-                        "0" | "false" | "False" => false,
-                        "1" | "true" | "True" => true,
-                        _ => return Err(err(ln, format!("negate must be 0 or 1, found '{value}'"))),
-                    }
-                }
-                "occupied_thresh" => occ = num(value)?,
-                "free_thresh" => free = num(value)?,
-                "mode" => mode = value.to_string(),
-                _ => {} // other keys are allowed and ignored, as map_server does
-            }
+        let err = |line: Option<u64>, reason: String| LogError::MapYaml {
+            path: path.to_path_buf(),
+            line: line.and_then(|l| usize::try_from(l).ok()).filter(|&l| l > 0),
+            reason,
+        };
+        let at = |l: &serde_saphyr::Location| Some(l.line());
+        let raw: RawMapYaml = serde_saphyr::from_str(text).map_err(|e| {
+            let message = serde_saphyr::UserMessageFormatter.format_message(&e);
+            let line = e.location().map(|l| l.line());
+            // The line it is about, so that the message names the key, quoted and shortened.
+            let source = line
+                .and_then(|l| text.lines().nth(usize::try_from(l).ok()?.checked_sub(1)?))
+                .map(|t| format!("'{}': ", t.trim().chars().take(60).collect::<String>()))
+                .unwrap_or_default();
+            // One line, whatever the message holds.
+            let reason = format!("{source}{}", message.trim());
+            err(line, reason.chars().map(|c| if c.is_control() { ' ' } else { c }).collect())
+        })?;
+        if raw.image.value.trim().is_empty() {
+            return Err(err(at(&raw.image.referenced), "image: empty path".into()));
         }
-        let image = image.ok_or_else(|| err(0, "missing key 'image'".into()))?;
-        let resolution_m = resolution.ok_or_else(|| err(0, "missing key 'resolution'".into()))?;
-        let origin = origin.ok_or_else(|| err(0, "missing key 'origin'".into()))?;
-        if !(0.0..=1.0).contains(&free) || !(0.0..=1.0).contains(&occ) || free >= occ {
+        let finite = |v: &Spanned<f64>, key: &str| {
+            if v.value.is_finite() {
+                Ok(v.value)
+            } else {
+                Err(err(at(&v.referenced), format!("{key}: {} is not a finite number", v.value)))
+            }
+        };
+        let resolution_m = finite(&raw.resolution, "resolution")?;
+        if resolution_m <= 0.0 {
             return Err(err(
-                0,
+                at(&raw.resolution.referenced),
+                format!("resolution must be positive, found {resolution_m}"),
+            ));
+        }
+        let origin_line = at(&raw.origin.referenced);
+        let origin: [f64; 3] = raw.origin.value.as_slice().try_into().map_err(|_| {
+            err(origin_line, format!("origin must be [x, y, yaw], found {} numbers", raw.origin.value.len()))
+        })?;
+        if origin.iter().any(|v| !v.is_finite()) {
+            return Err(err(origin_line, format!("origin {origin:?} is not finite")));
+        }
+        if origin[2].abs() > 1e-9 {
+            return Err(err(origin_line, "a rotated origin (yaw != 0) is not supported".into()));
+        }
+        let negate = match &raw.negate {
+            None => false,
+            Some(Spanned { value: Negate::Flag(b), .. }) => *b,
+            Some(Spanned { value: Negate::Number(n @ (0 | 1)), .. }) => *n == 1,
+            Some(Spanned { value: Negate::Number(n), referenced, .. }) => {
+                return Err(err(at(referenced), format!("negate must be 0 or 1, found {n}")))
+            }
+        };
+        let occ = raw
+            .occupied_thresh
+            .as_ref()
+            .map_or(Ok(DEFAULT_OCCUPIED_THRESH), |v| finite(v, "occupied_thresh"))?;
+        let free = raw.free_thresh.as_ref().map_or(Ok(DEFAULT_FREE_THRESH), |v| finite(v, "free_thresh"))?;
+        if !(0.0..=1.0).contains(&free) || !(0.0..=1.0).contains(&occ) || free >= occ {
+            let line =
+                raw.free_thresh.as_ref().or(raw.occupied_thresh.as_ref()).and_then(|v| at(&v.referenced));
+            return Err(err(
+                line,
                 format!(
                     "thresholds must satisfy 0 <= free_thresh < occupied_thresh <= 1, found {free} and {occ}"
                 ),
             ));
         }
+        let mode = raw.mode.as_ref().map_or("trinary", |m| m.value.as_str()).to_string();
         if !matches!(mode.as_str(), "trinary" | "scale" | "raw") {
-            return Err(err(0, format!("mode must be trinary, scale or raw, found '{mode}'")));
+            let line = raw.mode.as_ref().and_then(|m| at(&m.referenced));
+            return Err(err(line, format!("mode must be trinary, scale or raw, found '{mode}'")));
         }
-        if origin[2].abs() > 1e-9 {
-            return Err(err(0, "a rotated origin (yaw != 0) is not supported".into()));
-        }
+        let image = PathBuf::from(raw.image.value);
         Ok(Self { image, resolution_m, origin, negate, occupied_thresh: occ, free_thresh: free, mode })
-    }
-}
-
-fn strip_comment(line: &str) -> &str {
-    match line.find('#') {
-        Some(i) => &line[..i],
-        None => line,
     }
 }
 
@@ -142,39 +150,50 @@ pub struct GreyImage {
     pub pixels: Vec<u8>,
 }
 
-/// Reads an 8-bit grey image from PNG (any colour type, reduced to grey) or binary/ASCII PGM.
+/// Bytes the decoder may allocate for one image beyond its 8-bit grey pixels (an RGBA decode of the
+/// largest accepted image).
+const MAX_DECODE_BYTES: u64 = 4 * (MAX_IMAGE_SIDE as u64) * (MAX_IMAGE_SIDE as u64);
+
+/// Reads an 8-bit grey image from PNG (grey, grey + alpha, RGB or RGBA, 8 or 16 bits; colour reduced to
+/// grey as `(299 R + 587 G + 114 B) / 1000`, alpha ignored) or PGM (binary or ASCII, any maxval, scaled
+/// to 0..255), refusing images over [`MAX_IMAGE_SIDE`] a side before decoding them.
 pub fn read_grey_image(bytes: &[u8], path: &Path) -> Result<GreyImage> {
+    use image::{DynamicImage, ImageFormat, ImageReader};
     let err = |reason: String| LogError::Image { path: path.to_path_buf(), reason };
-    if bytes.starts_with(b"\x89PNG") {
-        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
-        decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-        let mut reader = decoder.read_info().map_err(|e| err(format!("PNG: {e}")))?;
-        let info = reader.info();
-        let (w, h) = (info.width, info.height);
-        check_dims(w, h).map_err(err)?;
-        let size = reader.output_buffer_size().ok_or_else(|| err("PNG: image too large".into()))?;
-        let mut buf = vec![0; size];
-        let frame = reader.next_frame(&mut buf).map_err(|e| err(format!("PNG: {e}")))?;
-        let channels = frame.color_type.samples();
-        let mut pixels = Vec::with_capacity((w * h) as usize);
-        for row in 0..h as usize {
-            let line = &buf[row * frame.line_size..(row + 1) * frame.line_size];
-            for col in 0..w as usize {
-                let px = &line[col * channels..(col + 1) * channels];
-                let v = if channels >= 3 {
-                    ((u32::from(px[0]) * 299 + u32::from(px[1]) * 587 + u32::from(px[2]) * 114) / 1000) as u8
-                } else {
-                    px[0]
-                };
-                pixels.push(v);
-            }
-        }
-        Ok(GreyImage { width: w, height: h, pixels })
+    let format = if bytes.starts_with(b"\x89PNG") {
+        ImageFormat::Png
     } else if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
-        read_pgm(bytes).map_err(err)
+        ImageFormat::Pnm
     } else {
-        Err(err("not a PNG or PGM image".into()))
-    }
+        return Err(err("not a PNG or PGM image".into()));
+    };
+    let name = if format == ImageFormat::Png { "PNG" } else { "PGM" };
+    let mut reader = ImageReader::with_format(std::io::Cursor::new(bytes), format);
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    reader.limits(limits);
+    let decoded = reader.decode().map_err(|e| match e {
+        image::ImageError::Limits(_) => {
+            err(format!("{name}: larger than the limit of {MAX_IMAGE_SIDE} pixels a side"))
+        }
+        e => err(format!("{name}: {e}")),
+    })?;
+    let (width, height) = (decoded.width(), decoded.height());
+    check_dims(width, height).map_err(err)?;
+    let pixels = match decoded {
+        DynamicImage::ImageLuma8(g) => g.into_raw(),
+        DynamicImage::ImageLumaA8(g) => g.into_raw().chunks_exact(2).map(|p| p[0]).collect(),
+        DynamicImage::ImageLuma16(_) | DynamicImage::ImageLumaA16(_) => decoded.to_luma8().into_raw(),
+        other => other
+            .to_rgb8()
+            .into_raw()
+            .chunks_exact(3)
+            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114) / 1000) as u8)
+            .collect(),
+    };
+    Ok(GreyImage { width, height, pixels })
 }
 
 fn check_dims(w: u32, h: u32) -> std::result::Result<(), String> {
@@ -185,61 +204,6 @@ fn check_dims(w: u32, h: u32) -> std::result::Result<(), String> {
         return Err(format!("image {w} x {h} exceeds the limit of {MAX_IMAGE_SIDE} pixels a side"));
     }
     Ok(())
-}
-
-fn read_pgm(bytes: &[u8]) -> std::result::Result<GreyImage, String> {
-    let binary = bytes.starts_with(b"P5");
-    // Header tokens: magic, width, height, maxval, separated by whitespace and comments.
-    let mut pos = 2;
-    let mut fields = [0u32; 3];
-    for f in fields.iter_mut() {
-        loop {
-            while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
-                pos += 1;
-            }
-            if pos < bytes.len() && bytes[pos] == b'#' {
-                while pos < bytes.len() && bytes[pos] != b'\n' {
-                    pos += 1;
-                }
-                continue;
-            }
-            break;
-        }
-        let start = pos;
-        while pos < bytes.len() && bytes[pos].is_ascii_digit() {
-            pos += 1;
-        }
-        *f = std::str::from_utf8(&bytes[start..pos])
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .ok_or("PGM: malformed header")?;
-    }
-    let [w, h, maxval] = fields;
-    check_dims(w, h)?;
-    if maxval == 0 || maxval > 255 {
-        return Err(format!("PGM: only 8-bit images are supported (maxval {maxval})"));
-    }
-    let n = w as usize * h as usize;
-    let scale = |v: u32| ((v.min(maxval) * 255) / maxval) as u8;
-    let pixels = if binary {
-        pos += 1; // single whitespace after maxval
-        let data = bytes.get(pos..pos + n).ok_or_else(|| {
-            format!("PGM: truncated, {} of {n} pixel bytes", bytes.len().saturating_sub(pos))
-        })?;
-        data.iter().map(|&v| scale(u32::from(v))).collect()
-    } else {
-        let text = std::str::from_utf8(&bytes[pos..]).map_err(|_| "PGM: not ASCII")?;
-        let v: Vec<u8> = text
-            .split_ascii_whitespace()
-            .take(n)
-            .map(|t| t.parse::<u32>().map(scale).map_err(|_| format!("PGM: bad pixel '{t}'")))
-            .collect::<std::result::Result<_, _>>()?;
-        if v.len() != n {
-            return Err(format!("PGM: truncated, {} of {n} pixels", v.len()));
-        }
-        v
-    };
-    Ok(GreyImage { width: w, height: h, pixels })
 }
 
 /// Pixel value map_saver writes for an occupied cell (trinary mode).
@@ -295,10 +259,22 @@ mod tests {
     fn pgm_reads_and_rejects_truncation() {
         let mut f = b"P5\n# c\n3 2\n255\n".to_vec();
         f.extend_from_slice(&[0, 128, 255, 255, 0, 10]);
-        let img = read_pgm(&f).unwrap_or_else(|e| panic!("{e}"));
+        let p = Path::new("t.pgm");
+        let img = read_grey_image(&f, p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((img.width, img.height), (3, 2));
-        assert_eq!(img.pixels[1], 128);
-        assert!(read_pgm(&f[..f.len() - 1]).is_err());
+        assert_eq!(img.pixels, [0, 128, 255, 255, 0, 10]);
+        assert!(read_grey_image(&f[..f.len() - 1], p).is_err());
+        // ASCII, maxval 15: scaled to 0..255.
+        let img = read_grey_image(b"P2\n2 1\n15\n0 15\n", p).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(img.pixels, [0, 255]);
+    }
+
+    #[test]
+    fn oversized_images_are_refused_before_decoding() {
+        let side = MAX_IMAGE_SIDE + 1;
+        let f = format!("P5\n{side} 1\n255\n").into_bytes();
+        let e = read_grey_image(&f, Path::new("big.pgm")).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.starts_with("image big.pgm: ") && e.contains("limit"), "{e}");
     }
 
     #[test]
@@ -316,7 +292,7 @@ mod tests {
 
     #[test]
     fn bad_yaml_names_the_line() {
-        let e = MapYaml::parse("image: a.pgm\nresolution: -1\n", Path::new("m.yaml"))
+        let e = MapYaml::parse("image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n", Path::new("m.yaml"))
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();

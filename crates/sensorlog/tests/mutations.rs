@@ -84,7 +84,7 @@ proptest! {
                 prop_assert!(y.resolution_m > 0.0 && y.resolution_m.is_finite());
                 prop_assert!(0.0 <= y.free_thresh && y.free_thresh < y.occupied_thresh && y.occupied_thresh <= 1.0);
             }
-            Err(e) => assert_one_line(&e.to_string(), "map file m.yaml: line "),
+            Err(e) => assert_one_line(&e.to_string(), "map file m.yaml: "),
         }
     }
 

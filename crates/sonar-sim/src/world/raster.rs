@@ -193,7 +193,7 @@ fn read_file(path: &Path) -> Result<Vec<u8>> {
 pub fn load_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> {
     let text = String::from_utf8(read_file(yaml_path)?).map_err(|_| LogError::MapYaml {
         path: yaml_path.to_path_buf(),
-        line: 0,
+        line: None,
         reason: "not UTF-8 text".into(),
     })?;
     let yaml = MapYaml::parse(&text, yaml_path)?;

@@ -1,0 +1,103 @@
+//! Round trips through the writer and the reader.
+
+use super::*;
+use crate::{Pose2, RangeReading, Scan, SensorKind};
+
+/// A sonar ring's scans: 16 sonars every 22.5 degrees on a 0.225 m ring, the robot turning 1 degree a
+/// scan (what the simulator writes, made here without it).
+fn ring_scans(n: usize) -> Vec<Scan> {
+    (0..n)
+        .map(|k| Scan {
+            stamp_ns: 1_000_000 * k as u64,
+            pose: Pose2::new(0.01 * k as f64, -0.02 * k as f64, (k as f64).to_radians()),
+            kind: SensorKind::Sonar,
+            half_width_rad: 12.5f64.to_radians(),
+            min_range_m: 0.15,
+            max_range_m: 6.477,
+            readings: (0..16)
+                .map(|i| {
+                    let a = i as f64 * 22.5f64.to_radians();
+                    RangeReading {
+                        mount: Pose2::new(0.225 * a.cos(), 0.225 * a.sin(), a),
+                        range_m: 0.0254 * (20 + 7 * i + k) as f64,
+                    }
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+#[test]
+fn sonar_log_round_trip() {
+    let case_scans = ring_scans(45);
+    let mut md = BTreeMap::new();
+    md.insert("world".to_string(), "office".to_string());
+    let bytes = write_log_bytes(&case_scans, md).unwrap_or_else(|e| panic!("{e}"));
+    let log = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.metadata.get("world").map(String::as_str), Some("office"));
+    assert_eq!(log.metadata.get("format").map(String::as_str), Some(LOG_FORMAT));
+    assert_eq!(log.scans.len(), case_scans.len());
+    for (a, b) in log.scans.iter().zip(&case_scans) {
+        assert_eq!(a.stamp_ns, b.stamp_ns);
+        assert_eq!(a.kind, SensorKind::Sonar);
+        assert!((a.pose.heading_rad - b.pose.heading_rad).abs() < 1e-12);
+        assert!((a.half_width_rad - b.half_width_rad).abs() < 1e-6);
+        assert_eq!(a.readings.len(), 16);
+        for (ra, rb) in a.readings.iter().zip(&b.readings) {
+            assert!((ra.range_m - rb.range_m).abs() < 1e-5);
+            assert!(crate::geom::wrap_angle(ra.mount.heading_rad - rb.mount.heading_rad).abs() < 1e-12);
+            assert!((ra.mount.x_m - rb.mount.x_m).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn laser_log_round_trip() {
+    let readings = (0..181)
+        .map(|i| RangeReading {
+            mount: Pose2::new(0.1, 0.0, (-90.0 + i as f64).to_radians()),
+            range_m: 1.0 + i as f64 * 0.01,
+        })
+        .collect();
+    let scan = Scan {
+        stamp_ns: 5_000_000_000,
+        pose: Pose2::new(1.0, 2.0, 0.5),
+        kind: SensorKind::Laser,
+        half_width_rad: 0.5f64.to_radians(),
+        min_range_m: 0.0,
+        max_range_m: 50.0,
+        readings,
+    };
+    let bytes =
+        write_log_bytes(std::slice::from_ref(&scan), BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+    let log = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.scans.len(), 1);
+    let got = &log.scans[0];
+    assert_eq!(got.kind, SensorKind::Laser);
+    assert_eq!(got.readings.len(), 181);
+    for (a, b) in got.readings.iter().zip(&scan.readings) {
+        assert!((a.mount.heading_rad - b.mount.heading_rad).abs() < 1e-5);
+        assert!((a.range_m - b.range_m).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn garbage_is_an_error_not_a_panic() {
+    assert!(read_log(b"not an mcap file").is_err());
+    let bytes = write_log_bytes(&ring_scans(45), BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+    for cut in [8, bytes.len() / 2, bytes.len() - 3] {
+        assert!(read_log(&bytes[..cut]).is_err(), "truncated at {cut}");
+    }
+}
+
+#[test]
+fn a_flipped_byte_outside_the_chunks_is_caught_by_the_data_section_crc() {
+    let mut md = BTreeMap::new();
+    md.insert("world".to_string(), "office-with-a-long-name".to_string());
+    let mut bytes = write_log_bytes(&ring_scans(3), md).unwrap_or_else(|e| panic!("{e}"));
+    // The metadata record is written before the first chunk.
+    let at = bytes.windows(6).position(|w| w == b"office").unwrap_or_else(|| panic!("no metadata"));
+    bytes[at] = b'O';
+    let e = read_log(&bytes).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(e.to_lowercase().contains("crc"), "{e}");
+}

@@ -1,0 +1,253 @@
+//! Writing sensor logs: `/tf_static` mounts once, then each scan's pose on `/tf` and its readings on
+//! `/sonar` or `/scan`, in time order.
+
+use super::{create_writer, sonar_frame, BASE, LOG_FORMAT, LOG_VERSION, ODOM};
+use crate::cdr::{self, CdrWriter};
+use crate::error::{LogError, Result};
+use crate::geom::Pose2;
+use crate::scan::{Scan, SensorKind};
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+fn quat_z(yaw: f64) -> (f64, f64) {
+    ((yaw * 0.5).sin(), (yaw * 0.5).cos())
+}
+
+pub(crate) fn yaw_of(x: f64, y: f64, z: f64, w: f64) -> f64 {
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// Writes one `geometry_msgs/TransformStamped` list as a `tf2_msgs/msg/TFMessage`.
+fn tf_message(stamp_ns: u64, transforms: &[(&str, &str, Pose2)]) -> Vec<u8> {
+    let mut w = CdrWriter::new();
+    w.u32(transforms.len() as u32);
+    for (parent, child, p) in transforms {
+        w.header(stamp_ns, parent);
+        w.string(child);
+        w.f64(p.x_m);
+        w.f64(p.y_m);
+        w.f64(0.0);
+        let (z, qw) = quat_z(p.heading_rad);
+        w.f64(0.0);
+        w.f64(0.0);
+        w.f64(z);
+        w.f64(qw);
+    }
+    w.finish()
+}
+
+/// Writes sensor logs. Create it, add scans in time order, then call [`LogWriter::finish`].
+pub struct LogWriter<W: Write + Seek> {
+    mcap: mcap::Writer<W>,
+    ch_tf: u16,
+    ch_tf_static: u16,
+    ch_sonar: Option<u16>,
+    ch_laser: Option<u16>,
+    ch_odom: Option<u16>,
+    range_schema: u16,
+    laser_schema: u16,
+    statics_written: bool,
+    last_time: u64,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for LogWriter<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogWriter").field("last_time", &self.last_time).finish()
+    }
+}
+
+impl<W: Write + Seek> LogWriter<W> {
+    /// Starts a log, writing the metadata record first (`format` and `version` are added).
+    pub fn new(out: W, metadata: BTreeMap<String, String>) -> Result<Self> {
+        let mut mcap = create_writer(out, LOG_FORMAT, LOG_VERSION, metadata)?;
+        let tf_schema =
+            mcap.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", cdr::tf_message_schema().as_bytes())?;
+        let range_schema =
+            mcap.add_schema("sensor_msgs/msg/Range", "ros2msg", cdr::range_schema().as_bytes())?;
+        let laser_schema =
+            mcap.add_schema("sensor_msgs/msg/LaserScan", "ros2msg", cdr::laser_scan_schema().as_bytes())?;
+        let ch_tf = mcap.add_channel(tf_schema, "/tf", "cdr", &BTreeMap::new())?;
+        let mut static_md = BTreeMap::new();
+        static_md.insert(
+            "offered_qos_profiles".to_string(),
+            "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false".to_string(),
+        );
+        let ch_tf_static = mcap.add_channel(tf_schema, "/tf_static", "cdr", &static_md)?;
+        Ok(Self {
+            mcap,
+            ch_tf,
+            ch_tf_static,
+            ch_sonar: None,
+            ch_laser: None,
+            ch_odom: None,
+            range_schema,
+            laser_schema,
+            statics_written: false,
+            last_time: 0,
+        })
+    }
+
+    fn write(&mut self, channel_id: u16, time: u64, data: &[u8]) -> Result<()> {
+        if time < self.last_time {
+            return Err(LogError::Log(format!(
+                "scans must be written in time order ({time} ns after {} ns)",
+                self.last_time
+            )));
+        }
+        self.last_time = time;
+        self.mcap.write_to_known_channel(
+            &mcap::records::MessageHeader { channel_id, sequence: 0, log_time: time, publish_time: time },
+            data,
+        )?;
+        Ok(())
+    }
+
+    fn write_statics(&mut self, scan: &Scan) -> Result<()> {
+        if self.statics_written {
+            return Ok(());
+        }
+        self.statics_written = true;
+        let frames: Vec<(String, Pose2)> = match scan.kind {
+            SensorKind::Sonar => {
+                scan.readings.iter().enumerate().map(|(i, r)| (sonar_frame(i), r.mount)).collect()
+            }
+            SensorKind::Laser => vec![("laser".to_string(), laser_frame_pose(scan))],
+        };
+        let t: Vec<(&str, &str, Pose2)> = frames.iter().map(|(f, p)| (BASE, f.as_str(), *p)).collect();
+        let msg = tf_message(scan.stamp_ns, &t);
+        self.write(self.ch_tf_static, scan.stamp_ns, &msg)
+    }
+
+    /// Adds one scan: its pose on `/tf` and its readings on `/sonar` or `/scan`.
+    ///
+    /// Sonar scans keep their readings' order (reading `i` is sonar `i`). Laser scans must have evenly
+    /// spaced bearings from one mount position.
+    pub fn write_scan(&mut self, scan: &Scan) -> Result<()> {
+        self.write_statics(scan)?;
+        let t = scan.stamp_ns;
+        let tf = tf_message(t, &[(ODOM, BASE, scan.pose)]);
+        self.write(self.ch_tf, t, &tf)?;
+        match scan.kind {
+            SensorKind::Sonar => {
+                let ch = match self.ch_sonar {
+                    Some(c) => c,
+                    None => {
+                        let c =
+                            self.mcap.add_channel(self.range_schema, "/sonar", "cdr", &BTreeMap::new())?;
+                        self.ch_sonar = Some(c);
+                        c
+                    }
+                };
+                for (i, r) in scan.readings.iter().enumerate() {
+                    let mut w = CdrWriter::new();
+                    w.header(t, &sonar_frame(i));
+                    w.u8(0); // ULTRASOUND
+                    w.f32((2.0 * scan.half_width_rad) as f32);
+                    w.f32(scan.min_range_m as f32);
+                    w.f32(scan.max_range_m as f32);
+                    w.f32(r.range_m as f32);
+                    let msg = w.finish();
+                    self.write(ch, t, &msg)?;
+                }
+            }
+            SensorKind::Laser => {
+                let ch = match self.ch_laser {
+                    Some(c) => c,
+                    None => {
+                        let c = self.mcap.add_channel(self.laser_schema, "/scan", "cdr", &BTreeMap::new())?;
+                        self.ch_laser = Some(c);
+                        c
+                    }
+                };
+                let frame = laser_frame_pose(scan);
+                let n = scan.readings.len();
+                let a0 =
+                    scan.readings.first().map(|r| r.mount.heading_rad - frame.heading_rad).unwrap_or(0.0);
+                let a1 = scan.readings.last().map(|r| r.mount.heading_rad - frame.heading_rad).unwrap_or(0.0);
+                let inc = if n > 1 { (a1 - a0) / (n - 1) as f64 } else { 0.0 };
+                let mut w = CdrWriter::new();
+                w.header(t, "laser");
+                w.f32(a0 as f32);
+                w.f32(a1 as f32);
+                w.f32(inc as f32);
+                w.f32(0.0);
+                w.f32(0.0);
+                w.f32(scan.min_range_m as f32);
+                w.f32(scan.max_range_m as f32);
+                let ranges: Vec<f32> = scan.readings.iter().map(|r| r.range_m as f32).collect();
+                w.f32_seq(&ranges);
+                w.f32_seq(&[]);
+                let msg = w.finish();
+                self.write(ch, t, &msg)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds a raw odometry pose on `/odom_pose` (`geometry_msgs/msg/PoseStamped`, frame `odom`); in time
+    /// order with the scans.
+    pub fn write_odometry(&mut self, stamp_ns: u64, pose: Pose2) -> Result<()> {
+        let ch = match self.ch_odom {
+            Some(c) => c,
+            None => {
+                let schema = self.mcap.add_schema(
+                    "geometry_msgs/msg/PoseStamped",
+                    "ros2msg",
+                    cdr::pose_stamped_schema().as_bytes(),
+                )?;
+                let c = self.mcap.add_channel(schema, "/odom_pose", "cdr", &BTreeMap::new())?;
+                self.ch_odom = Some(c);
+                c
+            }
+        };
+        let mut w = CdrWriter::new();
+        w.header(stamp_ns, ODOM);
+        let (z, qw) = quat_z(pose.heading_rad);
+        for v in [pose.x_m, pose.y_m, 0.0, 0.0, 0.0, z, qw] {
+            w.f64(v);
+        }
+        let msg = w.finish();
+        self.write(ch, stamp_ns, &msg)
+    }
+
+    /// Writes the summary and footer; the log is complete only after this.
+    pub fn finish(mut self) -> Result<()> {
+        self.mcap.finish()?;
+        Ok(())
+    }
+}
+
+/// The laser's frame: at the first reading's mount position, facing the robot's heading.
+fn laser_frame_pose(scan: &Scan) -> Pose2 {
+    let m = scan.readings.first().map(|r| r.mount).unwrap_or_default();
+    Pose2::new(m.x_m, m.y_m, 0.0)
+}
+
+/// Writes a whole log into a byte vector.
+pub fn write_log_bytes(scans: &[Scan], metadata: BTreeMap<String, String>) -> Result<Vec<u8>> {
+    write_log_with_odometry(scans, &[], metadata)
+}
+
+/// Writes scans and raw odometry (each sorted by time) into one log, merged in time order.
+pub fn write_log_with_odometry(
+    scans: &[Scan],
+    odometry: &[(u64, Pose2)],
+    metadata: BTreeMap<String, String>,
+) -> Result<Vec<u8>> {
+    let mut cur = std::io::Cursor::new(Vec::new());
+    {
+        let mut w = LogWriter::new(&mut cur, metadata)?;
+        let mut odo = odometry.iter().peekable();
+        for s in scans {
+            while let Some((t, p)) = odo.next_if(|(t, _)| *t <= s.stamp_ns) {
+                w.write_odometry(*t, *p)?;
+            }
+            w.write_scan(s)?;
+        }
+        for (t, p) in odo {
+            w.write_odometry(*t, *p)?;
+        }
+        w.finish()?;
+    }
+    Ok(cur.into_inner())
+}
