@@ -67,9 +67,9 @@ pub struct ExperimentArgs {
     /// Which experiment.
     #[arg(value_enum)]
     pub which: ExperimentKind,
-    /// Runs (random partitions) per condition.
-    #[arg(long, default_value_t = 400)]
-    pub runs: usize,
+    /// Runs (random partitions) per condition [default: 400, the paper's; 40 with --quick].
+    #[arg(long)]
+    pub runs: Option<usize>,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

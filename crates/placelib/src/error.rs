@@ -64,6 +64,9 @@ pub enum PlaceError {
     /// A grid problem.
     #[error(transparent)]
     Grid(#[from] evgrid::GridError),
+    /// A simulation of the experiments' protocol failed.
+    #[error(transparent)]
+    Simulation(#[from] sonar_sim::SimError),
 }
 
 pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> PlaceError {

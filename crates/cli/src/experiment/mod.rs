@@ -9,97 +9,22 @@ use crate::args::{ExperimentArgs, ExperimentKind};
 use crate::fsio::{create_dir, write_atomic};
 use crate::progress::bar;
 use anyhow::{Context, Result};
-use evgrid::{build_grid, Clamp, EvidenceGrid, GridConfig};
+use evgrid::GridConfig;
+use placelib::experiment::protocol::{
+    self, metric_storages, noise_levels, place_folds, sensitivity_variants, simulate_grid_set, streams,
+    Condition, GridSet, STRATEGIES,
+};
 use placelib::experiment::{
-    confusion_leave_one_out, history_experiment, learning_curve, quantize_grid, score_matrix, subset_curves,
-    CurveConfig, CurvePoint, HistoryConfig, ScoreMatrix,
+    confusion_leave_one_out, history_experiment, learning_curve, score_matrix, subset_curves, CurveConfig,
+    CurvePoint, ScoreMatrix,
 };
 use placelib::{Metric, RecognizeConfig, Rule};
 use plot::{Chart, Series};
-use rayon::prelude::*;
 use serde_json::{json, Value};
-use sonar_sim::{simulate_case, NoiseModel, SensingStrategy, SimConfig, World};
+use sonar_sim::{SimConfig, World};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
-
-/// How grids of a condition are stored.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Storage {
-    /// f32 log-odds clamped to OctoMap's [-2, 3.5] (our default).
-    Default,
-    /// f32 log-odds clamped to [-10, 10].
-    Wide,
-    /// Unclamped log-odds stored in 8 bits (probabilities reach exactly 0 and 1).
-    Saturated8Bit,
-}
-
-impl Storage {
-    fn name(self) -> &'static str {
-        match self {
-            Storage::Default => "clamp [-2, 3.5], f32",
-            Storage::Wide => "clamp [-10, 10], f32",
-            Storage::Saturated8Bit => "no clamp, 8-bit storage",
-        }
-    }
-}
-
-/// Simulator and grid parameters that the sensitivity study moves (defaults otherwise).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Params {
-    rays: usize,
-    cell_size_m: f64,
-    occupied: f64,
-    free: f64,
-    halfcone_deg: f64,
-    critical_deg: f64,
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self { rays: 13, cell_size_m: 0.1, occupied: 0.7, free: 0.4, halfcone_deg: 12.5, critical_deg: 30.0 }
-    }
-}
-
-/// One simulated condition.
-#[derive(Debug, Clone, PartialEq)]
-struct Condition {
-    world: &'static str,
-    strategy: &'static str,
-    error: f64,
-    set: u64,
-    storage: Storage,
-    metric: Metric,
-    params: Params,
-}
-
-impl Condition {
-    fn key(&self) -> String {
-        format!(
-            "{}|{}|{}|{}|{:?}|{:?}|{:?}",
-            self.world, self.strategy, self.error, self.set, self.storage, self.metric, self.params
-        )
-    }
-    fn label(&self) -> String {
-        format!(
-            "{} {} error {:.2} set {} {} {}",
-            self.world,
-            self.strategy,
-            self.error,
-            self.set,
-            self.storage.name(),
-            self.metric.name()
-        )
-    }
-}
-
-/// The grids of a condition with their places and ground-truth start positions.
-struct GridSet {
-    grids: Vec<EvidenceGrid>,
-    labels: Vec<usize>,
-    truth: Vec<[f64; 2]>,
-    places: Vec<String>,
-}
 
 /// Shared state of one `experiment` command.
 struct Runner {
@@ -115,62 +40,17 @@ fn world(name: &str) -> Result<World> {
 }
 
 impl Runner {
-    /// The grids of a condition: `per_place` cases of every place, built and stored as the condition says.
-    fn grids(&self, c: &Condition) -> Result<GridSet> {
-        let w = world(c.world)?;
-        let p = c.params;
-        let mut sim = SimConfig {
-            strategy: SensingStrategy::from_name(c.strategy)?,
-            noise: NoiseModel::UniformRelative { error: c.error },
-            ..SimConfig::default()
-        };
-        sim.sonar.rays_per_cone = p.rays;
-        sim.sonar.half_cone_rad = p.halfcone_deg.to_radians();
-        sim.sonar.critical_rad = p.critical_deg.to_radians();
-        let grid_cfg = GridConfig {
-            cell_size_m: p.cell_size_m,
-            sonar: evgrid::SonarConeModel::new(p.occupied, p.free, 0.075, false)?,
-            clamp: match c.storage {
-                Storage::Default => Clamp::default(),
-                Storage::Wide => Clamp { min: -10.0, max: 10.0 },
-                Storage::Saturated8Bit => Clamp::NONE,
-            },
-            ..GridConfig::default()
-        };
-        // One seed per grid set; the same grid set under every strategy and noise level draws its own cases.
-        let seed = self.seed.wrapping_add(c.set.wrapping_mul(1_000_003));
-        let jobs: Vec<(usize, u64)> =
-            (0..w.places.len()).flat_map(|p| (0..self.per_place as u64).map(move |k| (p, k))).collect();
-        let built = jobs
-            .par_iter()
-            .map(|&(p, k)| -> Result<(EvidenceGrid, usize, [f64; 2])> {
-                let case = simulate_case(&w, p, &sim, seed, k)?;
-                let mut g = build_grid(&case.scans, &grid_cfg)?;
-                if c.storage == Storage::Saturated8Bit {
-                    g = quantize_grid(&g, 256)?;
-                }
-                Ok((g, p, [case.start_in_world.x_m, case.start_in_world.y_m]))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        let places = w.places.iter().map(|p| p.name.clone()).collect();
-        let (mut grids, mut labels, mut truth) = (Vec::new(), Vec::new(), Vec::new());
-        for (g, l, t) in built {
-            grids.push(g);
-            labels.push(l);
-            truth.push(t);
-        }
-        Ok(GridSet { grids, labels, truth, places })
-    }
-
     /// The score matrix of a condition, computed once per command.
     fn matrix(&mut self, c: &Condition) -> Result<Arc<ScoreMatrix>> {
         if let Some(m) = self.matrices.get(&c.key()) {
             return Ok(m.clone());
         }
-        let GridSet { grids, labels, truth, places } = self.grids(c)?;
+        let w = world(&c.world)?;
+        let GridSet { grids, labels, truth_m, places } = simulate_grid_set(&w, c, self.seed, self.per_place)
+            .with_context(|| format!("simulating {}", c.label()))?;
         let pb = bar(grids.len() as u64, &format!("{} {:.2}", c.strategy, c.error));
         let cfg = RecognizeConfig { metric: c.metric, ..RecognizeConfig::default() };
-        let m = score_matrix(&grids, &labels, &places, Some(truth), &cfg, &|| pb.inc(1))
+        let m = score_matrix(&grids, &labels, &places, Some(truth_m), &cfg, &|| pb.inc(1))
             .with_context(|| format!("scoring {}", c.label()))?;
         pb.finish_and_clear();
         let m = Arc::new(m);
@@ -180,18 +60,6 @@ impl Runner {
 
     fn curve_cfg(&self, test: usize, rule: Rule) -> CurveConfig {
         CurveConfig { runs: self.runs, test, rule, seed: self.seed }
-    }
-}
-
-fn base(strategy: &'static str, error: f64, set: u64) -> Condition {
-    Condition {
-        world: "office",
-        strategy,
-        error,
-        set,
-        storage: Storage::Default,
-        metric: Metric::LPS,
-        params: Params::default(),
     }
 }
 
@@ -261,12 +129,12 @@ fn at(c: &[CurvePoint], train: usize) -> f64 {
 
 /// Experiment 1: the learning curve, the leave-one-out confusion matrix, localisation.
 fn learning(r: &mut Runner, out: &mut Output) -> Result<()> {
-    let sets = if r.quick { 1 } else { 3 };
+    let sets = if r.quick { 1 } else { protocol::LEARNING_GRID_SETS };
     let mut curves = Vec::new();
     let mut confusions = Vec::new();
     for set in 0..sets {
-        let m = r.matrix(&base("one-position", 0.15, set))?;
-        curves.push(learning_curve(&m, None, &r.curve_cfg(3, Rule::BestMatch), set));
+        let m = r.matrix(&Condition::office("one-position", 0.15, set))?;
+        curves.push(learning_curve(&m, None, &r.curve_cfg(protocol::CURVE_TEST_GRIDS, Rule::BestMatch), set));
         confusions.push(confusion_leave_one_out(&m, Rule::BestMatch));
     }
     let places = confusions[0].places.clone();
@@ -275,6 +143,7 @@ fn learning(r: &mut Runner, out: &mut Output) -> Result<()> {
         .map(|i| (0..k).map(|j| confusions.iter().map(|c| c.rows[i][j]).sum::<f64>() / sets as f64).collect())
         .collect();
     let loo: Vec<f64> = confusions.iter().map(|c| c.accuracy).collect();
+    let sets = sets as usize;
     let mut chart_series: Vec<Series> =
         curves.iter().enumerate().map(|(i, c)| series(&format!("grid set {i}"), c, i == 0)).collect();
     chart_series.push(Series {
@@ -325,16 +194,6 @@ fn learning(r: &mut Runner, out: &mut Output) -> Result<()> {
     Ok(())
 }
 
-const STRATEGIES: [&str; 3] = ["one-position", "two-position", "line"];
-
-fn noise_levels(quick: bool) -> Vec<f64> {
-    if quick {
-        vec![0.0, 0.15, 0.45]
-    } else {
-        vec![0.0, 0.15, 0.30, 0.45]
-    }
-}
-
 /// Experiment 2: noise x sensing strategy.
 fn noise(r: &mut Runner, out: &mut Output) -> Result<()> {
     let mut table = Vec::new();
@@ -343,8 +202,13 @@ fn noise(r: &mut Runner, out: &mut Output) -> Result<()> {
     for s in STRATEGIES {
         let mut chart = Vec::new();
         for e in noise_levels(r.quick) {
-            let m = r.matrix(&base(s, e, 0))?;
-            let c = learning_curve(&m, None, &r.curve_cfg(3, Rule::BestMatch), 100);
+            let m = r.matrix(&Condition::office(s, e, 0))?;
+            let c = learning_curve(
+                &m,
+                None,
+                &r.curve_cfg(protocol::CURVE_TEST_GRIDS, Rule::BestMatch),
+                streams::NOISE,
+            );
             chart.push(series(&format!("error {e:.2}"), &c, false));
             table.push((s, e, at(&c, 5), at(&c, 15), last(&c), c.last().map_or(0.0, |p| p.se)));
             rows_json.push(json!({"strategy": s, "error": e, "curve": curve_json(&c)}));
@@ -366,22 +230,22 @@ fn noise(r: &mut Runner, out: &mut Output) -> Result<()> {
 
 /// Experiment 3: LPS against MB, under storage conditions.
 fn metric(r: &mut Runner, out: &mut Output) -> Result<()> {
-    // MB on saturated storage is still the costliest matrix of the run; quick mode keeps one storage.
-    let storages = if r.quick {
-        vec![Storage::Default]
-    } else {
-        vec![Storage::Default, Storage::Wide, Storage::Saturated8Bit]
-    };
+    let storages = metric_storages(r.quick);
     let mut table = Vec::new();
     let mut chart = Vec::new();
     let mut rows_json = Vec::new();
     let mut csv_rows = Vec::new();
     for st in storages {
         for m in [Metric::LPS, Metric::Mb] {
-            let cond = Condition { storage: st, metric: m, ..base("one-position", 0.15, 0) };
+            let cond = Condition { storage: st, metric: m, ..Condition::office("one-position", 0.15, 0) };
             let mat = r.matrix(&cond)?;
-            let c = learning_curve(&mat, None, &r.curve_cfg(3, Rule::BestMatch), 200);
-            chart.push(series(&format!("{} {}", m.name().to_uppercase(), short(st)), &c, false));
+            let c = learning_curve(
+                &mat,
+                None,
+                &r.curve_cfg(protocol::CURVE_TEST_GRIDS, Rule::BestMatch),
+                streams::METRIC,
+            );
+            chart.push(series(&format!("{} {}", m.name().to_uppercase(), st.short()), &c, false));
             table.push((st.name(), m.name(), last(&c), c.last().map_or(0.0, |p| p.se)));
             rows_json.push(json!({"storage": st.name(), "metric": m.name(), "curve": curve_json(&c)}));
             csv_rows.push((format!("{} {}", m.name(), st.name()), c));
@@ -408,14 +272,6 @@ fn metric(r: &mut Runner, out: &mut Output) -> Result<()> {
     Ok(())
 }
 
-fn short(s: Storage) -> &'static str {
-    match s {
-        Storage::Default => "clamped",
-        Storage::Wide => "wide",
-        Storage::Saturated8Bit => "8-bit",
-    }
-}
-
 /// Experiment 4: number of places and the scaling curves.
 fn places(r: &mut Runner, out: &mut Output) -> Result<()> {
     let mut scaling = Vec::new();
@@ -423,10 +279,10 @@ fn places(r: &mut Runner, out: &mut Output) -> Result<()> {
     let mut csv_rows = Vec::new();
     let mut one_pos_chart = Vec::new();
     for s in STRATEGIES {
-        let m = r.matrix(&base(s, 0.15, 0))?;
+        let m = r.matrix(&Condition::office(s, 0.15, 0))?;
         let mut pts = Vec::new();
         for k in 2..=m.places.len() {
-            let sc = subset_curves(&m, k, &r.curve_cfg(1, Rule::BestMatch));
+            let sc = subset_curves(&m, k, &r.curve_cfg(protocol::PLACES_TEST_GRIDS, Rule::BestMatch));
             if s == "one-position" {
                 one_pos_chart.push(series(&format!("{k} places"), &sc.curve, false));
             }
@@ -485,14 +341,11 @@ fn history(r: &mut Runner, out: &mut Output) -> Result<()> {
     let mut tables = Vec::new();
     let mut js = Vec::new();
     for w in ["four-rooms", "four-rooms-closed"] {
-        let cond = Condition { world: w, ..base("one-position", 0.15, 0) };
+        let cond = Condition { world: w.into(), ..Condition::office("one-position", 0.15, 0) };
         let m = r.matrix(&cond)?;
         let wd = world(w)?;
-        // Grids are in place order, `per_place` each: fold f holds the f-th grid of every place.
-        let folds: Vec<Vec<usize>> =
-            (0..r.per_place).map(|f| (0..wd.places.len()).map(|p| p * r.per_place + f).collect()).collect();
-        let cfg = HistoryConfig { paths_per_fold: 10, training_paths: 10, seed: r.seed };
-        let rows = history_experiment(&m, &folds, &wd.adjacency, &cfg);
+        let folds = place_folds(r.per_place, wd.places.len());
+        let rows = history_experiment(&m, &folds, &wd.adjacency, &protocol::history_config(r.seed));
         js.push(json!({"world": w, "rows": rows}));
         tables.push((w, rows));
     }
@@ -503,34 +356,19 @@ fn history(r: &mut Runner, out: &mut Output) -> Result<()> {
 
 /// Experiment 6: how the learning curve moves with the parameters we chose (one at a time).
 fn sensitivity(r: &mut Runner, out: &mut Output) -> Result<()> {
-    let d = Params::default();
-    let mut variants: Vec<(String, Params)> = vec![("defaults".into(), d)];
-    let rays: &[usize] = if r.quick { &[1] } else { &[1, 5, 25] };
-    for &v in rays {
-        variants.push((format!("rays per cone {v}"), Params { rays: v, ..d }));
-    }
-    if !r.quick {
-        for v in [0.15, 0.2] {
-            variants.push((format!("cell size {v} m"), Params { cell_size_m: v, ..d }));
-        }
-        for (o, f) in [(0.6, 0.45), (0.8, 0.3)] {
-            variants
-                .push((format!("sonar model occupied {o}, free {f}"), Params { occupied: o, free: f, ..d }));
-        }
-        for v in [7.5, 17.5] {
-            variants.push((format!("halfcone {v} deg"), Params { halfcone_deg: v, ..d }));
-        }
-        for v in [15.0, 45.0] {
-            variants.push((format!("critical {v} deg"), Params { critical_deg: v, ..d }));
-        }
-    }
+    let variants = sensitivity_variants(r.quick);
     let mut rows = Vec::new();
     let mut js = Vec::new();
     let mut csv_rows = Vec::new();
-    for (name, p) in variants {
-        let cond = Condition { params: p, ..base("one-position", 0.15, 0) };
+    for (name, overrides) in variants {
+        let cond = Condition { overrides, ..Condition::office("one-position", 0.15, 0) };
         let m = r.matrix(&cond)?;
-        let c = learning_curve(&m, None, &r.curve_cfg(3, Rule::BestMatch), 300);
+        let c = learning_curve(
+            &m,
+            None,
+            &r.curve_cfg(protocol::CURVE_TEST_GRIDS, Rule::BestMatch),
+            streams::SENSITIVITY,
+        );
         rows.push((name.clone(), at(&c, 6), last(&c), c.last().map_or(0.0, |x| x.se)));
         js.push(json!({"variant": name, "curve": curve_json(&c)}));
         csv_rows.push((name, c));
@@ -545,9 +383,15 @@ fn sensitivity(r: &mut Runner, out: &mut Output) -> Result<()> {
 
 /// Runs the asked experiments and writes every file (only after all of them succeeded).
 pub fn run(a: ExperimentArgs) -> Result<()> {
-    anyhow::ensure!((1..=100_000).contains(&a.runs), "--runs must be 1 to 100000, found {}", a.runs);
-    let runs = if a.quick && a.runs == 400 { 40 } else { a.runs };
-    let mut r = Runner { seed: a.seed, runs, quick: a.quick, per_place: 6, matrices: BTreeMap::new() };
+    let runs = protocol::runs(a.runs, a.quick);
+    anyhow::ensure!((1..=100_000).contains(&runs), "--runs must be 1 to 100000, found {runs}");
+    let mut r = Runner {
+        seed: a.seed,
+        runs,
+        quick: a.quick,
+        per_place: protocol::GRIDS_PER_PLACE,
+        matrices: BTreeMap::new(),
+    };
     let mut out = Output::default();
     let kinds: Vec<ExperimentKind> = match a.which {
         ExperimentKind::All => vec![

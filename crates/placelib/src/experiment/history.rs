@@ -96,6 +96,9 @@ pub fn random_path<R: Rng>(
     None
 }
 
+/// The random stream of the history study's folds (paths drawn for fold `f` come from run `f` of it).
+pub const HISTORY_STREAM: u64 = 0x4859_5354;
+
 /// Runs the history protocol on a matrix of `places x folds` grids (`folds[f][p]` is the grid of place
 /// `p` in fold `f`), for every knowledge condition and both rules.
 pub fn history_experiment(
@@ -114,7 +117,7 @@ pub fn history_experiment(
     for (f, test) in folds.iter().enumerate() {
         let stored: Vec<usize> =
             folds.iter().enumerate().filter(|(g, _)| *g != f).flat_map(|(_, v)| v.clone()).collect();
-        let mut rng = run_rng(cfg.seed, 0x4859_5354, f as u64);
+        let mut rng = run_rng(cfg.seed, HISTORY_STREAM, f as u64);
         let draw = |rng: &mut rand_chacha::ChaCha8Rng| {
             let len = if rng.random_bool(0.5) { 7 } else { 9 };
             random_path(adjacency, k, len, rng)

@@ -7,6 +7,7 @@
 mod curves;
 mod history;
 mod matrix;
+pub mod protocol;
 
 pub use curves::{
     confusion_leave_one_out, crossing, learning_curve, predict, subset_curves, Confusion, CurveConfig,
