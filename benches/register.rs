@@ -73,7 +73,7 @@ fn library(c: &mut Criterion) {
     let mut lib = PlaceLibrary::new();
     for i in 0..1000u64 {
         let (_, s) = synthetic_pair(128, 1000 + i, true).unwrap_or_else(|e| panic!("{e}"));
-        lib.insert(&format!("place-{}", i % 50), s, "").unwrap_or_else(|e| panic!("{e}"));
+        lib.insert(&format!("place-{}", i % 50), s, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     }
     let (q, _) = pair(128, true);
     let cfg = RecognizeConfig::default();

@@ -5,6 +5,7 @@
 //! is made from valid files at test time (so it follows the formats as they change), under a temp folder.
 //! Also: `train` killed at random moments always leaves a loadable library with the old or the new content.
 
+use rand::{Rng, SeedableRng};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -15,6 +16,14 @@ fn bin() -> Command {
 
 fn shared(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(rel)
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e} (the shared data is required)", p.display()))
+}
+
+fn write(p: &Path, bytes: impl AsRef<[u8]>) {
+    std::fs::write(p, bytes).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
 }
 
 fn run(args: &[String]) -> std::process::Output {
@@ -40,7 +49,7 @@ fn variants(good: &[u8], checksummed: bool) -> Vec<(&'static str, Vec<u8>)> {
         ("truncated-1", good[..n - 1].to_vec()),
         ("truncated-half", good[..n / 2].to_vec()),
         ("truncated-head", good[..n.min(10)].to_vec()),
-        ("png", std::fs::read(shared("data/floorplans/Freiburg52_scan.png")).unwrap_or_default()),
+        ("png", read(&shared("data/floorplans/Freiburg52_scan.png"))),
         ("text", b"hello, this is not the file you are looking for\n".to_vec()),
     ];
     if checksummed {
@@ -84,7 +93,7 @@ impl Corpus {
 fn every_command_on_every_bad_file() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let mut c = Corpus { dir: tmp.path().join("corpus"), tried: 0 };
-    std::fs::create_dir_all(&c.dir).unwrap_or_default();
+    std::fs::create_dir_all(&c.dir).unwrap_or_else(|e| panic!("{e}"));
     let work = tmp.path().join("work");
     ok(&[
         "simulate",
@@ -97,12 +106,12 @@ fn every_command_on_every_bad_file() {
         "--out",
         &work.to_string_lossy(),
     ]);
-    let good_grid = std::fs::read(work.join("a-000.grid.json")).unwrap_or_default();
-    let good_log = std::fs::read(work.join("a-000.mcap")).unwrap_or_default();
+    let good_grid = read(&work.join("a-000.grid.json"));
+    let good_log = read(&work.join("a-000.mcap"));
     let lib = tmp.path().join("good.placelib");
     let lib_s = lib.to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &work.join("a-000.grid.json").to_string_lossy()]);
-    let good_lib = std::fs::read(&lib).unwrap_or_default();
+    let good_lib = read(&lib);
     let out = tmp.path().join("out.file");
     let out_s = out.to_string_lossy().into_owned();
     let out_yaml = tmp.path().join("out.yaml");
@@ -147,7 +156,7 @@ fn every_command_on_every_bad_file() {
         c.fails(&bad, &["match", &g, "{}"], None);
         c.fails(&bad, &["recognize", "--library", &lib_s, "{}"], None);
         c.fails(&bad, &["train", "--library", &lib_s, "--place", "z", "{}"], None);
-        assert_eq!(std::fs::read(&lib).unwrap_or_default(), good_lib, "library changed by a bad grid");
+        assert_eq!(read(&lib), good_lib, "library changed by a bad grid");
     }
 
     // Libraries.
@@ -165,7 +174,7 @@ fn every_command_on_every_bad_file() {
         c.fails(&bad, &["recognize", "--library", "{}", &g], None);
         c.fails(&bad, &["train", "--library", "{}", "--place", "z", &g], None);
         c.fails(&bad, &["forget", "--library", "{}", "--place", "a"], None);
-        assert_eq!(&std::fs::read(&bad).unwrap_or_default(), bytes, "{name} was changed");
+        assert_eq!(&read(Path::new(&bad)), bytes, "{name} was changed");
     }
 
     // Sensor logs.
@@ -176,8 +185,8 @@ fn every_command_on_every_bad_file() {
 
     // Map worlds: YAML and images.
     let yaml = "image: plan.png\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n";
-    let plan = std::fs::read(shared("data/floorplans/Freiburg52_scan.png")).unwrap_or_default();
-    let labels = std::fs::read(shared("data/floorplans/lab_intel_gt_segmentation.png")).unwrap_or_default();
+    let plan = read(&shared("data/floorplans/Freiburg52_scan.png"));
+    let labels = read(&shared("data/floorplans/lab_intel_gt_segmentation.png"));
     // (name, YAML text, files beside it)
     type MapCase<'a> = (String, String, Vec<(&'a str, Vec<u8>)>);
     let mut maps: Vec<MapCase> = Vec::new();
@@ -215,12 +224,12 @@ fn every_command_on_every_bad_file() {
     ));
     for (name, y, files) in &maps {
         let d = c.dir.join(name);
-        std::fs::create_dir_all(&d).unwrap_or_default();
+        std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{e}"));
         for (f, b) in files {
-            std::fs::write(d.join(f), b).unwrap_or_default();
+            write(&d.join(f), b);
         }
         let yp = d.join(format!("{name}.yaml"));
-        std::fs::write(&yp, y).unwrap_or_default();
+        write(&yp, y);
         let bad = yp.to_string_lossy().into_owned();
         let sim_out = tmp.path().join("sim-out");
         // The message names the YAML or the image it points at; check the YAML's own folder name appears.
@@ -261,14 +270,14 @@ fn every_command_on_every_bad_file() {
     carmens.push(("carmen-nan.log".into(), b"FLASER 2 nan 1.0 0 0 0 0 0 0 1.0 h 1\n".to_vec()));
     carmens.push(("carmen-count.log".into(), b"FLASER 99999999999 1.0\n".to_vec()));
     carmens.push(("carmen-negative.log".into(), b"FLASER 2 -1.0 1.0 0 0 0 0 0 0 1.0 h 1\n".to_vec()));
-    let gz = std::fs::read(shared("data/carmen/intel-corrected.log.gz")).unwrap_or_default();
+    let gz = read(&shared("data/carmen/intel-corrected.log.gz"));
     carmens.push(("carmen-cut.log.gz".into(), gz[..gz.len() / 2].to_vec()));
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
     let zeros = vec![b' '; 1 << 20];
     for _ in 0..300 {
-        let _ = enc.write_all(&zeros);
+        enc.write_all(&zeros).unwrap_or_else(|e| panic!("{e}"));
     }
-    carmens.push(("carmen-bomb.log.gz".into(), enc.finish().unwrap_or_default()));
+    carmens.push(("carmen-bomb.log.gz".into(), enc.finish().unwrap_or_else(|e| panic!("{e}"))));
     for (name, bytes) in &carmens {
         let bad = c.write(name, bytes);
         c.fails(&bad, &["import", "carmen", "{}", "--out", &out_s], Some(&out));
@@ -276,13 +285,10 @@ fn every_command_on_every_bad_file() {
     assert!(c.tried > 250, "only {} bad inputs tried", c.tried);
     eprintln!("bad inputs tried: {}", c.tried);
     let leftovers: Vec<String> = std::fs::read_dir(tmp.path())
-        .map(|rd| {
-            rd.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.ends_with(".tmp"))
-                .collect()
-        })
-        .unwrap_or_default();
+        .unwrap_or_else(|e| panic!("{e}"))
+        .map(|e| e.map(|e| e.file_name().to_string_lossy().into_owned()).unwrap_or_else(|e| panic!("{e}")))
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }
 
@@ -297,13 +303,17 @@ fn train_killed_at_random_moments_leaves_the_old_or_the_new_library() {
     let count = || -> u64 {
         let o = bin().args(["inspect", &lib_s, "--json"]).output().unwrap_or_else(|e| panic!("{e}"));
         assert!(o.status.success(), "library does not load: {}", String::from_utf8_lossy(&o.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}"));
         v["grids"].as_u64().unwrap_or(u64::MAX)
     };
     let places = ["a", "b", "c", "d", "e", "f"];
-    let mut x = 88172645463325252u64;
+    // SIGKILL after a delay spread over a run's whole length (most runs take 10-40 ms here): wherever
+    // it lands, the library holds the old or the new grids. Whether a given run is killed depends on the
+    // machine's speed, so the crash points themselves are also hit deterministically in tests/cli.rs
+    // (a_write_interrupted_at_each_crash_point_...); this test asserts only what holds at every moment.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
     let (mut killed, mut finished) = (0, 0);
-    for i in 0..40 {
+    for i in 0..24 {
         let before = count();
         let p = places[i % 6];
         let mut child = bin()
@@ -313,11 +323,9 @@ fn train_killed_at_random_moments_leaves_the_old_or_the_new_library() {
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap_or_else(|e| panic!("{e}"));
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        std::thread::sleep(std::time::Duration::from_micros(x % 60_000));
-        let _ = child.kill(); // SIGKILL
+        std::thread::sleep(std::time::Duration::from_micros(rng.random_range(0..60_000)));
+        // A child that has already exited cannot be killed: that run finished.
+        child.kill().ok(); // SIGKILL
         let status = child.wait().unwrap_or_else(|e| panic!("{e}"));
         if status.success() {
             finished += 1;
@@ -326,7 +334,9 @@ fn train_killed_at_random_moments_leaves_the_old_or_the_new_library() {
         }
         let after = count();
         assert!(after == before || after == before + 4, "run {i}: {before} grids became {after}");
+        if status.success() {
+            assert_eq!(after, before + 4, "run {i} finished but lost its grids");
+        }
     }
     eprintln!("train runs killed: {killed}, finished: {finished}");
-    assert!(killed > 0, "no run was killed: the kill window missed");
 }

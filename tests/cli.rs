@@ -38,11 +38,35 @@ fn fails(args: &[&str], words: &[&str]) {
 }
 
 fn files_in(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
-        .unwrap_or_default();
+    let rd = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let mut v: Vec<String> = rd
+        .map(|e| e.map(|e| e.file_name().to_string_lossy().into_owned()))
+        .collect::<Result<_, _>>()
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     v.sort();
     v
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn write(p: &Path, bytes: impl AsRef<[u8]>) {
+    std::fs::write(p, bytes).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+}
+
+fn json(bytes: &[u8]) -> serde_json::Value {
+    serde_json::from_slice(bytes).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(bytes)))
+}
+
+fn grid_file(p: &Path) -> (evgrid::EvidenceGrid, sensorlog::Provenance) {
+    evgrid::io::from_bytes(&read(p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// A PNG's size, decoded (not just its magic bytes).
+fn png_size(p: &Path) -> (u32, u32) {
+    let img = image::load_from_memory(&read(p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    (img.width(), img.height())
 }
 
 #[test]
@@ -54,7 +78,7 @@ fn worlds_lists_the_paper_places() {
     }
     assert!(out.contains("area left of the octagonal table"));
     let o = ok(&["worlds", "--world", "four-rooms", "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let v = json(&o.stdout);
     let a = &v[0]["places"][0];
     assert_eq!(a["name"], "A");
     assert_eq!(a["neighbours"], serde_json::json!(["B", "C"]));
@@ -93,15 +117,13 @@ fn simulate_writes_logs_that_read_back() {
             "manifest.json"
         ]
     );
-    let manifest: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap_or_default())
-            .unwrap_or_default();
+    let manifest = json(&read(&out.join("manifest.json")));
     assert_eq!(manifest["cases"].as_array().map(Vec::len), Some(4));
     assert_eq!(manifest["config"]["strategy"]["strategy"], "line");
-    let bytes = std::fs::read(out.join("e-001.mcap")).unwrap_or_default();
-    let log = sensorlog::bag::read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
+    let log = sensorlog::bag::read_log(&read(&out.join("e-001.mcap"))).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(log.scans.len(), 45);
-    assert_eq!(log.metadata.get("place").map(String::as_str), Some("e"));
+    assert_eq!(log.provenance.place.as_deref(), Some("e"));
+    assert_eq!(log.provenance.case_index, Some(1));
 }
 
 #[test]
@@ -122,8 +144,7 @@ fn simulation_is_identical_with_one_thread_and_two() {
     let names = files_in(&outs[0]);
     assert_eq!(names.len(), 25, "12 logs, 12 grids and the manifest");
     for n in &names {
-        let a = std::fs::read(outs[0].join(n)).unwrap_or_default();
-        let b = std::fs::read(outs[1].join(n)).unwrap_or_default();
+        let (a, b) = (read(&outs[0].join(n)), read(&outs[1].join(n)));
         assert!(!a.is_empty() && a == b, "{n} differs between 1 and 2 threads");
     }
 }
@@ -133,10 +154,12 @@ fn render_writes_a_png() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let png = dir.path().join("plan.png");
     ok(&["render", "--world", "office", "--size", "300", "--out", &png.to_string_lossy()]);
-    let bytes = std::fs::read(&png).unwrap_or_default();
-    assert!(bytes.starts_with(b"\x89PNG"));
+    // The office is 24 x 16 m (plus a margin): the longer side is the asked-for size.
+    let (w, h) = png_size(&png);
+    assert!(w == 300 && h < w && h > w / 2, "{w} x {h}");
     let yaml = shared("data/floorplans/Freiburg52_scan.yaml");
     ok(&["render", "--world", &yaml.to_string_lossy(), "--size", "300", "--out", &png.to_string_lossy()]);
+    assert_eq!(png_size(&png).0, 300);
 }
 
 #[test]
@@ -165,22 +188,20 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
     }
     // Malformed map files.
     let bad_yaml = dir.path().join("bad.yaml");
-    std::fs::write(&bad_yaml, "image: nothing.png\nresolution: fast\norigin: [0, 0, 0]\n")
-        .unwrap_or_default();
+    write(&bad_yaml, "image: nothing.png\nresolution: fast\norigin: [0, 0, 0]\n");
     fails(
         &sim(&["--world", &bad_yaml.to_string_lossy()]).iter().map(String::as_str).collect::<Vec<_>>(),
         &["bad.yaml", "line 2", "resolution"],
     );
     let no_image = dir.path().join("noimg.yaml");
-    std::fs::write(&no_image, "image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
-        .unwrap_or_default();
+    write(&no_image, "image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n");
     fails(
         &sim(&["--world", &no_image.to_string_lossy()]).iter().map(String::as_str).collect::<Vec<_>>(),
         &["missing.pgm"],
     );
     let garbage = dir.path().join("garbage.yaml");
-    std::fs::write(dir.path().join("garbage.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap_or_default();
-    std::fs::write(&garbage, "image: garbage.png\nresolution: 0.05\norigin: [0, 0, 0]\n").unwrap_or_default();
+    write(&dir.path().join("garbage.png"), b"\x89PNG\r\n\x1a\nnot really");
+    write(&garbage, "image: garbage.png\nresolution: 0.05\norigin: [0, 0, 0]\n");
     fails(
         &sim(&["--world", &garbage.to_string_lossy()]).iter().map(String::as_str).collect::<Vec<_>>(),
         &["garbage.png", "PNG"],
@@ -210,14 +231,14 @@ fn grids_from_simulate_and_from_logs_agree() {
     let sim_grid = out.join("d-000.grid.json");
     let rebuilt = dir.path().join("d.grid.json");
     ok(&["grid", &out.join("d-000.mcap").to_string_lossy(), "--out", &rebuilt.to_string_lossy()]);
-    let read = |p: &Path| {
-        evgrid::io::from_bytes(&std::fs::read(p).unwrap_or_default())
-            .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-    };
-    let (a, extra) = read(&sim_grid);
-    let (b, _) = read(&rebuilt);
-    assert_eq!(extra.get("place").and_then(|v| v.as_str()), Some("d"));
-    assert!(extra.get("start_in_world").is_some(), "ground truth travels with the grid");
+    let (a, sim_provenance) = grid_file(&sim_grid);
+    let (b, rebuilt_provenance) = grid_file(&rebuilt);
+    assert_eq!(sim_provenance.place.as_deref(), Some("d"));
+    assert!(sim_provenance.start_in_world.is_some(), "ground truth travels with the grid");
+    // The grid built from the log carries the log's provenance, and where it came from.
+    assert_eq!(rebuilt_provenance.start_in_world, sim_provenance.start_in_world);
+    assert_eq!(rebuilt_provenance.scans, Some(45));
+    assert!(rebuilt_provenance.source_log.is_some_and(|s| s.ends_with("d-000.mcap")));
     assert_eq!(a.geometry(), b.geometry());
     // The log stores ranges as f32: cells may differ only in the last digits.
     let pa = a.probabilities();
@@ -234,16 +255,29 @@ fn grids_from_simulate_and_from_logs_agree() {
         "--out",
         &bin.to_string_lossy(),
     ]);
-    assert!(std::fs::read(&bin).unwrap_or_default().starts_with(b"PLGRID"));
+    let (binary, _) = grid_file(&bin);
+    assert!(binary.known_cells() > 0 && binary.known_cells() < a.known_cells(), "20 of 45 scans");
     let png = dir.path().join("d.png");
-    ok(&["render", &bin.to_string_lossy(), "--ternary", "--out", &png.to_string_lossy()]);
-    assert!(std::fs::read(&png).unwrap_or_default().starts_with(b"\x89PNG"));
+    ok(&["render", &bin.to_string_lossy(), "--ternary", "--scale", "2", "--out", &png.to_string_lossy()]);
+    assert_eq!(png_size(&png), (2 * binary.cols() as u32, 2 * binary.rows() as u32));
     let yaml = dir.path().join("d.yaml");
     ok(&["export", &sim_grid.to_string_lossy(), "--format", "ros-map", "--out", &yaml.to_string_lossy()]);
-    assert!(dir.path().join("d.pgm").exists());
+    let pgm = image::load_from_memory(&read(&dir.path().join("d.pgm"))).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((pgm.width(), pgm.height()), (a.cols() as u32, a.rows() as u32));
     ok(&["worlds", "--world", &yaml.to_string_lossy()]);
     let mcap = dir.path().join("d.map.mcap");
     ok(&["export", &sim_grid.to_string_lossy(), "--format", "mcap", "--out", &mcap.to_string_lossy()]);
+    // One OccupancyGrid of the grid's size on /map (decoded by the mcap crate, not by our reader).
+    let bytes = read(&mcap);
+    let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .collect::<Result<_, _>>()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(msgs.len(), 1);
+    assert_eq!(msgs[0].channel.topic, "/map");
+    assert_eq!(msgs[0].channel.schema.as_ref().map(|s| s.name.as_str()), Some("nav_msgs/msg/OccupancyGrid"));
+    // Its data is the last field: one byte a cell.
+    assert!(msgs[0].data.len() > a.rows() * a.cols());
 }
 
 #[test]
@@ -264,10 +298,10 @@ fn carmen_import_and_windowed_grids() {
         "--out",
         &g.to_string_lossy(),
     ]);
-    let (grid, extra) =
-        evgrid::io::from_bytes(&std::fs::read(&g).unwrap_or_default()).unwrap_or_else(|e| panic!("{e}"));
+    let (grid, provenance) = grid_file(&g);
     assert_eq!(grid.cell_size_m(), 0.2);
-    let n = extra.get("scans").and_then(|v| v.as_u64()).unwrap_or(0);
+    assert_eq!(provenance.source_format.as_deref(), Some("carmen"));
+    let n = provenance.scans.unwrap_or(0);
     assert!(n > 0 && n < 910, "{n} scans in the first 30 s");
     fails(
         &["grid", &mcap.to_string_lossy(), "--scans", "5000..", "--out", &g.to_string_lossy()],
@@ -295,7 +329,7 @@ fn bad_grid_and_log_files_fail_cleanly() {
     let png = dir.path().join("out.png");
     for (name, text, words) in &cases {
         let p = dir.path().join(name);
-        std::fs::write(&p, text).unwrap_or_default();
+        write(&p, text);
         fails(&["render", &p.to_string_lossy(), "--out", &png.to_string_lossy()], words);
         fails(&["export", &p.to_string_lossy(), "--format", "mcap", "--out", &png.to_string_lossy()], words);
     }
@@ -305,20 +339,19 @@ fn bad_grid_and_log_files_fail_cleanly() {
     let mut bin = evgrid::io::to_binary(&grid);
     bin[50] ^= 4;
     let bad_bin = dir.path().join("flip.grid");
-    std::fs::write(&bad_bin, &bin).unwrap_or_default();
+    write(&bad_bin, &bin);
     fails(&["render", &bad_bin.to_string_lossy(), "--out", &png.to_string_lossy()], &["checksum"]);
     // CARMEN logs: a malformed line, a truncated gzip.
     let carmen = dir.path().join("bad.log");
-    std::fs::write(&carmen, "# x\nODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1.0 oops 3.0 0 0 0 0 0 0 1 h 1\n")
-        .unwrap_or_default();
+    write(&carmen, "# x\nODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1.0 oops 3.0 0 0 0 0 0 0 1 h 1\n");
     let out = dir.path().join("o.mcap");
     fails(
         &["import", "carmen", &carmen.to_string_lossy(), "--out", &out.to_string_lossy()],
         &["line 3", "oops"],
     );
-    let gz = std::fs::read(shared("data/carmen/intel-corrected.log.gz")).unwrap_or_default();
+    let gz = read(&shared("data/carmen/intel-corrected.log.gz"));
     let cut = dir.path().join("cut.log.gz");
-    std::fs::write(&cut, &gz[..gz.len() / 3]).unwrap_or_default();
+    write(&cut, &gz[..gz.len() / 3]);
     fails(&["import", "carmen", &cut.to_string_lossy(), "--out", &out.to_string_lossy()], &["gzip"]);
     // A log that is not MCAP.
     fails(&["grid", &carmen.to_string_lossy(), "--out", &out.to_string_lossy()], &["reading log", "bad.log"]);
@@ -346,32 +379,49 @@ fn train_recognize_match_inspect_forget() {
         ok(&["train", "--library", &lib_s, "--place", p, &g0.to_string_lossy(), &g1.to_string_lossy()]);
     }
     let o = ok(&["inspect", &lib_s, "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let v = json(&o.stdout);
     assert_eq!(v["grids"], 12);
     assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
-    // A stored grid is recognised as its own place, at its own position (shift 0).
+    // A query that is in no library: a stored grid of (d) cut down (rows 9.., columns 5..) in the same
+    // frame, so it must register at shift (5, 9) with its origin where the stored one's is.
     let own = sim.join("d-001.grid.json");
+    let (stored, provenance) = grid_file(&own);
+    let (r0, c0) = (9usize, 5usize);
+    let (rows, cols) = (stored.rows() - r0 - 4, stored.cols() - c0 - 3);
+    let cells: Vec<f32> = (r0..r0 + rows)
+        .flat_map(|r| stored.log_odds_cells()[r * stored.cols() + c0..r * stored.cols() + c0 + cols].to_vec())
+        .collect();
+    let g = stored.geometry();
+    let origin_m = [g.origin_m[0] + c0 as f64 * g.cell_size_m, g.origin_m[1] + r0 as f64 * g.cell_size_m];
+    let geometry = evgrid::GridGeometry { rows, cols, cell_size_m: g.cell_size_m, origin_m };
+    let cut = evgrid::EvidenceGrid::from_log_odds(geometry, cells).unwrap_or_else(|e| panic!("{e}"));
+    let query = dir.path().join("d-cut.grid.json");
+    write(&query, evgrid::io::to_json(&cut, &provenance));
+    let query_s = query.to_string_lossy().into_owned();
     for extra in [&[][..], &["--metric", "mb"][..], &["--rule", "averaging"][..]] {
-        let mut args = vec!["recognize", "--library", &lib_s, "--json"];
-        let own_s = own.to_string_lossy();
-        args.push(&own_s);
+        let mut args = vec!["recognize", "--library", &lib_s, "--json", "--top", "6", &query_s];
         args.extend_from_slice(extra);
-        let o = ok(&args);
-        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+        let r = json(&ok(&args).stdout);
         assert_eq!(r["place"], "d", "{extra:?}: {r}");
-        assert_eq!((r["dx"].as_i64(), r["dy"].as_i64()), (Some(0), Some(0)), "{extra:?}");
+        assert_eq!((r["dx"].as_i64(), r["dy"].as_i64()), (Some(c0 as i64), Some(r0 as i64)), "{extra:?}");
         assert!(r["position_error_m"].as_f64().is_some_and(|e| e < 1e-9), "{r}");
-        let probs: f64 = r["ranked"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|p| p["probability"].as_f64()).sum())
-            .unwrap_or(0.0);
-        assert!(probs <= 1.0 + 1e-9 && probs > 0.0);
+        let ranked = r["ranked"].as_array().unwrap_or_else(|| panic!("no ranked list: {r}"));
+        assert_eq!(ranked.len(), 6, "every place ranked");
+        let probs: Vec<f64> = ranked.iter().filter_map(|p| p["probability"].as_f64()).collect();
+        assert!((probs.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{probs:?}");
+        assert!(probs.windows(2).all(|w| w[0] >= w[1]), "most probable first: {probs:?}");
+        assert_eq!(r["probability"].as_f64(), probs.first().copied());
     }
     // match: JSON with DESIGN's convention.
-    let o = ok(&["match", &own.to_string_lossy(), &own.to_string_lossy(), "--json"]);
-    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
-    assert_eq!((m["dx"].as_i64(), m["dy"].as_i64()), (Some(0), Some(0)));
-    assert_eq!(m["offset_m"], serde_json::json!([0.0, 0.0]));
+    let m = json(&ok(&["match", &query_s, &own.to_string_lossy(), "--json"]).stdout);
+    assert_eq!((m["dx"].as_i64(), m["dy"].as_i64()), (Some(c0 as i64), Some(r0 as i64)));
+    let offset: Vec<f64> = m["offset_m"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no offset_m: {m}"))
+        .iter()
+        .filter_map(|v| v.as_f64())
+        .collect();
+    assert!(offset.len() == 2 && offset.iter().all(|v| v.abs() < 1e-9), "{m}");
     assert!(m["score"].as_f64().is_some_and(|s| s > 100.0) && m["overlap"].as_u64().is_some());
     // naive and fast agree through the CLI too (with a window, to keep the naive quick).
     let other = sim.join("e-002.grid.json");
@@ -389,8 +439,7 @@ fn train_recognize_match_inspect_forget() {
     assert_eq!(f.stdout, n.stdout);
     // forget
     ok(&["forget", "--library", &lib_s, "--place", "f"]);
-    let o = ok(&["inspect", &lib_s, "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let v = json(&ok(&["inspect", &lib_s, "--json"]).stdout);
     assert_eq!(v["grids"], 10);
     fails(&["forget", "--library", &lib_s, "--place", "nowhere"], &["no place 'nowhere'"]);
     fails(&["inspect", &lib_s, "--place", "nowhere"], &["no place 'nowhere'"]);
@@ -405,7 +454,7 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
     let lib_s = lib.to_string_lossy().into_owned();
     let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &g]);
-    let good = std::fs::read(&lib).unwrap_or_default();
+    let good = read(&lib);
     // A grid with another cell size: both sizes named, library unchanged.
     let coarse = dir.path().join("coarse.grid.json");
     ok(&[
@@ -418,7 +467,7 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
     ]);
     fails(&["train", "--library", &lib_s, "--place", "b", &coarse.to_string_lossy()], &["0.2", "0.1"]);
     fails(&["recognize", "--library", &lib_s, &coarse.to_string_lossy()], &["0.2", "0.1"]);
-    assert_eq!(std::fs::read(&lib).unwrap_or_default(), good, "library changed");
+    assert_eq!(read(&lib), good, "library changed");
     fails(&["train", "--library", &lib_s, "--place", "", &g], &["place name"]);
     // Corrupt, truncated, future and foreign files.
     let mut flipped = good.clone();
@@ -430,17 +479,17 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
         ("cut.placelib", good[..good.len() - 10].to_vec(), "checksum"),
         ("tiny.placelib", good[..12].to_vec(), "too short"),
         ("future.placelib", future, "version 9"),
-        ("grid.placelib", std::fs::read(&g).unwrap_or_default(), "not a placelearn library"),
+        ("grid.placelib", read(Path::new(&g)), "not a placelearn library"),
         ("empty.placelib", Vec::new(), "not a placelearn library"),
     ];
     for (name, bytes, word) in &cases {
         let p = dir.path().join(name);
-        std::fs::write(&p, bytes).unwrap_or_default();
+        write(&p, bytes);
         let ps = p.to_string_lossy().into_owned();
         fails(&["inspect", &ps], &[name, word]);
         fails(&["recognize", "--library", &ps, &g], &[name, word]);
         fails(&["train", "--library", &ps, "--place", "x", &g], &[name, word]);
-        assert_eq!(&std::fs::read(&p).unwrap_or_default(), bytes, "{name} changed");
+        assert_eq!(&read(&p), bytes, "{name} changed");
     }
     // An empty library.
     ok(&["forget", "--library", &lib_s, "--place", "a"]);
@@ -451,30 +500,51 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
     );
 }
 
+#[cfg(feature = "fault-injection")]
 #[test]
-fn a_write_interrupted_before_the_rename_leaves_the_old_library() {
+fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = office_grids(dir.path(), "1");
     let lib = dir.path().join("l.placelib");
     let lib_s = lib.to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
-    let before = std::fs::read(&lib).unwrap_or_default();
-    let o = bin()
-        .env("PLACELEARN_FAULT", "before-rename")
-        .args(["train", "--library", &lib_s, "--place", "b", &sim.join("b-000.grid.json").to_string_lossy()])
-        .output()
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(!o.status.success(), "the fault hook should have killed the writer");
-    assert_eq!(std::fs::read(&lib).unwrap_or_default(), before, "old library intact");
-    let o = ok(&["inspect", &lib_s, "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
-    assert_eq!(v["grids"], 1);
+    let grids = |lib: &str| json(&ok(&["inspect", lib, "--json"]).stdout)["grids"].as_u64();
     let temps = || files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).count();
-    assert_eq!(temps(), 1, "the crashed writer's temp file");
-    // The next writer succeeds, and clears the crashed one's temp file.
-    ok(&["train", "--library", &lib_s, "--place", "b", &sim.join("b-000.grid.json").to_string_lossy()]);
-    assert_eq!(temps(), 0);
+    // (crash point, grids after the crash, temp files left)
+    for (point, want, left) in [("after-write", 1, 1), ("after-rename", 2, 0)] {
+        let before = read(&lib);
+        let o = bin()
+            .env("PLACELEARN_FAULT", point)
+            .args([
+                "train",
+                "--library",
+                &lib_s,
+                "--place",
+                "b",
+                &sim.join("b-000.grid.json").to_string_lossy(),
+            ])
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(!o.status.success(), "{point}: the fault hook should have killed the writer");
+        assert_eq!(grids(&lib_s), Some(want), "{point}");
+        if want == 1 {
+            assert_eq!(read(&lib), before, "{point}: old library intact");
+        }
+        assert_eq!(temps(), left, "{point}: the crashed writer's temp files");
+        // The next writer succeeds, and clears the crashed one's temp file.
+        ok(&["forget", "--library", &lib_s, "--place", "a"]);
+        ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
+        assert_eq!(temps(), 0, "{point}");
+        if want == 2 {
+            ok(&["forget", "--library", &lib_s, "--place", "b"]);
+        }
+    }
 }
+
+#[cfg(not(feature = "fault-injection"))]
+#[test]
+#[ignore = "needs the crash points: cargo test --workspace --all-features (the README's test command)"]
+fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {}
 
 #[test]
 fn concurrent_trains_lose_no_grid() {
@@ -495,8 +565,7 @@ fn concurrent_trains_lose_no_grid() {
     for mut c in children {
         assert!(c.wait().map(|s| s.success()).unwrap_or(false));
     }
-    let o = ok(&["inspect", &lib.to_string_lossy(), "--json"]);
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_default();
+    let v = json(&ok(&["inspect", &lib.to_string_lossy(), "--json"]).stdout);
     assert_eq!(v["grids"], 12, "{v}");
     assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
 }
@@ -518,7 +587,7 @@ fn quick_experiments_write_a_report() {
     ] {
         assert!(files.contains(&f.to_string()), "{f} missing from {files:?}");
     }
-    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap_or_default();
+    let report = String::from_utf8(read(&out.join("REPORT.md"))).unwrap_or_else(|e| panic!("{e}"));
     for section in [
         "## 1. Learning curve",
         "## 2. Sensor noise",
@@ -534,9 +603,10 @@ fn quick_experiments_write_a_report() {
         let name = line.split('(').nth(1).and_then(|s| s.strip_suffix(')')).unwrap_or("");
         assert!(out.join(name).exists(), "{name} is shown but not written");
     }
-    let v: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap_or_default())
-            .unwrap_or_default();
+    for png in ["learning-curve.png", "metric.png"] {
+        assert_eq!(png_size(&out.join(png)), (800, 460), "{png}");
+    }
+    let v = json(&read(&out.join("results.json")));
     let curve = &v["experiments"]["learning-curve"]["curves"][0];
     assert_eq!(curve.as_array().map(Vec::len), Some(33), "33 training sizes");
     let rows = v["experiments"]["history"]["worlds"][0]["rows"].as_array().map(Vec::len);
@@ -557,7 +627,7 @@ fn experiments_repeat_byte_for_byte_on_one_or_two_threads() {
                 .output()
                 .unwrap_or_else(|e| panic!("{e}"));
             assert!(o.status.success(), "{}", stderr(&o));
-            results.push(std::fs::read(out.join("results.json")).unwrap_or_default());
+            results.push(read(&out.join("results.json")));
         }
         assert!(
             !results[0].is_empty() && results[0] == results[1],

@@ -5,7 +5,7 @@ use crate::error::Result;
 use crate::grid::EvidenceGrid;
 use sensorlog::map_server;
 use sensorlog::occupancy::OccupancyGrid;
-use std::collections::BTreeMap;
+use sensorlog::Provenance;
 
 /// A ROS map_server map (trinary): the YAML text naming `image_name`, and the binary PGM. Cells above `hi`
 /// are written occupied, below `lo` free, the rest unknown, with map_saver's pixel values.
@@ -50,10 +50,10 @@ pub fn occupancy_grid(grid: &EvidenceGrid, frame_id: &str, stamp_ns: u64) -> Occ
     }
 }
 
-/// An MCAP file (ROS 2 profile) holding the grid on topic `/map`, frame `odom`, with `metadata` in a
+/// An MCAP file (ROS 2 profile) holding the grid on topic `/map`, frame `odom`, with its provenance in a
 /// `placelearn` metadata record.
-pub fn occupancy_grid_mcap(grid: &EvidenceGrid, metadata: BTreeMap<String, String>) -> Result<Vec<u8>> {
-    Ok(occupancy_grid(grid, "odom", 0).to_mcap(metadata)?)
+pub fn occupancy_grid_mcap(grid: &EvidenceGrid, provenance: &Provenance) -> Result<Vec<u8>> {
+    Ok(occupancy_grid(grid, "odom", 0).to_mcap(provenance)?)
 }
 
 #[cfg(test)]

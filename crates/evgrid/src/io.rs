@@ -11,6 +11,7 @@
 
 use crate::error::{GridError, Result};
 use crate::grid::{check_dims, EvidenceGrid, GridGeometry};
+use sensorlog::Provenance;
 use serde_json::{Map, Value};
 
 /// The `format` field of grid JSON.
@@ -21,8 +22,9 @@ pub const VERSION: u64 = 1;
 pub const BINARY_MAGIC: &[u8; 8] = b"PLGRID\r\n";
 const HEADER: usize = 48;
 
-/// Serialises a grid as version-1 JSON, with `extra` fields (provenance) after the standard ones.
-pub fn to_json(grid: &EvidenceGrid, extra: &Map<String, Value>) -> String {
+/// Serialises a grid as version-1 JSON, its provenance's fields after the standard ones.
+pub fn to_json(grid: &EvidenceGrid, provenance: &Provenance) -> String {
+    let extra = provenance.to_json_map();
     let g = grid.geometry();
     let mut m = Map::new();
     m.insert("format".into(), JSON_FORMAT.into());
@@ -32,8 +34,8 @@ pub fn to_json(grid: &EvidenceGrid, extra: &Map<String, Value>) -> String {
     m.insert("cell_size_m".into(), g.cell_size_m.into());
     m.insert("origin_m".into(), Value::from(vec![g.origin_m[0], g.origin_m[1]]));
     for (k, v) in extra {
-        if !m.contains_key(k) && k != "probabilities" {
-            m.insert(k.clone(), v.clone());
+        if !m.contains_key(&k) && k != "probabilities" {
+            m.insert(k, v);
         }
     }
     let mut text = serde_json::to_string(&Value::Object(m)).unwrap_or_default();
@@ -73,8 +75,8 @@ fn num(v: &Value, k: &str) -> Result<f64> {
     v.as_f64().ok_or_else(|| GridError::Json(format!("'{k}' must be a number")))
 }
 
-/// Parses version-1 grid JSON; returns the grid and the extra fields.
-pub fn from_json(text: &str) -> Result<(EvidenceGrid, Map<String, Value>)> {
+/// Parses version-1 grid JSON; returns the grid and its provenance (the extra fields).
+pub fn from_json(text: &str) -> Result<(EvidenceGrid, Provenance)> {
     let v: Value = serde_json::from_str(text).map_err(|e| GridError::Json(e.to_string()))?;
     let Value::Object(mut m) = v else {
         return Err(GridError::WrongFormat("the JSON is not an object".into()));
@@ -116,7 +118,7 @@ pub fn from_json(text: &str) -> Result<(EvidenceGrid, Map<String, Value>)> {
     for k in ["format", "version", "rows", "cols", "cell_size_m", "origin_m", "probabilities"] {
         m.remove(k);
     }
-    Ok((grid, m))
+    Ok((grid, Provenance::from_json_map(m)?))
 }
 
 /// Serialises a grid in the binary form.
@@ -188,9 +190,9 @@ pub fn from_binary(b: &[u8]) -> Result<EvidenceGrid> {
 }
 
 /// Reads either form, by its first bytes.
-pub fn from_bytes(b: &[u8]) -> Result<(EvidenceGrid, Map<String, Value>)> {
+pub fn from_bytes(b: &[u8]) -> Result<(EvidenceGrid, Provenance)> {
     if b.starts_with(BINARY_MAGIC) {
-        return Ok((from_binary(b)?, Map::new()));
+        return Ok((from_binary(b)?, Provenance::new()));
     }
     let text = std::str::from_utf8(b)
         .map_err(|_| GridError::WrongFormat("neither grid JSON nor binary grid".into()))?;
@@ -223,12 +225,11 @@ mod tests {
         #[test]
         fn json_round_trip(rows in 1usize..20, cols in 1usize..20, seed in 0u64..1000) {
             let g = grid(rows, cols, seed);
-            let mut extra = Map::new();
-            extra.insert("world".into(), "office".into());
-            let text = to_json(&g, &extra);
-            let (back, extra_back) = from_json(&text).unwrap_or_else(|e| panic!("{e}"));
+            let provenance = Provenance { world: Some("office".into()), ..Provenance::new() };
+            let text = to_json(&g, &provenance);
+            let (back, provenance_back) = from_json(&text).unwrap_or_else(|e| panic!("{e}"));
             prop_assert_eq!(back.geometry(), g.geometry());
-            prop_assert_eq!(extra_back.get("world").and_then(Value::as_str), Some("office"));
+            prop_assert_eq!(provenance_back, provenance);
             for (a, b) in back.probabilities().iter().zip(g.probabilities()) {
                 prop_assert!((a - b).abs() < 1e-6, "{} vs {}", a, b);
             }
@@ -252,7 +253,7 @@ mod tests {
 
     #[test]
     fn json_errors_name_the_problem() {
-        let ok = to_json(&grid(2, 2, 1), &Map::new());
+        let ok = to_json(&grid(2, 2, 1), &Provenance::new());
         let cases = [
             (ok.replace("\"version\":1", "\"version\":7"), "version 7"),
             (ok.replace("\"rows\":2", "\"rows\":3"), "3 x 2 = 6 cells but holds 4"),

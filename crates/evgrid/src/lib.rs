@@ -23,7 +23,7 @@
 //! // The robot stood at the origin of the grid's frame, in free space.
 //! let (r, c) = grid.geometry().cell_at(sensorlog::Vec2::new(0.3, 0.0)).expect("inside");
 //! assert!(grid.probability(r, c).get() < 1.0 / 3.0);
-//! let text = evgrid::io::to_json(&grid, &Default::default());
+//! let text = evgrid::io::to_json(&grid, &sensorlog::Provenance::new());
 //! let (back, _) = evgrid::io::from_json(&text)?;
 //! assert_eq!(back.geometry(), grid.geometry());
 //! # Ok::<(), Box<dyn std::error::Error>>(())

@@ -8,6 +8,7 @@
 
 use crate::error::{PlaceError, Result};
 use crate::library::PlaceLibrary;
+use sensorlog::Provenance;
 
 /// Magic bytes of a library file.
 pub const LIBRARY_MAGIC: &[u8; 8] = b"PLACELIB";
@@ -83,7 +84,7 @@ impl PlaceLibrary {
         for e in self.entries() {
             out.extend_from_slice(&e.id.to_le_bytes());
             out.extend_from_slice(&(e.place as u32).to_le_bytes());
-            put_bytes(&mut out, e.provenance.as_bytes());
+            put_bytes(&mut out, e.provenance.to_json_text().as_bytes());
             put_bytes(&mut out, &evgrid::io::to_binary(e.grid()));
         }
         let crc = crc32fast::hash(&out);
@@ -133,9 +134,10 @@ impl PlaceLibrary {
             let name = places.get(place).ok_or_else(|| {
                 PlaceError::Malformed(format!("entry {id} names place {place} of {n_places}"))
             })?;
-            let provenance = r.string("provenance")?;
+            let provenance = Provenance::from_json_text(&r.string("provenance")?)
+                .map_err(|e| PlaceError::Malformed(format!("entry {id}: {e}")))?;
             let grid = evgrid::io::from_binary(r.bytes("grid")?)?;
-            lib.insert_loaded(name, grid, &provenance, id)?;
+            lib.insert_loaded(name, grid, provenance, id)?;
         }
         if r.pos != body.len() {
             return Err(PlaceError::Malformed(format!("{} bytes after the last entry", body.len() - r.pos)));
@@ -157,7 +159,8 @@ mod tests {
     fn lib() -> PlaceLibrary {
         let mut l = PlaceLibrary::new();
         for (p, v) in [("a", 0.9), ("b", 0.1), ("a", 0.8)] {
-            l.insert(p, grid(v), "{\"src\":1}").unwrap_or_else(|e| panic!("{e}"));
+            l.insert(p, grid(v), Provenance { source_grid: Some(format!("{v}.grid")), ..Provenance::new() })
+                .unwrap_or_else(|e| panic!("{e}"));
         }
         l
     }

@@ -19,8 +19,8 @@
 //!     Ok(build_grid(&c.scans, &GridConfig::default())?)
 //! };
 //! let mut lib = PlaceLibrary::new();
-//! lib.insert("a", grid("a", 0)?, "")?;
-//! lib.insert("b", grid("b", 0)?, "")?;
+//! lib.insert("a", grid("a", 0)?, Default::default())?;
+//! lib.insert("b", grid("b", 0)?, Default::default())?;
 //! let r = lib.recognize(&grid("b", 1)?, &RecognizeConfig::default())?;
 //! assert_eq!(r.ranked.len(), 2);
 //! assert!((r.ranked.iter().map(|p| p.probability).sum::<f64>() - 1.0).abs() < 1e-9);
@@ -36,6 +36,7 @@ pub mod experiment;
 mod fft2;
 mod file;
 mod library;
+mod localise;
 mod metric;
 mod prepared;
 pub mod register;
@@ -46,6 +47,7 @@ pub use decision::{Match, Rule, Tally};
 pub use error::{PlaceError, Result};
 pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
 pub use library::{Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig};
+pub use localise::{localisation_error_m, true_offset_m};
 pub use metric::{ternary, CellMetric, Metric};
 pub use prepared::PreparedGrid;
 pub use register::{

@@ -10,6 +10,7 @@ use crate::prepared::PreparedGrid;
 use crate::register::{register_query, Engine, Query, Registration, SearchOptions};
 use evgrid::EvidenceGrid;
 use rayon::prelude::*;
+use sensorlog::Provenance;
 use serde::{Deserialize, Serialize};
 
 /// Recognition settings.
@@ -46,8 +47,8 @@ pub struct Entry {
     pub id: u64,
     /// Index into [`PlaceLibrary::places`].
     pub place: usize,
-    /// Free-form provenance (JSON text: source file, world, pose...).
-    pub provenance: String,
+    /// Where the grid came from (source file, world, place, ground-truth pose...).
+    pub provenance: Provenance,
     grid: PreparedGrid,
 }
 
@@ -58,7 +59,7 @@ impl Entry {
     }
     /// Bytes held for this entry, cached spectra included.
     pub fn memory_bytes(&self) -> usize {
-        self.grid.memory_bytes() + self.provenance.len()
+        self.grid.memory_bytes() + std::mem::size_of::<Provenance>()
     }
 }
 
@@ -157,7 +158,7 @@ impl PlaceLibrary {
 
     /// Stores a grid under a place (lazy learning); returns its id. All grids must share one cell size.
     /// The grid's LPS spectrum is computed now, so that recognition only transforms the query.
-    pub fn insert(&mut self, place: &str, grid: EvidenceGrid, provenance: &str) -> Result<u64> {
+    pub fn insert(&mut self, place: &str, grid: EvidenceGrid, provenance: Provenance) -> Result<u64> {
         self.insert_with_id(place, grid, provenance, self.next_id)
     }
 
@@ -166,13 +167,19 @@ impl PlaceLibrary {
         &mut self,
         place: &str,
         grid: EvidenceGrid,
-        provenance: &str,
+        provenance: Provenance,
         id: u64,
     ) -> Result<u64> {
         self.insert_with_id(place, grid, provenance, id)
     }
 
-    fn insert_with_id(&mut self, place: &str, grid: EvidenceGrid, provenance: &str, id: u64) -> Result<u64> {
+    fn insert_with_id(
+        &mut self,
+        place: &str,
+        grid: EvidenceGrid,
+        provenance: Provenance,
+        id: u64,
+    ) -> Result<u64> {
         check_place_name(place)?;
         if let Some(cs) = self.cell_size_m() {
             if (cs - grid.cell_size_m()).abs() > 1e-9 * cs {
@@ -190,7 +197,7 @@ impl PlaceLibrary {
             }
         };
         let prepared = PreparedGrid::new(grid);
-        self.entries.push(Entry { id, place: p, provenance: provenance.to_string(), grid: prepared });
+        self.entries.push(Entry { id, place: p, provenance, grid: prepared });
         self.next_id = self.next_id.max(id + 1);
         let (lo, hi) = (1.0 / 3.0, 2.0 / 3.0);
         let shape = self.shape(&Metric::LPS, None);

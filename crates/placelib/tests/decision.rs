@@ -42,7 +42,7 @@ proptest! {
                 (0..n).map(|k| (start + k) % n).filter(|&j| j != q).take(keep).collect();
             let mut lib = PlaceLibrary::new();
             for &j in &stored {
-                lib.insert(&places[labels[j]], gs[j].clone(), "").unwrap_or_else(|e| panic!("{e}"));
+                lib.insert(&places[labels[j]], gs[j].clone(), Default::default()).unwrap_or_else(|e| panic!("{e}"));
             }
             let r = lib.recognize(&gs[q], &cfg).unwrap_or_else(|e| panic!("{e}"));
             let replayed = predict(&m, q, &stored, rule).map(|p| places[p].clone());

@@ -169,7 +169,8 @@ fn serial_equals_parallel_and_runs_repeat() {
     let mut lib = PlaceLibrary::new();
     for p in 0..6 {
         for case in 0..2 {
-            lib.insert(&format!("p{p}"), sim_grid(p, case), "").unwrap_or_else(|e| panic!("{e}"));
+            lib.insert(&format!("p{p}"), sim_grid(p, case), Default::default())
+                .unwrap_or_else(|e| panic!("{e}"));
         }
     }
     let q = sim_grid(4, 7);

@@ -15,7 +15,7 @@ fn lib_bytes() -> Vec<u8> {
     for (i, p) in ["a", "b", "a"].iter().enumerate() {
         let v: Vec<f64> = (0..20).map(|k| ((k + i) % 3) as f64 * 0.4 + 0.1).collect();
         let grid = EvidenceGrid::from_probabilities(g, &v).unwrap_or_else(|e| panic!("{e}"));
-        lib.insert(p, grid, "{}").unwrap_or_else(|e| panic!("{e}"));
+        lib.insert(p, grid, Default::default()).unwrap_or_else(|e| panic!("{e}"));
     }
     lib.to_bytes()
 }

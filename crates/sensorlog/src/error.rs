@@ -53,6 +53,9 @@ pub enum LogError {
         /// What is wrong.
         reason: String,
     },
+    /// Provenance that does not read as the typed record.
+    #[error("provenance: {0}")]
+    Provenance(String),
     /// A log that decodes but does not make sense as a sensor log.
     #[error("sensor log: {0}")]
     Log(String),

@@ -9,6 +9,8 @@
 //! - [`bag`]: sensor logs as ROS 2 MCAP files, written and read back into scans; [`occupancy`]:
 //!   `nav_msgs/msg/OccupancyGrid` messages and map files.
 //! - [`carmen`]: CARMEN laser logs; [`map_server`]: ROS map_server YAML + PGM/PNG maps.
+//! - [`Provenance`]: where a log or grid came from (world, place, ground-truth start pose, source), typed
+//!   and versioned, from a log's metadata into its grid and on into a place library.
 //!
 //! What it does not do: simulate sensors (`sonar-sim`), build grids (`evgrid`) or recognise places.
 //! It turns bytes into values and back; reading and writing files is the caller's.
@@ -30,7 +32,7 @@
 //!         })
 //!         .collect(),
 //! };
-//! let bytes = bag::write_log_bytes(std::slice::from_ref(&scan), Default::default())?;
+//! let bytes = bag::write_log_bytes(std::slice::from_ref(&scan), &Default::default())?;
 //! let log = bag::read_log(&bytes)?;
 //! assert_eq!(log.scans.len(), 1);
 //! assert_eq!(log.scans[0].pose, scan.pose);
@@ -45,8 +47,10 @@ mod error;
 pub mod geom;
 pub mod map_server;
 pub mod occupancy;
+mod provenance;
 mod scan;
 
 pub use error::{LogError, Result};
 pub use geom::{wrap_angle, Pose2, Vec2};
+pub use provenance::{Provenance, PROVENANCE_VERSION};
 pub use scan::{RangeReading, Scan, SensorKind};

@@ -3,6 +3,7 @@
 use crate::bag::create_writer;
 use crate::cdr::{occupancy_grid_schema, CdrWriter};
 use crate::error::Result;
+use crate::provenance::Provenance;
 use std::collections::BTreeMap;
 
 /// Format name stored in the metadata record of an occupancy-grid MCAP file.
@@ -49,11 +50,11 @@ impl OccupancyGrid {
         w.finish()
     }
 
-    /// An MCAP file (ROS 2 profile) holding this message on [`MAP_TOPIC`], with `metadata` in its
-    /// `placelearn` metadata record.
-    pub fn to_mcap(&self, metadata: BTreeMap<String, String>) -> Result<Vec<u8>> {
+    /// An MCAP file (ROS 2 profile) holding this message on [`MAP_TOPIC`], with the grid's provenance in
+    /// its `placelearn` metadata record.
+    pub fn to_mcap(&self, provenance: &Provenance) -> Result<Vec<u8>> {
         let mut cur = std::io::Cursor::new(Vec::new());
-        let mut w = create_writer(&mut cur, OCCUPANCY_FORMAT, OCCUPANCY_VERSION, metadata)?;
+        let mut w = create_writer(&mut cur, OCCUPANCY_FORMAT, OCCUPANCY_VERSION, provenance.to_metadata())?;
         let schema =
             w.add_schema("nav_msgs/msg/OccupancyGrid", "ros2msg", occupancy_grid_schema().as_bytes())?;
         let channel_id = w.add_channel(schema, MAP_TOPIC, "cdr", &BTreeMap::new())?;
@@ -101,7 +102,7 @@ mod tests {
 
     #[test]
     fn mcap_holds_one_map_message() {
-        let bytes = grid().to_mcap(BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+        let bytes = grid().to_mcap(&Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
         let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
             .unwrap_or_else(|e| panic!("{e}"))
             .collect::<std::result::Result<_, _>>()

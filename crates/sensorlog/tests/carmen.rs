@@ -15,7 +15,7 @@ fn intel_log_imports_with_its_910_scans() {
     assert_eq!(log.scans.len(), 910);
     assert_eq!(log.odometry.len(), 14541);
     assert!(log.scans.iter().all(|s| s.readings.len() == 180));
-    let bytes = write_log_with_odometry(&log.scans, &log.odometry, Default::default())
+    let bytes = write_log_with_odometry(&log.scans, &log.odometry, &Default::default())
         .unwrap_or_else(|e| panic!("{e}"));
     let back = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(back.scans.len(), 910);

@@ -31,7 +31,7 @@ fn sonar_log() -> Vec<u8> {
                 .collect(),
         })
         .collect();
-    write_log_bytes(&scans, Default::default()).unwrap_or_else(|e| panic!("{e}"))
+    write_log_bytes(&scans, &Default::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 const CARMEN: &str =

@@ -4,11 +4,11 @@ use super::read_grid;
 use crate::args::{ExportArgs, ExportFormat};
 use crate::fsio::{check_parent, write_atomic};
 use anyhow::{Context, Result};
-use std::collections::BTreeMap;
+use sensorlog::Provenance;
 
 pub fn run(a: ExportArgs) -> Result<()> {
     check_parent(&a.out)?;
-    let (grid, extra) = read_grid(&a.grid)?;
+    let (grid, provenance) = read_grid(&a.grid)?;
     match a.format {
         ExportFormat::RosMap => {
             anyhow::ensure!(
@@ -23,12 +23,8 @@ pub fn run(a: ExportArgs) -> Result<()> {
             write_atomic(&a.out, yaml.as_bytes())?;
         }
         ExportFormat::Mcap => {
-            let mut md = BTreeMap::new();
-            md.insert("source_grid".into(), a.grid.display().to_string());
-            for (k, v) in &extra {
-                md.insert(k.clone(), v.as_str().map(str::to_string).unwrap_or_else(|| v.to_string()));
-            }
-            let bytes = evgrid::export::occupancy_grid_mcap(&grid, md).context("encoding MCAP")?;
+            let provenance = Provenance { source_grid: Some(a.grid.display().to_string()), ..provenance };
+            let bytes = evgrid::export::occupancy_grid_mcap(&grid, &provenance).context("encoding MCAP")?;
             write_atomic(&a.out, &bytes)?;
         }
     }

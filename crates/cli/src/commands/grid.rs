@@ -4,7 +4,7 @@ use super::{grid_config, write_grid};
 use crate::args::GridArgs;
 use crate::fsio::check_parent;
 use anyhow::{bail, Context, Result};
-use serde_json::{Map, Value};
+use sensorlog::Provenance;
 
 /// A half-open range `A..B` (either end optional) of `T`.
 fn parse_range<T: std::str::FromStr + Copy>(text: &str, what: &str) -> Result<(Option<T>, Option<T>)> {
@@ -53,17 +53,13 @@ pub fn run(a: GridArgs) -> Result<()> {
         bail!("no scans of {} ({} in all) fall in the chosen range", a.log.display(), total);
     }
     let grid = evgrid::build_grid(&selected, &cfg).context("building the grid")?;
-    let mut extra = Map::new();
-    extra.insert("source_log".into(), Value::from(a.log.display().to_string()));
-    extra.insert("scans".into(), Value::from(selected.len()));
-    extra.insert("first_scan_stamp_ns".into(), Value::from(selected[0].stamp_ns));
-    for (k, v) in &log.metadata {
-        if k != "format" && k != "version" {
-            let v = serde_json::from_str::<Value>(v).unwrap_or_else(|_| Value::from(v.clone()));
-            extra.insert(k.clone(), v);
-        }
-    }
-    write_grid(&a.out, &grid, &extra)?;
+    let provenance = Provenance {
+        source_log: Some(a.log.display().to_string()),
+        scans: Some(selected.len() as u64),
+        first_scan_stamp_ns: Some(selected[0].stamp_ns),
+        ..log.provenance
+    };
+    write_grid(&a.out, &grid, &provenance)?;
     eprintln!(
         "wrote {} x {} grid from {} scans to {}",
         grid.rows(),

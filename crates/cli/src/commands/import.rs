@@ -3,7 +3,7 @@
 use crate::args::ImportCommand;
 use crate::fsio::{check_parent, write_atomic};
 use anyhow::{Context, Result};
-use std::collections::BTreeMap;
+use sensorlog::Provenance;
 
 pub fn run(cmd: ImportCommand) -> Result<()> {
     match cmd {
@@ -12,11 +12,13 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
             let bytes = std::fs::read(&a.log).with_context(|| format!("reading {}", a.log.display()))?;
             let log = sensorlog::carmen::parse_carmen(&bytes, a.max_range)
                 .with_context(|| format!("reading CARMEN log {}", a.log.display()))?;
-            let mut md = BTreeMap::new();
-            md.insert("source".into(), a.log.display().to_string());
-            md.insert("source_format".into(), "carmen".into());
-            md.insert("max_range_m".into(), a.max_range.to_string());
-            let out = sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, md)
+            let provenance = Provenance {
+                source: Some(a.log.display().to_string()),
+                source_format: Some("carmen".into()),
+                max_range_m: Some(a.max_range),
+                ..Provenance::new()
+            };
+            let out = sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, &provenance)
                 .context("encoding MCAP log")?;
             write_atomic(&a.out, &out)?;
             eprintln!(

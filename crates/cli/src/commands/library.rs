@@ -9,9 +9,10 @@ use crate::args::{
     EngineArg, ForgetArgs, InspectArgs, MatchArgs, MetricArg, RecognizeArgs, RegisterOptions, RuleArg,
     TrainArgs,
 };
-use crate::fsio::{check_parent, write_atomic};
+use crate::fsio::{check_parent, temp_affixes, write_atomic};
 use anyhow::{bail, Context, Result};
 use placelib::{Engine, Metric, PlaceLibrary, RecognizeConfig, RotationSearch, Rule, SearchOptions};
+use sensorlog::Provenance;
 use serde_json::{json, Value};
 use std::fs::File;
 use std::io::Write;
@@ -39,13 +40,14 @@ fn lock(lib: &Path) -> Result<WriteLock> {
     f.lock().with_context(|| format!("locking {}", p.display()))?;
     // Every writer holds this lock while its temp file exists, so any temp file of this library seen
     // now was left by a writer that died: remove it.
-    let name = lib.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let (prefix, suffix) = temp_affixes(lib);
     let dir = lib.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     if let Ok(rd) = std::fs::read_dir(dir) {
         for e in rd.flatten() {
             let n = e.file_name().to_string_lossy().into_owned();
-            if n.starts_with(&format!(".{name}.")) && n.ends_with(".tmp") {
-                let _ = std::fs::remove_file(e.path());
+            if n.starts_with(&prefix) && n.ends_with(suffix) {
+                // A leftover that cannot be removed only costs disk space.
+                std::fs::remove_file(e.path()).ok();
             }
         }
     }
@@ -106,9 +108,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
         a.grids.iter().map(|p| read_grid(p).map(|(g, extra)| (p, g, extra))).collect::<Result<Vec<_>>>()?;
     let _lock = lock(&a.library)?;
     let mut lib = if a.library.exists() { load(&a.library)? } else { PlaceLibrary::new() };
-    for (path, grid, mut extra) in grids {
-        extra.insert("source_grid".into(), Value::from(path.display().to_string()));
-        lib.insert(&a.place, grid, &Value::Object(extra).to_string())
+    for (path, grid, provenance) in grids {
+        let provenance = Provenance { source_grid: Some(path.display().to_string()), ..provenance };
+        lib.insert(&a.place, grid, provenance)
             .with_context(|| format!("adding {} to place '{}'", path.display(), a.place))?;
     }
     save(&a.library, &lib)?;
@@ -116,16 +118,10 @@ pub fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Ground-truth start position from a grid's provenance, if it has one.
-fn start_of(extra: &serde_json::Map<String, Value>) -> Option<[f64; 2]> {
-    let s = extra.get("start_in_world")?;
-    Some([s.get("x_m")?.as_f64()?, s.get("y_m")?.as_f64()?])
-}
-
 pub fn recognize(a: RecognizeArgs) -> Result<()> {
     let opts = search_options(&a.register)?;
     let lib = load(&a.library)?;
-    let (grid, extra) = read_grid(&a.grid)?;
+    let (grid, query) = read_grid(&a.grid)?;
     let cfg = RecognizeConfig {
         metric: metric(a.register.metric),
         rule: match a.rule {
@@ -139,16 +135,12 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
     let r = lib.recognize(&grid, &cfg).with_context(|| format!("recognising {}", a.grid.display()))?;
     // With simulated ground truth on both sides (same world, and the right place), the localisation error.
     let entry = lib.entries().iter().find(|e| e.id == r.entry);
-    let truth = entry.and_then(|e| {
-        let stored: serde_json::Map<String, Value> = serde_json::from_str(&e.provenance).ok()?;
-        let same = |k: &str| extra.get(k).is_some() && extra.get(k) == stored.get(k);
-        if !same("world") || !same("place") {
-            return None;
-        }
-        let (q, s) = (start_of(&extra)?, start_of(&stored)?);
-        Some([q[0] - s[0], q[1] - s[1]])
+    let error_m = entry.and_then(|e| {
+        let stored = &e.provenance;
+        let same_place = query.world.is_some() && query.world == stored.world && query.place == stored.place;
+        let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
+        same_place.then(|| placelib::localisation_error_m(r.position_m, q, s))
     });
-    let error_m = truth.map(|t| (r.position_m[0] - t[0]).hypot(r.position_m[1] - t[1]));
     let mut out = std::io::stdout().lock();
     if a.json {
         let v = json!({
@@ -235,7 +227,7 @@ pub fn inspect(a: InspectArgs) -> Result<()> {
             "places": lib.counts().iter().map(|(p, n)| json!({"place": p, "grids": n})).collect::<Vec<_>>(),
             "entries": entries.iter().map(|e| json!({
                 "id": e.id, "place": lib.places()[e.place], "rows": e.grid().rows(), "cols": e.grid().cols(),
-                "provenance": serde_json::from_str::<Value>(&e.provenance).unwrap_or(Value::Null),
+                "provenance": e.provenance.to_json_map(),
             })).collect::<Vec<_>>(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;

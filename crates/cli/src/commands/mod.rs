@@ -12,7 +12,7 @@ use crate::args::{Cli, Command, GridOptions, NoiseArg, SensorArgs, SpecularArg, 
 use crate::fsio::write_atomic;
 use anyhow::{bail, Context, Result};
 use evgrid::{Clamp, EvidenceGrid, Extent, GridConfig, LaserBeamModel, SonarConeModel};
-use serde_json::{Map, Value};
+use sensorlog::Provenance;
 use sonar_sim::{NoiseModel, SensingStrategy, SimConfig, SonarConfig, SpecularMode, World};
 use std::path::Path;
 
@@ -76,24 +76,24 @@ pub fn grid_config(a: &GridOptions) -> Result<GridConfig> {
     Ok(cfg)
 }
 
-/// Reads a grid file (JSON or binary) with its extra fields.
-pub fn read_grid(path: &Path) -> Result<(EvidenceGrid, Map<String, Value>)> {
+/// Reads a grid file (JSON or binary) with its provenance.
+pub fn read_grid(path: &Path) -> Result<(EvidenceGrid, Provenance)> {
     let bytes = std::fs::read(path).with_context(|| format!("reading grid {}", path.display()))?;
     evgrid::io::from_bytes(&bytes).with_context(|| format!("reading grid {}", path.display()))
 }
 
 /// A grid file's bytes: JSON for `.json` paths, binary otherwise.
-fn grid_bytes(path: &Path, grid: &EvidenceGrid, extra: &Map<String, Value>) -> Vec<u8> {
+fn grid_bytes(path: &Path, grid: &EvidenceGrid, provenance: &Provenance) -> Vec<u8> {
     if path.extension().is_some_and(|e| e == "json") {
-        evgrid::io::to_json(grid, extra).into_bytes()
+        evgrid::io::to_json(grid, provenance).into_bytes()
     } else {
         evgrid::io::to_binary(grid)
     }
 }
 
 /// Writes a grid atomically (see [`grid_bytes`]).
-pub fn write_grid(path: &Path, grid: &EvidenceGrid, extra: &Map<String, Value>) -> Result<()> {
-    write_atomic(path, &grid_bytes(path, grid, extra))
+pub fn write_grid(path: &Path, grid: &EvidenceGrid, provenance: &Provenance) -> Result<()> {
+    write_atomic(path, &grid_bytes(path, grid, provenance))
 }
 
 /// Loads the world named by the arguments.

@@ -7,10 +7,9 @@ use crate::progress::bar;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 use sensorlog::bag::write_log_bytes;
-use sensorlog::Pose2;
+use sensorlog::{Pose2, Provenance};
 use serde::Serialize;
 use sonar_sim::{simulate_case, Case, SimConfig};
-use std::collections::BTreeMap;
 
 /// Largest number of cases one command simulates.
 const MAX_CASES: u64 = 1_000_000;
@@ -38,16 +37,17 @@ struct Manifest<'a> {
     cases: Vec<ManifestCase>,
 }
 
-/// The log's metadata record: enough to know where and how it was made.
-pub fn case_metadata(case: &Case, cfg: &SimConfig) -> Result<BTreeMap<String, String>> {
-    let mut md = BTreeMap::new();
-    md.insert("world".into(), case.world.clone());
-    md.insert("place".into(), case.place.clone());
-    md.insert("case_index".into(), case.case_index.to_string());
-    md.insert("seed".into(), case.seed.to_string());
-    md.insert("start_in_world".into(), serde_json::to_string(&case.start_in_world)?);
-    md.insert("config".into(), serde_json::to_string(cfg)?);
-    Ok(md)
+/// The provenance of a simulated case: enough to know where and how it was made.
+pub fn case_provenance(case: &Case, cfg: &SimConfig) -> Result<Provenance> {
+    Ok(Provenance {
+        world: Some(case.world.clone()),
+        place: Some(case.place.clone()),
+        case_index: Some(case.case_index),
+        seed: Some(case.seed),
+        start_in_world: Some(case.start_in_world),
+        config: Some(serde_json::to_value(cfg)?),
+        ..Provenance::new()
+    })
 }
 
 pub fn run(a: SimulateArgs) -> Result<()> {
@@ -68,15 +68,11 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         .map(|&(p, c)| {
             let case = simulate_case(&world, p, &cfg, a.seed, c)
                 .with_context(|| format!("simulating case {c} of place '{}'", world.places[p].name))?;
-            let md = case_metadata(&case, &cfg)?;
-            let bytes = write_log_bytes(&case.scans, md.clone()).context("encoding MCAP log")?;
+            let provenance = case_provenance(&case, &cfg)?;
+            let bytes = write_log_bytes(&case.scans, &provenance).context("encoding MCAP log")?;
             let grid = evgrid::build_grid(&case.scans, &grid_cfg).context("building the grid")?;
-            // The grid carries the log's metadata as provenance (JSON values where they parse).
-            let extra = md
-                .into_iter()
-                .map(|(k, v)| (k, serde_json::from_str(&v).unwrap_or(serde_json::Value::String(v))))
-                .collect();
-            let grid_json = evgrid::io::to_json(&grid, &extra).into_bytes();
+            // The grid carries the log's provenance.
+            let grid_json = evgrid::io::to_json(&grid, &provenance).into_bytes();
             pb.inc(1);
             Ok((case, bytes, grid_json))
         })

@@ -46,11 +46,12 @@ impl Runner {
             return Ok(m.clone());
         }
         let w = world(&c.world)?;
-        let GridSet { grids, labels, truth_m, places } = simulate_grid_set(&w, c, self.seed, self.per_place)
-            .with_context(|| format!("simulating {}", c.label()))?;
+        let GridSet { grids, labels, start_in_world, places } =
+            simulate_grid_set(&w, c, self.seed, self.per_place)
+                .with_context(|| format!("simulating {}", c.label()))?;
         let pb = bar(grids.len() as u64, &format!("{} {:.2}", c.strategy, c.error));
         let cfg = RecognizeConfig { metric: c.metric, ..RecognizeConfig::default() };
-        let m = score_matrix(&grids, &labels, &places, Some(truth_m), &cfg, &|| pb.inc(1))
+        let m = score_matrix(&grids, &labels, &places, Some(start_in_world), &cfg, &|| pb.inc(1))
             .with_context(|| format!("scoring {}", c.label()))?;
         pb.finish_and_clear();
         let m = Arc::new(m);

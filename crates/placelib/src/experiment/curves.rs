@@ -221,7 +221,7 @@ mod tests {
             scores,
             overlaps: vec![1; 16],
             offsets_m: vec![[0.0, 0.0]; 16],
-            truth_m: None,
+            start_in_world: None,
         }
     }
 

@@ -257,7 +257,7 @@ mod tests {
             scores,
             overlaps: vec![1; 16],
             offsets_m: vec![[0.0; 2]; 16],
-            truth_m: None,
+            start_in_world: None,
         };
         let folds = vec![vec![0, 1], vec![2, 3]];
         let cfg = HistoryConfig { paths_per_fold: 5, training_paths: 5, seed: 1 };

@@ -2,7 +2,9 @@
 
 use crate::error::Result;
 use crate::library::{PlaceLibrary, RecognizeConfig};
+use crate::localise::localisation_error_m;
 use evgrid::EvidenceGrid;
+use sensorlog::Pose2;
 use serde::{Deserialize, Serialize};
 
 /// Registration results between every pair of a set of labelled grids.
@@ -20,8 +22,8 @@ pub struct ScoreMatrix {
     pub overlaps: Vec<u64>,
     /// Where grid `i`'s origin lies in grid `j`'s frame, metres, same layout.
     pub offsets_m: Vec<[f64; 2]>,
-    /// Ground-truth start position of each grid's case in the world, when known.
-    pub truth_m: Option<Vec<[f64; 2]>>,
+    /// Ground-truth start pose of each grid's case in the world, when known.
+    pub start_in_world: Option<Vec<Pose2>>,
 }
 
 impl ScoreMatrix {
@@ -31,10 +33,8 @@ impl ScoreMatrix {
     }
     /// Localisation error (metres) of query `i` registered to stored `j`, if ground truth is known.
     pub fn position_error_m(&self, i: usize, j: usize) -> Option<f64> {
-        let t = self.truth_m.as_ref()?;
-        let want = [t[i][0] - t[j][0], t[i][1] - t[j][1]];
-        let got = self.offsets_m[i * self.n + j];
-        Some((got[0] - want[0]).hypot(got[1] - want[1]))
+        let t = self.start_in_world.as_ref()?;
+        Some(localisation_error_m(self.offsets_m[i * self.n + j], &t[i], &t[j]))
     }
 }
 
@@ -45,14 +45,14 @@ pub fn score_matrix(
     grids: &[EvidenceGrid],
     labels: &[usize],
     places: &[String],
-    truth_m: Option<Vec<[f64; 2]>>,
+    start_in_world: Option<Vec<Pose2>>,
     cfg: &RecognizeConfig,
     progress: &(dyn Fn() + Sync),
 ) -> Result<ScoreMatrix> {
     let n = grids.len();
     let mut lib = PlaceLibrary::new();
     for (g, &l) in grids.iter().zip(labels) {
-        lib.insert(&format!("#{l}"), g.clone(), "")?;
+        lib.insert(&format!("#{l}"), g.clone(), Default::default())?;
     }
     let mut scores = Vec::with_capacity(n * n);
     let mut overlaps = Vec::with_capacity(n * n);
@@ -72,7 +72,7 @@ pub fn score_matrix(
         scores,
         overlaps,
         offsets_m,
-        truth_m,
+        start_in_world,
     })
 }
 

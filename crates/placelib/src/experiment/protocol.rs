@@ -11,6 +11,7 @@ use super::{quantize_grid, HistoryConfig};
 use crate::error::Result;
 use evgrid::{build_grid, Clamp, EvidenceGrid, GridConfig, SonarConeModel};
 use rayon::prelude::*;
+use sensorlog::Pose2;
 use serde::{Deserialize, Serialize};
 use sonar_sim::{simulate_case, NoiseModel, SensingStrategy, SimConfig, World};
 
@@ -211,8 +212,8 @@ pub struct GridSet {
     pub grids: Vec<EvidenceGrid>,
     /// Place index of each grid.
     pub labels: Vec<usize>,
-    /// Ground-truth start position of each grid's case in the world, metres.
-    pub truth_m: Vec<[f64; 2]>,
+    /// Ground-truth start pose of each grid's case in the world.
+    pub start_in_world: Vec<Pose2>,
     /// Place names.
     pub places: Vec<String>,
 }
@@ -227,25 +228,25 @@ pub fn simulate_grid_set(world: &World, cond: &Condition, seed: u64, per_place: 
         (0..world.places.len()).flat_map(|p| (0..per_place as u64).map(move |k| (p, k))).collect();
     let built = jobs
         .par_iter()
-        .map(|&(p, k)| -> Result<(EvidenceGrid, usize, [f64; 2])> {
+        .map(|&(p, k)| -> Result<(EvidenceGrid, usize, Pose2)> {
             let case = simulate_case(world, p, &sim, seed, k)?;
             let mut g = build_grid(&case.scans, &grid_cfg)?;
             if let Some(levels) = cond.storage.levels() {
                 g = quantize_grid(&g, levels)?;
             }
-            Ok((g, p, [case.start_in_world.x_m, case.start_in_world.y_m]))
+            Ok((g, p, case.start_in_world))
         })
         .collect::<Result<Vec<_>>>()?;
     let mut set = GridSet {
         grids: Vec::with_capacity(built.len()),
         labels: Vec::with_capacity(built.len()),
-        truth_m: Vec::with_capacity(built.len()),
+        start_in_world: Vec::with_capacity(built.len()),
         places: world.places.iter().map(|p| p.name.clone()).collect(),
     };
     for (g, l, t) in built {
         set.grids.push(g);
         set.labels.push(l);
-        set.truth_m.push(t);
+        set.start_in_world.push(t);
     }
     Ok(set)
 }

@@ -6,16 +6,17 @@ use super::{BASE, METADATA_NAME, ODOM};
 use crate::cdr::{self, CdrReader};
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
+use crate::provenance::Provenance;
 use crate::scan::{RangeReading, Scan, SensorKind};
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
 
-/// A log read back: its metadata and scans in time order.
+/// A log read back: its provenance and scans in time order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensorLog {
-    /// The `placelearn` metadata record (empty if the log has none).
-    pub metadata: BTreeMap<String, String>,
+    /// The provenance in the `placelearn` metadata record (empty if the log has none).
+    pub provenance: Provenance,
     /// The scans.
     pub scans: Vec<Scan>,
 }
@@ -274,5 +275,6 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
         });
     }
     scans.sort_by_key(|s| s.stamp_ns);
-    Ok(SensorLog { metadata, scans })
+    let provenance = Provenance::from_metadata(&metadata)?;
+    Ok(SensorLog { provenance, scans })
 }

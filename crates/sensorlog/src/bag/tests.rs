@@ -1,7 +1,7 @@
 //! Round trips through the writer and the reader.
 
 use super::*;
-use crate::{Pose2, RangeReading, Scan, SensorKind};
+use crate::{Pose2, Provenance, RangeReading, Scan, SensorKind};
 
 /// A sonar ring's scans: 16 sonars every 22.5 degrees on a 0.225 m ring, the robot turning 1 degree a
 /// scan (what the simulator writes, made here without it).
@@ -30,12 +30,10 @@ fn ring_scans(n: usize) -> Vec<Scan> {
 #[test]
 fn sonar_log_round_trip() {
     let case_scans = ring_scans(45);
-    let mut md = BTreeMap::new();
-    md.insert("world".to_string(), "office".to_string());
-    let bytes = write_log_bytes(&case_scans, md).unwrap_or_else(|e| panic!("{e}"));
+    let provenance = Provenance { world: Some("office".into()), seed: Some(4), ..Provenance::new() };
+    let bytes = write_log_bytes(&case_scans, &provenance).unwrap_or_else(|e| panic!("{e}"));
     let log = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(log.metadata.get("world").map(String::as_str), Some("office"));
-    assert_eq!(log.metadata.get("format").map(String::as_str), Some(LOG_FORMAT));
+    assert_eq!(log.provenance, provenance);
     assert_eq!(log.scans.len(), case_scans.len());
     for (a, b) in log.scans.iter().zip(&case_scans) {
         assert_eq!(a.stamp_ns, b.stamp_ns);
@@ -69,7 +67,7 @@ fn laser_log_round_trip() {
         readings,
     };
     let bytes =
-        write_log_bytes(std::slice::from_ref(&scan), BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+        write_log_bytes(std::slice::from_ref(&scan), &Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
     let log = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(log.scans.len(), 1);
     let got = &log.scans[0];
@@ -84,7 +82,7 @@ fn laser_log_round_trip() {
 #[test]
 fn garbage_is_an_error_not_a_panic() {
     assert!(read_log(b"not an mcap file").is_err());
-    let bytes = write_log_bytes(&ring_scans(45), BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+    let bytes = write_log_bytes(&ring_scans(45), &Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
     for cut in [8, bytes.len() / 2, bytes.len() - 3] {
         assert!(read_log(&bytes[..cut]).is_err(), "truncated at {cut}");
     }
@@ -92,9 +90,8 @@ fn garbage_is_an_error_not_a_panic() {
 
 #[test]
 fn a_flipped_byte_outside_the_chunks_is_caught_by_the_data_section_crc() {
-    let mut md = BTreeMap::new();
-    md.insert("world".to_string(), "office-with-a-long-name".to_string());
-    let mut bytes = write_log_bytes(&ring_scans(3), md).unwrap_or_else(|e| panic!("{e}"));
+    let provenance = Provenance { world: Some("office-with-a-long-name".into()), ..Provenance::new() };
+    let mut bytes = write_log_bytes(&ring_scans(3), &provenance).unwrap_or_else(|e| panic!("{e}"));
     // The metadata record is written before the first chunk.
     let at = bytes.windows(6).position(|w| w == b"office").unwrap_or_else(|| panic!("no metadata"));
     bytes[at] = b'O';

@@ -5,6 +5,7 @@ use super::{create_writer, sonar_frame, BASE, LOG_FORMAT, LOG_VERSION, ODOM};
 use crate::cdr::{self, CdrWriter};
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
+use crate::provenance::Provenance;
 use crate::scan::{Scan, SensorKind};
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
@@ -57,9 +58,9 @@ impl<W: Write + Seek> std::fmt::Debug for LogWriter<W> {
 }
 
 impl<W: Write + Seek> LogWriter<W> {
-    /// Starts a log, writing the metadata record first (`format` and `version` are added).
-    pub fn new(out: W, metadata: BTreeMap<String, String>) -> Result<Self> {
-        let mut mcap = create_writer(out, LOG_FORMAT, LOG_VERSION, metadata)?;
+    /// Starts a log, writing the metadata record (the provenance, `format` and `version`) first.
+    pub fn new(out: W, provenance: &Provenance) -> Result<Self> {
+        let mut mcap = create_writer(out, LOG_FORMAT, LOG_VERSION, provenance.to_metadata())?;
         let tf_schema =
             mcap.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", cdr::tf_message_schema().as_bytes())?;
         let range_schema =
@@ -224,19 +225,19 @@ fn laser_frame_pose(scan: &Scan) -> Pose2 {
 }
 
 /// Writes a whole log into a byte vector.
-pub fn write_log_bytes(scans: &[Scan], metadata: BTreeMap<String, String>) -> Result<Vec<u8>> {
-    write_log_with_odometry(scans, &[], metadata)
+pub fn write_log_bytes(scans: &[Scan], provenance: &Provenance) -> Result<Vec<u8>> {
+    write_log_with_odometry(scans, &[], provenance)
 }
 
 /// Writes scans and raw odometry (each sorted by time) into one log, merged in time order.
 pub fn write_log_with_odometry(
     scans: &[Scan],
     odometry: &[(u64, Pose2)],
-    metadata: BTreeMap<String, String>,
+    provenance: &Provenance,
 ) -> Result<Vec<u8>> {
     let mut cur = std::io::Cursor::new(Vec::new());
     {
-        let mut w = LogWriter::new(&mut cur, metadata)?;
+        let mut w = LogWriter::new(&mut cur, provenance)?;
         let mut odo = odometry.iter().peekable();
         for s in scans {
             while let Some((t, p)) = odo.next_if(|(t, _)| *t <= s.stamp_ns) {
