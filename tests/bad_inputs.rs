@@ -149,7 +149,7 @@ fn every_command_on_every_bad_file() {
     grids.push(("grid-huge-dims.grid".into(), huge));
     for (name, bytes) in &grids {
         let bad = c.write(name, bytes);
-        c.fails(&bad, &["render", "{}", "--out", &out_s], Some(&out));
+        c.fails(&bad, &["render", "grid", "{}", "--out", &out_s], Some(&out));
         c.fails(&bad, &["export", "{}", "--format", "mcap", "--out", &out_s], Some(&out));
         c.fails(&bad, &["export", "{}", "--format", "ros-map", "--out", &out_yaml_s], Some(&out_yaml));
         c.fails(&bad, &["match", "{}", &g], None);
@@ -245,7 +245,8 @@ fn every_command_on_every_bad_file() {
             "{name}: {err}"
         );
         assert!(!sim_out.exists());
-        for cmd in [vec!["worlds", "--world", &bad], vec!["render", "--world", &bad, "--out", &out_s]] {
+        for cmd in [vec!["worlds", "--world", &bad], vec!["render", "plan", "--world", &bad, "--out", &out_s]]
+        {
             let a: Vec<String> = cmd.iter().map(|s| s.to_string()).collect();
             let o = run(&a);
             let err = String::from_utf8_lossy(&o.stderr);

@@ -153,12 +153,21 @@ fn simulation_is_identical_with_one_thread_and_two() {
 fn render_writes_a_png() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let png = dir.path().join("plan.png");
-    ok(&["render", "--world", "office", "--size", "300", "--out", &png.to_string_lossy()]);
+    ok(&["render", "plan", "--world", "office", "--size", "300", "--out", &png.to_string_lossy()]);
     // The office is 24 x 16 m (plus a margin): the longer side is the asked-for size.
     let (w, h) = png_size(&png);
     assert!(w == 300 && h < w && h > w / 2, "{w} x {h}");
     let yaml = shared("data/floorplans/Freiburg52_scan.yaml");
-    ok(&["render", "--world", &yaml.to_string_lossy(), "--size", "300", "--out", &png.to_string_lossy()]);
+    ok(&[
+        "render",
+        "plan",
+        "--world",
+        &yaml.to_string_lossy(),
+        "--size",
+        "300",
+        "--out",
+        &png.to_string_lossy(),
+    ]);
     assert_eq!(png_size(&png).0, 300);
 }
 
@@ -216,8 +225,17 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
         &["label image is 763 x 708", "643 x 354"],
     );
     assert!(!out.exists());
+    // Values typed by the argument parser: one line naming the flag, before anything is read.
+    let never = dir.path().join("never.grid.json").to_string_lossy().into_owned();
+    fails(&["grid", "missing.mcap", "--clamp", "1,2,3", "--out", &never], &["--clamp", "found 3"]);
+    fails(&["grid", "missing.mcap", "--scans", "a..5", "--out", &never], &["--scans", "'a'"]);
+    fails(&["grid", "missing.mcap", "--fixed", "0,0,1.5,2", "--out", &never], &["--fixed", "whole numbers"]);
+    fails(&["match", &never, &never, "--rotate", "5"], &["--rotate", "2 comma-separated"]);
     // A render into a folder that does not exist.
-    fails(&["render", "--out", &dir.path().join("no/such/dir/p.png").to_string_lossy()], &["does not exist"]);
+    fails(
+        &["render", "plan", "--out", &dir.path().join("no/such/dir/p.png").to_string_lossy()],
+        &["does not exist"],
+    );
     // No temporary files left anywhere.
     let leftovers: Vec<String> = files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
@@ -258,7 +276,16 @@ fn grids_from_simulate_and_from_logs_agree() {
     let (binary, _) = grid_file(&bin);
     assert!(binary.known_cells() > 0 && binary.known_cells() < a.known_cells(), "20 of 45 scans");
     let png = dir.path().join("d.png");
-    ok(&["render", &bin.to_string_lossy(), "--ternary", "--scale", "2", "--out", &png.to_string_lossy()]);
+    ok(&[
+        "render",
+        "grid",
+        &bin.to_string_lossy(),
+        "--ternary",
+        "--scale",
+        "2",
+        "--out",
+        &png.to_string_lossy(),
+    ]);
     assert_eq!(png_size(&png), (2 * binary.cols() as u32, 2 * binary.rows() as u32));
     let yaml = dir.path().join("d.yaml");
     ok(&["export", &sim_grid.to_string_lossy(), "--format", "ros-map", "--out", &yaml.to_string_lossy()]);
@@ -330,7 +357,7 @@ fn bad_grid_and_log_files_fail_cleanly() {
     for (name, text, words) in &cases {
         let p = dir.path().join(name);
         write(&p, text);
-        fails(&["render", &p.to_string_lossy(), "--out", &png.to_string_lossy()], words);
+        fails(&["render", "grid", &p.to_string_lossy(), "--out", &png.to_string_lossy()], words);
         fails(&["export", &p.to_string_lossy(), "--format", "mcap", "--out", &png.to_string_lossy()], words);
     }
     assert!(!png.exists());
@@ -340,7 +367,7 @@ fn bad_grid_and_log_files_fail_cleanly() {
     bin[50] ^= 4;
     let bad_bin = dir.path().join("flip.grid");
     write(&bad_bin, &bin);
-    fails(&["render", &bad_bin.to_string_lossy(), "--out", &png.to_string_lossy()], &["checksum"]);
+    fails(&["render", "grid", &bad_bin.to_string_lossy(), "--out", &png.to_string_lossy()], &["checksum"]);
     // CARMEN logs: a malformed line, a truncated gzip.
     let carmen = dir.path().join("bad.log");
     write(&carmen, "# x\nODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1.0 oops 3.0 0 0 0 0 0 0 1 h 1\n");

@@ -1,6 +1,12 @@
-//! Command-line arguments, stage one: raw values. `commands` turns them into typed configurations.
+//! Command-line arguments, stage one: values typed as they are parsed (`values`), defaults taken from
+//! the libraries' own (`SonarConfig::default()` and friends), so `--help` shows the one true default.
+//! `commands` turns them into the libraries' configurations, one function per configuration.
 
+use crate::values::{self, ClampArg, Range};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use evgrid::{Clamp, Extent, GridConfig, SonarConeModel};
+use placelib::RotationSearch;
+use sonar_sim::{SimConfig, SonarConfig};
 use std::path::PathBuf;
 
 /// Learn and recognise the places of a building from range sensing (Langley, Pfleger & Sahami).
@@ -19,8 +25,9 @@ pub enum Command {
     Worlds(WorldsArgs),
     /// Simulate sensing cases: one MCAP sensor log per case, plus manifest.json.
     Simulate(SimulateArgs),
-    /// Draw a world's plan with places coloured and sampled poses marked, or an evidence grid (PNG).
-    Render(RenderArgs),
+    /// Draw a world's plan (`render plan`) or an evidence grid (`render grid`) as PNG.
+    #[command(subcommand)]
+    Render(RenderCommand),
     /// Build an evidence grid from a sensor log (MCAP), over all scans or a range of them.
     Grid(GridArgs),
     /// Import a log from another format into MCAP.
@@ -118,8 +125,8 @@ pub struct RegisterOptions {
     #[arg(long)]
     pub window: Option<u32>,
     /// Also search rotations MAX,STEP (degrees), for an inexact compass.
-    #[arg(long)]
-    pub rotate: Option<String>,
+    #[arg(long, value_name = "MAX,STEP", value_parser = values::rotation)]
+    pub rotate: Option<RotationSearch>,
     /// Registration engine.
     #[arg(long, value_enum, default_value = "fast")]
     pub engine: EngineArg,
@@ -216,7 +223,7 @@ pub struct CarmenArgs {
     /// The CARMEN log (.log or .log.gz).
     pub log: PathBuf,
     /// Readings at or beyond this range (metres) count as no return.
-    #[arg(long, default_value_t = 80.0)]
+    #[arg(long, default_value_t = sensorlog::carmen::DEFAULT_MAX_RANGE_M)]
     pub max_range: f64,
     /// Output MCAP file.
     #[arg(long)]
@@ -227,22 +234,23 @@ pub struct CarmenArgs {
 #[derive(Debug, Args, Clone)]
 pub struct GridOptions {
     /// Cell side, metres.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = GridConfig::default().cell_size_m)]
     pub cell_size: f64,
-    /// Log-odds clamping bounds MIN,MAX (OctoMap: -2,3.5); "none" for no clamping.
-    #[arg(long, default_value = "-2,3.5", allow_hyphen_values = true)]
-    pub clamp: String,
+    /// Log-odds clamping bounds MIN,MAX (OctoMap's); "none" for no clamping.
+    #[arg(long, value_name = "MIN,MAX|none", value_parser = values::clamp, allow_hyphen_values = true,
+          default_value_t = ClampArg(Clamp::default()))]
+    pub clamp: ClampArg,
     /// A fixed extent X0,Y0,ROWS,COLS (metres, metres, cells, cells) instead of the touched cells.
-    #[arg(long, allow_hyphen_values = true)]
-    pub fixed: Option<String>,
+    #[arg(long, value_name = "X0,Y0,ROWS,COLS", value_parser = values::fixed_extent, allow_hyphen_values = true)]
+    pub fixed: Option<Extent>,
     /// Sonar model: probability at the occupied arc.
-    #[arg(long, default_value_t = 0.7)]
+    #[arg(long, default_value_t = SonarConeModel::default().occupied_peak)]
     pub occupied: f64,
     /// Sonar model: probability in the free region.
-    #[arg(long, default_value_t = 0.4)]
+    #[arg(long, default_value_t = SonarConeModel::default().free_peak)]
     pub free: f64,
     /// Sonar model: half-thickness of the occupied arc, metres.
-    #[arg(long, default_value_t = 0.075)]
+    #[arg(long, default_value_t = SonarConeModel::default().arc_tolerance_m)]
     pub arc_tolerance: f64,
     /// Let max-range readings mark their cone (or laser ray) free.
     #[arg(long)]
@@ -255,11 +263,11 @@ pub struct GridArgs {
     /// The sensor log (MCAP, from `simulate` or `import`).
     pub log: PathBuf,
     /// Scans to use, as a half-open index range A..B (either end may be left out).
-    #[arg(long)]
-    pub scans: Option<String>,
+    #[arg(long, value_name = "A..B", value_parser = values::index_range)]
+    pub scans: Option<Range<usize>>,
     /// Scans to use by time, seconds since the log's first scan, half-open A..B.
-    #[arg(long)]
-    pub time: Option<String>,
+    #[arg(long, value_name = "A..B", value_parser = values::time_range)]
+    pub time: Option<Range<f64>>,
     /// Grid options.
     #[command(flatten)]
     pub grid: GridOptions,
@@ -354,31 +362,31 @@ pub struct SensorArgs {
     #[arg(long, value_enum, default_value = "one-position")]
     pub strategy: StrategyArg,
     /// The paper's `error`: relative range noise (0, 0.15, 0.30, 0.45 in the paper).
-    #[arg(long, default_value_t = 0.15)]
+    #[arg(long, default_value_t = sonar_sim::strategy::DEFAULT_ERROR)]
     pub error: f64,
     /// Noise model.
     #[arg(long, value_enum, default_value = "uniform")]
     pub noise: NoiseArg,
     /// The paper's `critical`: grazing angle (degrees) at or below which surfaces reflect specularly.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = sonar_sim::sonar::DEFAULT_CRITICAL_DEG)]
     pub critical_deg: f64,
     /// The paper's `halfcone`: half of each sonar's field of view, degrees.
-    #[arg(long, default_value_t = 12.5)]
+    #[arg(long, default_value_t = sonar_sim::sonar::DEFAULT_HALF_CONE_DEG)]
     pub halfcone_deg: f64,
     /// Rays cast per sonar cone.
-    #[arg(long, default_value_t = 13)]
+    #[arg(long, default_value_t = SonarConfig::default().rays_per_cone)]
     pub rays: usize,
     /// Number of sonars on the ring.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = SonarConfig::default().count)]
     pub sonars: usize,
     /// Ring radius, metres.
-    #[arg(long, default_value_t = 0.225)]
+    #[arg(long, default_value_t = SonarConfig::default().ring_radius_m)]
     pub ring_radius: f64,
     /// Minimum range, metres.
-    #[arg(long, default_value_t = 0.15)]
+    #[arg(long, default_value_t = SonarConfig::default().min_range_m)]
     pub min_range: f64,
     /// Maximum range, metres (255 inches).
-    #[arg(long, default_value_t = 6.477)]
+    #[arg(long, default_value_t = SonarConfig::default().max_range_m)]
     pub max_range: f64,
     /// Specular reflection mode.
     #[arg(long, value_enum, default_value = "max-range")]
@@ -387,7 +395,7 @@ pub struct SensorArgs {
     #[arg(long)]
     pub no_quantise: bool,
     /// Robot radius for keeping clear of walls, metres.
-    #[arg(long, default_value_t = 0.27)]
+    #[arg(long, default_value_t = SimConfig::default().robot_radius_m)]
     pub robot_radius: f64,
     /// Draw each case's start heading at random instead of facing the world's x axis.
     #[arg(long)]
@@ -403,8 +411,8 @@ pub struct SimulateArgs {
     /// Places to simulate, comma separated (default: every place).
     #[arg(long, value_delimiter = ',')]
     pub places: Vec<String>,
-    /// Cases per place.
-    #[arg(long, default_value_t = 6)]
+    /// Cases per place (the paper's number by default).
+    #[arg(long, default_value_t = placelib::experiment::protocol::GRIDS_PER_PLACE as u64)]
     pub cases: u64,
     /// Master seed.
     #[arg(long, default_value_t = 1)]
@@ -420,22 +428,23 @@ pub struct SimulateArgs {
     pub out: PathBuf,
 }
 
-/// `placelearn render`.
+/// `placelearn render`: what it draws.
+#[derive(Debug, Subcommand)]
+pub enum RenderCommand {
+    /// A world's plan: places coloured and named, walls, furniture, doors, and sampled start poses.
+    Plan(PlanArgs),
+    /// An evidence grid: white free, black occupied, grey unknown.
+    Grid(GridRenderArgs),
+}
+
+/// `placelearn render plan`.
 #[derive(Debug, Args)]
-pub struct RenderArgs {
-    /// An evidence grid to draw (.grid.json or .grid); without it, the world's plan is drawn.
-    pub grid: Option<PathBuf>,
-    /// For a grid: draw three levels at 1/3 and 2/3 (the LPS metric's view).
-    #[arg(long)]
-    pub ternary: bool,
-    /// For a grid: pixels per cell.
-    #[arg(long, default_value_t = 4)]
-    pub scale: u32,
+pub struct PlanArgs {
     /// The world.
     #[command(flatten)]
     pub world: WorldArgs,
     /// Sampled cases to mark per place (their poses, as `simulate` with the same seed draws them).
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = placelib::experiment::protocol::GRIDS_PER_PLACE as u64)]
     pub poses: u64,
     /// Seed for the sampled poses.
     #[arg(long, default_value_t = 1)]
@@ -443,9 +452,25 @@ pub struct RenderArgs {
     /// Sensing strategy whose poses to mark.
     #[arg(long, value_enum, default_value = "one-position")]
     pub strategy: StrategyArg,
-    /// For a plan: longer image side, pixels.
+    /// Longer image side, pixels.
     #[arg(long, default_value_t = 1200)]
     pub size: u32,
+    /// Output PNG.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `placelearn render grid`.
+#[derive(Debug, Args)]
+pub struct GridRenderArgs {
+    /// The evidence grid (.grid.json or .grid).
+    pub grid: PathBuf,
+    /// Three levels at the LPS thresholds (1/3 and 2/3): the metric's view.
+    #[arg(long)]
+    pub ternary: bool,
+    /// Pixels per cell.
+    #[arg(long, default_value_t = 4)]
+    pub scale: u32,
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,

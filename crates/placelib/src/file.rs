@@ -137,7 +137,7 @@ impl PlaceLibrary {
             let provenance = Provenance::from_json_text(&r.string("provenance")?)
                 .map_err(|e| PlaceError::Malformed(format!("entry {id}: {e}")))?;
             let grid = evgrid::io::from_binary(r.bytes("grid")?)?;
-            lib.insert_loaded(name, grid, provenance, id)?;
+            lib.insert_with_id(name, grid, provenance, id)?;
         }
         if r.pos != body.len() {
             return Err(PlaceError::Malformed(format!("{} bytes after the last entry", body.len() - r.pos)));

@@ -48,7 +48,7 @@ pub use error::{PlaceError, Result};
 pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
 pub use library::{Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig};
 pub use localise::{localisation_error_m, true_offset_m};
-pub use metric::{ternary, CellMetric, Metric};
+pub use metric::{ternary, CellMetric, Metric, LPS_THRESHOLDS};
 pub use prepared::PreparedGrid;
 pub use register::{
     register, register_naive, register_pair, Engine, Query, Registration, RotationSearch, SearchOptions,

@@ -162,18 +162,8 @@ impl PlaceLibrary {
         self.insert_with_id(place, grid, provenance, self.next_id)
     }
 
-    /// Inserts an entry read from a file, keeping its id.
-    pub(crate) fn insert_loaded(
-        &mut self,
-        place: &str,
-        grid: EvidenceGrid,
-        provenance: Provenance,
-        id: u64,
-    ) -> Result<u64> {
-        self.insert_with_id(place, grid, provenance, id)
-    }
-
-    fn insert_with_id(
+    /// Inserts an entry with a given id (one read from a file keeps its own).
+    pub(crate) fn insert_with_id(
         &mut self,
         place: &str,
         grid: EvidenceGrid,

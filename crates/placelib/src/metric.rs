@@ -27,8 +27,8 @@ pub enum Metric {
 }
 
 impl Metric {
-    /// LPS with the paper's thresholds 1/3 and 2/3.
-    pub const LPS: Metric = Metric::Lps { lo: 1.0 / 3.0, hi: 2.0 / 3.0 };
+    /// LPS with the paper's thresholds 1/3 and 2/3 ([`LPS_THRESHOLDS`]).
+    pub const LPS: Metric = Metric::Lps { lo: LPS_THRESHOLDS.0, hi: LPS_THRESHOLDS.1 };
 
     /// Short name: `lps` or `mb`.
     pub fn name(&self) -> &'static str {
@@ -52,6 +52,9 @@ impl Metric {
         Ok(())
     }
 }
+
+/// The paper's LPS thresholds `(lo, hi)`: a cell is free below 1/3, occupied above 2/3.
+pub const LPS_THRESHOLDS: (f64, f64) = (1.0 / 3.0, 2.0 / 3.0);
 
 /// The LPS ternary state of a probability.
 pub fn ternary(p: f64, lo: f64, hi: f64) -> i8 {

@@ -13,6 +13,8 @@ use std::io::Read;
 /// Largest decompressed log accepted (256 MiB; real logs are tens of MB), so that a gzip bomb cannot
 /// exhaust memory.
 pub const MAX_LOG_BYTES: u64 = 256 << 20;
+/// Readings at or beyond this range (metres) count as no return unless the caller says otherwise.
+pub const DEFAULT_MAX_RANGE_M: f64 = 80.0;
 /// Most beams per FLASER line accepted.
 pub const MAX_BEAMS: usize = 10_000;
 

@@ -110,6 +110,13 @@ pub struct SonarConfig {
     pub quantum_m: Option<f64>,
 }
 
+/// The paper's `halfcone`, degrees.
+pub const DEFAULT_HALF_CONE_DEG: f64 = 12.5;
+/// The paper's `critical` grazing angle, degrees.
+pub const DEFAULT_CRITICAL_DEG: f64 = 30.0;
+/// The Nomad 200's reading quantum: one inch, metres.
+pub const INCH_M: f64 = 0.0254;
+
 impl Default for SonarConfig {
     fn default() -> Self {
         Self {
@@ -117,11 +124,11 @@ impl Default for SonarConfig {
             ring_radius_m: 0.225,
             min_range_m: 0.15,
             max_range_m: 6.477,
-            half_cone_rad: 12.5_f64.to_radians(),
-            critical_rad: 30.0_f64.to_radians(),
+            half_cone_rad: DEFAULT_HALF_CONE_DEG.to_radians(),
+            critical_rad: DEFAULT_CRITICAL_DEG.to_radians(),
             rays_per_cone: 13,
             specular: SpecularMode::MaxRange,
-            quantum_m: Some(0.0254),
+            quantum_m: Some(INCH_M),
         }
     }
 }

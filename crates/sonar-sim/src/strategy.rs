@@ -163,11 +163,14 @@ pub struct SimConfig {
     pub ring_period_s: f64,
 }
 
+/// The paper's default `error` (relative range noise).
+pub const DEFAULT_ERROR: f64 = 0.15;
+
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
             sonar: SonarConfig::default(),
-            noise: NoiseModel::UniformRelative { error: 0.15 },
+            noise: NoiseModel::UniformRelative { error: DEFAULT_ERROR },
             strategy: SensingStrategy::one_position(),
             robot_radius_m: 0.27,
             start_heading_rad: Some(0.0),

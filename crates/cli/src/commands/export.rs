@@ -18,7 +18,8 @@ pub fn run(a: ExportArgs) -> Result<()> {
             );
             let pgm_path = a.out.with_extension("pgm");
             let name = pgm_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let (yaml, pgm) = evgrid::export::ros_map(&grid, &name, 1.0 / 3.0, 2.0 / 3.0);
+            let (lo, hi) = placelib::LPS_THRESHOLDS;
+            let (yaml, pgm) = evgrid::export::ros_map(&grid, &name, lo, hi);
             write_atomic(&pgm_path, &pgm)?;
             write_atomic(&a.out, yaml.as_bytes())?;
         }

@@ -11,7 +11,7 @@ use crate::args::{
 };
 use crate::fsio::{check_parent, temp_affixes, write_atomic};
 use anyhow::{bail, Context, Result};
-use placelib::{Engine, Metric, PlaceLibrary, RecognizeConfig, RotationSearch, Rule, SearchOptions};
+use placelib::{Engine, Metric, PlaceLibrary, RecognizeConfig, Rule, SearchOptions};
 use sensorlog::Provenance;
 use serde_json::{json, Value};
 use std::fs::File;
@@ -73,14 +73,7 @@ fn save(lib: &Path, l: &PlaceLibrary) -> Result<()> {
 }
 
 fn search_options(a: &RegisterOptions) -> Result<SearchOptions> {
-    let rotation = match &a.rotate {
-        None => None,
-        Some(t) => {
-            let v = super::numbers(t, 2, "--rotate")?;
-            Some(RotationSearch { max_deg: v[0], step_deg: v[1] })
-        }
-    };
-    Ok(SearchOptions { window: a.window, rotation })
+    Ok(SearchOptions { window: a.window, rotation: a.rotate })
 }
 
 fn metric(m: MetricArg) -> Metric {

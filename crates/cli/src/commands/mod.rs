@@ -10,8 +10,8 @@ mod worlds;
 
 use crate::args::{Cli, Command, GridOptions, NoiseArg, SensorArgs, SpecularArg, StrategyArg, WorldArgs};
 use crate::fsio::write_atomic;
-use anyhow::{bail, Context, Result};
-use evgrid::{Clamp, EvidenceGrid, Extent, GridConfig, LaserBeamModel, SonarConeModel};
+use anyhow::{Context, Result};
+use evgrid::{EvidenceGrid, Extent, GridConfig, LaserBeamModel, SonarConeModel};
 use sensorlog::Provenance;
 use sonar_sim::{NoiseModel, SensingStrategy, SimConfig, SonarConfig, SpecularMode, World};
 use std::path::Path;
@@ -34,40 +34,12 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn numbers(text: &str, n: usize, what: &str) -> Result<Vec<f64>> {
-    let v: Vec<f64> = text
-        .split(',')
-        .map(|s| s.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
-        .collect::<Option<Vec<_>>>()
-        .with_context(|| format!("{what} '{text}': expected {n} comma-separated numbers"))?;
-    if v.len() != n {
-        bail!("{what} '{text}': expected {n} comma-separated numbers, found {}", v.len());
-    }
-    Ok(v)
-}
-
 /// The grid configuration of the arguments, validated.
 pub fn grid_config(a: &GridOptions) -> Result<GridConfig> {
-    let clamp = if a.clamp == "none" {
-        Clamp::NONE
-    } else {
-        let v = numbers(&a.clamp, 2, "--clamp")?;
-        Clamp { min: v[0] as f32, max: v[1] as f32 }
-    };
-    let extent = match &a.fixed {
-        None => Extent::Touched,
-        Some(t) => {
-            let v = numbers(t, 4, "--fixed")?;
-            if v[2] < 1.0 || v[3] < 1.0 || v[2].fract() != 0.0 || v[3].fract() != 0.0 {
-                bail!("--fixed '{t}': ROWS and COLS must be whole numbers of at least 1");
-            }
-            Extent::Fixed { origin_m: [v[0], v[1]], rows: v[2] as usize, cols: v[3] as usize }
-        }
-    };
     let cfg = GridConfig {
         cell_size_m: a.cell_size,
-        clamp,
-        extent,
+        clamp: a.clamp.0,
+        extent: a.fixed.clone().unwrap_or(Extent::Touched),
         sonar: SonarConeModel::new(a.occupied, a.free, a.arc_tolerance, a.free_on_max_range)
             .context("sonar model")?,
         laser: LaserBeamModel { free_on_max_range: a.free_on_max_range, ..LaserBeamModel::default() },
@@ -127,7 +99,7 @@ pub fn sim_config(a: &SensorArgs) -> Result<SimConfig> {
                 SpecularArg::Bounce1 => SpecularMode::Bounces(1),
                 SpecularArg::Bounce2 => SpecularMode::Bounces(2),
             },
-            quantum_m: (!a.no_quantise).then_some(0.0254),
+            quantum_m: (!a.no_quantise).then_some(sonar_sim::sonar::INCH_M),
         },
         noise: match a.noise {
             NoiseArg::Uniform => NoiseModel::UniformRelative { error: a.error },

@@ -1,26 +1,35 @@
 //! `placelearn render`.
 
 use super::{load_world, read_grid, strategy};
-use crate::args::RenderArgs;
+use crate::args::{GridRenderArgs, PlanArgs, RenderCommand};
 use crate::draw::grid::{render_grid, GridStyle};
 use crate::draw::plan::render_world;
 use crate::fsio::{check_parent, write_atomic};
 use anyhow::{Context, Result};
 use sonar_sim::{case_poses, SimConfig};
 
-pub fn run(a: RenderArgs) -> Result<()> {
-    check_parent(&a.out)?;
-    if let Some(path) = &a.grid {
-        anyhow::ensure!(
-            (1..=64).contains(&a.scale),
-            "--scale must be 1 to 64 pixels per cell, found {}",
-            a.scale
-        );
-        let (grid, _) = read_grid(path)?;
-        let style =
-            if a.ternary { GridStyle::Ternary { lo: 1.0 / 3.0, hi: 2.0 / 3.0 } } else { GridStyle::Shaded };
-        return write_atomic(&a.out, &render_grid(&grid, a.scale, style).to_png()?);
+pub fn run(cmd: RenderCommand) -> Result<()> {
+    match cmd {
+        RenderCommand::Plan(a) => plan(a),
+        RenderCommand::Grid(a) => grid(a),
     }
+}
+
+fn grid(a: GridRenderArgs) -> Result<()> {
+    check_parent(&a.out)?;
+    anyhow::ensure!(
+        (1..=64).contains(&a.scale),
+        "--scale must be 1 to 64 pixels per cell, found {}",
+        a.scale
+    );
+    let (grid, _) = read_grid(&a.grid)?;
+    let (lo, hi) = placelib::LPS_THRESHOLDS;
+    let style = if a.ternary { GridStyle::Ternary { lo, hi } } else { GridStyle::Shaded };
+    write_atomic(&a.out, &render_grid(&grid, a.scale, style).to_png()?)
+}
+
+fn plan(a: PlanArgs) -> Result<()> {
+    check_parent(&a.out)?;
     anyhow::ensure!((64..=8000).contains(&a.size), "--size must be 64 to 8000 pixels, found {}", a.size);
     let world = load_world(&a.world)?;
     let cfg = SimConfig { strategy: strategy(a.strategy), ..SimConfig::default() };

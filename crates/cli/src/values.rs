@@ -1,0 +1,123 @@
+//! Typed values of the command line, parsed by clap as the arguments are read (ripgrep's low-level
+//! arguments): a bad value is reported by clap with the flag's name, before any work starts.
+
+use evgrid::{Clamp, Extent};
+use placelib::RotationSearch;
+
+/// `n` comma-separated finite numbers.
+fn numbers(text: &str, n: usize) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<Vec<_>>>()
+        .ok_or_else(|| format!("expected {n} comma-separated numbers"))?;
+    if v.len() != n {
+        return Err(format!("expected {n} comma-separated numbers, found {}", v.len()));
+    }
+    Ok(v)
+}
+
+/// A clamp as the command line writes it: `MIN,MAX` or `none`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClampArg(pub Clamp);
+
+impl std::fmt::Display for ClampArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0 == Clamp::NONE {
+            write!(f, "none")
+        } else {
+            write!(f, "{},{}", self.0.min, self.0.max)
+        }
+    }
+}
+
+/// `--clamp MIN,MAX` or `none`.
+pub fn clamp(text: &str) -> Result<ClampArg, String> {
+    if text.trim() == "none" {
+        return Ok(ClampArg(Clamp::NONE));
+    }
+    let v = numbers(text, 2)?;
+    Ok(ClampArg(Clamp { min: v[0] as f32, max: v[1] as f32 }))
+}
+
+/// `--fixed X0,Y0,ROWS,COLS`: a fixed grid extent (metres, metres, cells, cells).
+pub fn fixed_extent(text: &str) -> Result<Extent, String> {
+    let v = numbers(text, 4)?;
+    if v[2] < 1.0 || v[3] < 1.0 || v[2].fract() != 0.0 || v[3].fract() != 0.0 {
+        return Err("ROWS and COLS must be whole numbers of at least 1".into());
+    }
+    Ok(Extent::Fixed { origin_m: [v[0], v[1]], rows: v[2] as usize, cols: v[3] as usize })
+}
+
+/// `--rotate MAX,STEP` (degrees).
+pub fn rotation(text: &str) -> Result<RotationSearch, String> {
+    let v = numbers(text, 2)?;
+    Ok(RotationSearch { max_deg: v[0], step_deg: v[1] })
+}
+
+/// A half-open range `A..B`; either end may be left out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range<T> {
+    /// First value in the range.
+    pub start: Option<T>,
+    /// First value past the range.
+    pub end: Option<T>,
+}
+
+impl<T: PartialOrd + Copy> Range<T> {
+    /// Whether `v` lies in the range.
+    pub fn contains(&self, v: T) -> bool {
+        self.start.is_none_or(|s| v >= s) && self.end.is_none_or(|e| v < e)
+    }
+}
+
+fn range<T: std::str::FromStr>(text: &str, what: &str) -> Result<Range<T>, String> {
+    let (a, b) = text.split_once("..").ok_or("expected A..B (either end may be left out)")?;
+    let part = |s: &str| -> Result<Option<T>, String> {
+        let s = s.trim();
+        if s.is_empty() {
+            return Ok(None);
+        }
+        s.parse::<T>().map(Some).map_err(|_| format!("'{s}' is not {what}"))
+    };
+    Ok(Range { start: part(a)?, end: part(b)? })
+}
+
+/// `--scans A..B`: scan indices.
+pub fn index_range(text: &str) -> Result<Range<usize>, String> {
+    range(text, "a scan index")
+}
+
+/// `--time A..B`: seconds since the log's first scan.
+pub fn time_range(text: &str) -> Result<Range<f64>, String> {
+    let r: Range<f64> = range(text, "a number of seconds")?;
+    if [r.start, r.end].iter().flatten().any(|v| !v.is_finite()) {
+        return Err("times must be finite".into());
+    }
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_parse_and_say_what_is_wrong() {
+        assert_eq!(clamp("-2,3.5"), Ok(ClampArg(Clamp { min: -2.0, max: 3.5 })));
+        assert_eq!(clamp("none"), Ok(ClampArg(Clamp::NONE)));
+        assert_eq!(ClampArg(Clamp::default()).to_string(), "-2,3.5");
+        assert_eq!(clamp(&ClampArg(Clamp::NONE).to_string()), Ok(ClampArg(Clamp::NONE)));
+        assert!(clamp("1,2,3").is_err_and(|e| e.contains("found 3")));
+        assert_eq!(
+            fixed_extent("-1,2,10,20"),
+            Ok(Extent::Fixed { origin_m: [-1.0, 2.0], rows: 10, cols: 20 })
+        );
+        assert!(fixed_extent("0,0,1.5,2").is_err_and(|e| e.contains("whole")));
+        assert_eq!(rotation("6,2"), Ok(RotationSearch { max_deg: 6.0, step_deg: 2.0 }));
+        assert_eq!(index_range("5.."), Ok(Range { start: Some(5), end: None }));
+        assert!(index_range("x..3").is_err_and(|e| e.contains("'x'")));
+        let t = time_range("..30").unwrap_or_else(|e| panic!("{e}"));
+        assert!(t.contains(0.0) && t.contains(29.9) && !t.contains(30.0));
+        assert!(time_range("3").is_err());
+    }
+}
