@@ -84,9 +84,9 @@ const FIXED: f64 = 16_777_216.0;
 
 /// The beams of a scan in the grid frame.
 fn beams<'a>(scan: &'a Scan, frame_from_start: Pose2) -> impl Iterator<Item = Beam> + 'a {
-    let robot = frame_from_start.compose(&scan.pose);
+    let robot = frame_from_start.compose(&scan.robot_in_fixed);
     scan.readings.iter().map(move |r| {
-        let s = robot.compose(&r.mount);
+        let s = robot.compose(&r.sensor_in_robot);
         Beam {
             origin: s.position(),
             heading_rad: s.heading_rad,
@@ -102,16 +102,22 @@ pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
     config.validate()?;
     let first = scans.first().ok_or(GridError::NoScans)?;
     for s in scans {
-        let ok = [s.pose.x_m, s.pose.y_m, s.pose.heading_rad, s.half_width_rad, s.max_range_m]
-            .iter()
-            .all(|v| v.is_finite())
+        let ok = [
+            s.robot_in_fixed.x_m,
+            s.robot_in_fixed.y_m,
+            s.robot_in_fixed.heading_rad,
+            s.half_width_rad,
+            s.max_range_m,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
             && s.readings.iter().all(|r| r.range_m.is_finite() && r.range_m >= 0.0);
         if !ok {
             return Err(invalid("scan", s.stamp_ns, "has a non-finite pose, width or range"));
         }
     }
     // Translate so that the first scan is at the origin; keep the compass heading.
-    let frame_from_start = Pose2::new(-first.pose.x_m, -first.pose.y_m, 0.0);
+    let frame_from_start = Pose2::new(-first.robot_in_fixed.x_m, -first.robot_in_fixed.y_m, 0.0);
     let model = |kind: SensorKind| -> &dyn InverseSensorModel {
         match kind {
             SensorKind::Sonar => &config.sonar,

@@ -15,11 +15,11 @@ fn intel_window_has_walls_and_free_space_where_the_robot_drove() {
     let window = &log.scans[100..160];
     let grid = build_grid(window, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
     let g = grid.geometry();
-    let start = window[0].pose.position();
+    let start = window[0].robot_in_fixed.position();
     // Where the robot drove (in the grid frame: shifted so the first scan is the origin) is free.
     let mut free_on_path = 0;
     for s in window {
-        let at = s.pose.position() - start;
+        let at = s.robot_in_fixed.position() - start;
         if let Some((r, c)) = g.cell_at(at) {
             if grid.probability(r, c).get() < 1.0 / 3.0 {
                 free_on_path += 1;
@@ -34,7 +34,7 @@ fn intel_window_has_walls_and_free_space_where_the_robot_drove() {
             if s.is_max_range(rd) || rd.range_m > 20.0 {
                 continue;
             }
-            let sensor = s.pose.compose(&rd.mount);
+            let sensor = s.robot_in_fixed.compose(&rd.sensor_in_robot);
             let end = sensor.position() + Vec2::from_angle(sensor.heading_rad) * rd.range_m - start;
             if let Some((r, c)) = g.cell_at(end) {
                 ends += 1;

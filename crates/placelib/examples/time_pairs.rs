@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         // A stored grid the query does not match (another seed): a flat correlation, little to prune.
         let other = PreparedGrid::new(synthetic_pair(n, n as u64 + 1000, true)?.1);
-        let _ = register_pair(&query, &other, &lps, Engine::Fast, &opts)?;
+        std::hint::black_box(register_pair(&query, &other, &lps, Engine::Fast, &opts)?);
         let no_match = median_s(|| drop(register_pair(&query, &other, &lps, Engine::Fast, &opts)), repeats);
         let qm = Query::new(synthetic_pair(n, n as u64, false)?.0);
         let sm = PreparedGrid::new(synthetic_pair(n, n as u64, false)?.1);

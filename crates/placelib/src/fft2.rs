@@ -94,12 +94,13 @@ impl Fft2 {
             for r in 0..rows {
                 row[..cols].copy_from_slice(&data[r * cols..(r + 1) * cols]);
                 row[cols..].iter_mut().for_each(|v| *v = 0.0);
-                // Lengths are right by construction; an error here would be a bug.
-                let _ = self.r2c.process_with_scratch(
+                let done = self.r2c.process_with_scratch(
                     &mut row,
                     &mut rowmajor[r * wc..(r + 1) * wc],
                     &mut scratch,
                 );
+                // Lengths are the plan's by construction.
+                assert!(done.is_ok(), "bug: forward FFT buffer lengths: {done:?}");
             }
             transpose(&rowmajor, rows, wc, &mut spec, h);
         });
@@ -193,8 +194,9 @@ impl Fft2 {
                     if w % 2 == 0 {
                         row[wc - 1].im = 0.0;
                     }
-                    // Lengths are right by construction; an error here would be a bug.
-                    let _ = self.c2r.process_with_scratch(row, &mut out[r * w..(r + 1) * w], &mut scratch);
+                    let done = self.c2r.process_with_scratch(row, &mut out[r * w..(r + 1) * w], &mut scratch);
+                    // Lengths are the plan's, and the DC and Nyquist terms were made real just above.
+                    assert!(done.is_ok(), "bug: inverse FFT buffer lengths or spectrum: {done:?}");
                 }
             }
         });

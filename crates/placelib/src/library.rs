@@ -189,12 +189,13 @@ impl PlaceLibrary {
         let prepared = PreparedGrid::new(grid);
         self.entries.push(Entry { id, place: p, provenance, grid: prepared });
         self.next_id = self.next_id.max(id + 1);
-        let (lo, hi) = (1.0 / 3.0, 2.0 / 3.0);
+        let (lo, hi) = crate::metric::LPS_THRESHOLDS;
         let shape = self.shape(&Metric::LPS, None);
         if let (Some(e), Some((h, w))) = (self.entries.last(), shape) {
             let d = e.grid.lps(lo, hi);
             if !d.rect.is_empty() {
-                let _ = d.spectrum(&crate::fft2::Fft2::plan(h, w));
+                // Computed now into the entry's cache, so that recognition only transforms the query.
+                drop(d.spectrum(&crate::fft2::Fft2::plan(h, w)));
             }
         }
         Ok(id)

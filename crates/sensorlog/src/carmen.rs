@@ -98,7 +98,7 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: f64) -> Result<CarmenLog> {
                         return Err(err(ln, format!("negative range {r}")));
                     }
                     readings.push(RangeReading {
-                        mount: Pose2::new(0.0, 0.0, -std::f64::consts::FRAC_PI_2 + b as f64 * inc),
+                        sensor_in_robot: Pose2::new(0.0, 0.0, -std::f64::consts::FRAC_PI_2 + b as f64 * inc),
                         range_m: r.min(max_range_m),
                     });
                 }
@@ -106,7 +106,7 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: f64) -> Result<CarmenLog> {
                 let t = stamp(num(7 + n, "timestamp")?, ln)?;
                 scans.push(Scan {
                     stamp_ns: t,
-                    pose,
+                    robot_in_fixed: pose,
                     kind: SensorKind::Laser,
                     half_width_rad: (inc * 0.5).max(1e-4),
                     min_range_m: 0.0,
@@ -141,11 +141,11 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
         let log = parse_carmen(LOG.as_bytes(), 80.0).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(log.scans.len(), 1);
         let s = &log.scans[0];
-        assert_eq!(s.pose, Pose2::new(1.5, -2.0, 0.25));
+        assert_eq!(s.robot_in_fixed, Pose2::new(1.5, -2.0, 0.25));
         assert_eq!(s.stamp_ns, 1_000_000_000);
         assert_eq!(s.readings.len(), 3);
-        assert!((s.readings[0].mount.heading_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
-        assert!((s.readings[2].mount.heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((s.readings[0].sensor_in_robot.heading_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((s.readings[2].sensor_in_robot.heading_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert_eq!(s.readings[2].range_m, 80.0, "beyond max range: no return");
         assert!(s.is_max_range(&s.readings[2]));
         assert_eq!(log.odometry, vec![(500_000_000, Pose2::new(0.0, 0.0, 0.0))]);
@@ -170,8 +170,8 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
     fn truncated_gzip_is_an_error() {
         use std::io::Write;
         let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-        let _ = enc.write_all(LOG.repeat(50).as_bytes());
-        let gz = enc.finish().unwrap_or_default();
+        enc.write_all(LOG.repeat(50).as_bytes()).unwrap_or_else(|e| panic!("{e}"));
+        let gz = enc.finish().unwrap_or_else(|e| panic!("{e}"));
         assert!(parse_carmen(&gz, 80.0).is_ok());
         let e = parse_carmen(&gz[..gz.len() / 2], 80.0).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("gzip"), "{e}");

@@ -20,14 +20,14 @@
 //!
 //! let scan = Scan {
 //!     stamp_ns: 1_000_000_000,
-//!     pose: Pose2::new(1.0, 2.0, 0.5),
+//!     robot_in_fixed: Pose2::new(1.0, 2.0, 0.5),
 //!     kind: SensorKind::Laser,
 //!     half_width_rad: 0.5f64.to_radians(),
 //!     min_range_m: 0.0,
 //!     max_range_m: 30.0,
 //!     readings: (0..181)
 //!         .map(|i| RangeReading {
-//!             mount: Pose2::new(0.1, 0.0, (-90.0 + i as f64).to_radians()),
+//!             sensor_in_robot: Pose2::new(0.1, 0.0, (-90.0 + i as f64).to_radians()),
 //!             range_m: 4.0,
 //!         })
 //!         .collect(),
@@ -35,7 +35,7 @@
 //! let bytes = bag::write_log_bytes(std::slice::from_ref(&scan), &Default::default())?;
 //! let log = bag::read_log(&bytes)?;
 //! assert_eq!(log.scans.len(), 1);
-//! assert_eq!(log.scans[0].pose, scan.pose);
+//! assert_eq!(log.scans[0].robot_in_fixed, scan.robot_in_fixed);
 //! # Ok::<(), sensorlog::LogError>(())
 //! ```
 #![warn(missing_docs)]

@@ -17,8 +17,8 @@ pub enum SensorKind {
 /// One range reading of one beam.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RangeReading {
-    /// The sensor's pose in the robot frame (position of its face, direction of its axis).
-    pub mount: Pose2,
+    /// The sensor's pose in the robot frame (`base_link`): position of its face, direction of its axis.
+    pub sensor_in_robot: Pose2,
     /// The measured range, metres, in `[min_range_m, max_range_m]`; `max_range_m` means no echo.
     pub range_m: f64,
 }
@@ -28,8 +28,9 @@ pub struct RangeReading {
 pub struct Scan {
     /// Time stamp, nanoseconds since the start of the log.
     pub stamp_ns: u64,
-    /// The robot's pose in the case's start frame (odometry plus compass).
-    pub pose: Pose2,
+    /// The robot (`base_link`) in the log's fixed frame: for a simulated case `odom`, the case's start
+    /// frame (odometry plus compass); for a recorded log, the frame its poses are given in.
+    pub robot_in_fixed: Pose2,
     /// Sensor kind.
     pub kind: SensorKind,
     /// Half of each beam's angular width, radians (the sonar half-cone).

@@ -21,10 +21,13 @@ fn intel_log_imports_with_its_910_scans() {
     assert_eq!(back.scans.len(), 910);
     for (a, b) in back.scans.iter().zip(&log.scans) {
         assert_eq!(a.stamp_ns, b.stamp_ns);
-        assert!((a.pose.x_m - b.pose.x_m).abs() < 1e-9 && (a.pose.y_m - b.pose.y_m).abs() < 1e-9);
+        assert!(
+            (a.robot_in_fixed.x_m - b.robot_in_fixed.x_m).abs() < 1e-9
+                && (a.robot_in_fixed.y_m - b.robot_in_fixed.y_m).abs() < 1e-9
+        );
         assert_eq!(a.readings.len(), b.readings.len());
         let (ra, rb) = (&a.readings[37], &b.readings[37]);
         assert!((ra.range_m - rb.range_m).abs() < 1e-5);
-        assert!((ra.mount.heading_rad - rb.mount.heading_rad).abs() < 1e-5);
+        assert!((ra.sensor_in_robot.heading_rad - rb.sensor_in_robot.heading_rad).abs() < 1e-5);
     }
 }

@@ -18,14 +18,14 @@ fn sonar_log() -> Vec<u8> {
     let scans: Vec<Scan> = (0..3)
         .map(|k| Scan {
             stamp_ns: 1_000_000 * k,
-            pose: Pose2::new(0.0, 0.0, (k as f64).to_radians()),
+            robot_in_fixed: Pose2::new(0.0, 0.0, (k as f64).to_radians()),
             kind: SensorKind::Sonar,
             half_width_rad: 12.5f64.to_radians(),
             min_range_m: 0.15,
             max_range_m: 6.477,
             readings: (0..16)
                 .map(|i| RangeReading {
-                    mount: Pose2::new(0.225, 0.0, i as f64 * 22.5f64.to_radians()),
+                    sensor_in_robot: Pose2::new(0.225, 0.0, i as f64 * 22.5f64.to_radians()),
                     range_m: 1.0 + 0.1 * i as f64,
                 })
                 .collect(),
@@ -51,7 +51,7 @@ proptest! {
         match read_log(&mutate(sonar_log(), &ops)) {
             Ok(log) => {
                 for s in &log.scans {
-                    prop_assert!(s.pose.x_m.is_finite() && s.pose.y_m.is_finite() && s.pose.heading_rad.is_finite());
+                    prop_assert!(s.robot_in_fixed.x_m.is_finite() && s.robot_in_fixed.y_m.is_finite() && s.robot_in_fixed.heading_rad.is_finite());
                     prop_assert!(s.min_range_m >= 0.0 && s.max_range_m > s.min_range_m);
                     for r in &s.readings {
                         prop_assert!(r.range_m >= s.min_range_m && r.range_m <= s.max_range_m, "{r:?}");

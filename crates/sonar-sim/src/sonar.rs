@@ -177,7 +177,7 @@ impl SonarConfig {
     }
 
     /// The pose of sonar `i` in the robot frame: on the ring, facing outward.
-    pub fn mount(&self, i: usize) -> Pose2 {
+    pub fn sensor_in_robot(&self, i: usize) -> Pose2 {
         let bearing = i as f64 * std::f64::consts::TAU / self.count as f64;
         let p = Vec2::from_angle(bearing) * self.ring_radius_m;
         Pose2::new(p.x, p.y, bearing)
@@ -227,7 +227,7 @@ pub fn fire_ring(
     let offsets = cfg.ray_offsets();
     let readings = (0..cfg.count)
         .map(|i| {
-            let mount = cfg.mount(i);
+            let mount = cfg.sensor_in_robot(i);
             let sensor = robot_in_world.compose(&mount);
             let origin = sensor.position();
             let nearest = offsets
@@ -244,12 +244,12 @@ pub fn fire_ring(
             } else {
                 cfg.max_range_m
             };
-            RangeReading { mount, range_m }
+            RangeReading { sensor_in_robot: mount, range_m }
         })
         .collect();
     Scan {
         stamp_ns,
-        pose: pose_in_start,
+        robot_in_fixed: pose_in_start,
         kind: SensorKind::Sonar,
         half_width_rad: cfg.half_cone_rad,
         min_range_m: cfg.min_range_m,
@@ -307,7 +307,7 @@ mod tests {
             let scan = fire_ring(&map, &cfg, &exact(), robot, robot, 0, &mut rng);
             assert_eq!(scan.readings.len(), 16);
             for (i, r) in scan.readings.iter().enumerate() {
-                let sensor = robot.compose(&cfg.mount(i));
+                let sensor = robot.compose(&cfg.sensor_in_robot(i));
                 let want = offsets
                     .iter()
                     .map(|o| to_square_wall(sensor.position(), Vec2::from_angle(sensor.heading_rad + o), 8.0))

@@ -220,7 +220,7 @@ pub struct Case {
 impl Case {
     /// Ground truth pose of scan `i` in the world frame.
     pub fn scan_pose_in_world(&self, i: usize) -> Option<Pose2> {
-        self.scans.get(i).map(|s| self.start_in_world.compose(&s.pose))
+        self.scans.get(i).map(|s| self.start_in_world.compose(&s.robot_in_fixed))
     }
 }
 
@@ -377,8 +377,8 @@ mod tests {
         let c = ok(simulate_case(&w, 0, &cfg(SensingStrategy::one_position()), 1, 0));
         assert_eq!(c.scans.len(), 45);
         for (k, s) in c.scans.iter().enumerate() {
-            assert_eq!((s.pose.x_m, s.pose.y_m), (0.0, 0.0));
-            assert!((s.pose.heading_rad - (k as f64).to_radians()).abs() < 1e-12);
+            assert_eq!((s.robot_in_fixed.x_m, s.robot_in_fixed.y_m), (0.0, 0.0));
+            assert!((s.robot_in_fixed.heading_rad - (k as f64).to_radians()).abs() < 1e-12);
             assert_eq!(s.readings.len(), 16);
             assert_eq!(s.stamp_ns, k as u64 * 100_000_000);
         }
@@ -391,9 +391,9 @@ mod tests {
         for case in 0..20 {
             let c = ok(simulate_case(&w, 4, &cfg(SensingStrategy::two_position()), 3, case));
             assert_eq!(c.scans.len(), 90);
-            let second = c.scans[45].pose.position();
-            assert!(c.scans[..45].iter().all(|s| s.pose.position() == Vec2::default()));
-            assert!(c.scans[45..].iter().all(|s| s.pose.position() == second));
+            let second = c.scans[45].robot_in_fixed.position();
+            assert!(c.scans[..45].iter().all(|s| s.robot_in_fixed.position() == Vec2::default()));
+            assert!(c.scans[45..].iter().all(|s| s.robot_in_fixed.position() == second));
             let d = second.norm();
             assert!((0.5..=1.5).contains(&d), "separation {d}");
             assert!(w.place_contains(4, c.start_in_world.transform_point(second)));
@@ -405,13 +405,13 @@ mod tests {
         let w = office();
         let c = ok(simulate_case(&w, 2, &cfg(SensingStrategy::line()), 5, 1));
         assert_eq!(c.scans.len(), 45);
-        let dir = c.scans[3].pose.position();
+        let dir = c.scans[3].robot_in_fixed.position();
         assert!((dir.norm() - 0.1).abs() < 1e-9);
         for (k, s) in c.scans.iter().enumerate() {
             let stop = k / 3;
             let want = dir * stop as f64;
-            assert!((s.pose.position() - want).norm() < 1e-9, "scan {k}");
-            assert!((s.pose.heading_rad - (7.5 * (k % 3) as f64).to_radians()).abs() < 1e-12);
+            assert!((s.robot_in_fixed.position() - want).norm() < 1e-9, "scan {k}");
+            assert!((s.robot_in_fixed.heading_rad - (7.5 * (k % 3) as f64).to_radians()).abs() < 1e-12);
             assert!(w.is_free_in_place(
                 2,
                 c.scan_pose_in_world(k).map(|p| p.position()).unwrap_or_default(),

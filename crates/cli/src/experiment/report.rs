@@ -1,5 +1,7 @@
 //! REPORT.md: every plot, and each of our results beside the paper's, with what agrees and what does not.
-//! Every sentence that compares is computed from the numbers, never written in advance.
+//! Which way each comparison goes is decided by the numbers (each comparing sentence has its variants, one
+//! chosen per result); the explanations around them are fixed text. Writes into a String cannot fail,
+//! so their `fmt::Result`s are dropped with `.ok()`.
 
 use placelib::experiment::{CurvePoint, HistoryRow, Knowledge};
 use placelib::Rule;
@@ -45,7 +47,7 @@ pub fn learning(curves: &[Vec<CurvePoint>], places: &[String], conf: &[Vec<f64>]
     let get = |c: &[CurvePoint], k: usize| c.iter().find(|p| p.train == k).map_or(f64::NAN, |p| p.accuracy);
     for (i, c) in curves.iter().enumerate() {
         let l = c.last();
-        let _ = writeln!(
+        writeln!(
             s,
             "| {i} | {} | {} | {} | {} | {} ({} to {}) | {} |",
             pct(get(c, 1)),
@@ -56,12 +58,13 @@ pub fn learning(curves: &[Vec<CurvePoint>], places: &[String], conf: &[Vec<f64>]
             pct(l.map_or(f64::NAN, |p| p.ci95[0])),
             pct(l.map_or(f64::NAN, |p| p.ci95[1])),
             pct(loo.get(i).copied().unwrap_or(f64::NAN))
-        );
+        )
+        .ok();
     }
     let finals: Vec<f64> = curves.iter().filter_map(|c| c.last().map(|p| p.accuracy)).collect();
     let mean = finals.iter().sum::<f64>() / finals.len().max(1) as f64;
     let (lo, hi) = finals.iter().fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-    let _ = writeln!(
+    writeln!(
         s,
         "\nAfter 33 stored grids we reach {} on average over {} grid set(s) (range {} to {}); the paper reports 87%, so ours {}. \
 Learning is gradual, as in the paper: one grid per place is far from enough. The spread between grid sets (different \
@@ -71,17 +74,18 @@ sampled positions) is larger than the confidence interval of any one set, which 
         pct(lo),
         pct(hi),
         verdict(mean, 0.87, 0.05)
-    );
+    ).ok();
     s.push_str("Leave-one-out confusion matrix after 35 training grids (rows true, columns predicted; averaged over grid sets), beside the paper's Table 1 which found the simulated matrix mostly diagonal with a few confusions:\n\n");
-    let _ = writeln!(s, "| | {} |", places.iter().map(|p| format!("({p})")).collect::<Vec<_>>().join(" | "));
-    let _ = writeln!(s, "| --- |{}", " --- |".repeat(places.len()));
+    writeln!(s, "| | {} |", places.iter().map(|p| format!("({p})")).collect::<Vec<_>>().join(" | ")).ok();
+    writeln!(s, "| --- |{}", " --- |".repeat(places.len())).ok();
     for (i, row) in conf.iter().enumerate() {
-        let _ = writeln!(
+        writeln!(
             s,
             "| ({}) | {} |",
             places[i],
             row.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" | ")
-        );
+        )
+        .ok();
     }
     // The largest confusions, named.
     let mut off: Vec<(f64, usize, usize)> = conf
@@ -96,11 +100,11 @@ sampled positions) is larger than the confidence interval of any one set, which 
         .filter(|x| x.0 > 0.0)
         .map(|(v, i, j)| format!("({}) taken for ({}) {:.0}% of the time", places[*i], places[*j], 100.0 * v))
         .collect();
-    let _ = writeln!(
+    writeln!(
         s,
         "\nOur largest confusions: {}. The paper's physical-robot Table 1 confuses (e) with (a) and (c), and (d) with (c).\n",
         if named.is_empty() { "none".into() } else { named.join("; ") }
-    );
+    ).ok();
     s.push_str("![localisation error](localisation.png)\n\nThe localisation error is the distance between the position the winning registration gives the robot in the stored grid's frame and the true one, over correct recognitions. The paper says only that localisation improved with training; ours shrinks as more grids of each place are stored, since a closer stored viewpoint becomes available.\n\n");
     s
 }
@@ -111,14 +115,8 @@ pub fn noise(rows: &[(&str, f64, f64, f64, f64, f64)]) -> String {
         "| strategy | error | after 5 | after 15 | after 33 (se) |\n| --- | --- | --- | --- | --- |\n",
     );
     for (st, e, a5, a15, a33, se) in rows {
-        let _ = writeln!(
-            s,
-            "| {st} | {e:.2} | {} | {} | {} ({:.1}) |",
-            pct(*a5),
-            pct(*a15),
-            pct(*a33),
-            100.0 * se
-        );
+        writeln!(s, "| {st} | {e:.2} | {} | {} | {} ({:.1}) |", pct(*a5), pct(*a15), pct(*a33), 100.0 * se)
+            .ok();
     }
     let get = |st: &str, e: f64| rows.iter().find(|r| r.0 == st && (r.1 - e).abs() < 1e-9).map(|r| r.4);
     let mut claims = Vec::new();
@@ -152,7 +150,7 @@ pub fn noise(rows: &[(&str, f64, f64, f64, f64, f64)]) -> String {
         }
     }
     for c in claims {
-        let _ = writeln!(s, "- {c}.");
+        writeln!(s, "- {c}.").ok();
     }
     s.push('\n');
     s
@@ -169,12 +167,12 @@ pub fn metric(rows: &[(&str, &str, f64, f64)]) -> String {
     for st in &storages {
         let get = |m: &str| rows.iter().find(|r| r.0 == *st && r.1 == m).map_or(f64::NAN, |r| r.2);
         let (l, m) = (get("lps"), get("mb"));
-        let _ = writeln!(s, "| {st} | {} | {} |", pct(l), pct(m));
+        writeln!(s, "| {st} | {} | {} |", pct(l), pct(m)).ok();
         gaps.push((*st, l, m));
     }
     s.push_str("\nThe paper has 87% for LPS and 39% for MB. ");
     for (st, l, m) in &gaps {
-        let _ = write!(
+        write!(
             s,
             "With {st}, {} ",
             if l - m > 0.2 {
@@ -189,7 +187,8 @@ pub fn metric(rows: &[(&str, &str, f64, f64)]) -> String {
                     pct(*m)
                 )
             }
-        );
+        )
+        .ok();
     }
     s.push_str("\n\nMB's F is minus infinity when two certain cells disagree. With clamped log-odds no cell is certain, and MB behaves like a soft LPS. ");
     let any_gap = gaps.iter().any(|(_, l, m)| l - m > 0.2);
@@ -197,7 +196,7 @@ pub fn metric(rows: &[(&str, &str, f64, f64)]) -> String {
     match (any_gap, saturated) {
         (true, _) => s.push_str("The gap appears where cells saturate: one confident conflict then sinks a whole alignment, and MB can only prefer conflict-free ones, as the paper's 39% suggests its grids did.\n\n"),
         (false, Some((_, l, m))) => {
-            let _ = write!(s, "Even with unclamped evidence stored in 8 bits, where cells reach exactly 0 and 1, our MB ({}) does not fall below LPS ({}): saturation alone does not explain the paper's 39%, and we do not reproduce its gap. What else differed in the paper's grids (its sensor model, resolution, or how unknown cells were stored) the paper does not say.\n\n", pct(*m), pct(*l));
+            write!(s, "Even with unclamped evidence stored in 8 bits, where cells reach exactly 0 and 1, our MB ({}) does not fall below LPS ({}): saturation alone does not explain the paper's 39%, and we do not reproduce its gap. What else differed in the paper's grids (its sensor model, resolution, or how unknown cells were stored) the paper does not say.\n\n", pct(*m), pct(*l)).ok();
         }
         (false, None) => s.push_str("We do not reproduce the paper's gap under these storage conditions.\n\n"),
     }
@@ -214,14 +213,14 @@ pub fn places(scaling: &Scaling<'_>) -> String {
     s.push_str("Training grids needed to reach 90%, and in brackets 70% (interpolated; `-` where the averaged curve never reaches it), every subset of k places, one test grid per run. The paper used 90%; we add 70% because our curves rarely reach 90%:\n\n| strategy |");
     let ks: Vec<usize> = scaling.first().map(|(_, p)| p.iter().map(|x| x.0).collect()).unwrap_or_default();
     for k in &ks {
-        let _ = write!(s, " {k} places |");
+        write!(s, " {k} places |").ok();
     }
-    let _ = writeln!(s, "\n| --- |{}", " --- |".repeat(ks.len()));
+    writeln!(s, "\n| --- |{}", " --- |".repeat(ks.len())).ok();
     for (st, pts) in scaling {
-        let _ = write!(s, "| {st} |");
+        write!(s, "| {st} |").ok();
         for (_, c, c70) in pts {
             let f = |c: &Option<f64>| c.map_or("-".to_string(), |v| format!("{v:.1}"));
-            let _ = write!(s, " {} ({}) |", f(c), f(c70));
+            write!(s, " {} ({}) |", f(c), f(c70)).ok();
         }
         s.push('\n');
     }
@@ -237,15 +236,15 @@ pub fn places(scaling: &Scaling<'_>) -> String {
         if v.len() >= 3 {
             let per: Vec<f64> = v.iter().map(|(k, c)| c / k).collect();
             let (lo, hi) = per.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-            let _ = writeln!(
+            writeln!(
                 s,
                 "- {st} (to {level}): {:.1} to {:.1} training grids per place across k, {} with the paper's roughly fixed number of cases per place.",
                 lo,
                 hi,
                 if hi <= 2.0 * lo { "consistent" } else { "less consistent" }
-            );
+            ).ok();
         } else {
-            let _ = writeln!(s, "- {st}: the curves reach 70% for fewer than three values of k, too few to judge the scaling.");
+            writeln!(s, "- {st}: the curves reach 70% for fewer than three values of k, too few to judge the scaling.").ok();
         }
     }
     s.push('\n');
@@ -266,14 +265,15 @@ pub fn history(tables: &[(&str, Vec<HistoryRow>)]) -> String {
             let fmt =
                 |x: Option<&HistoryRow>| x.map_or("-".into(), |x| format!("{:.3} ({:.3})", x.accuracy, x.se));
             let pf = |r: Rule| paper(w, k, r).map_or("-".into(), |v| format!("{v:.3}"));
-            let _ = writeln!(
+            writeln!(
                 s,
                 "| {k:?} | {w} | {} | {} | {} | {} |",
                 fmt(a),
                 pf(Rule::Averaging),
                 fmt(b),
                 pf(Rule::BestMatch)
-            );
+            )
+            .ok();
         }
     }
     for (w, rows) in tables {
@@ -295,7 +295,7 @@ pub fn history(tables: &[(&str, Vec<HistoryRow>)]) -> String {
     }
     s.push('\n');
     for n in notes {
-        let _ = writeln!(s, "- {n}.");
+        writeln!(s, "- {n}.").ok();
     }
     s.push_str("\nWith B and D indistinguishable and A, C visited twice as often, sensing alone predicts about 83%; the paper's 91% in the closed world means its B and D grids still differed (it blames specular reflection).\n\n");
     s
@@ -305,37 +305,38 @@ pub fn sensitivity(rows: &[(String, f64, f64, f64)]) -> String {
     let mut s = String::from("## 6. The parameters we chose, and how the results move with them\n\nThe paper does not give its simulator's internals or its sensor model; we chose physically meaningful values (the defaults above). Here each is moved alone, office world, one-position, error 0.15, grid set 0, LPS:\n\n| variant | after 6 | after 33 (se) | change after 33 |\n| --- | --- | --- | --- |\n");
     let base = rows.first().map_or(f64::NAN, |r| r.2);
     for (name, a6, a33, se) in rows {
-        let _ = writeln!(
+        writeln!(
             s,
             "| {name} | {} | {} ({:.1}) | {:+.1} points |",
             pct(*a6),
             pct(*a33),
             100.0 * se,
             100.0 * (a33 - base)
-        );
+        )
+        .ok();
     }
     let mut moved: Vec<&(String, f64, f64, f64)> = rows.iter().skip(1).collect();
     moved.sort_by(|a, b| (b.2 - base).abs().total_cmp(&(a.2 - base).abs()));
     if let Some(m) = moved.first() {
-        let _ = writeln!(
+        writeln!(
             s,
             "\nThe largest change comes from {} ({:+.1} points). Differences of a few points are within the spread between grid sets seen in section 1.\n",
             m.0,
             100.0 * (m.2 - base)
-        );
+        ).ok();
     }
     s
 }
 
 pub fn document(sections: &[String], seed: u64, runs: usize, quick: bool) -> String {
     let mut s = String::from("# placelearn: the paper's experiments reproduced\n\n");
-    let _ = writeln!(
+    writeln!(
         s,
         "Langley, Pfleger and Sahami, \"Lazy Acquisition of Place Knowledge\", on our simulator. Seed {seed}, {runs} runs per condition{}. \
 Six grids per place; every grid lives in its own case's start frame and every shift is searched, so a grid's position cannot give its place away. \
 Numbers in `results.json` and the CSV files; the same seed gives byte-identical results whatever the thread count.\n",
         if quick { " (quick mode: fewer runs, grid sets and conditions)" } else { "" }
-    );
+    ).ok();
     s.push_str("Chosen parameters (documented in the code): office 24 x 16 m with six places; 16 sonars, 13 rays per cone, nearest echo, specular at a grazing angle of 30 degrees or less; Elfes/Moravec cone model, occupied 0.7, free 0.4, 0.1 m cells, log-odds clamped to [-2, 3.5]; LPS thresholds 1/3 and 2/3. The metric section shows how the MB result moves with clamping and storage precision.\n\n");
     for sec in sections {
         s.push_str(sec);

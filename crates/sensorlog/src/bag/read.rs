@@ -238,14 +238,14 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
             .iter()
             .map(|m| {
                 Ok(RangeReading {
-                    mount: mount_of(&m.frame)?,
+                    sensor_in_robot: mount_of(&m.frame)?,
                     range_m: if m.range.is_finite() { m.range.clamp(m.min, m.max) } else { m.max },
                 })
             })
             .collect::<Result<Vec<_>>>()?;
         scans.push(Scan {
             stamp_ns: *t,
-            pose: pose_at(*t)?,
+            robot_in_fixed: pose_at(*t)?,
             kind: SensorKind::Sonar,
             half_width_rad: first.fov * 0.5,
             min_range_m: first.min,
@@ -260,13 +260,13 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
             .enumerate()
             .filter(|(_, &r)| !(r.is_finite() && f64::from(r) < min))
             .map(|(i, &r)| RangeReading {
-                mount: Pose2::new(m.x_m, m.y_m, m.heading_rad + a0 + i as f64 * inc),
+                sensor_in_robot: Pose2::new(m.x_m, m.y_m, m.heading_rad + a0 + i as f64 * inc),
                 range_m: if r.is_finite() { f64::from(r).min(max) } else { max },
             })
             .collect();
         scans.push(Scan {
             stamp_ns: t,
-            pose: pose_at(t)?,
+            robot_in_fixed: pose_at(t)?,
             kind: SensorKind::Laser,
             half_width_rad: inc.abs() * 0.5,
             min_range_m: min,

@@ -9,7 +9,7 @@ fn ring_scans(n: usize) -> Vec<Scan> {
     (0..n)
         .map(|k| Scan {
             stamp_ns: 1_000_000 * k as u64,
-            pose: Pose2::new(0.01 * k as f64, -0.02 * k as f64, (k as f64).to_radians()),
+            robot_in_fixed: Pose2::new(0.01 * k as f64, -0.02 * k as f64, (k as f64).to_radians()),
             kind: SensorKind::Sonar,
             half_width_rad: 12.5f64.to_radians(),
             min_range_m: 0.15,
@@ -18,7 +18,7 @@ fn ring_scans(n: usize) -> Vec<Scan> {
                 .map(|i| {
                     let a = i as f64 * 22.5f64.to_radians();
                     RangeReading {
-                        mount: Pose2::new(0.225 * a.cos(), 0.225 * a.sin(), a),
+                        sensor_in_robot: Pose2::new(0.225 * a.cos(), 0.225 * a.sin(), a),
                         range_m: 0.0254 * (20 + 7 * i + k) as f64,
                     }
                 })
@@ -38,13 +38,17 @@ fn sonar_log_round_trip() {
     for (a, b) in log.scans.iter().zip(&case_scans) {
         assert_eq!(a.stamp_ns, b.stamp_ns);
         assert_eq!(a.kind, SensorKind::Sonar);
-        assert!((a.pose.heading_rad - b.pose.heading_rad).abs() < 1e-12);
+        assert!((a.robot_in_fixed.heading_rad - b.robot_in_fixed.heading_rad).abs() < 1e-12);
         assert!((a.half_width_rad - b.half_width_rad).abs() < 1e-6);
         assert_eq!(a.readings.len(), 16);
         for (ra, rb) in a.readings.iter().zip(&b.readings) {
             assert!((ra.range_m - rb.range_m).abs() < 1e-5);
-            assert!(crate::geom::wrap_angle(ra.mount.heading_rad - rb.mount.heading_rad).abs() < 1e-12);
-            assert!((ra.mount.x_m - rb.mount.x_m).abs() < 1e-12);
+            assert!(
+                crate::geom::wrap_angle(ra.sensor_in_robot.heading_rad - rb.sensor_in_robot.heading_rad)
+                    .abs()
+                    < 1e-12
+            );
+            assert!((ra.sensor_in_robot.x_m - rb.sensor_in_robot.x_m).abs() < 1e-12);
         }
     }
 }
@@ -53,13 +57,13 @@ fn sonar_log_round_trip() {
 fn laser_log_round_trip() {
     let readings = (0..181)
         .map(|i| RangeReading {
-            mount: Pose2::new(0.1, 0.0, (-90.0 + i as f64).to_radians()),
+            sensor_in_robot: Pose2::new(0.1, 0.0, (-90.0 + i as f64).to_radians()),
             range_m: 1.0 + i as f64 * 0.01,
         })
         .collect();
     let scan = Scan {
         stamp_ns: 5_000_000_000,
-        pose: Pose2::new(1.0, 2.0, 0.5),
+        robot_in_fixed: Pose2::new(1.0, 2.0, 0.5),
         kind: SensorKind::Laser,
         half_width_rad: 0.5f64.to_radians(),
         min_range_m: 0.0,
@@ -74,7 +78,7 @@ fn laser_log_round_trip() {
     assert_eq!(got.kind, SensorKind::Laser);
     assert_eq!(got.readings.len(), 181);
     for (a, b) in got.readings.iter().zip(&scan.readings) {
-        assert!((a.mount.heading_rad - b.mount.heading_rad).abs() < 1e-5);
+        assert!((a.sensor_in_robot.heading_rad - b.sensor_in_robot.heading_rad).abs() < 1e-5);
         assert!((a.range_m - b.range_m).abs() < 1e-5);
     }
 }

@@ -110,7 +110,7 @@ impl<W: Write + Seek> LogWriter<W> {
         self.statics_written = true;
         let frames: Vec<(String, Pose2)> = match scan.kind {
             SensorKind::Sonar => {
-                scan.readings.iter().enumerate().map(|(i, r)| (sonar_frame(i), r.mount)).collect()
+                scan.readings.iter().enumerate().map(|(i, r)| (sonar_frame(i), r.sensor_in_robot)).collect()
             }
             SensorKind::Laser => vec![("laser".to_string(), laser_frame_pose(scan))],
         };
@@ -126,7 +126,7 @@ impl<W: Write + Seek> LogWriter<W> {
     pub fn write_scan(&mut self, scan: &Scan) -> Result<()> {
         self.write_statics(scan)?;
         let t = scan.stamp_ns;
-        let tf = tf_message(t, &[(ODOM, BASE, scan.pose)]);
+        let tf = tf_message(t, &[(ODOM, BASE, scan.robot_in_fixed)]);
         self.write(self.ch_tf, t, &tf)?;
         match scan.kind {
             SensorKind::Sonar => {
@@ -162,9 +162,16 @@ impl<W: Write + Seek> LogWriter<W> {
                 };
                 let frame = laser_frame_pose(scan);
                 let n = scan.readings.len();
-                let a0 =
-                    scan.readings.first().map(|r| r.mount.heading_rad - frame.heading_rad).unwrap_or(0.0);
-                let a1 = scan.readings.last().map(|r| r.mount.heading_rad - frame.heading_rad).unwrap_or(0.0);
+                let a0 = scan
+                    .readings
+                    .first()
+                    .map(|r| r.sensor_in_robot.heading_rad - frame.heading_rad)
+                    .unwrap_or(0.0);
+                let a1 = scan
+                    .readings
+                    .last()
+                    .map(|r| r.sensor_in_robot.heading_rad - frame.heading_rad)
+                    .unwrap_or(0.0);
                 let inc = if n > 1 { (a1 - a0) / (n - 1) as f64 } else { 0.0 };
                 let mut w = CdrWriter::new();
                 w.header(t, "laser");
@@ -220,7 +227,7 @@ impl<W: Write + Seek> LogWriter<W> {
 
 /// The laser's frame: at the first reading's mount position, facing the robot's heading.
 fn laser_frame_pose(scan: &Scan) -> Pose2 {
-    let m = scan.readings.first().map(|r| r.mount).unwrap_or_default();
+    let m = scan.readings.first().map(|r| r.sensor_in_robot).unwrap_or_default();
     Pose2::new(m.x_m, m.y_m, 0.0)
 }
 
