@@ -1,5 +1,10 @@
-//! Planar geometry of sensor data: points and poses, in metres and radians.
+//! Planar geometry of sensor data: points and poses, in metres and radians, with their nalgebra
+//! isometries (`Isometry2`, and `Isometry3` in the plane for the tf tree).
+//!
+//! `Vec2` and `Pose2` stay the value types the simulator and grid builder compute with (their arithmetic
+//! fixes every simulated grid to the bit); transforms between frames go through nalgebra.
 
+use nalgebra::{Isometry2, Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// A point or vector in the plane, metres.
@@ -112,6 +117,31 @@ impl Pose2 {
         let p = (-self.position()).rotated(-self.heading_rad);
         Pose2::new(p.x, p.y, wrap_angle(-self.heading_rad))
     }
+
+    /// The pose as a planar isometry (`parent_from_child`).
+    pub fn to_isometry2(&self) -> Isometry2<f64> {
+        Isometry2::new(Vector2::new(self.x_m, self.y_m), self.heading_rad)
+    }
+
+    /// A planar isometry as a pose (heading in (-pi, pi]).
+    pub fn from_isometry2(iso: &Isometry2<f64>) -> Self {
+        let t = iso.translation.vector;
+        Pose2::new(t.x, t.y, wrap_angle(iso.rotation.angle()))
+    }
+
+    /// The pose as a 3-D isometry in the plane z = 0: a rotation about z by the heading.
+    pub fn to_isometry3(&self) -> Isometry3<f64> {
+        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.heading_rad);
+        Isometry3::from_parts(Translation3::new(self.x_m, self.y_m, 0.0), rotation)
+    }
+
+    /// The planar part of a 3-D isometry: its x and y, and its rotation's yaw (about z, after roll and
+    /// pitch in the ZYX convention that ROS uses).
+    pub fn from_isometry3(iso: &Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        let (_roll, _pitch, yaw) = iso.rotation.euler_angles();
+        Pose2::new(t.x, t.y, yaw)
+    }
 }
 
 /// Wraps an angle into (-pi, pi].
@@ -135,6 +165,25 @@ mod tests {
         let p = Pose2::new(1.0, -2.0, 0.7);
         let q = p.compose(&p.inverse());
         assert!(q.x_m.abs() < 1e-12 && q.y_m.abs() < 1e-12 && q.heading_rad.abs() < 1e-12);
+    }
+
+    #[test]
+    fn isometries_agree_with_the_pose_arithmetic() {
+        let (a, b) = (Pose2::new(1.0, -2.0, 0.7), Pose2::new(-0.3, 0.5, -2.9));
+        let close = |p: Pose2, q: Pose2| {
+            (p.x_m - q.x_m).abs() < 1e-12
+                && (p.y_m - q.y_m).abs() < 1e-12
+                && wrap_angle(p.heading_rad - q.heading_rad).abs() < 1e-12
+        };
+        let by_iso2 = Pose2::from_isometry2(&(a.to_isometry2() * b.to_isometry2()));
+        assert!(close(by_iso2, a.compose(&b)), "{by_iso2:?}");
+        let by_iso3 = Pose2::from_isometry3(&(a.to_isometry3() * b.to_isometry3()));
+        assert!(close(by_iso3, a.compose(&b)), "{by_iso3:?}");
+        assert!(close(Pose2::from_isometry2(&a.to_isometry2().inverse()), a.inverse()));
+        // A point through the isometry lands where transform_point puts it.
+        let p = a.to_isometry2() * nalgebra::Point2::new(0.4, 0.9);
+        let q = a.transform_point(Vec2::new(0.4, 0.9));
+        assert!((p.x - q.x).abs() < 1e-12 && (p.y - q.y).abs() < 1e-12);
     }
 
     #[test]

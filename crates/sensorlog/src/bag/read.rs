@@ -1,7 +1,6 @@
 //! Reading sensor logs: any ROS 2 MCAP with `/tf`, `/tf_static` and `Range` or `LaserScan` messages, in one
 //! pass of the mcap crate's sans-io reader with chunk and data-section CRCs validated.
 
-use super::write::yaw_of;
 use super::{BASE, METADATA_NAME, ODOM};
 use crate::cdr::{self, CdrReader};
 use crate::error::{LogError, Result};
@@ -10,6 +9,7 @@ use crate::provenance::Provenance;
 use crate::scan::{RangeReading, Scan, SensorKind};
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, HashMap};
 
 /// A log read back: its provenance and scans in time order.
@@ -43,12 +43,19 @@ fn cdr_err(topic: &str) -> impl Fn(cdr::CdrError) -> LogError + '_ {
     move |e| LogError::Cdr { topic: topic.to_string(), reason: e.0 }
 }
 
-fn finite(v: f64, what: &str) -> Result<f64> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(LogError::Log(format!("{what} is not finite ({v})")))
+/// A `geometry_msgs/Transform` (`[x, y, z, qx, qy, qz, qw]`) as a planar pose: its x, y and yaw. A
+/// rotation that is not a rotation (zero, or not finite) is refused.
+pub(crate) fn planar_transform([x, y, z, qx, qy, qz, qw]: [f64; 7]) -> std::result::Result<Pose2, String> {
+    if ![x, y, z].iter().all(|v| v.is_finite()) {
+        return Err(format!("translation ({x}, {y}, {z}) is not finite"));
     }
+    let q = Quaternion::new(qw, qx, qy, qz);
+    let n = q.norm();
+    if !(n.is_finite() && n > 1e-9) {
+        return Err(format!("rotation ({qx}, {qy}, {qz}, {qw}) is not a rotation"));
+    }
+    let iso = Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_quaternion(q));
+    Ok(Pose2::from_isometry3(&iso))
 }
 
 /// A channel as the reader needs it.
@@ -155,18 +162,13 @@ pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
                 for _ in 0..n {
                     let (_, parent) = r.header().map_err(&e)?;
                     let child = r.string().map_err(&e)?;
-                    let (x, y, _z) = (r.f64().map_err(&e)?, r.f64().map_err(&e)?, r.f64().map_err(&e)?);
-                    let (qx, qy, qz, qw) = (
-                        r.f64().map_err(&e)?,
-                        r.f64().map_err(&e)?,
-                        r.f64().map_err(&e)?,
-                        r.f64().map_err(&e)?,
-                    );
-                    let pose = Pose2::new(
-                        finite(x, "transform x")?,
-                        finite(y, "transform y")?,
-                        finite(yaw_of(qx, qy, qz, qw), "transform rotation")?,
-                    );
+                    let mut v = [0.0f64; 7];
+                    for x in &mut v {
+                        *x = r.f64().map_err(&e)?;
+                    }
+                    let pose = planar_transform(v).map_err(|reason| {
+                        LogError::Log(format!("{topic}: transform {parent} -> {child}: {reason}"))
+                    })?;
                     if topic == "/tf_static" && parent == BASE {
                         statics.insert(child, pose);
                     } else if parent == ODOM && child == BASE {

@@ -102,3 +102,19 @@ fn a_flipped_byte_outside_the_chunks_is_caught_by_the_data_section_crc() {
     let e = read_log(&bytes).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(e.to_lowercase().contains("crc"), "{e}");
 }
+
+#[test]
+fn transforms_read_as_planar_poses_and_a_zero_quaternion_is_refused() {
+    use super::read::planar_transform as planar;
+    // Yaw 0.5 about z, as a TurtleBot writes it.
+    let (s, c) = (0.25f64.sin(), 0.25f64.cos());
+    let p = planar([1.0, 2.0, 0.0, 0.0, 0.0, s, c]).unwrap_or_else(|e| panic!("{e}"));
+    assert!((p.heading_rad - 0.5).abs() < 1e-12 && p.x_m == 1.0 && p.y_m == 2.0);
+    // An unnormalised quaternion is normalised.
+    let p = planar([0.0, 0.0, 0.0, 0.0, 0.0, 2.0 * s, 2.0 * c]).unwrap_or_else(|e| panic!("{e}"));
+    assert!((p.heading_rad - 0.5).abs() < 1e-12);
+    let e = planar([0.0; 7]).err().unwrap_or_default();
+    assert!(e.contains("not a rotation"), "{e}");
+    let e = planar([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).err().unwrap_or_default();
+    assert!(e.contains("not finite"), "{e}");
+}

@@ -10,12 +10,11 @@ use crate::scan::{Scan, SensorKind};
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
-fn quat_z(yaw: f64) -> (f64, f64) {
-    ((yaw * 0.5).sin(), (yaw * 0.5).cos())
-}
-
-pub(crate) fn yaw_of(x: f64, y: f64, z: f64, w: f64) -> f64 {
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+/// A `geometry_msgs` translation and rotation `[x, y, z], [qx, qy, qz, qw]` of a planar pose.
+fn transform_fields(p: &Pose2) -> ([f64; 3], [f64; 4]) {
+    let iso = p.to_isometry3();
+    let (t, q) = (iso.translation.vector, iso.rotation.coords);
+    ([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
 }
 
 /// Writes one `geometry_msgs/TransformStamped` list as a `tf2_msgs/msg/TFMessage`.
@@ -25,14 +24,10 @@ fn tf_message(stamp_ns: u64, transforms: &[(&str, &str, Pose2)]) -> Vec<u8> {
     for (parent, child, p) in transforms {
         w.header(stamp_ns, parent);
         w.string(child);
-        w.f64(p.x_m);
-        w.f64(p.y_m);
-        w.f64(0.0);
-        let (z, qw) = quat_z(p.heading_rad);
-        w.f64(0.0);
-        w.f64(0.0);
-        w.f64(z);
-        w.f64(qw);
+        let (t, q) = transform_fields(p);
+        for v in t.into_iter().chain(q) {
+            w.f64(v);
+        }
     }
     w.finish()
 }
@@ -210,8 +205,8 @@ impl<W: Write + Seek> LogWriter<W> {
         };
         let mut w = CdrWriter::new();
         w.header(stamp_ns, ODOM);
-        let (z, qw) = quat_z(pose.heading_rad);
-        for v in [pose.x_m, pose.y_m, 0.0, 0.0, 0.0, z, qw] {
+        let (t, q) = transform_fields(&pose);
+        for v in t.into_iter().chain(q) {
             w.f64(v);
         }
         let msg = w.finish();
