@@ -49,7 +49,7 @@ pub enum NoiseModel {
         /// The relative error bound.
         error: f64,
     },
-    /// `z (1 + sigma n)`, `n ~ N(0, 1)` (Box-Muller), for comparison.
+    /// `z (1 + sigma n)`, `n ~ N(0, 1)` (rand_distr's standard normal), for comparison.
     GaussianRelative {
         /// Relative standard deviation.
         sigma: f64,
@@ -78,9 +78,7 @@ impl RangeNoise for NoiseModel {
                 range_m * (1.0 + error * u)
             }
             NoiseModel::GaussianRelative { sigma } => {
-                let u1: f64 = 1.0 - rng.random::<f64>();
-                let u2: f64 = rng.random();
-                let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                let n: f64 = rng.sample(rand_distr::StandardNormal);
                 range_m * (1.0 + sigma * n)
             }
         }
