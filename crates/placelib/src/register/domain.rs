@@ -92,24 +92,34 @@ pub(crate) fn check_cells(q: &EvidenceGrid, s: &EvidenceGrid) -> Result<()> {
     Ok(())
 }
 
-/// The overlapping rows of a query (`rq x cq`, row-major) and a stored grid (`rs x cs`) at shift
-/// `(dx, dy)`, in row order: query row `r`, columns `c0..c1`, with stored row `r + dy`, columns
-/// `c0 + dx..c1 + dx`.
-pub(crate) fn overlap_rows<'a, T>(
-    q: &'a [T],
-    (rq, cq): (i64, i64),
-    s: &'a [T],
-    (rs, cs): (i64, i64),
-    dx: i64,
-    dy: i64,
-) -> impl Iterator<Item = (&'a [T], &'a [T])> {
-    let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
-    let rows = if c1 > c0 { 0i64.max(-dy)..rq.min(rs - dy) } else { 0..0 };
-    rows.map(move |r| {
-        let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
-        let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
-        (a, b)
-    })
+/// Two row-major images side by side, the query's and the stored grid's, with their sizes: what every
+/// per-shift sum walks over.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CellPair<'a, T> {
+    /// Query cells, `q_size.0 x q_size.1`.
+    pub q: &'a [T],
+    /// Query rows and columns.
+    pub q_size: (i64, i64),
+    /// Stored cells, `s_size.0 x s_size.1`.
+    pub s: &'a [T],
+    /// Stored rows and columns.
+    pub s_size: (i64, i64),
+}
+
+impl<'a, T> CellPair<'a, T> {
+    /// The overlapping rows at shift `(dx, dy)`, in row order: query row `r`, columns `c0..c1`, with
+    /// stored row `r + dy`, columns `c0 + dx..c1 + dx`.
+    pub fn overlap_rows(&self, dx: i64, dy: i64) -> impl Iterator<Item = (&'a [T], &'a [T])> + use<'a, T> {
+        let ((rq, cq), (rs, cs)) = (self.q_size, self.s_size);
+        let (q, s) = (self.q, self.s);
+        let (c0, c1) = (0i64.max(-dx), cq.min(cs - dx));
+        let rows = if c1 > c0 { 0i64.max(-dy)..rq.min(rs - dy) } else { 0..0 };
+        rows.map(move |r| {
+            let a = &q[(r * cq + c0) as usize..(r * cq + c1) as usize];
+            let b = &s[((r + dy) * cs + c0 + dx) as usize..((r + dy) * cs + c1 + dx) as usize];
+            (a, b)
+        })
+    }
 }
 
 /// The FFT shape for a pair of crops.

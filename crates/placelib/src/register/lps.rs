@@ -2,7 +2,7 @@
 //! bounded within the f32 FFT's error, and rescored exactly in integers where the bound reaches the best.
 
 use super::bounds::{fft_error, Bounds, LazyCorrelation};
-use super::domain::{overlap_rows, pick_shape, Candidate, CropPair, Domain};
+use super::domain::{pick_shape, Candidate, CellPair, CropPair, Domain};
 use super::scratch::with_first;
 use super::search::search;
 use super::SearchStats;
@@ -22,11 +22,16 @@ pub(crate) fn lps_fast(
 ) -> Option<Candidate> {
     let (ql, sl) = (q.lps(lo, hi), s.lps(lo, hi));
     let pair = CropPair::new(ql.rect, sl.rect);
+    let (qr, sr) = (ql.rect, sl.rect);
+    let cells = CellPair {
+        q: &ql.t[..],
+        q_size: (qr.rows as i64, qr.cols as i64),
+        s: &sl.t[..],
+        s_size: (sr.rows as i64, sr.cols as i64),
+    };
     let exact = |ky: i64, kx: i64, _floor: Option<f64>| -> Option<f64> {
-        let (qr, sr) = (ql.rect, sl.rect);
-        let (qd, sd) = ((qr.rows as i64, qr.cols as i64), (sr.rows as i64, sr.cols as i64));
         let mut sum = 0i64;
-        for (a, b) in overlap_rows(&ql.t, qd, &sl.t, sd, kx, ky) {
+        for (a, b) in cells.overlap_rows(kx, ky) {
             sum += a.iter().zip(b).map(|(&x, &y)| i32::from(x * y)).sum::<i32>() as i64;
         }
         Some(sum as f64)

@@ -3,7 +3,7 @@
 //! without `log2`, and last the exact sum (see the module docs of [`super`]).
 
 use super::bounds::{fft_error, Bounds, LazyCorrelation};
-use super::domain::{overlap_rows, pick_shape, Candidate, CropPair, Domain};
+use super::domain::{pick_shape, Candidate, CellPair, CropPair, Domain};
 use super::naive::score_at;
 use super::scratch::{with_first, with_second};
 use super::search::{search, BoundedShift};
@@ -53,17 +53,10 @@ fn log2_upper(tangents: &[(f64, f64); 16], v: f64) -> f64 {
 /// An upper bound of the MB score at one shift: [`mb_cell_upper`] summed over the overlap, plus a margin for
 /// the rounding of this sum, of the tangents and of the reference's own sum; minus infinity, which is
 /// then the exact score, when a certain cell meets its certain opposite (`v = 0` exactly).
-pub(crate) fn mb_upper_at(
-    q: &[f64],
-    (rq, cq): (i64, i64),
-    s: &[f64],
-    (rs, cs): (i64, i64),
-    dx: i64,
-    dy: i64,
-) -> f64 {
+pub(crate) fn mb_upper_at(cells: &CellPair<'_, f64>, dx: i64, dy: i64) -> f64 {
     let (mut sum, mut abs, mut n) = (0.0f64, 0.0f64, 0.0f64);
     let tangents = &*TANGENTS;
-    for (a, b) in overlap_rows(q, (rq, cq), s, (rs, cs), dx, dy) {
+    for (a, b) in cells.overlap_rows(dx, dy) {
         for (&x, &y) in a.iter().zip(b) {
             let u = mb_cell_upper(tangents, x, y);
             if u == f64::NEG_INFINITY {
@@ -93,14 +86,18 @@ pub(crate) fn mb_fast(
     let (qm, sm) = (q.mb(), s.mb());
     let pair = CropPair::new(qm.rect, sm.rect);
     let metric = Metric::Mb;
+    let cells = CellPair {
+        q: &qm.p[..],
+        q_size: (qm.rect.rows as i64, qm.rect.cols as i64),
+        s: &sm.p[..],
+        s_size: (sm.rect.rows as i64, sm.rect.cols as i64),
+    };
     let exact = |ky: i64, kx: i64, floor: Option<f64>| -> Option<f64> {
-        let (qd, sd) =
-            ((qm.rect.rows as i64, qm.rect.cols as i64), (sm.rect.rows as i64, sm.rect.cols as i64));
         // A shift the FFT bound cannot rule out is first bounded cell by cell (a few flops a cell, no
         // log2), which rules out most of them when the grids hold near-certain cells, and finds the
         // shifts whose score is exactly minus infinity.
         if let Some(floor) = floor {
-            let upper = mb_upper_at(&qm.p, qd, &sm.p, sd, kx, ky);
+            let upper = mb_upper_at(&cells, kx, ky);
             if upper == f64::NEG_INFINITY {
                 return Some(upper);
             }
@@ -108,7 +105,7 @@ pub(crate) fn mb_fast(
                 return None;
             }
         }
-        Some(score_at(&metric, &qm.p, qd, &sm.p, sd, kx, ky))
+        Some(score_at(&metric, &cells, kx, ky))
     };
     if pair.ranges(d).is_none() {
         return search(d, &pair, &mut Bounds::none(), exact, |_, _| {});

@@ -72,7 +72,9 @@ fn hard_mismatches_keep_the_mb_bound_a_bound() {
     let s = EvidenceGrid::from_probabilities(geo(cols), &s).unwrap_or_else(|e| panic!("{e}"));
     let opts = SearchOptions::default();
     let naive = register_naive(&q, &s, &Metric::Mb, &opts).unwrap_or_else(|e| panic!("{e}"));
-    let b = score_at(&Metric::Mb, &q.probabilities(), (16, 16), &s.probabilities(), (16, 48), 24, 0);
+    let (qp, sp) = (q.probabilities(), s.probabilities());
+    let cells = super::domain::CellPair { q: &qp[..], q_size: (16, 16), s: &sp[..], s_size: (16, 48) };
+    let b = score_at(&Metric::Mb, &cells, 24, 0);
     assert_eq!((naive.dx, naive.dy), (0, 0), "A wins");
     assert!(naive.score > b && naive.score - b < 2.0, "A {} just above B {b}", naive.score);
     for quintic in [false, true] {
