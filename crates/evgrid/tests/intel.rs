@@ -29,22 +29,34 @@ fn intel_window_has_walls_and_free_space_where_the_robot_drove() {
     assert!(free_on_path >= window.len() * 9 / 10, "{free_on_path} of {} path cells free", window.len());
     // Beam end points that returned are mostly occupied cells: the walls.
     let (mut ends, mut occupied) = (0, 0);
+    // Half a metre behind a wall that a beam hit, no evidence says free (the model puts none behind the
+    // arc; only another beam seeing the same cell could).
+    let (mut behind, mut behind_free) = (0, 0);
     for s in window.iter().step_by(5) {
         for rd in s.readings.iter().step_by(7) {
             if s.is_max_range(rd) || rd.range_m > 20.0 {
                 continue;
             }
             let sensor = s.robot_in_fixed.compose(&rd.sensor_in_robot);
-            let end = sensor.position() + Vec2::from_angle(sensor.heading_rad) * rd.range_m - start;
+            let dir = Vec2::from_angle(sensor.heading_rad);
+            let end = sensor.position() + dir * rd.range_m - start;
             if let Some((r, c)) = g.cell_at(end) {
                 ends += 1;
                 if grid.probability(r, c).get() > 2.0 / 3.0 {
                     occupied += 1;
                 }
             }
+            if let Some((r, c)) = g.cell_at(end + dir * 0.5) {
+                behind += 1;
+                if grid.probability(r, c).get() < 1.0 / 3.0 {
+                    behind_free += 1;
+                }
+            }
         }
     }
     assert!(ends > 100 && occupied * 10 >= ends * 7, "{occupied} of {ends} end cells occupied");
-    // Far from every beam, cells stay unknown.
-    assert!(grid.known_cells() < g.len());
+    assert!(
+        behind > 100 && behind_free * 10 <= behind * 2,
+        "{behind_free} of {behind} cells behind walls free"
+    );
 }
