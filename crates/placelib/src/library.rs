@@ -57,9 +57,9 @@ impl Entry {
     pub fn grid(&self) -> &EvidenceGrid {
         self.grid.grid()
     }
-    /// Bytes held for this entry, cached spectra included.
+    /// Bytes held for this entry, cached spectra included (the provenance counted at its JSON size).
     pub fn memory_bytes(&self) -> usize {
-        self.grid.memory_bytes() + std::mem::size_of::<Provenance>()
+        self.grid.memory_bytes() + std::mem::size_of::<Provenance>() + self.provenance.to_json_text().len()
     }
 }
 

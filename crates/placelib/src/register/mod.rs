@@ -40,9 +40,10 @@
 //! minus infinity as `u -> -1` and no polynomial does, so grids that disagree with certainty still leave
 //! more shifts to the cell-by-cell stage than grids that agree.
 //!
-//! Code map: [`domain`](self) (shifts, overlaps, tie-break, crops), `naive` (the reference), `bounds`
-//! (FFT bound surfaces, rows inverted lazily), `search` (branch and bound), `lps` and `mb` (the fast
-//! engines), `scratch` (per-thread buffers).
+//! Stages, one private module each, in the manner of Cartographer's fast correlative scan matcher:
+//! `domain` (shifts, overlaps, the tie-break, crops), `naive` (the reference), `bounds` (FFT bound
+//! surfaces, rows inverted lazily), `search` (branch and bound), `lps` and `mb` (the fast engines),
+//! `scratch` (per-thread buffers).
 
 mod bounds;
 mod domain;
