@@ -10,9 +10,9 @@
 //!
 //! A metadata record `placelearn` carries the format name and version and whatever the producer adds
 //! (world, place, ground-truth pose, parameters, seed). Messages are written in time order across
-//! channels. [`read_log`] turns any such log back into [`Scan`]s.
+//! channels. [`read_log`] turns any such log back into [`Scan`](crate::Scan)s.
 //!
-//! [`write`] holds the writer, [`read`] the reader (one pass over the file, chunk and data-section CRCs
+//! [`mod@write`] holds the writer, [`read`] the reader (one pass over the file, chunk and data-section CRCs
 //! validated by the mcap crate).
 
 pub mod read;
