@@ -77,7 +77,10 @@ impl Corpus {
             args.iter().map(|s| if *s == "{}" { bad.to_string() } else { s.to_string() }).collect();
         let o = run(&a);
         let err = String::from_utf8_lossy(&o.stderr);
-        let name = Path::new(bad).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = Path::new(bad)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| panic!("{bad}: no file name"));
         assert!(!o.status.success(), "{a:?} succeeded on {name}");
         assert!(!err.contains("panicked"), "{a:?} panicked: {err}");
         assert!(err.starts_with("error: ") && err.trim_end().lines().count() == 1, "{a:?}: {err}");

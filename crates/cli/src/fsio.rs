@@ -6,7 +6,7 @@ use std::fs::{self, File};
 use std::io::Write;
 use std::path::Path;
 
-/// The prefix and suffix of `target`'s temporary files (`.NAME.XXXXXX.tmp`), which a library writer
+/// The prefix and suffix of `target`'s temporary files (`.NAME.<random>.tmp`), which a library writer
 /// that finds one while holding the lock knows was left by a writer that died.
 pub fn temp_affixes(target: &Path) -> (String, &'static str) {
     let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();

@@ -55,6 +55,9 @@ fn simulated_sonar_in_a_real_plan_sees_walls() {
 #[test]
 fn label_image_of_the_wrong_size_is_rejected() {
     let e = load_map_world(&data("Freiburg52_scan.yaml"), Some(&data("lab_intel_gt_segmentation.png")));
-    let msg = e.err().map(|e| e.to_string()).unwrap_or_default();
+    let msg = e
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_else(|| panic!("a label image of the wrong size was accepted"));
     assert!(msg.contains("763 x 708") && msg.contains("643 x 354"), "{msg}");
 }
