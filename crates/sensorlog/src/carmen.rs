@@ -1,9 +1,17 @@
-//! CARMEN laser logs (`FLASER` and `ODOM` lines, plain or gzip) read into laser [`Scan`]s and odometry.
+//! CARMEN laser logs (`FLASER`, `RLASER` and `ODOM` lines, plain or gzip) read into laser [`Scan`]s and
+//! odometry.
 //!
 //! `FLASER n r1 .. rn x y theta odom_x odom_y odom_theta timestamp host logger_timestamp`: `n` ranges in
-//! metres over 180 degrees from right (-90) to left (+90), then the (corrected) robot pose.
-//! `ODOM x y theta tv rv accel timestamp host logger_timestamp`. Other lines (`PARAM`, `NEFF`, `SYNC`,
-//! comments) are skipped. Readings at or beyond `max_range_m` count as no return.
+//! metres over 180 degrees from right (-90) to left (+90), then the robot's pose (SLAM-corrected in the
+//! `-corrected` logs) and its odometry. `RLASER` is the same for a laser facing backwards.
+//! `ODOM x y theta tv rv accel timestamp host logger_timestamp`. `PARAM robot_front_laser_max V` (or
+//! `robot_frontlaser_max`) gives the no-return value; other lines (`PARAM`, `NEFF`, `SYNC`, comments) are
+//! skipped. Readings at or beyond the max range count as no return.
+//!
+//! Each laser line's pose is its own: poses are never looked up by time. Times are only kept in order:
+//! logs print them with `%g` (six significant digits, so hundreds of lines share one time) or let them
+//! jump back, so where the file's times do not increase they are spread evenly, in file order, between
+//! the distinct times around them, and [`CarmenLog::restamped`] says how many lines that touched.
 
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
@@ -13,18 +21,39 @@ use std::io::Read;
 /// Largest decompressed log accepted (256 MiB; real logs are tens of MB), so that a gzip bomb cannot
 /// exhaust memory.
 pub const MAX_LOG_BYTES: u64 = 256 << 20;
-/// Readings at or beyond this range (metres) count as no return unless the caller says otherwise.
+/// The no-return range (metres) when neither the caller nor a `PARAM` line gives one.
 pub const DEFAULT_MAX_RANGE_M: f64 = 80.0;
-/// Most beams per FLASER line accepted.
+/// Most beams per laser line accepted.
 pub const MAX_BEAMS: usize = 10_000;
+/// `PARAM` names that give the front laser's no-return value.
+pub const MAX_RANGE_PARAMS: [&str; 2] = ["robot_front_laser_max", "robot_frontlaser_max"];
+/// Spacing given to the lines of a final run of equal times, which has no later time to spread to.
+const LAST_RUN_SPACING_NS: u64 = 1_000_000;
 
-/// A CARMEN log read into scans (poses from the `FLASER` lines) and odometry.
+/// Where a log's max range came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaxRangeSource {
+    /// The caller's value.
+    Caller,
+    /// The log's `PARAM` line.
+    Param,
+    /// [`DEFAULT_MAX_RANGE_M`].
+    Default,
+}
+
+/// A CARMEN log read into scans (poses from the laser lines) and odometry.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CarmenLog {
-    /// One laser scan per `FLASER` line, in time order.
+    /// One laser scan per `FLASER` or `RLASER` line, in file order (times strictly increasing).
     pub scans: Vec<Scan>,
-    /// `(stamp_ns, pose)` per `ODOM` line, in time order.
+    /// `(stamp_ns, pose)` per `ODOM` line, in file order (times strictly increasing).
     pub odometry: Vec<(u64, Pose2)>,
+    /// The no-return range used, metres.
+    pub max_range_m: f64,
+    /// Where it came from.
+    pub max_range_source: MaxRangeSource,
+    /// Laser and odometry lines whose time did not increase and was spread (0 in a well-kept log).
+    pub restamped: usize,
 }
 
 fn err(line: usize, reason: impl Into<String>) -> LogError {
@@ -49,21 +78,78 @@ pub fn decode_text(bytes: &[u8]) -> Result<String> {
     String::from_utf8(raw).map_err(|e| err(0, format!("not text: {e}")))
 }
 
+/// A line's time, nanoseconds. A negative one (FR079 has a few) reads as 0, which the spreading then
+/// puts after the line before it.
 fn stamp(v: f64, line: usize) -> Result<u64> {
-    if !(0.0..4.0e9).contains(&v) {
+    if v >= 4.0e9 {
         return Err(err(line, format!("timestamp {v} is not a time in seconds")));
     }
-    Ok((v * 1e9).round() as u64)
+    Ok((v.max(0.0) * 1e9).round() as u64)
 }
 
-/// Parses a CARMEN log (plain text or gzip).
-pub fn parse_carmen(bytes: &[u8], max_range_m: f64) -> Result<CarmenLog> {
-    if !(max_range_m.is_finite() && max_range_m > 0.0) {
-        return Err(crate::error::invalid("laser max range", max_range_m, "must be a positive number"));
+/// Makes times strictly increasing, keeping their order: each time below the largest before it is
+/// raised to it, and each run of equal times is spread evenly up to the next distinct time. Returns how
+/// many times changed.
+pub fn spread_times(times: &mut [u64]) -> usize {
+    let original = times.to_vec();
+    let mut max = 0;
+    for t in times.iter_mut() {
+        max = max.max(*t);
+        *t = max;
+    }
+    let mut i = 0;
+    while i < times.len() {
+        let mut j = i + 1;
+        while j < times.len() && times[j] == times[i] {
+            j += 1;
+        }
+        let n = (j - i) as u64;
+        if n > 1 {
+            let span = if j < times.len() { times[j] - times[i] } else { LAST_RUN_SPACING_NS * n };
+            let start = times[i];
+            for (k, t) in times[i..j].iter_mut().enumerate() {
+                *t = start + span * k as u64 / n;
+            }
+        }
+        i = j;
+    }
+    times.iter().zip(&original).filter(|(a, b)| a != b).count()
+}
+
+/// Parses a CARMEN log (plain text or gzip). `max_range_m`: the no-return range, overriding the log's
+/// `PARAM` line (`None`: the `PARAM`, else [`DEFAULT_MAX_RANGE_M`]).
+pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog> {
+    if let Some(m) = max_range_m {
+        if !(m.is_finite() && m > 0.0) {
+            return Err(crate::error::invalid("laser max range", m, "must be a positive number"));
+        }
     }
     let text = decode_text(bytes)?;
+    // First the PARAM lines (they may come anywhere), so that every scan has the same max range.
+    let mut param: Option<f64> = None;
+    for (i, line) in text.lines().enumerate() {
+        let mut f = line.split_ascii_whitespace();
+        if f.next() != Some("PARAM") {
+            continue;
+        }
+        let (Some(name), value) = (f.next(), f.next()) else { continue };
+        if MAX_RANGE_PARAMS.contains(&name) {
+            let v =
+                value.and_then(|v| v.parse::<f64>().ok()).filter(|v| v.is_finite() && *v > 0.0).ok_or_else(
+                    || err(i + 1, format!("{name} {} is not a positive range", value.unwrap_or(""))),
+                )?;
+            param = Some(v);
+        }
+    }
+    let (max_range_m, max_range_source) = match (max_range_m, param) {
+        (Some(m), _) => (m, MaxRangeSource::Caller),
+        (None, Some(p)) => (p, MaxRangeSource::Param),
+        (None, None) => (DEFAULT_MAX_RANGE_M, MaxRangeSource::Default),
+    };
     let mut scans = Vec::new();
     let mut odometry = Vec::new();
+    // Which of the two lists each time belongs to, in file order.
+    let mut order: Vec<(bool, u64)> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let ln = i + 1;
         let mut f = line.split_ascii_whitespace();
@@ -77,8 +163,8 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: f64) -> Result<CarmenLog> {
                 .ok_or_else(|| err(ln, format!("{what} '{s}' is not a finite number")))
         };
         match kind {
-            Some("FLASER") => {
-                let n_s = fields.first().ok_or_else(|| err(ln, "FLASER without a beam count"))?;
+            Some(k @ ("FLASER" | "RLASER")) => {
+                let n_s = fields.first().ok_or_else(|| err(ln, format!("{k} without a beam count")))?;
                 let n: usize =
                     n_s.parse().map_err(|_| err(ln, format!("beam count '{n_s}' is not a whole number")))?;
                 if n == 0 || n > MAX_BEAMS {
@@ -87,23 +173,27 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: f64) -> Result<CarmenLog> {
                 if fields.len() < 1 + n + 7 {
                     return Err(err(
                         ln,
-                        format!("FLASER with {n} beams needs {} fields, found {}", n + 8, fields.len()),
+                        format!("{k} with {n} beams needs {} fields, found {}", n + 8, fields.len()),
                     ));
                 }
                 let inc = if n > 1 { std::f64::consts::PI / (n - 1) as f64 } else { 0.0 };
+                let facing = if k == "RLASER" { std::f64::consts::PI } else { 0.0 };
                 let mut readings = Vec::with_capacity(n);
                 for b in 0..n {
                     let r = num(1 + b, "range")?;
                     if r < 0.0 {
                         return Err(err(ln, format!("negative range {r}")));
                     }
+                    let heading =
+                        crate::geom::wrap_angle(facing - std::f64::consts::FRAC_PI_2 + b as f64 * inc);
                     readings.push(RangeReading {
-                        sensor_in_robot: Pose2::new(0.0, 0.0, -std::f64::consts::FRAC_PI_2 + b as f64 * inc),
+                        sensor_in_robot: Pose2::new(0.0, 0.0, heading),
                         range_m: r.min(max_range_m),
                     });
                 }
                 let pose = Pose2::new(num(1 + n, "x")?, num(2 + n, "y")?, num(3 + n, "theta")?);
                 let t = stamp(num(7 + n, "timestamp")?, ln)?;
+                order.push((true, t));
                 scans.push(Scan {
                     stamp_ns: t,
                     robot_in_fixed: pose,
@@ -116,17 +206,29 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: f64) -> Result<CarmenLog> {
             }
             Some("ODOM") => {
                 let pose = Pose2::new(num(0, "x")?, num(1, "y")?, num(2, "theta")?);
-                odometry.push((stamp(num(6, "timestamp")?, ln)?, pose));
+                let t = stamp(num(6, "timestamp")?, ln)?;
+                order.push((false, t));
+                odometry.push((t, pose));
             }
             _ => {}
         }
     }
     if scans.is_empty() {
-        return Err(err(0, "no FLASER lines: not a CARMEN laser log"));
+        return Err(err(0, "no FLASER or RLASER lines: not a CARMEN laser log"));
     }
-    scans.sort_by_key(|s| s.stamp_ns);
-    odometry.sort_by_key(|o| o.0);
-    Ok(CarmenLog { scans, odometry })
+    let mut times: Vec<u64> = order.iter().map(|o| o.1).collect();
+    let restamped = spread_times(&mut times);
+    let (mut si, mut oi) = (0, 0);
+    for ((is_scan, _), t) in order.iter().zip(times) {
+        if *is_scan {
+            scans[si].stamp_ns = t;
+            si += 1;
+        } else {
+            odometry[oi].0 = t;
+            oi += 1;
+        }
+    }
+    Ok(CarmenLog { scans, odometry, max_range_m, max_range_source, restamped })
 }
 
 #[cfg(test)]
@@ -138,7 +240,7 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
 
     #[test]
     fn parses_flaser_and_odom() {
-        let log = parse_carmen(LOG.as_bytes(), 80.0).unwrap_or_else(|e| panic!("{e}"));
+        let log = parse_carmen(LOG.as_bytes(), Some(80.0)).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(log.scans.len(), 1);
         let s = &log.scans[0];
         assert_eq!(s.robot_in_fixed, Pose2::new(1.5, -2.0, 0.25));
@@ -159,11 +261,65 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
             ("ODOM 0 0 0 0 0 0 0 h 0\nODOM 0 zero 0 0 0 0 0 h 0\n", "line 2"),
             ("FLASER 2 1.0 nan 0 0 0 0 0 0 1.0 h 1\n", "line 1"),
             ("PARAM a b\n", "no FLASER"),
+            ("PARAM robot_front_laser_max fifty\nFLASER 1 1.0 0 0 0 0 0 0 1.0 h 1\n", "line 1"),
         ];
         for (text, want) in bad {
-            let e = parse_carmen(text.as_bytes(), 80.0).err().map(|e| e.to_string()).unwrap_or_default();
+            let e =
+                parse_carmen(text.as_bytes(), Some(80.0)).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(e.contains(want), "{text:?}: {e}");
         }
+    }
+
+    #[test]
+    fn the_param_max_range_holds_unless_the_caller_gives_one() {
+        let text = "FLASER 2 50.0 3.0 0 0 0 0 0 0 1.0 h 1\nPARAM robot_front_laser_max 50 nohost 0\n";
+        let log = parse_carmen(text.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((log.max_range_m, log.max_range_source), (50.0, MaxRangeSource::Param));
+        assert!(log.scans[0].is_max_range(&log.scans[0].readings[0]));
+        assert!(!log.scans[0].is_max_range(&log.scans[0].readings[1]));
+        let log = parse_carmen(text.as_bytes(), Some(40.0)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((log.max_range_m, log.max_range_source), (40.0, MaxRangeSource::Caller));
+        let plain = "FLASER 1 81.9 0 0 0 0 0 0 1.0 h 1\n";
+        let log = parse_carmen(plain.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((log.max_range_m, log.max_range_source), (DEFAULT_MAX_RANGE_M, MaxRangeSource::Default));
+    }
+
+    #[test]
+    fn times_that_do_not_increase_are_spread_in_file_order() {
+        // Hand-computed: 10 10 10 40 | 30 (back) 50 50, then a final run.
+        let mut t = vec![10, 10, 10, 40, 30, 50, 50];
+        let changed = spread_times(&mut t);
+        assert_eq!(t, [10, 20, 30, 40, 45, 50, 50 + LAST_RUN_SPACING_NS]);
+        assert_eq!(changed, 4);
+        let mut ok = vec![1, 2, 3];
+        assert_eq!(spread_times(&mut ok), 0);
+        assert_eq!(ok, [1, 2, 3]);
+    }
+
+    #[test]
+    fn percent_g_times_keep_each_lines_own_pose() {
+        // Three scans printed with one time, as %g does to 1134860000.1, .2, .3.
+        let line = |x: f64| format!("FLASER 1 2.0 {x} 0 0 {x} 0 0 1.13486e+09 h 1.13486e+09\n");
+        let text =
+            format!("{}{}{}ODOM 9 0 0 0 0 0 1.13487e+09 h 1.13487e+09\n", line(1.0), line(2.0), line(3.0));
+        let log = parse_carmen(text.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(log.restamped, 2);
+        let xs: Vec<f64> = log.scans.iter().map(|s| s.robot_in_fixed.x_m).collect();
+        assert_eq!(xs, [1.0, 2.0, 3.0]);
+        assert!(log.scans.windows(2).all(|w| w[0].stamp_ns < w[1].stamp_ns));
+        assert!(log.scans[2].stamp_ns < log.odometry[0].0);
+    }
+
+    #[test]
+    fn rear_laser_beams_face_backwards() {
+        let text = "RLASER 3 1.0 1.0 1.0 0 0 0 0 0 0 1.0 h 1\n";
+        let log = parse_carmen(text.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
+        let h: Vec<f64> = log.scans[0].readings.iter().map(|r| r.sensor_in_robot.heading_rad).collect();
+        assert!(
+            (h[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-12
+                && (h[2] + std::f64::consts::FRAC_PI_2).abs() < 1e-12
+        );
+        assert!((h[1].abs() - std::f64::consts::PI).abs() < 1e-12);
     }
 
     #[test]
@@ -172,8 +328,9 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
         let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
         enc.write_all(LOG.repeat(50).as_bytes()).unwrap_or_else(|e| panic!("{e}"));
         let gz = enc.finish().unwrap_or_else(|e| panic!("{e}"));
-        assert!(parse_carmen(&gz, 80.0).is_ok());
-        let e = parse_carmen(&gz[..gz.len() / 2], 80.0).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(parse_carmen(&gz, Some(80.0)).is_ok());
+        let e =
+            parse_carmen(&gz[..gz.len() / 2], Some(80.0)).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("gzip"), "{e}");
     }
 }

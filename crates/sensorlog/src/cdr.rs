@@ -258,16 +258,20 @@ pub fn tf_message_schema() -> String {
     )
 }
 
-/// `ros2msg` schema of `geometry_msgs/msg/PoseStamped`.
-pub fn pose_stamped_schema() -> String {
+/// `ros2msg` schema of `nav_msgs/msg/Odometry`.
+pub fn odometry_schema() -> String {
     with_deps(
-        "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
         &[
             HEADER,
             TIME,
+            ("geometry_msgs/PoseWithCovariance", "geometry_msgs/Pose pose\nfloat64[36] covariance\n"),
             ("geometry_msgs/Pose", "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n"),
             POINT,
             QUATERNION,
+            ("geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist twist\nfloat64[36] covariance\n"),
+            ("geometry_msgs/Twist", "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n"),
+            VECTOR3,
         ],
     )
 }

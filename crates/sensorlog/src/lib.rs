@@ -8,6 +8,7 @@
 //! - [`cdr`]: the workspace's one ROS 2 CDR encoder and decoder, and the `ros2msg` schema texts.
 //! - [`bag`]: sensor logs as ROS 2 MCAP files, written and read back into scans; [`occupancy`]:
 //!   `nav_msgs/msg/OccupancyGrid` messages and map files.
+//! - [`tf`]: a tf2-style transform buffer (chained, interpolated, with a tolerance).
 //! - [`carmen`]: CARMEN laser logs; [`map_server`]: ROS map_server YAML + PGM/PNG maps.
 //! - [`Provenance`]: where a log or grid came from (world, place, ground-truth start pose, source), typed
 //!   and versioned, from a log's metadata into its grid and on into a place library.
@@ -49,6 +50,7 @@ pub mod map_server;
 pub mod occupancy;
 mod provenance;
 mod scan;
+pub mod tf;
 
 pub use error::{LogError, Result};
 pub use geom::{wrap_angle, Pose2, Vec2};

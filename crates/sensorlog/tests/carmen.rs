@@ -1,6 +1,6 @@
 //! The real CARMEN logs in ../shared/data/carmen import into MCAP and read back.
 
-use sensorlog::bag::{read_log, write_log_with_odometry};
+use sensorlog::bag::{read_log, write_log_with_odometry, LogOptions};
 use sensorlog::carmen::parse_carmen;
 use std::path::PathBuf;
 
@@ -11,11 +11,13 @@ fn data(name: &str) -> Vec<u8> {
 
 #[test]
 fn intel_log_imports_with_its_910_scans() {
-    let log = parse_carmen(&data("intel-corrected.log.gz"), 80.0).unwrap_or_else(|e| panic!("{e}"));
+    let log = parse_carmen(&data("intel-corrected.log.gz"), None).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(log.scans.len(), 910);
     assert_eq!(log.odometry.len(), 14541);
     assert!(log.scans.iter().all(|s| s.readings.len() == 180));
-    let bytes = write_log_with_odometry(&log.scans, &log.odometry, &Default::default())
+    // No PARAM gives the Intel log's max range; its no-return value is 81.83.
+    assert_eq!(log.max_range_m, sensorlog::carmen::DEFAULT_MAX_RANGE_M);
+    let bytes = write_log_with_odometry(&log.scans, &log.odometry, &Default::default(), &LogOptions::default())
         .unwrap_or_else(|e| panic!("{e}"));
     let back = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(back.scans.len(), 910);
@@ -30,4 +32,13 @@ fn intel_log_imports_with_its_910_scans() {
         assert!((ra.range_m - rb.range_m).abs() < 1e-5);
         assert!((ra.sensor_in_robot.heading_rad - rb.sensor_in_robot.heading_rad).abs() < 1e-5);
     }
+}
+
+#[test]
+fn freiburg_079_takes_its_max_range_from_the_param_line() {
+    let log = parse_carmen(&data("freiburg-079-corrected.log.gz"), None).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(log.scans.len(), 4791);
+    assert_eq!(log.max_range_m, 80.99);
+    assert_eq!(log.max_range_source, sensorlog::carmen::MaxRangeSource::Param);
+    assert!(log.scans.windows(2).all(|w| w[0].stamp_ns < w[1].stamp_ns));
 }

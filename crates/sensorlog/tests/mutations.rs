@@ -64,7 +64,7 @@ proptest! {
 
     #[test]
     fn carmen_logs(ops in ops()) {
-        match parse_carmen(&mutate(CARMEN.as_bytes().to_vec(), &ops), 80.0) {
+        match parse_carmen(&mutate(CARMEN.as_bytes().to_vec(), &ops), Some(80.0)) {
             Ok(log) => {
                 prop_assert!(!log.scans.is_empty());
                 prop_assert!(log.scans.windows(2).all(|w| w[0].stamp_ns <= w[1].stamp_ns));

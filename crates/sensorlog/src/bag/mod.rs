@@ -20,8 +20,10 @@ pub mod read;
 mod tests;
 pub mod write;
 
-pub use read::{read_log, SensorLog};
-pub use write::{write_log_bytes, write_log_with_odometry, LogWriter};
+pub use read::{
+    read_log, read_log_stream, PoseSource, ReadOptions, ReadReport, ReadingSkip, ScanSkip, SensorLog,
+};
+pub use write::{write_log_bytes, write_log_with_odometry, LogOptions, LogWriter};
 
 use crate::error::Result;
 use std::collections::BTreeMap;
@@ -47,7 +49,22 @@ pub fn create_writer<W: Write + Seek>(
     version: &str,
     metadata: BTreeMap<String, String>,
 ) -> Result<mcap::Writer<W>> {
-    let mut mcap = mcap::WriteOptions::new()
+    create_writer_chunked(out, format, version, metadata, None)
+}
+
+/// [`create_writer`] with chunks of about `chunk_size` bytes (`None`: the mcap crate's default).
+pub fn create_writer_chunked<W: Write + Seek>(
+    out: W,
+    format: &str,
+    version: &str,
+    metadata: BTreeMap<String, String>,
+    chunk_size: Option<u64>,
+) -> Result<mcap::Writer<W>> {
+    let mut options = mcap::WriteOptions::new();
+    if let Some(size) = chunk_size {
+        options = options.chunk_size(Some(size));
+    }
+    let mut mcap = options
         .compression(None)
         .profile("ros2")
         .library(concat!("placelearn ", env!("CARGO_PKG_VERSION")))

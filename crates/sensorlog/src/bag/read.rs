@@ -1,18 +1,28 @@
-//! Reading sensor logs: any ROS 2 MCAP with `/tf`, `/tf_static` and `Range` or `LaserScan` messages, in one
-//! pass of the mcap crate's sans-io reader with chunk and data-section CRCs validated.
+//! Reading sensor logs: any ROS 2 MCAP (ours, or a robot's bag) with `sensor_msgs/msg/LaserScan` or
+//! `sensor_msgs/msg/Range` messages and poses from `/tf` + `/tf_static` or from `nav_msgs/msg/Odometry`.
+//!
+//! The file is read as a stream, one record (a whole chunk) at a time, with the mcap crate's sans-io
+//! reader: zstd, lz4 or no chunk compression, chunk CRCs checked before a chunk is parsed and the data
+//! section's CRC at its end. Messages on topics that are not selected are never decoded. Transforms go
+//! into a [`TransformBuffer`]; once the whole file is read, each scan is placed by looking
+//! `fixed_frame <- base_frame` and `base_frame <- sensor frame` up at the scan's header stamp. A scan
+//! whose pose cannot be had is skipped and counted in the [`ReadReport`], as is a reading that REP 117
+//! calls invalid or that lies outside the message's `[range_min, range_max]`.
 
-use super::{BASE, METADATA_NAME, ODOM};
+use super::METADATA_NAME;
 use crate::cdr::{self, CdrReader};
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
 use crate::provenance::Provenance;
 use crate::scan::{RangeReading, Scan, SensorKind};
+use crate::tf::{TfError, TransformBuffer};
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::collections::{BTreeMap, HashMap};
+use std::io::Read;
 
-/// A log read back: its provenance and scans in time order.
+/// A log read back: its provenance and scans in file order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SensorLog {
     /// The provenance in the `placelearn` metadata record (empty if the log has none).
@@ -21,31 +31,198 @@ pub struct SensorLog {
     pub scans: Vec<Scan>,
 }
 
-struct LaserMsg {
-    time: u64,
-    frame: String,
-    angle_min: f64,
-    increment: f64,
-    min: f64,
-    max: f64,
-    ranges: Vec<f32>,
+const LASER_SCAN: &str = "sensor_msgs/msg/LaserScan";
+const RANGE: &str = "sensor_msgs/msg/Range";
+const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
+const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+
+/// Where the robot's pose in the fixed frame comes from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PoseSource {
+    /// The transform tree of `/tf` and `/tf_static`.
+    Tf,
+    /// `nav_msgs/msg/Odometry` on this topic: each message is the transform `header.frame_id ->
+    /// child_frame_id` at its header stamp, in place of any `/tf` transform to that child.
+    Odometry {
+        /// The topic (`/odom` on most robots).
+        topic: String,
+    },
 }
 
-struct RangeMsg {
-    frame: String,
-    fov: f64,
-    min: f64,
-    max: f64,
-    range: f64,
+/// How a log is read. The defaults follow REP 105 and tf2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadOptions {
+    /// The frame the grid is built in; `None`: `odom` if the log has it, else `map`.
+    pub fixed_frame: Option<String>,
+    /// The robot's body frame; `None`: `base_link` if the log has it, else `base_footprint`.
+    pub base_frame: Option<String>,
+    /// Where poses come from.
+    pub pose_source: PoseSource,
+    /// LaserScan and Range topics to read; empty: every one in the log.
+    pub topics: Vec<String>,
+    /// How far outside a transform's samples a lookup may hold the nearest one, nanoseconds.
+    pub tolerance_ns: u64,
+    /// The longest gap between two samples that is interpolated across, nanoseconds.
+    pub max_gap_ns: u64,
+    /// The most a sensor's plane may be tilted from the base's for a planar grid, radians (an upside-down
+    /// mount is not a tilt: it mirrors the beams).
+    pub max_tilt_rad: f64,
+    /// Readings beyond this range (metres) are skipped as out of range, whatever a message's range_max.
+    pub max_range_m: Option<f64>,
+    /// Refuse the log instead of skipping: a truncated file, a skipped scan, an ignored transform.
+    pub strict: bool,
 }
 
-fn cdr_err(topic: &str) -> impl Fn(cdr::CdrError) -> LogError + '_ {
-    move |e| LogError::Cdr { topic: topic.to_string(), reason: e.0 }
+/// Extrapolation tolerance of [`ReadOptions::default`]: 50 ms.
+pub const DEFAULT_TOLERANCE_NS: u64 = 50_000_000;
+/// Largest interpolated gap of [`ReadOptions::default`]: 1 s.
+pub const DEFAULT_MAX_GAP_NS: u64 = 1_000_000_000;
+/// Largest sensor tilt of [`ReadOptions::default`], degrees.
+pub const DEFAULT_MAX_TILT_DEG: f64 = 10.0;
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        Self {
+            fixed_frame: None,
+            base_frame: None,
+            pose_source: PoseSource::Tf,
+            topics: Vec::new(),
+            tolerance_ns: DEFAULT_TOLERANCE_NS,
+            max_gap_ns: DEFAULT_MAX_GAP_NS,
+            max_tilt_rad: DEFAULT_MAX_TILT_DEG.to_radians(),
+            max_range_m: None,
+            strict: false,
+        }
+    }
 }
 
-/// A `geometry_msgs/Transform` (`[x, y, z, qx, qy, qz, qw]`) as a planar pose: its x, y and yaw. A
-/// rotation that is not a rotation (zero, or not finite) is refused.
-pub(crate) fn planar_transform([x, y, z, qx, qy, qz, qw]: [f64; 7]) -> std::result::Result<Pose2, String> {
+/// Why a scan was left out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum ScanSkip {
+    /// Stamped before the first pose (beyond the tolerance).
+    BeforeFirstPose,
+    /// Stamped after the last pose (beyond the tolerance).
+    AfterLastPose,
+    /// Stamped in a gap between poses longer than the largest interpolated one.
+    PoseGap,
+    /// Its sensor frame is not connected to the base frame.
+    NoMount,
+    /// Its sensor is tilted beyond what a planar grid can use.
+    Tilted,
+    /// Its header (angles, limits) makes no sense.
+    InvalidHeader,
+}
+
+impl ScanSkip {
+    /// The reason in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ScanSkip::BeforeFirstPose => "before the first pose",
+            ScanSkip::AfterLastPose => "after the last pose",
+            ScanSkip::PoseGap => "in a gap between poses",
+            ScanSkip::NoMount => "sensor frame not connected",
+            ScanSkip::Tilted => "sensor tilted",
+            ScanSkip::InvalidHeader => "invalid header",
+        }
+    }
+}
+
+/// Why a reading was left out (REP 117, and the message's own limits).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum ReadingSkip {
+    /// NaN: the sensor says the reading is invalid.
+    Invalid,
+    /// -Inf, or below range_min: too close to measure.
+    TooClose,
+    /// A finite range beyond range_max (or beyond [`ReadOptions::max_range_m`]).
+    OutOfRange,
+}
+
+impl ReadingSkip {
+    /// The reason in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ReadingSkip::Invalid => "invalid (NaN)",
+            ReadingSkip::TooClose => "too close",
+            ReadingSkip::OutOfRange => "beyond range_max",
+        }
+    }
+}
+
+/// What reading a log found and left out.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReadReport {
+    /// The fixed frame the scans' poses are in.
+    pub fixed_frame: String,
+    /// The base frame.
+    pub base_frame: String,
+    /// Scans placed.
+    pub scans_used: usize,
+    /// Scans left out, by reason.
+    pub scans_skipped: BTreeMap<ScanSkip, usize>,
+    /// Readings left out of placed scans, by reason.
+    pub readings_skipped: BTreeMap<ReadingSkip, u64>,
+    /// Where the file was cut off, if it was (the complete chunks before the cut were read).
+    pub truncated: Option<String>,
+    /// What else was ignored, one line each (a fixed-distance Range topic, a refused transform).
+    pub notes: Vec<String>,
+}
+
+impl ReadReport {
+    /// Scans left out, all reasons.
+    pub fn skipped(&self) -> usize {
+        self.scans_skipped.values().sum()
+    }
+
+    /// One line: scans used and skipped (why), readings skipped (why).
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "{} scans used in frame {} (base {})",
+            self.scans_used, self.fixed_frame, self.base_frame
+        );
+        if self.skipped() > 0 {
+            let why: Vec<String> =
+                self.scans_skipped.iter().map(|(k, n)| format!("{n} {}", k.describe())).collect();
+            s += &format!(", {} skipped ({})", self.skipped(), why.join(", "));
+        }
+        let readings: u64 = self.readings_skipped.values().sum();
+        if readings > 0 {
+            let why: Vec<String> =
+                self.readings_skipped.iter().map(|(k, n)| format!("{n} {}", k.describe())).collect();
+            s += &format!("; {readings} readings skipped ({})", why.join(", "));
+        }
+        s
+    }
+}
+
+/// One scan as read, before its pose is known.
+struct RawScan {
+    stamp_ns: u64,
+    topic: String,
+    kind: RawKind,
+}
+
+enum RawKind {
+    Laser {
+        frame: String,
+        angle_min: f64,
+        increment: f64,
+        min: f64,
+        max: f64,
+        ranges: Vec<f32>,
+    },
+    /// Range messages sharing one stamp: one reading each.
+    Sonar {
+        fov: f64,
+        min: f64,
+        max: f64,
+        readings: Vec<(String, f32)>,
+    },
+}
+
+/// A `geometry_msgs/Transform` or `Pose` (`[x, y, z, qx, qy, qz, qw]`) as an isometry; a rotation
+/// that is not one (zero, or not finite) is refused, a non-unit one normalised.
+pub(crate) fn isometry([x, y, z, qx, qy, qz, qw]: [f64; 7]) -> std::result::Result<Isometry3<f64>, String> {
     if ![x, y, z].iter().all(|v| v.is_finite()) {
         return Err(format!("translation ({x}, {y}, {z}) is not finite"));
     }
@@ -54,8 +231,7 @@ pub(crate) fn planar_transform([x, y, z, qx, qy, qz, qw]: [f64; 7]) -> std::resu
     if !(n.is_finite() && n > 1e-9) {
         return Err(format!("rotation ({qx}, {qy}, {qz}, {qw}) is not a rotation"));
     }
-    let iso = Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_quaternion(q));
-    Ok(Pose2::from_isometry3(&iso))
+    Ok(Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_quaternion(q)))
 }
 
 /// A channel as the reader needs it.
@@ -63,220 +239,511 @@ struct ChannelInfo {
     topic: String,
     schema: String,
     cdr: bool,
+    /// Messages seen so far (for naming a bad one).
+    count: u64,
 }
 
-/// One message of the file, decoded from its channel.
-struct RawMessage<'a> {
-    channel: &'a ChannelInfo,
-    log_time: u64,
-    data: &'a [u8],
-}
-
-/// Feeds `bytes` to a sans-io reader, calling `on_record` for each record it yields.
+/// Feeds a stream to a sans-io reader, calling `on_record` for each record it yields. Returns whether
+/// the stream ended in the middle of a record (truncated), with the bytes read when it did.
 fn feed(
-    bytes: &[u8],
+    mut src: impl Read,
     options: LinearReaderOptions,
     mut on_record: impl FnMut(u8, &[u8]) -> Result<()>,
-) -> Result<()> {
-    let mut reader = LinearReader::new_with_options(options.with_record_length_limit(bytes.len()));
-    let mut rest = bytes;
+) -> Result<Option<u64>> {
+    let mut reader = LinearReader::new_with_options(options);
+    let mut offset = 0u64;
     while let Some(event) = reader.next_event() {
-        match event? {
-            LinearReadEvent::ReadRequest(need) => {
-                let n = need.min(rest.len());
-                reader.insert(n).copy_from_slice(&rest[..n]);
-                reader.notify_read(n);
-                rest = &rest[n..];
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let buf = reader.insert(need);
+                let mut filled = 0;
+                while filled < buf.len() {
+                    match src.read(&mut buf[filled..]) {
+                        Ok(0) => break,
+                        Ok(n) => filled += n,
+                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                        Err(e) => return Err(LogError::Mcap(format!("reading: {e}"))),
+                    }
+                }
+                offset += filled as u64;
+                reader.notify_read(filled);
             }
-            LinearReadEvent::Record { opcode, data } => on_record(opcode, data)?,
+            Ok(LinearReadEvent::Record { opcode, data }) => on_record(opcode, data)?,
+            Err(mcap::McapError::UnexpectedEof) if offset > 8 => return Ok(Some(offset)),
+            Err(e) => return Err(e.into()),
         }
     }
-    Ok(())
+    Ok(None)
 }
 
-/// Walks every record of an MCAP file in file order (chunks decompressed), keeping schemas and
-/// channels, and calls `on_message` for each message of a known channel and `on_metadata` for each
-/// metadata record.
-///
-/// Integrity is the mcap crate's: a first pass over the top-level records (chunks whole) checks the
-/// data section's CRC, so that a corrupt file is refused before any record in it is parsed; the second
-/// checks each chunk's CRC before reading records out of it.
-fn walk(
-    bytes: &[u8],
-    mut on_metadata: impl FnMut(mcap::records::Metadata),
-    mut on_message: impl FnMut(RawMessage<'_>) -> Result<()>,
-) -> Result<()> {
-    let check = LinearReaderOptions::default().with_emit_chunks(true).with_validate_data_section_crc(true);
-    feed(bytes, check, |_, _| Ok(()))?;
-    let read =
-        LinearReaderOptions::default().with_prevalidate_chunk_crcs(true).with_validate_chunk_crcs(true);
+/// The messages of a file, decoded as far as the reader needs them.
+struct Collected {
+    metadata: BTreeMap<String, String>,
+    /// `(parent, child, stamp, parent_from_child, static)`.
+    transforms: Vec<(String, String, u64, Isometry3<f64>, bool)>,
+    /// `(parent, child, stamp, pose)` from the odometry topic.
+    odometry: Vec<(String, String, u64, Isometry3<f64>)>,
+    scans: Vec<RawScan>,
+    report: ReadReport,
+    /// LaserScan and Range topics of the file, with their schema.
+    sensor_topics: BTreeMap<String, String>,
+    odometry_topic_seen: bool,
+}
+
+fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<Collected> {
+    let mut c = Collected {
+        metadata: BTreeMap::new(),
+        transforms: Vec::new(),
+        odometry: Vec::new(),
+        scans: Vec::new(),
+        report: ReadReport::default(),
+        sensor_topics: BTreeMap::new(),
+        odometry_topic_seen: false,
+    };
+    let mut fixed_distance: BTreeMap<String, f64> = BTreeMap::new();
+    let mut bad_transforms: BTreeMap<String, (u64, String)> = BTreeMap::new();
+    let odom_topic = match &options.pose_source {
+        PoseSource::Odometry { topic } => Some(topic.as_str()),
+        PoseSource::Tf => None,
+    };
+    let selected = |topic: &str| options.topics.is_empty() || options.topics.iter().any(|t| t == topic);
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: HashMap<u16, ChannelInfo> = HashMap::new();
-    feed(bytes, read, |opcode, data| {
+    let opts = LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_validate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_record_length_limit(limit);
+    let truncated = feed(src, opts, |opcode, data| {
         match mcap::parse_record(opcode, data)? {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, header.name);
             }
-            Record::Channel(c) => {
-                let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                let cdr = c.message_encoding == "cdr";
-                channels.insert(c.id, ChannelInfo { topic: c.topic, schema, cdr });
+            Record::Channel(ch) => {
+                let schema = schemas.get(&ch.schema_id).cloned().unwrap_or_default();
+                if schema == LASER_SCAN || schema == RANGE {
+                    c.sensor_topics.insert(ch.topic.clone(), schema.clone());
+                }
+                if odom_topic == Some(ch.topic.as_str()) {
+                    if schema != ODOMETRY {
+                        return Err(LogError::Log(format!(
+                            "pose topic {} holds {schema}, not {ODOMETRY}",
+                            ch.topic
+                        )));
+                    }
+                    c.odometry_topic_seen = true;
+                }
+                let cdr = ch.message_encoding == "cdr";
+                channels.insert(ch.id, ChannelInfo { topic: ch.topic, schema, cdr, count: 0 });
             }
             Record::Message { header, data } => {
-                let channel = channels.get(&header.channel_id).ok_or_else(|| {
+                let ch = channels.get_mut(&header.channel_id).ok_or_else(|| {
                     LogError::Mcap(format!("message on unknown channel {}", header.channel_id))
                 })?;
-                on_message(RawMessage { channel, log_time: header.log_time, data: &data })?;
-            }
-            Record::Metadata(m) => on_metadata(m),
-            _ => {}
-        }
-        Ok(())
-    })
-}
-
-/// Reads a sensor log (ours, or any ROS 2 MCAP with `/tf`, `/tf_static` and `Range` or `LaserScan`
-/// messages) into scans. Readings are grouped into one scan per time stamp; each scan's pose is the latest
-/// `odom -> base_link` transform at or before it.
-pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
-    let mut metadata = BTreeMap::new();
-    let mut statics: HashMap<String, Pose2> = HashMap::new();
-    let mut poses: Vec<(u64, Pose2)> = Vec::new();
-    let mut ranges: BTreeMap<u64, Vec<RangeMsg>> = BTreeMap::new();
-    let mut lasers: Vec<LaserMsg> = Vec::new();
-    let on_metadata = |m: mcap::records::Metadata| {
-        if m.name == METADATA_NAME {
-            metadata = m.metadata;
-        }
-    };
-    walk(bytes, on_metadata, |msg| {
-        let topic = msg.channel.topic.as_str();
-        if !msg.channel.cdr {
-            return Ok(());
-        }
-        let e = cdr_err(topic);
-        match msg.channel.schema.as_str() {
-            "tf2_msgs/msg/TFMessage" => {
-                let mut r = CdrReader::new(msg.data).map_err(&e)?;
-                let n = r.seq_len(60).map_err(&e)?;
-                for _ in 0..n {
-                    let (_, parent) = r.header().map_err(&e)?;
-                    let child = r.string().map_err(&e)?;
-                    let mut v = [0.0f64; 7];
-                    for x in &mut v {
-                        *x = r.f64().map_err(&e)?;
+                let index = ch.count;
+                ch.count += 1;
+                if !ch.cdr {
+                    return Ok(());
+                }
+                let topic = ch.topic.as_str();
+                let e = |err: cdr::CdrError| LogError::Cdr {
+                    topic: topic.to_string(),
+                    reason: format!("message {index}: {}", err.0),
+                };
+                match ch.schema.as_str() {
+                    TF_MESSAGE if topic == "/tf" || topic == "/tf_static" => {
+                        let is_static = topic == "/tf_static";
+                        let mut r = CdrReader::new(&data).map_err(e)?;
+                        let n = r.seq_len(60).map_err(e)?;
+                        for _ in 0..n {
+                            let (stamp, parent) = r.header().map_err(e)?;
+                            let child = r.string().map_err(e)?;
+                            let mut v = [0.0f64; 7];
+                            for x in &mut v {
+                                *x = r.f64().map_err(e)?;
+                            }
+                            match isometry(v) {
+                                Ok(iso) => c.transforms.push((parent, child, stamp, iso, is_static)),
+                                Err(reason) => {
+                                    let entry = bad_transforms
+                                        .entry(format!("{topic}: {parent} -> {child}"))
+                                        .or_insert((0, format!("message {index}: {reason}")));
+                                    entry.0 += 1;
+                                }
+                            }
+                        }
                     }
-                    let pose = planar_transform(v).map_err(|reason| {
-                        LogError::Log(format!("{topic}: transform {parent} -> {child}: {reason}"))
-                    })?;
-                    if topic == "/tf_static" && parent == BASE {
-                        statics.insert(child, pose);
-                    } else if parent == ODOM && child == BASE {
-                        poses.push((msg.log_time, pose));
+                    ODOMETRY if odom_topic == Some(topic) => {
+                        let mut r = CdrReader::new(&data).map_err(e)?;
+                        let (stamp, parent) = r.header().map_err(e)?;
+                        let child = r.string().map_err(e)?;
+                        let mut v = [0.0f64; 7];
+                        for x in &mut v {
+                            *x = r.f64().map_err(e)?;
+                        }
+                        match isometry(v) {
+                            Ok(iso) => c.odometry.push((parent, child, stamp, iso)),
+                            Err(reason) => {
+                                let entry = bad_transforms
+                                    .entry(format!("{topic}: {parent} -> {child}"))
+                                    .or_insert((0, format!("message {index}: {reason}")));
+                                entry.0 += 1;
+                            }
+                        }
                     }
+                    RANGE if selected(topic) => {
+                        let mut r = CdrReader::new(&data).map_err(e)?;
+                        let (stamp, frame) = r.header().map_err(e)?;
+                        let _radiation = r.u8().map_err(e)?;
+                        let fov = f64::from(r.f32().map_err(e)?);
+                        let min = f64::from(r.f32().map_err(e)?);
+                        let max = f64::from(r.f32().map_err(e)?);
+                        let range = r.f32().map_err(e)?;
+                        let stamp = if stamp == 0 { header.log_time } else { stamp };
+                        if min == max && min.is_finite() {
+                            fixed_distance.insert(topic.to_string(), min);
+                            return Ok(());
+                        }
+                        let valid = fov.is_finite() && fov >= 0.0 && min.is_finite() && min >= 0.0;
+                        if !(valid && max.is_finite() && max > min) {
+                            *c.report.scans_skipped.entry(ScanSkip::InvalidHeader).or_default() += 1;
+                            return Ok(());
+                        }
+                        let grouped = match c.scans.last_mut() {
+                            Some(RawScan {
+                                stamp_ns,
+                                kind: RawKind::Sonar { readings, fov: f, min: a, max: b },
+                                ..
+                            }) if *stamp_ns == stamp && (*f, *a, *b) == (fov, min, max) => {
+                                readings.push((frame.clone(), range));
+                                true
+                            }
+                            _ => false,
+                        };
+                        if !grouped {
+                            c.scans.push(RawScan {
+                                stamp_ns: stamp,
+                                topic: topic.to_string(),
+                                kind: RawKind::Sonar { fov, min, max, readings: vec![(frame, range)] },
+                            });
+                        }
+                    }
+                    LASER_SCAN if selected(topic) => {
+                        let mut r = CdrReader::new(&data).map_err(e)?;
+                        let (stamp, frame) = r.header().map_err(e)?;
+                        let a0 = f64::from(r.f32().map_err(e)?);
+                        let _a1 = r.f32().map_err(e)?;
+                        let inc = f64::from(r.f32().map_err(e)?);
+                        let _ti = r.f32().map_err(e)?;
+                        let _st = r.f32().map_err(e)?;
+                        let min = f64::from(r.f32().map_err(e)?);
+                        let max = f64::from(r.f32().map_err(e)?);
+                        let ranges = r.f32_seq().map_err(e)?;
+                        let stamp = if stamp == 0 { header.log_time } else { stamp };
+                        let valid = a0.is_finite() && inc.is_finite() && min.is_finite() && min >= 0.0;
+                        if !(valid && max.is_finite() && max > min) {
+                            *c.report.scans_skipped.entry(ScanSkip::InvalidHeader).or_default() += 1;
+                            return Ok(());
+                        }
+                        c.scans.push(RawScan {
+                            stamp_ns: stamp,
+                            topic: topic.to_string(),
+                            kind: RawKind::Laser { frame, angle_min: a0, increment: inc, min, max, ranges },
+                        });
+                    }
+                    _ => {}
                 }
             }
-            "sensor_msgs/msg/Range" => {
-                let mut r = CdrReader::new(msg.data).map_err(&e)?;
-                let (_, frame) = r.header().map_err(&e)?;
-                let _radiation = r.u8().map_err(&e)?;
-                let fov = f64::from(r.f32().map_err(&e)?);
-                let min = f64::from(r.f32().map_err(&e)?);
-                let max = f64::from(r.f32().map_err(&e)?);
-                let range = f64::from(r.f32().map_err(&e)?);
-                if !(fov.is_finite() && min.is_finite() && max.is_finite()) || min < 0.0 || max <= min {
-                    return Err(LogError::Log(format!(
-                        "{topic}: invalid Range limits (fov {fov}, min {min}, max {max})"
-                    )));
+            Record::Metadata(m) => {
+                if m.name == METADATA_NAME {
+                    c.metadata = m.metadata;
                 }
-                ranges.entry(msg.log_time).or_default().push(RangeMsg { frame, fov, min, max, range });
-            }
-            "sensor_msgs/msg/LaserScan" => {
-                let mut r = CdrReader::new(msg.data).map_err(&e)?;
-                let (_, frame) = r.header().map_err(&e)?;
-                let a0 = f64::from(r.f32().map_err(&e)?);
-                let _a1 = r.f32().map_err(&e)?;
-                let inc = f64::from(r.f32().map_err(&e)?);
-                let _ti = r.f32().map_err(&e)?;
-                let _st = r.f32().map_err(&e)?;
-                let min = f64::from(r.f32().map_err(&e)?);
-                let max = f64::from(r.f32().map_err(&e)?);
-                let v = r.f32_seq().map_err(&e)?;
-                if !(a0.is_finite() && inc.is_finite() && min.is_finite() && max.is_finite()) || max <= min {
-                    return Err(LogError::Log(format!("{topic}: invalid LaserScan header")));
-                }
-                lasers.push(LaserMsg {
-                    time: msg.log_time,
-                    frame,
-                    angle_min: a0,
-                    increment: inc,
-                    min,
-                    max,
-                    ranges: v,
-                });
             }
             _ => {}
         }
         Ok(())
     })?;
-    poses.sort_by_key(|p| p.0);
-    let pose_at = |t: u64| -> Result<Pose2> {
-        let i = poses.partition_point(|p| p.0 <= t);
-        if i == 0 {
-            return Err(LogError::Log(format!("no odom -> base_link pose at or before {t} ns")));
+    if let Some(at) = truncated {
+        let what = format!("file ends in the middle of a record (after {at} bytes); read what came before");
+        if options.strict {
+            return Err(LogError::Log(format!("truncated: {what}")));
         }
-        Ok(poses[i - 1].1)
+        c.report.truncated = Some(what);
+    }
+    for (topic, range) in fixed_distance {
+        c.report.notes.push(format!("{topic}: fixed-distance Range sensor (min = max = {range} m), ignored"));
+    }
+    for (what, (n, first)) in bad_transforms {
+        c.report.notes.push(format!("{what}: {n} transforms refused ({first})"));
+    }
+    for t in &options.topics {
+        match c.sensor_topics.get(t) {
+            Some(_) => {}
+            None => {
+                let have: Vec<&str> = c.sensor_topics.keys().map(String::as_str).collect();
+                return Err(LogError::Log(format!(
+                    "topic {t} is not a LaserScan or Range topic of the log (those are: {})",
+                    if have.is_empty() { "none".to_string() } else { have.join(", ") }
+                )));
+            }
+        }
+    }
+    if let (Some(topic), false) = (odom_topic, c.odometry_topic_seen) {
+        return Err(LogError::Log(format!("pose topic {topic} is not in the log")));
+    }
+    Ok(c)
+}
+
+/// Where a sensor frame sits on the robot, as far as a planar grid needs it.
+struct Mount {
+    base_from_sensor: Isometry3<f64>,
+}
+
+impl Mount {
+    /// The mount of `base_from_sensor`, refused when the sensor's plane is tilted more than `max_tilt`.
+    fn new(base_from_sensor: Isometry3<f64>, max_tilt_rad: f64) -> std::result::Result<Self, f64> {
+        let z = base_from_sensor.rotation * Vector3::z();
+        let tilt = z.z.abs().clamp(0.0, 1.0).acos();
+        if tilt > max_tilt_rad {
+            return Err(tilt);
+        }
+        Ok(Self { base_from_sensor })
+    }
+
+    /// The beam at `angle_rad` in the sensor's plane, in the base's plane: its origin and heading, and
+    /// the factor turning a range along the beam into a range in the plane.
+    fn beam(&self, angle_rad: f64) -> (Pose2, f64) {
+        let t = self.base_from_sensor.translation.vector;
+        let d = self.base_from_sensor.rotation * Vector3::new(angle_rad.cos(), angle_rad.sin(), 0.0);
+        (Pose2::new(t.x, t.y, d.y.atan2(d.x)), d.x.hypot(d.y))
+    }
+}
+
+fn tf_skip(e: &TfError) -> ScanSkip {
+    match e {
+        TfError::BeforeFirst { .. } => ScanSkip::BeforeFirstPose,
+        TfError::AfterLast { .. } => ScanSkip::AfterLastPose,
+        TfError::Gap { .. } => ScanSkip::PoseGap,
+        _ => ScanSkip::NoMount,
+    }
+}
+
+/// The readings of one raw scan, placed: REP 117 applied, the mount's geometry applied.
+fn readings(
+    raw: &RawScan,
+    mounts: &mut dyn FnMut(&str) -> std::result::Result<Mount, ScanSkip>,
+    cap_m: f64,
+    skipped: &mut BTreeMap<ReadingSkip, u64>,
+) -> std::result::Result<(SensorKind, f64, f64, f64, Vec<RangeReading>), ScanSkip> {
+    let mut classify = |v: f32, min: f64, max: f64| -> Option<f64> {
+        let r = f64::from(v);
+        let why = if r.is_nan() {
+            ReadingSkip::Invalid
+        } else if r == f64::INFINITY {
+            return Some(max);
+        } else if r < min {
+            ReadingSkip::TooClose
+        } else if r > max + 1e-6 {
+            ReadingSkip::OutOfRange
+        } else {
+            return Some(r.min(max));
+        };
+        *skipped.entry(why).or_default() += 1;
+        None
     };
-    let mount_of = |frame: &str| -> Result<Pose2> {
-        statics
-            .get(frame)
-            .copied()
-            .ok_or_else(|| LogError::Log(format!("no /tf_static transform base_link -> {frame}")))
-    };
+    match &raw.kind {
+        RawKind::Laser { frame, angle_min, increment, min, max, ranges } => {
+            let mount = mounts(frame)?;
+            let max = max.min(cap_m);
+            let mut out = Vec::with_capacity(ranges.len());
+            for (i, &v) in ranges.iter().enumerate() {
+                if let Some(r) = classify(v, *min, max) {
+                    let (beam, scale) = mount.beam(angle_min + i as f64 * increment);
+                    out.push(RangeReading { sensor_in_robot: beam, range_m: (r * scale).clamp(*min, max) });
+                }
+            }
+            Ok((SensorKind::Laser, increment.abs() * 0.5, *min, max, out))
+        }
+        RawKind::Sonar { fov, min, max, readings } => {
+            let max = max.min(cap_m);
+            let mut out = Vec::with_capacity(readings.len());
+            for (frame, v) in readings {
+                let mount = mounts(frame)?;
+                if let Some(r) = classify(*v, *min, max) {
+                    let (beam, scale) = mount.beam(0.0);
+                    out.push(RangeReading { sensor_in_robot: beam, range_m: (r * scale).clamp(*min, max) });
+                }
+            }
+            Ok((SensorKind::Sonar, fov * 0.5, *min, max, out))
+        }
+    }
+}
+
+/// Picks `wanted`, or the first of `defaults` the buffer knows.
+fn pick_frame(
+    tf: &TransformBuffer,
+    wanted: &Option<String>,
+    defaults: [&str; 2],
+    what: &str,
+) -> Result<String> {
+    if let Some(f) = wanted {
+        if !tf.has_frame(f) {
+            return Err(LogError::Log(format!(
+                "{what} frame '{f}' is not in the log's transforms (frames: {})",
+                tf.frames().join(", ")
+            )));
+        }
+        return Ok(f.clone());
+    }
+    defaults.iter().find(|f| tf.has_frame(f)).map(|f| f.to_string()).ok_or_else(|| {
+        let frames = tf.frames();
+        LogError::Log(format!(
+            "no {} or {} frame in the log's transforms (frames: {}); name the {what} frame",
+            defaults[0],
+            defaults[1],
+            if frames.is_empty() { "none".to_string() } else { frames.join(", ") }
+        ))
+    })
+}
+
+/// Reads a sensor log from a stream of `len` bytes (a file: it is read once, front to back, and never
+/// held whole), calling `on_scan` with each placed scan in file order. Returns the log's provenance and
+/// what was used and skipped. Fails when no scan is usable, and under [`ReadOptions::strict`] when any
+/// was skipped.
+pub fn read_log_stream(
+    src: impl Read,
+    len: u64,
+    options: &ReadOptions,
+    mut on_scan: impl FnMut(Scan),
+) -> Result<(Provenance, ReadReport)> {
+    let limit = usize::try_from(len).unwrap_or(usize::MAX);
+    let c = read_messages(src, limit, options)?;
+    let mut report = c.report;
+    let mut tf = TransformBuffer::new(options.tolerance_ns, options.max_gap_ns);
+    let odom_children: Vec<&str> = c.odometry.iter().map(|o| o.1.as_str()).collect();
+    let mut replaced = 0usize;
+    let mut refused: BTreeMap<String, (usize, String)> = BTreeMap::new();
+    for (parent, child, stamp, iso, is_static) in &c.transforms {
+        if !is_static && odom_children.contains(&child.as_str()) {
+            replaced += 1;
+            continue;
+        }
+        let r = if *is_static {
+            tf.set_static(parent, child, *iso)
+        } else {
+            tf.push(parent, child, *stamp, *iso)
+        };
+        if let Err(e) = r {
+            refused.entry(format!("{parent} -> {child}")).or_insert((0, e.to_string())).0 += 1;
+        }
+    }
+    for (parent, child, stamp, iso) in &c.odometry {
+        if let Err(e) = tf.push(parent, child, *stamp, *iso) {
+            refused.entry(format!("{parent} -> {child}")).or_insert((0, e.to_string())).0 += 1;
+        }
+    }
+    if replaced > 0 {
+        report.notes.push(format!("{replaced} /tf transforms to the odometry's child frame replaced by it"));
+    }
+    for (edge, (n, why)) in refused {
+        report.notes.push(format!("{n} transforms {edge} refused: {why}"));
+    }
+    if options.strict && !report.notes.is_empty() {
+        return Err(LogError::Log(format!("strict: {}", report.notes[0])));
+    }
+    if c.scans.is_empty() {
+        let topics: Vec<&str> = c.sensor_topics.keys().map(String::as_str).collect();
+        return Err(LogError::Log(if topics.is_empty() {
+            "no LaserScan or Range topics in the log".to_string()
+        } else {
+            format!("no usable LaserScan or Range messages on {}", topics.join(", "))
+        }));
+    }
+    let fixed = pick_frame(&tf, &options.fixed_frame, ["odom", "map"], "fixed")?;
+    let base = pick_frame(&tf, &options.base_frame, ["base_link", "base_footprint"], "base")?;
+    report.fixed_frame = fixed.clone();
+    report.base_frame = base.clone();
+    let cap = options.max_range_m.unwrap_or(f64::INFINITY);
+    let mut mount_cache: HashMap<String, std::result::Result<Isometry3<f64>, ScanSkip>> = HashMap::new();
+    let mut tilted: BTreeMap<String, f64> = BTreeMap::new();
+    let mut first_failure: Option<String> = None;
+    for raw in &c.scans {
+        let t = raw.stamp_ns;
+        let robot = match tf.lookup(&fixed, &base, t) {
+            Ok(iso) => Pose2::from_isometry3(&iso),
+            Err(e) => {
+                *report.scans_skipped.entry(tf_skip(&e)).or_default() += 1;
+                first_failure.get_or_insert_with(|| format!("{} scan at {t} ns: {e}", raw.topic));
+                continue;
+            }
+        };
+        let mut mounts = |frame: &str| -> std::result::Result<Mount, ScanSkip> {
+            // Mounts on a static chain are looked up once; a moving one at each scan's stamp.
+            let iso = match mount_cache.get(frame) {
+                Some(m) => *m,
+                None => {
+                    let looked = tf.lookup(&base, frame, t);
+                    let is_static =
+                        tf.latest_along(frame) == Some(u64::MAX) && tf.latest_along(&base) == Some(u64::MAX);
+                    let m = looked.map_err(|e| {
+                        first_failure.get_or_insert_with(|| format!("{} scan at {t} ns: {e}", raw.topic));
+                        tf_skip(&e)
+                    });
+                    if is_static || matches!(m, Err(ScanSkip::NoMount)) {
+                        mount_cache.insert(frame.to_string(), m);
+                    }
+                    m
+                }
+            };
+            Mount::new(iso?, options.max_tilt_rad).map_err(|tilt| {
+                tilted.insert(frame.to_string(), tilt);
+                ScanSkip::Tilted
+            })
+        };
+        match readings(raw, &mut mounts, cap, &mut report.readings_skipped) {
+            Ok((kind, half_width_rad, min_range_m, max_range_m, readings)) => {
+                report.scans_used += 1;
+                on_scan(Scan {
+                    stamp_ns: t,
+                    robot_in_fixed: robot,
+                    kind,
+                    half_width_rad,
+                    min_range_m,
+                    max_range_m,
+                    readings,
+                });
+            }
+            Err(why) => *report.scans_skipped.entry(why).or_default() += 1,
+        }
+    }
+    for (frame, tilt) in &tilted {
+        report.notes.push(format!(
+            "sensor frame '{frame}' is tilted {:.1} degrees from the {base} plane (a planar grid takes at most {:.1})",
+            tilt.to_degrees(),
+            options.max_tilt_rad.to_degrees()
+        ));
+    }
+    if report.scans_used == 0 {
+        let why = tilted
+            .keys()
+            .next()
+            .map(|f| report.notes.last().cloned().unwrap_or_else(|| f.clone()))
+            .or(first_failure)
+            .unwrap_or_default();
+        return Err(LogError::Log(format!("no usable scans ({}): {why}", report.summary())));
+    }
+    if options.strict && (report.skipped() > 0 || !report.notes.is_empty()) {
+        let why = report.notes.first().cloned().or(first_failure).unwrap_or_default();
+        return Err(LogError::Log(format!("strict: {}: {why}", report.summary())));
+    }
+    let provenance = Provenance::from_metadata(&c.metadata)?;
+    Ok((provenance, report))
+}
+
+/// Reads a whole sensor log held in memory with the default [`ReadOptions`] (see [`read_log_stream`]).
+pub fn read_log(bytes: &[u8]) -> Result<SensorLog> {
     let mut scans = Vec::new();
-    for (t, msgs) in &ranges {
-        let first = &msgs[0];
-        let readings = msgs
-            .iter()
-            .map(|m| {
-                Ok(RangeReading {
-                    sensor_in_robot: mount_of(&m.frame)?,
-                    range_m: if m.range.is_finite() { m.range.clamp(m.min, m.max) } else { m.max },
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
-        scans.push(Scan {
-            stamp_ns: *t,
-            robot_in_fixed: pose_at(*t)?,
-            kind: SensorKind::Sonar,
-            half_width_rad: first.fov * 0.5,
-            min_range_m: first.min,
-            max_range_m: first.max,
-            readings,
-        });
-    }
-    for LaserMsg { time: t, frame, angle_min: a0, increment: inc, min, max, ranges: v } in lasers {
-        let m = mount_of(&frame)?;
-        let readings = v
-            .iter()
-            .enumerate()
-            .filter(|(_, &r)| !(r.is_finite() && f64::from(r) < min))
-            .map(|(i, &r)| RangeReading {
-                sensor_in_robot: Pose2::new(m.x_m, m.y_m, m.heading_rad + a0 + i as f64 * inc),
-                range_m: if r.is_finite() { f64::from(r).min(max) } else { max },
-            })
-            .collect();
-        scans.push(Scan {
-            stamp_ns: t,
-            robot_in_fixed: pose_at(t)?,
-            kind: SensorKind::Laser,
-            half_width_rad: inc.abs() * 0.5,
-            min_range_m: min,
-            max_range_m: max,
-            readings,
-        });
-    }
-    scans.sort_by_key(|s| s.stamp_ns);
-    let provenance = Provenance::from_metadata(&metadata)?;
+    let (provenance, _) =
+        read_log_stream(bytes, bytes.len() as u64, &ReadOptions::default(), |s| scans.push(s))?;
     Ok(SensorLog { provenance, scans })
 }

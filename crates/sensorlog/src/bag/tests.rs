@@ -87,9 +87,40 @@ fn laser_log_round_trip() {
 fn garbage_is_an_error_not_a_panic() {
     assert!(read_log(b"not an mcap file").is_err());
     let bytes = write_log_bytes(&ring_scans(45), &Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
-    for cut in [8, bytes.len() / 2, bytes.len() - 3] {
+    for cut in [8, 40] {
         assert!(read_log(&bytes[..cut]).is_err(), "truncated at {cut}");
     }
+}
+
+/// A log of `n` ring scans in chunks of about `chunk` bytes.
+fn chunked_log(n: usize, chunk: u64) -> Vec<u8> {
+    let mut cur = std::io::Cursor::new(Vec::new());
+    let options = LogOptions { chunk_size: Some(chunk), ..LogOptions::default() };
+    let mut w =
+        LogWriter::with_options(&mut cur, &Provenance::new(), &options).unwrap_or_else(|e| panic!("{e}"));
+    for s in ring_scans(n) {
+        w.write_scan(&s).unwrap_or_else(|e| panic!("{e}"));
+    }
+    w.finish().unwrap_or_else(|e| panic!("{e}"));
+    cur.into_inner()
+}
+
+#[test]
+fn a_truncated_log_yields_the_complete_chunks_before_the_cut_unless_strict() {
+    let bytes = chunked_log(200, 4096);
+    let whole = read_log(&bytes).unwrap_or_else(|e| panic!("{e}")).scans;
+    assert_eq!(whole.len(), 200);
+    let cut = &bytes[..bytes.len() * 8 / 10];
+    let mut scans = Vec::new();
+    let (_, report) = read_log_stream(cut, cut.len() as u64, &ReadOptions::default(), |s| scans.push(s))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(report.truncated.is_some());
+    // Most of the scans, each exactly as in the whole file.
+    assert!(scans.len() > 120 && scans.len() < 200, "{}", scans.len());
+    assert_eq!(scans[..], whole[..scans.len()]);
+    let strict = ReadOptions { strict: true, ..ReadOptions::default() };
+    let e = read_log_stream(cut, cut.len() as u64, &strict, |_| {}).err().map(|e| e.to_string());
+    assert!(e.unwrap_or_default().contains("truncated"));
 }
 
 #[test]
@@ -105,7 +136,7 @@ fn a_flipped_byte_outside_the_chunks_is_caught_by_the_data_section_crc() {
 
 #[test]
 fn transforms_read_as_planar_poses_and_a_zero_quaternion_is_refused() {
-    use super::read::planar_transform as planar;
+    let planar = |v| super::read::isometry(v).map(|iso| Pose2::from_isometry3(&iso));
     // Yaw 0.5 about z, as a TurtleBot writes it.
     let (s, c) = (0.25f64.sin(), 0.25f64.cos());
     let p = planar([1.0, 2.0, 0.0, 0.0, 0.0, s, c]).unwrap_or_else(|e| panic!("{e}"));

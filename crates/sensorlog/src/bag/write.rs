@@ -1,7 +1,7 @@
 //! Writing sensor logs: `/tf_static` mounts once, then each scan's pose on `/tf` and its readings on
 //! `/sonar` or `/scan`, in time order.
 
-use super::{create_writer, sonar_frame, BASE, LOG_FORMAT, LOG_VERSION, ODOM};
+use super::{create_writer_chunked, sonar_frame, BASE, LOG_FORMAT, LOG_VERSION, ODOM};
 use crate::cdr::{self, CdrWriter};
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
@@ -32,9 +32,25 @@ fn tf_message(stamp_ns: u64, transforms: &[(&str, &str, Pose2)]) -> Vec<u8> {
     w.finish()
 }
 
+/// How a log is laid out.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogOptions {
+    /// The frame the scans' poses are given in (`odom`; `map` for SLAM-corrected poses).
+    pub fixed_frame: String,
+    /// Chunk size, bytes (`None`: the mcap crate's default).
+    pub chunk_size: Option<u64>,
+}
+
+impl Default for LogOptions {
+    fn default() -> Self {
+        Self { fixed_frame: ODOM.to_string(), chunk_size: None }
+    }
+}
+
 /// Writes sensor logs. Create it, add scans in time order, then call [`LogWriter::finish`].
 pub struct LogWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
+    fixed_frame: String,
     ch_tf: u16,
     ch_tf_static: u16,
     ch_sonar: Option<u16>,
@@ -55,7 +71,18 @@ impl<W: Write + Seek> std::fmt::Debug for LogWriter<W> {
 impl<W: Write + Seek> LogWriter<W> {
     /// Starts a log, writing the metadata record (the provenance, `format` and `version`) first.
     pub fn new(out: W, provenance: &Provenance) -> Result<Self> {
-        let mut mcap = create_writer(out, LOG_FORMAT, LOG_VERSION, provenance.to_metadata())?;
+        Self::with_options(out, provenance, &LogOptions::default())
+    }
+
+    /// [`LogWriter::new`] with a layout.
+    pub fn with_options(out: W, provenance: &Provenance, options: &LogOptions) -> Result<Self> {
+        let mut mcap = create_writer_chunked(
+            out,
+            LOG_FORMAT,
+            LOG_VERSION,
+            provenance.to_metadata(),
+            options.chunk_size,
+        )?;
         let tf_schema =
             mcap.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", cdr::tf_message_schema().as_bytes())?;
         let range_schema =
@@ -71,6 +98,7 @@ impl<W: Write + Seek> LogWriter<W> {
         let ch_tf_static = mcap.add_channel(tf_schema, "/tf_static", "cdr", &static_md)?;
         Ok(Self {
             mcap,
+            fixed_frame: options.fixed_frame.clone(),
             ch_tf,
             ch_tf_static,
             ch_sonar: None,
@@ -121,7 +149,7 @@ impl<W: Write + Seek> LogWriter<W> {
     pub fn write_scan(&mut self, scan: &Scan) -> Result<()> {
         self.write_statics(scan)?;
         let t = scan.stamp_ns;
-        let tf = tf_message(t, &[(ODOM, BASE, scan.robot_in_fixed)]);
+        let tf = tf_message(t, &[(self.fixed_frame.as_str(), BASE, scan.robot_in_fixed)]);
         self.write(self.ch_tf, t, &tf)?;
         match scan.kind {
             SensorKind::Sonar => {
@@ -177,7 +205,11 @@ impl<W: Write + Seek> LogWriter<W> {
                 w.f32(0.0);
                 w.f32(scan.min_range_m as f32);
                 w.f32(scan.max_range_m as f32);
-                let ranges: Vec<f32> = scan.readings.iter().map(|r| r.range_m as f32).collect();
+                let ranges: Vec<f32> = scan
+                    .readings
+                    .iter()
+                    .map(|r| if scan.is_max_range(r) { f32::INFINITY } else { r.range_m as f32 })
+                    .collect();
                 w.f32_seq(&ranges);
                 w.f32_seq(&[]);
                 let msg = w.finish();
@@ -187,33 +219,35 @@ impl<W: Write + Seek> LogWriter<W> {
         Ok(())
     }
 
-    /// Adds a raw odometry pose on `/odom_pose` (`geometry_msgs/msg/PoseStamped`, frame `odom`); in time
-    /// order with the scans.
+    /// Adds a raw odometry pose on `/odom` (`nav_msgs/msg/Odometry`, `odom` to `base_link`, covariances
+    /// and twist zero); in time order with the scans.
     pub fn write_odometry(&mut self, stamp_ns: u64, pose: Pose2) -> Result<()> {
         let ch = match self.ch_odom {
             Some(c) => c,
             None => {
                 let schema = self.mcap.add_schema(
-                    "geometry_msgs/msg/PoseStamped",
+                    "nav_msgs/msg/Odometry",
                     "ros2msg",
-                    cdr::pose_stamped_schema().as_bytes(),
+                    cdr::odometry_schema().as_bytes(),
                 )?;
-                let c = self.mcap.add_channel(schema, "/odom_pose", "cdr", &BTreeMap::new())?;
+                let c = self.mcap.add_channel(schema, "/odom", "cdr", &BTreeMap::new())?;
                 self.ch_odom = Some(c);
                 c
             }
         };
         let mut w = CdrWriter::new();
         w.header(stamp_ns, ODOM);
+        w.string(BASE);
         let (t, q) = transform_fields(&pose);
-        for v in t.into_iter().chain(q) {
+        // Pose, its covariance (unknown: zeros), twist and its covariance.
+        for v in t.into_iter().chain(q).chain([0.0; 36 + 6 + 36]) {
             w.f64(v);
         }
         let msg = w.finish();
         self.write(ch, stamp_ns, &msg)
     }
 
-    /// Writes the summary and footer; the log is complete only after this.
+    /// Writes the summary section and closes the file.
     pub fn finish(mut self) -> Result<()> {
         self.mcap.finish()?;
         Ok(())
@@ -228,7 +262,7 @@ fn laser_frame_pose(scan: &Scan) -> Pose2 {
 
 /// Writes a whole log into a byte vector.
 pub fn write_log_bytes(scans: &[Scan], provenance: &Provenance) -> Result<Vec<u8>> {
-    write_log_with_odometry(scans, &[], provenance)
+    write_log_with_odometry(scans, &[], provenance, &LogOptions::default())
 }
 
 /// Writes scans and raw odometry (each sorted by time) into one log, merged in time order.
@@ -236,10 +270,11 @@ pub fn write_log_with_odometry(
     scans: &[Scan],
     odometry: &[(u64, Pose2)],
     provenance: &Provenance,
+    options: &LogOptions,
 ) -> Result<Vec<u8>> {
     let mut cur = std::io::Cursor::new(Vec::new());
     {
-        let mut w = LogWriter::new(&mut cur, provenance)?;
+        let mut w = LogWriter::with_options(&mut cur, provenance, options)?;
         let mut odo = odometry.iter().peekable();
         for s in scans {
             while let Some((t, p)) = odo.next_if(|(t, _)| *t <= s.stamp_ns) {
