@@ -102,14 +102,16 @@ def check_laser_log(path, want_scans):
     meta, msgs = decoded(path)
     scans = [(s, m, o) for s, c, m, o in msgs if c.topic == "/scan"]
     tf = [o for s, c, m, o in msgs if c.topic == "/tf"]
-    odom = [o for s, c, m, o in msgs if c.topic == "/odom_pose"]
+    odom = [o for s, c, m, o in msgs if c.topic == "/odom"]
     if len(scans) != want_scans or len(tf) != want_scans:
         fail(f"{path}: want {want_scans} LaserScan and /tf messages, found {len(scans)} and {len(tf)}")
     for schema, _, s in scans:
         if schema.name != "sensor_msgs/msg/LaserScan":
             fail(f"{path}: /scan has type {schema.name}")
-        if not (s.range_min < s.range_max) or any(r < s.range_min or r > s.range_max for r in s.ranges):
-            fail(f"{path}: a range outside [{s.range_min}, {s.range_max}]")
+        # REP 117: +Inf is no return; anything else lies in [range_min, range_max].
+        bad = [r for r in s.ranges if r != math.inf and not (s.range_min <= r <= s.range_max)]
+        if not (s.range_min < s.range_max) or bad:
+            fail(f"{path}: a range outside [{s.range_min}, {s.range_max}]: {bad[:1]}")
         n = len(s.ranges)
         if n < 2 or abs(s.angle_min + (n - 1) * s.angle_increment - s.angle_max) > 1e-4:
             fail(f"{path}: angles do not span the beams")
@@ -128,9 +130,14 @@ def check_occupancy_grid(path, grid_path):
         fail(f"{path}: {g.info.width} x {g.info.height}, grid file has {ref['cols']} x {ref['rows']}")
     if abs(g.info.resolution - ref["cell_size_m"]) > 1e-6:
         fail(f"{path}: resolution {g.info.resolution}")
+    # Placed in the fixed frame the grid was built in: its origin shifted by the grid frame's start.
+    start = ref.get("start_in_fixed", {"x_m": 0.0, "y_m": 0.0})
+    want_origin = (ref["origin_m"][0] + start["x_m"], ref["origin_m"][1] + start["y_m"])
     o = g.info.origin.position
-    if abs(o.x - ref["origin_m"][0]) > 1e-9 or abs(o.y - ref["origin_m"][1]) > 1e-9:
-        fail(f"{path}: origin ({o.x}, {o.y})")
+    if abs(o.x - want_origin[0]) > 1e-9 or abs(o.y - want_origin[1]) > 1e-9:
+        fail(f"{path}: origin ({o.x}, {o.y}), want {want_origin}")
+    if g.header.frame_id != ref.get("fixed_frame", "odom"):
+        fail(f"{path}: frame {g.header.frame_id}, grid was built in {ref.get('fixed_frame', 'odom')}")
     want = [-1 if p == 0.5 else int(math.floor(p * 100 + 0.5)) for p in ref["probabilities"]]
     got = list(g.data)
     bad = [i for i, (a, b) in enumerate(zip(got, want)) if a != b and not (a >= 0 and b >= 0 and abs(a - b) <= 1)]

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Decodes every kind of file placelearn writes with independent readers (PyPI `mcap` and
-# `mcap-ros2-support`, pinned), in a venv under target/. Usage: scripts/interop.sh
+# `mcap-ros2-support`, pinned), and builds grids from bags their writer writes in the layouts of real
+# robots (scripts/foreign_bags.py), in a venv under target/. Usage: scripts/interop.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/interop-venv
@@ -28,6 +29,10 @@ done
 "$bin" grid "$work/intel.mcap" --scans 100..160 --out "$work/intel.grid.json" 2>/dev/null
 "$bin" export "$work/intel.grid.json" --format mcap --out "$work/intel.map.mcap"
 "$venv/bin/python" scripts/check_mcap.py occupancy-grid "$work/intel.map.mcap" --grid "$work/intel.grid.json"
+
+# Foreign bags: the Python writer's files in the layouts of real robots, and CARMEN logs as printed.
+mkdir "$work/foreign"
+"$venv/bin/python" scripts/foreign_bags.py "$bin" "$work/foreign"
 
 # ROS map export: re-imported as a world by our own map_server reader.
 "$bin" export "$work/office/a-000.grid.json" --format ros-map --out "$work/a.yaml"

@@ -180,10 +180,22 @@ fn every_command_on_every_bad_file() {
         assert_eq!(&read(Path::new(&bad)), bytes, "{name} was changed");
     }
 
-    // Sensor logs.
+    // Sensor logs. A log cut off after its first chunk is read up to the cut, with a warning naming the
+    // file (as `mcap recover` would); `--strict` refuses it.
     for (n, b) in variants(&good_log, true) {
         let bad = c.write(&format!("log-{n}.mcap"), &b);
-        c.fails(&bad, &["grid", "{}", "--out", &out_s], Some(&out));
+        if n == "truncated-1" || n == "truncated-half" {
+            let o = run(&["grid".into(), bad.clone(), "--out".into(), out_s.clone()]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                o.status.success() && err.contains(&format!("warning: {bad} is truncated")),
+                "{n}: {err}"
+            );
+            std::fs::remove_file(&out).unwrap_or_else(|e| panic!("{e}"));
+            c.fails(&bad, &["grid", "{}", "--strict", "--out", &out_s], Some(&out));
+        } else {
+            c.fails(&bad, &["grid", "{}", "--out", &out_s], Some(&out));
+        }
     }
 
     // Map worlds: YAML and images.

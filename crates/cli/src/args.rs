@@ -217,14 +217,27 @@ pub enum ImportCommand {
     Carmen(CarmenArgs),
 }
 
+/// The frame a CARMEN log's laser poses are in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PoseFrame {
+    /// SLAM-corrected poses: `map -> base_link`.
+    Map,
+    /// Raw odometry: `odom -> base_link`.
+    Odom,
+}
+
 /// `placelearn import carmen`.
 #[derive(Debug, Args)]
 pub struct CarmenArgs {
     /// The CARMEN log (.log or .log.gz).
     pub log: PathBuf,
-    /// Readings at or beyond this range (metres) count as no return.
-    #[arg(long, default_value_t = sensorlog::carmen::DEFAULT_MAX_RANGE_M)]
-    pub max_range: f64,
+    /// Readings at or beyond this range (metres) count as no return [default: the log's PARAM
+    /// robot_front_laser_max, else 80].
+    #[arg(long, value_parser = values::metres)]
+    pub max_range: Option<f64>,
+    /// What the laser lines' poses are [default: map if the file name says "corrected", else odom].
+    #[arg(long, value_enum)]
+    pub pose_frame: Option<PoseFrame>,
     /// Output MCAP file.
     #[arg(long)]
     pub out: PathBuf,
@@ -260,8 +273,32 @@ pub struct GridOptions {
 /// `placelearn grid`.
 #[derive(Debug, Args)]
 pub struct GridArgs {
-    /// The sensor log (MCAP, from `simulate` or `import`).
+    /// The sensor log: a ROS 2 MCAP bag (from a robot, `simulate` or `import`; zstd, lz4 or none).
     pub log: PathBuf,
+    /// The frame to build the grid in (REP 105: odom, or map) [default: odom if the log has it, else map].
+    #[arg(long)]
+    pub fixed_frame: Option<String>,
+    /// The robot's body frame [default: base_link if the log has it, else base_footprint].
+    #[arg(long)]
+    pub base_frame: Option<String>,
+    /// Where poses come from: tf (/tf and /tf_static), or odometry[:TOPIC] (nav_msgs/msg/Odometry;
+    /// TOPIC defaults to /odom).
+    #[arg(long, value_name = "tf|odometry[:TOPIC]", value_parser = values::pose_source, default_value = "tf")]
+    pub pose_source: sensorlog::bag::PoseSource,
+    /// A LaserScan or Range topic to read (repeatable) [default: every one in the log].
+    #[arg(long = "topic", value_name = "TOPIC")]
+    pub topics: Vec<String>,
+    /// How far (seconds) a scan may lie outside a transform's samples and still take the nearest one.
+    #[arg(long, value_name = "SECONDS", value_parser = values::seconds_ns,
+          default_value = "0.05")]
+    pub tf_tolerance: u64,
+    /// Skip readings beyond this range (metres), whatever the messages' range_max.
+    #[arg(long, value_parser = values::metres)]
+    pub max_range: Option<f64>,
+    /// Refuse the log instead of skipping: a truncated file, any scan without a pose, an ignored topic
+    /// or transform.
+    #[arg(long)]
+    pub strict: bool,
     /// Scans to use, as a half-open index range A..B (either end may be left out).
     #[arg(long, value_name = "A..B", value_parser = values::index_range)]
     pub scans: Option<Range<usize>>,

@@ -121,3 +121,35 @@ mod tests {
         assert!(time_range("3").is_err());
     }
 }
+
+/// `--pose-source tf`, `odometry` (topic `/odom`) or `odometry:TOPIC`.
+pub fn pose_source(text: &str) -> Result<sensorlog::bag::PoseSource, String> {
+    use sensorlog::bag::PoseSource;
+    match text.split_once(':') {
+        None if text == "tf" => Ok(PoseSource::Tf),
+        None if text == "odometry" => Ok(PoseSource::Odometry { topic: "/odom".into() }),
+        Some(("odometry", topic)) if topic.starts_with('/') && topic.len() > 1 => {
+            Ok(PoseSource::Odometry { topic: topic.to_string() })
+        }
+        Some(("odometry", topic)) => Err(format!("odometry topic '{topic}' must start with '/'")),
+        _ => Err("expected tf, odometry or odometry:TOPIC".into()),
+    }
+}
+
+/// A duration in seconds, `0` to `60`, as nanoseconds.
+pub fn seconds_ns(text: &str) -> Result<u64, String> {
+    let v: f64 = text.trim().parse().map_err(|_| format!("'{text}' is not a number of seconds"))?;
+    if !(0.0..=60.0).contains(&v) {
+        return Err(format!("{v} s must be 0 to 60 s"));
+    }
+    Ok((v * 1e9).round() as u64)
+}
+
+/// A range in metres, positive and finite.
+pub fn metres(text: &str) -> Result<f64, String> {
+    let v: f64 = text.trim().parse().map_err(|_| format!("'{text}' is not a number of metres"))?;
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("{v} m must be a positive number"));
+    }
+    Ok(v)
+}

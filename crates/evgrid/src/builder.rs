@@ -97,6 +97,32 @@ fn beams<'a>(scan: &'a Scan, frame_from_start: Pose2) -> impl Iterator<Item = Be
     })
 }
 
+/// Where the grid frame of scans starting with `first` lies in their fixed frame: at the first scan's
+/// position, with the fixed frame's heading. A grid's cell coordinates plus this are fixed-frame
+/// coordinates.
+pub fn start_in_fixed(first: &Scan) -> Pose2 {
+    Pose2::new(first.robot_in_fixed.x_m, first.robot_in_fixed.y_m, 0.0)
+}
+
+/// The reading that reaches farthest from the grid frame's origin: `(scan index, reading index, reach
+/// in metres)`, for saying which one made a grid too large.
+fn farthest_reading(
+    scans: &[Scan],
+    frame_from_start: Pose2,
+    reach: &dyn Fn(&Scan, &Beam) -> f64,
+) -> Option<(usize, usize, f64)> {
+    let mut best: Option<(usize, usize, f64)> = None;
+    for (i, s) in scans.iter().enumerate() {
+        for (j, b) in beams(s, frame_from_start).enumerate() {
+            let d = b.origin.norm() + reach(s, &b);
+            if best.is_none_or(|x| d > x.2) {
+                best = Some((i, j, d));
+            }
+        }
+    }
+    best
+}
+
 /// Builds one evidence grid from the scans of a case with `config`.
 pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
     config.validate()?;
@@ -117,7 +143,7 @@ pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
         }
     }
     // Translate so that the first scan is at the origin; keep the compass heading.
-    let frame_from_start = Pose2::new(-first.robot_in_fixed.x_m, -first.robot_in_fixed.y_m, 0.0);
+    let frame_from_start = start_in_fixed(first).inverse();
     let model = |kind: SensorKind| -> &dyn InverseSensorModel {
         match kind {
             SensorKind::Sonar => &config.sonar,
@@ -150,7 +176,21 @@ pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
             let r0 = (lo.y / cs).floor();
             let cols = ((hi.x / cs).floor() - c0 + 1.0).max(1.0);
             let rows = ((hi.y / cs).floor() - r0 + 1.0).max(1.0);
-            check_dims(rows as u64, cols as u64)?;
+            if let Err(e) = check_dims(rows as u64, cols as u64) {
+                let reach = |s: &Scan, b: &Beam| model(s.kind).reach_m(b);
+                let Some((scan, reading, reach_m)) = farthest_reading(scans, frame_from_start, &reach) else {
+                    return Err(e);
+                };
+                let s = &scans[scan];
+                return Err(GridError::ReadingTooFar {
+                    error: Box::new(e),
+                    scan,
+                    stamp_ns: s.stamp_ns,
+                    reading,
+                    range_m: s.readings[reading].range_m,
+                    reach_m,
+                });
+            }
             GridGeometry {
                 rows: rows as usize,
                 cols: cols as usize,
@@ -232,6 +272,30 @@ mod tests {
 
     fn ok<T, E: std::fmt::Display>(r: std::result::Result<T, E>) -> T {
         r.unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn a_grid_too_large_names_the_scan_and_reading_that_made_it() {
+        let scan = |stamp_ns: u64, far: bool| Scan {
+            stamp_ns,
+            robot_in_fixed: Pose2::new(3.0, 4.0, 0.0),
+            kind: SensorKind::Laser,
+            half_width_rad: 0.01,
+            min_range_m: 0.0,
+            max_range_m: 30_000.0,
+            readings: (0..3)
+                .map(|i| sensorlog::RangeReading {
+                    sensor_in_robot: Pose2::new(0.0, 0.0, i as f64),
+                    range_m: if far && i == 2 { 20_000.0 } else { 2.0 },
+                })
+                .collect(),
+        };
+        let e = build_grid(&[scan(1, false), scan(7, true)], &GridConfig::default()).err();
+        let text = e.map(|e| e.to_string()).unwrap_or_default();
+        assert!(text.contains("scan 1 (stamp 7 ns) reading 2 (range 20000.0 m)"), "{text}");
+        assert!(text.contains("exceeds the limit"), "{text}");
+        // The grid frame is the first scan's position with the fixed frame's heading.
+        assert_eq!(start_in_fixed(&scan(1, false)), Pose2::new(3.0, 4.0, 0.0));
     }
 
     #[test]

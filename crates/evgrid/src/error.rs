@@ -40,6 +40,24 @@ pub enum GridError {
         /// The limit.
         limit: u64,
     },
+    /// A grid too large because of one reading far from the rest (a garbage echo, a wrong max range).
+    #[error(
+        "{error}: scan {scan} (stamp {stamp_ns} ns) reading {reading} (range {range_m:.1} m) reaches {reach_m:.1} m from the first scan"
+    )]
+    ReadingTooFar {
+        /// The size error.
+        error: Box<GridError>,
+        /// Index of the scan among those given.
+        scan: usize,
+        /// Its stamp.
+        stamp_ns: u64,
+        /// Index of the reading within the scan.
+        reading: usize,
+        /// Its range, metres.
+        range_m: f64,
+        /// How far its evidence reaches from the grid frame's origin, metres.
+        reach_m: f64,
+    },
     /// Zero rows or columns.
     #[error("grid has no cells ({rows} x {cols})")]
     Empty {

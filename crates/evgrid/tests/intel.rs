@@ -10,7 +10,7 @@ fn intel_window_has_walls_and_free_space_where_the_robot_drove() {
     let p =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/carmen/intel-corrected.log.gz");
     let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    let log = parse_carmen(&bytes, 80.0).unwrap_or_else(|e| panic!("{e}"));
+    let log = parse_carmen(&bytes, None).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(log.scans.len(), 910);
     let window = &log.scans[100..160];
     let grid = build_grid(window, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));

@@ -213,11 +213,11 @@ pub const PIXEL_FREE: u8 = 254;
 /// Pixel value map_saver writes for an unknown cell.
 pub const PIXEL_UNKNOWN: u8 = 205;
 
-/// The YAML text of a trinary map whose lower-left pixel is at `origin_m` (yaw 0), with map_server's
+/// The YAML text of a trinary map whose lower-left pixel is at `origin_m` (rows turned by `yaw_rad`), with map_server's
 /// default thresholds; `image_name` is written as given (relative to the YAML's folder).
-pub fn map_yaml_text(image_name: &str, resolution_m: f64, origin_m: [f64; 2]) -> String {
+pub fn map_yaml_text(image_name: &str, resolution_m: f64, origin_m: [f64; 2], yaw_rad: f64) -> String {
     format!(
-        "image: {image_name}\nmode: trinary\nresolution: {resolution_m}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: {DEFAULT_OCCUPIED_THRESH}\nfree_thresh: {DEFAULT_FREE_THRESH}\n",
+        "image: {image_name}\nmode: trinary\nresolution: {resolution_m}\norigin: [{}, {}, {yaw_rad:?}]\nnegate: 0\noccupied_thresh: {DEFAULT_OCCUPIED_THRESH}\nfree_thresh: {DEFAULT_FREE_THRESH}\n",
         origin_m[0], origin_m[1]
     )
 }
@@ -283,7 +283,7 @@ mod tests {
         let back =
             read_grey_image(&write_pgm(&img, "test"), Path::new("t.pgm")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((back.width, back.height, back.pixels), (3, 2, img.pixels));
-        let yaml = MapYaml::parse(&map_yaml_text("t.pgm", 0.05, [-1.5, 2.0]), Path::new("t.yaml"))
+        let yaml = MapYaml::parse(&map_yaml_text("t.pgm", 0.05, [-1.5, 2.0], 0.0), Path::new("t.yaml"))
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(yaml.image, PathBuf::from("t.pgm"));
         assert_eq!((yaml.resolution_m, yaml.origin), (0.05, [-1.5, 2.0, 0.0]));

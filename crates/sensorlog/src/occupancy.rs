@@ -27,8 +27,10 @@ pub struct OccupancyGrid {
     pub width: u32,
     /// Rows.
     pub height: u32,
-    /// Position of the lower-left corner of cell (0, 0) in `frame_id`, metres (orientation identity).
+    /// Position of the lower-left corner of cell (0, 0) in `frame_id`, metres.
     pub origin_m: [f64; 2],
+    /// Heading of the grid's rows in `frame_id`, radians (about z, around `origin_m`).
+    pub origin_yaw_rad: f64,
     /// Row-major cells.
     pub data: Vec<i8>,
 }
@@ -42,7 +44,8 @@ impl OccupancyGrid {
         w.f32(self.resolution_m);
         w.u32(self.width);
         w.u32(self.height);
-        for v in [self.origin_m[0], self.origin_m[1], 0.0, 0.0, 0.0, 0.0, 1.0] {
+        let (qz, qw) = ((self.origin_yaw_rad * 0.5).sin(), (self.origin_yaw_rad * 0.5).cos());
+        for v in [self.origin_m[0], self.origin_m[1], 0.0, 0.0, 0.0, qz, qw] {
             w.f64(v);
         }
         let data: Vec<u8> = self.data.iter().map(|&v| v as u8).collect();
@@ -82,6 +85,7 @@ mod tests {
             width: 3,
             height: 2,
             origin_m: [-0.2, 0.3],
+            origin_yaw_rad: 0.0,
             data: vec![-1, 10, 90, 30, 70, -1],
         }
     }

@@ -51,6 +51,13 @@ pub struct Provenance {
     /// Stamp of the grid's first scan, nanoseconds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub first_scan_stamp_ns: Option<u64>,
+    /// The frame a grid from a recorded log was built in (`odom` or `map`; a simulated case's is `odom`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fixed_frame: Option<String>,
+    /// Where the grid's frame (its first scan's position, the fixed frame's heading) lies in the fixed
+    /// frame; absent for a simulated case, whose grid frame is `odom` itself.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_in_fixed: Option<Pose2>,
     /// The file an imported log was converted from.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub source: Option<String>,
@@ -66,7 +73,8 @@ pub struct Provenance {
 }
 
 /// Keys of the metadata record that are strings, stored as they are rather than as JSON.
-const STRING_KEYS: [&str; 6] = ["world", "place", "source_log", "source_grid", "source", "source_format"];
+const STRING_KEYS: [&str; 7] =
+    ["world", "place", "source_log", "source_grid", "fixed_frame", "source", "source_format"];
 /// Keys that belong to a format's own header, never to provenance.
 const RESERVED_KEYS: [&str; 2] = ["format", "version"];
 
@@ -85,6 +93,8 @@ impl Default for Provenance {
             source_grid: None,
             scans: None,
             first_scan_stamp_ns: None,
+            fixed_frame: None,
+            start_in_fixed: None,
             source: None,
             source_format: None,
             max_range_m: None,

@@ -17,8 +17,9 @@ fn intel_log_imports_with_its_910_scans() {
     assert!(log.scans.iter().all(|s| s.readings.len() == 180));
     // No PARAM gives the Intel log's max range; its no-return value is 81.83.
     assert_eq!(log.max_range_m, sensorlog::carmen::DEFAULT_MAX_RANGE_M);
-    let bytes = write_log_with_odometry(&log.scans, &log.odometry, &Default::default(), &LogOptions::default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let bytes =
+        write_log_with_odometry(&log.scans, &log.odometry, &Default::default(), &LogOptions::default())
+            .unwrap_or_else(|e| panic!("{e}"));
     let back = read_log(&bytes).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(back.scans.len(), 910);
     for (a, b) in back.scans.iter().zip(&log.scans) {

@@ -19,7 +19,7 @@ pub fn run(a: ExportArgs) -> Result<()> {
             let pgm_path = a.out.with_extension("pgm");
             let name = pgm_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
             let (lo, hi) = placelib::LPS_THRESHOLDS;
-            let (yaml, pgm) = evgrid::export::ros_map(&grid, &name, lo, hi);
+            let (yaml, pgm) = evgrid::export::ros_map(&grid, &provenance, &name, lo, hi);
             write_atomic(&pgm_path, &pgm)?;
             write_atomic(&a.out, yaml.as_bytes())?;
         }

@@ -1,31 +1,57 @@
 //! `placelearn import`.
 
-use crate::args::ImportCommand;
+use crate::args::{ImportCommand, PoseFrame};
 use crate::fsio::{check_parent, write_atomic};
 use anyhow::{Context, Result};
+use sensorlog::bag::LogOptions;
+use sensorlog::carmen::MaxRangeSource;
 use sensorlog::Provenance;
 
 pub fn run(cmd: ImportCommand) -> Result<()> {
     match cmd {
         ImportCommand::Carmen(a) => {
             check_parent(&a.out)?;
-            let bytes = std::fs::read(&a.log).with_context(|| format!("reading {}", a.log.display()))?;
+            let path = a.log.display().to_string();
+            let bytes = std::fs::read(&a.log).with_context(|| format!("reading {path}"))?;
             let log = sensorlog::carmen::parse_carmen(&bytes, a.max_range)
-                .with_context(|| format!("reading CARMEN log {}", a.log.display()))?;
+                .with_context(|| format!("reading CARMEN log {path}"))?;
+            let corrected = a.log.file_name().is_some_and(|n| n.to_string_lossy().contains("corrected"));
+            let frame = match a.pose_frame {
+                Some(PoseFrame::Map) => "map",
+                Some(PoseFrame::Odom) => "odom",
+                None if corrected => "map",
+                None => "odom",
+            };
             let provenance = Provenance {
-                source: Some(a.log.display().to_string()),
+                source: Some(path.clone()),
                 source_format: Some("carmen".into()),
-                max_range_m: Some(a.max_range),
+                max_range_m: Some(log.max_range_m),
+                fixed_frame: Some(frame.into()),
                 ..Provenance::new()
             };
-            let out = sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, &provenance)
-                .context("encoding MCAP log")?;
+            let options = LogOptions { fixed_frame: frame.into(), ..LogOptions::default() };
+            let out =
+                sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, &provenance, &options)
+                    .context("encoding MCAP log")?;
+            if log.restamped > 0 {
+                eprintln!(
+                    "warning: {path}: {} lines' times did not increase (printed with too few digits, or \
+                     jumping back): spread evenly in file order; each scan keeps its own pose",
+                    log.restamped
+                );
+            }
+            let max_from = match log.max_range_source {
+                MaxRangeSource::Caller => "--max-range",
+                MaxRangeSource::Param => "the log's PARAM",
+                MaxRangeSource::Default => "the default; the log has no PARAM robot_front_laser_max",
+            };
             write_atomic(&a.out, &out)?;
             eprintln!(
-                "imported {} scans and {} odometry poses to {}",
+                "imported {} scans ({frame} -> base_link) and {} odometry poses to {}; no return at {} m ({max_from})",
                 log.scans.len(),
                 log.odometry.len(),
-                a.out.display()
+                a.out.display(),
+                log.max_range_m
             );
             Ok(())
         }

@@ -288,6 +288,8 @@ struct Collected {
     /// LaserScan and Range topics of the file, with their schema.
     sensor_topics: BTreeMap<String, String>,
     odometry_topic_seen: bool,
+    /// Topics of `nav_msgs/msg/Odometry` (for a hint when the transforms give no pose).
+    odometry_topics: Vec<String>,
 }
 
 fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<Collected> {
@@ -299,6 +301,7 @@ fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<
         report: ReadReport::default(),
         sensor_topics: BTreeMap::new(),
         odometry_topic_seen: false,
+        odometry_topics: Vec::new(),
     };
     let mut fixed_distance: BTreeMap<String, f64> = BTreeMap::new();
     let mut bad_transforms: BTreeMap<String, (u64, String)> = BTreeMap::new();
@@ -323,6 +326,9 @@ fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<
                 let schema = schemas.get(&ch.schema_id).cloned().unwrap_or_default();
                 if schema == LASER_SCAN || schema == RANGE {
                     c.sensor_topics.insert(ch.topic.clone(), schema.clone());
+                }
+                if schema == ODOMETRY {
+                    c.odometry_topics.push(ch.topic.clone());
                 }
                 if odom_topic == Some(ch.topic.as_str()) {
                     if schema != ODOMETRY {
@@ -659,8 +665,14 @@ pub fn read_log_stream(
             format!("no usable LaserScan or Range messages on {}", topics.join(", "))
         }));
     }
-    let fixed = pick_frame(&tf, &options.fixed_frame, ["odom", "map"], "fixed")?;
-    let base = pick_frame(&tf, &options.base_frame, ["base_link", "base_footprint"], "base")?;
+    let hint = |e: LogError| match (e, &options.pose_source, c.odometry_topics.first()) {
+        (LogError::Log(m), PoseSource::Tf, Some(topic)) => LogError::Log(format!(
+            "{m}; the log has {ODOMETRY} on {topic}: try --pose-source odometry:{topic}"
+        )),
+        (e, ..) => e,
+    };
+    let fixed = pick_frame(&tf, &options.fixed_frame, ["odom", "map"], "fixed").map_err(hint)?;
+    let base = pick_frame(&tf, &options.base_frame, ["base_link", "base_footprint"], "base").map_err(hint)?;
     report.fixed_frame = fixed.clone();
     report.base_frame = base.clone();
     let cap = options.max_range_m.unwrap_or(f64::INFINITY);
