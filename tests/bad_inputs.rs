@@ -185,13 +185,16 @@ fn every_command_on_every_bad_file() {
     for (n, b) in variants(&good_log, true) {
         let bad = c.write(&format!("log-{n}.mcap"), &b);
         if n == "truncated-1" || n == "truncated-half" {
+            // Read up to the cut with a warning, or (nothing complete before it) refused saying so.
             let o = run(&["grid".into(), bad.clone(), "--out".into(), out_s.clone()]);
             let err = String::from_utf8_lossy(&o.stderr);
-            assert!(
-                o.status.success() && err.contains(&format!("warning: {bad} is truncated")),
-                "{n}: {err}"
-            );
-            std::fs::remove_file(&out).unwrap_or_else(|e| panic!("{e}"));
+            if o.status.success() {
+                assert!(err.contains(&format!("warning: {bad} is truncated")), "{n}: {err}");
+                std::fs::remove_file(&out).unwrap_or_else(|e| panic!("{e}"));
+            } else {
+                assert!(err.contains("truncated") && err.trim_end().lines().count() == 1, "{n}: {err}");
+                assert!(!out.exists(), "{n}: refused but wrote {}", out.display());
+            }
             c.fails(&bad, &["grid", "{}", "--strict", "--out", &out_s], Some(&out));
         } else {
             c.fails(&bad, &["grid", "{}", "--out", &out_s], Some(&out));

@@ -231,6 +231,19 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
     fails(&["grid", "missing.mcap", "--scans", "a..5", "--out", &never], &["--scans", "'a'"]);
     fails(&["grid", "missing.mcap", "--fixed", "0,0,1.5,2", "--out", &never], &["--fixed", "whole numbers"]);
     fails(&["match", &never, &never, "--rotate", "5"], &["--rotate", "2 comma-separated"]);
+    fails(
+        &["grid", "missing.mcap", "--pose-source", "gps", "--out", &never],
+        &["--pose-source", "odometry:TOPIC"],
+    );
+    fails(
+        &["grid", "missing.mcap", "--tf-tolerance", "-1", "--out", &never],
+        &["--tf-tolerance", "0 to 60 s"],
+    );
+    fails(&["grid", "missing.mcap", "--max-range", "0", "--out", &never], &["--max-range", "positive"]);
+    fails(
+        &["import", "carmen", "x.log", "--pose-frame", "world", "--out", &never],
+        &["--pose-frame", "world"],
+    );
     // A render into a folder that does not exist.
     fails(
         &["render", "plan", "--out", &dir.path().join("no/such/dir/p.png").to_string_lossy()],
@@ -328,6 +341,16 @@ fn carmen_import_and_windowed_grids() {
     let (grid, provenance) = grid_file(&g);
     assert_eq!(grid.cell_size_m(), 0.2);
     assert_eq!(provenance.source_format.as_deref(), Some("carmen"));
+    // Corrected poses are map poses; the grid frame starts at the window's first scan.
+    assert_eq!(provenance.fixed_frame.as_deref(), Some("map"));
+    let first =
+        sensorlog::bag::read_log(&read(&mcap)).unwrap_or_else(|e| panic!("{e}")).scans[0].robot_in_fixed;
+    assert_eq!(provenance.start_in_fixed, Some(sensorlog::Pose2::new(first.x_m, first.y_m, 0.0)));
+    // Asked for a frame the log does not have: one line naming it and the frames there are.
+    fails(
+        &["grid", &mcap.to_string_lossy(), "--fixed-frame", "odom", "--out", &g.to_string_lossy()],
+        &["fixed frame 'odom' is not in the log's transforms (frames: base_link, laser, map)"],
+    );
     let n = provenance.scans.unwrap_or(0);
     assert!(n > 0 && n < 910, "{n} scans in the first 30 s");
     fails(

@@ -289,7 +289,7 @@ pub struct GridArgs {
     #[arg(long = "topic", value_name = "TOPIC")]
     pub topics: Vec<String>,
     /// How far (seconds) a scan may lie outside a transform's samples and still take the nearest one.
-    #[arg(long, value_name = "SECONDS", value_parser = values::seconds_ns,
+    #[arg(long, value_name = "SECONDS", value_parser = values::seconds_ns, allow_hyphen_values = true,
           default_value = "0.05")]
     pub tf_tolerance: u64,
     /// Skip readings beyond this range (metres), whatever the messages' range_max.

@@ -97,31 +97,6 @@ pub fn time_range(text: &str) -> Result<Range<f64>, String> {
     Ok(r)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn values_parse_and_say_what_is_wrong() {
-        assert_eq!(clamp("-2,3.5"), Ok(ClampArg(Clamp { min: -2.0, max: 3.5 })));
-        assert_eq!(clamp("none"), Ok(ClampArg(Clamp::NONE)));
-        assert_eq!(ClampArg(Clamp::default()).to_string(), "-2,3.5");
-        assert_eq!(clamp(&ClampArg(Clamp::NONE).to_string()), Ok(ClampArg(Clamp::NONE)));
-        assert!(clamp("1,2,3").is_err_and(|e| e.contains("found 3")));
-        assert_eq!(
-            fixed_extent("-1,2,10,20"),
-            Ok(Extent::Fixed { origin_m: [-1.0, 2.0], rows: 10, cols: 20 })
-        );
-        assert!(fixed_extent("0,0,1.5,2").is_err_and(|e| e.contains("whole")));
-        assert_eq!(rotation("6,2"), Ok(RotationSearch { max_deg: 6.0, step_deg: 2.0 }));
-        assert_eq!(index_range("5.."), Ok(Range { start: Some(5), end: None }));
-        assert!(index_range("x..3").is_err_and(|e| e.contains("'x'")));
-        let t = time_range("..30").unwrap_or_else(|e| panic!("{e}"));
-        assert!(t.contains(0.0) && t.contains(29.9) && !t.contains(30.0));
-        assert!(time_range("3").is_err());
-    }
-}
-
 /// `--pose-source tf`, `odometry` (topic `/odom`) or `odometry:TOPIC`.
 pub fn pose_source(text: &str) -> Result<sensorlog::bag::PoseSource, String> {
     use sensorlog::bag::PoseSource;
@@ -152,4 +127,45 @@ pub fn metres(text: &str) -> Result<f64, String> {
         return Err(format!("{v} m must be a positive number"));
     }
     Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_parse_and_say_what_is_wrong() {
+        assert_eq!(clamp("-2,3.5"), Ok(ClampArg(Clamp { min: -2.0, max: 3.5 })));
+        assert_eq!(clamp("none"), Ok(ClampArg(Clamp::NONE)));
+        assert_eq!(ClampArg(Clamp::default()).to_string(), "-2,3.5");
+        assert_eq!(clamp(&ClampArg(Clamp::NONE).to_string()), Ok(ClampArg(Clamp::NONE)));
+        assert!(clamp("1,2,3").is_err_and(|e| e.contains("found 3")));
+        assert_eq!(
+            fixed_extent("-1,2,10,20"),
+            Ok(Extent::Fixed { origin_m: [-1.0, 2.0], rows: 10, cols: 20 })
+        );
+        assert!(fixed_extent("0,0,1.5,2").is_err_and(|e| e.contains("whole")));
+        assert_eq!(rotation("6,2"), Ok(RotationSearch { max_deg: 6.0, step_deg: 2.0 }));
+        assert_eq!(index_range("5.."), Ok(Range { start: Some(5), end: None }));
+        assert!(index_range("x..3").is_err_and(|e| e.contains("'x'")));
+        let t = time_range("..30").unwrap_or_else(|e| panic!("{e}"));
+        assert!(t.contains(0.0) && t.contains(29.9) && !t.contains(30.0));
+        assert!(time_range("3").is_err());
+    }
+
+    #[test]
+    fn pose_sources_topics_and_durations() {
+        use sensorlog::bag::PoseSource;
+        assert_eq!(pose_source("tf"), Ok(PoseSource::Tf));
+        assert_eq!(pose_source("odometry"), Ok(PoseSource::Odometry { topic: "/odom".into() }));
+        assert_eq!(
+            pose_source("odometry:/wheel/odom"),
+            Ok(PoseSource::Odometry { topic: "/wheel/odom".into() })
+        );
+        assert!(pose_source("odometry:odom").is_err_and(|e| e.contains("start with '/'")));
+        assert!(pose_source("gps").is_err());
+        assert_eq!(seconds_ns("0.05"), Ok(50_000_000));
+        assert!(seconds_ns("-1").is_err() && seconds_ns("61").is_err() && seconds_ns("x").is_err());
+        assert!(metres("0").is_err() && metres("inf").is_err() && metres("30") == Ok(30.0));
+    }
 }

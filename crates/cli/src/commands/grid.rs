@@ -37,13 +37,6 @@ pub fn run(a: GridArgs) -> Result<()> {
         index += 1;
     })
     .with_context(|| format!("reading log {path}"))?;
-    if let Some(cut) = &report.truncated {
-        eprintln!("warning: {path} is truncated: {cut}");
-    }
-    for note in &report.notes {
-        eprintln!("warning: {path}: {note}");
-    }
-    eprintln!("{path}: {}", report.summary());
     if selected.is_empty() {
         bail!("no scans of {path} ({index} in all) fall in the chosen range");
     }
@@ -58,6 +51,14 @@ pub fn run(a: GridArgs) -> Result<()> {
         ..log_provenance
     };
     write_grid(&a.out, &grid, &provenance)?;
+    // What was skipped, once the grid is written (a failure is one error line).
+    if let Some(cut) = &report.truncated {
+        eprintln!("warning: {path} is truncated: {cut}");
+    }
+    for note in &report.notes {
+        eprintln!("warning: {path}: {note}");
+    }
+    eprintln!("{path}: {}", report.summary());
     eprintln!(
         "wrote {} x {} grid from {} scans to {}",
         grid.rows(),

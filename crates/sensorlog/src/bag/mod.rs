@@ -49,23 +49,25 @@ pub fn create_writer<W: Write + Seek>(
     version: &str,
     metadata: BTreeMap<String, String>,
 ) -> Result<mcap::Writer<W>> {
-    create_writer_chunked(out, format, version, metadata, None)
+    create_writer_chunked(out, format, version, metadata, None, None)
 }
 
-/// [`create_writer`] with chunks of about `chunk_size` bytes (`None`: the mcap crate's default).
+/// [`create_writer`] with chunks of about `chunk_size` bytes (`None`: the mcap crate's default),
+/// compressed with `compression`.
 pub fn create_writer_chunked<W: Write + Seek>(
     out: W,
     format: &str,
     version: &str,
     metadata: BTreeMap<String, String>,
     chunk_size: Option<u64>,
+    compression: Option<mcap::Compression>,
 ) -> Result<mcap::Writer<W>> {
     let mut options = mcap::WriteOptions::new();
     if let Some(size) = chunk_size {
         options = options.chunk_size(Some(size));
     }
     let mut mcap = options
-        .compression(None)
+        .compression(compression)
         .profile("ros2")
         .library(concat!("placelearn ", env!("CARGO_PKG_VERSION")))
         .create(out)?;

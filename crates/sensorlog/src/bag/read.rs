@@ -243,10 +243,16 @@ struct ChannelInfo {
     count: u64,
 }
 
-/// Feeds a stream to a sans-io reader, calling `on_record` for each record it yields. Returns whether
-/// the stream ended in the middle of a record (truncated), with the bytes read when it did.
+/// Largest record (a decompressed chunk) read, bytes: rosbag2 writes chunks of under 1 MiB, other
+/// recorders a few MiB; a corrupt chunk header cannot make the reader allocate more.
+pub const MAX_RECORD_BYTES: usize = 256 << 20;
+
+/// Feeds a stream of `len` bytes to a sans-io reader, calling `on_record` for each record it yields.
+/// Returns whether the stream ended in the middle of a record (truncated), with the bytes read when it
+/// did; a record that would run past the end is not read (nor allocated for).
 fn feed(
     mut src: impl Read,
+    len: u64,
     options: LinearReaderOptions,
     mut on_record: impl FnMut(u8, &[u8]) -> Result<()>,
 ) -> Result<Option<u64>> {
@@ -254,6 +260,12 @@ fn feed(
     let mut offset = 0u64;
     while let Some(event) = reader.next_event() {
         match event {
+            Ok(LinearReadEvent::ReadRequest(need)) if offset.saturating_add(need as u64) > len => {
+                if offset <= 8 {
+                    return Err(mcap::McapError::UnexpectedEof.into());
+                }
+                return Ok(Some(offset));
+            }
             Ok(LinearReadEvent::ReadRequest(need)) => {
                 let buf = reader.insert(need);
                 let mut filled = 0;
@@ -292,7 +304,7 @@ struct Collected {
     odometry_topics: Vec<String>,
 }
 
-fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<Collected> {
+fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Collected> {
     let mut c = Collected {
         metadata: BTreeMap::new(),
         transforms: Vec::new(),
@@ -316,8 +328,8 @@ fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<
         .with_prevalidate_chunk_crcs(true)
         .with_validate_chunk_crcs(true)
         .with_validate_data_section_crc(true)
-        .with_record_length_limit(limit);
-    let truncated = feed(src, opts, |opcode, data| {
+        .with_record_length_limit(MAX_RECORD_BYTES);
+    let truncated = feed(src, len, opts, |opcode, data| {
         match mcap::parse_record(opcode, data)? {
             Record::Schema { header, .. } => {
                 schemas.insert(header.id, header.name);
@@ -460,11 +472,7 @@ fn read_messages(src: impl Read, limit: usize, options: &ReadOptions) -> Result<
                     _ => {}
                 }
             }
-            Record::Metadata(m) => {
-                if m.name == METADATA_NAME {
-                    c.metadata = m.metadata;
-                }
-            }
+            Record::Metadata(m) if m.name == METADATA_NAME => c.metadata = m.metadata,
             _ => {}
         }
         Ok(())
@@ -622,8 +630,7 @@ pub fn read_log_stream(
     options: &ReadOptions,
     mut on_scan: impl FnMut(Scan),
 ) -> Result<(Provenance, ReadReport)> {
-    let limit = usize::try_from(len).unwrap_or(usize::MAX);
-    let c = read_messages(src, limit, options)?;
+    let c = read_messages(src, len, options)?;
     let mut report = c.report;
     let mut tf = TransformBuffer::new(options.tolerance_ns, options.max_gap_ns);
     let odom_children: Vec<&str> = c.odometry.iter().map(|o| o.1.as_str()).collect();
@@ -659,11 +666,15 @@ pub fn read_log_stream(
     }
     if c.scans.is_empty() {
         let topics: Vec<&str> = c.sensor_topics.keys().map(String::as_str).collect();
-        return Err(LogError::Log(if topics.is_empty() {
+        let mut why = if topics.is_empty() {
             "no LaserScan or Range topics in the log".to_string()
         } else {
             format!("no usable LaserScan or Range messages on {}", topics.join(", "))
-        }));
+        };
+        if let Some(cut) = &report.truncated {
+            why += &format!(" (truncated: {cut})");
+        }
+        return Err(LogError::Log(why));
     }
     let hint = |e: LogError| match (e, &options.pose_source, c.odometry_topics.first()) {
         (LogError::Log(m), PoseSource::Tf, Some(topic)) => LogError::Log(format!(

@@ -149,3 +149,27 @@ fn transforms_read_as_planar_poses_and_a_zero_quaternion_is_refused() {
     let e = planar([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).err().unwrap_or_default();
     assert!(e.contains("not finite"), "{e}");
 }
+
+#[test]
+fn compressed_chunks_larger_than_the_file_read_back() {
+    // Constant readings compress one chunk (the whole log) into a file smaller than the chunk.
+    let scans: Vec<Scan> = ring_scans(3000)
+        .into_iter()
+        .map(|mut s| {
+            s.robot_in_fixed = Pose2::default();
+            s.readings.iter_mut().for_each(|r| r.range_m = 1.0);
+            s
+        })
+        .collect();
+    let one_chunk = LogOptions { chunk_size: Some(64 << 20), ..LogOptions::default() };
+    let plain = write_log_with_odometry(&scans, &[], &Provenance::new(), &one_chunk)
+        .unwrap_or_else(|e| panic!("{e}"));
+    for compression in [mcap::Compression::Zstd, mcap::Compression::Lz4] {
+        let options = LogOptions { compression: Some(compression), ..one_chunk.clone() };
+        let bytes = write_log_with_odometry(&scans, &[], &Provenance::new(), &options)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(bytes.len() * 3 / 2 < plain.len(), "{} bytes, {} uncompressed", bytes.len(), plain.len());
+        let log = read_log(&bytes).unwrap_or_else(|e| panic!("{compression:?}: {e}"));
+        assert_eq!(log.scans.len(), 3000);
+    }
+}

@@ -33,17 +33,19 @@ fn tf_message(stamp_ns: u64, transforms: &[(&str, &str, Pose2)]) -> Vec<u8> {
 }
 
 /// How a log is laid out.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub struct LogOptions {
     /// The frame the scans' poses are given in (`odom`; `map` for SLAM-corrected poses).
     pub fixed_frame: String,
     /// Chunk size, bytes (`None`: the mcap crate's default).
     pub chunk_size: Option<u64>,
+    /// Chunk compression (`None`: uncompressed, what placelearn writes).
+    pub compression: Option<mcap::Compression>,
 }
 
 impl Default for LogOptions {
     fn default() -> Self {
-        Self { fixed_frame: ODOM.to_string(), chunk_size: None }
+        Self { fixed_frame: ODOM.to_string(), chunk_size: None, compression: None }
     }
 }
 
@@ -82,6 +84,7 @@ impl<W: Write + Seek> LogWriter<W> {
             LOG_VERSION,
             provenance.to_metadata(),
             options.chunk_size,
+            options.compression,
         )?;
         let tf_schema =
             mcap.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", cdr::tf_message_schema().as_bytes())?;
