@@ -12,6 +12,7 @@ use crate::model::{Beam, InverseSensorModel, LaserBeamModel, SonarConeModel};
 use crate::prob::Clamp;
 use sensorlog::{Pose2, Scan, SensorKind, Vec2};
 use serde::{Deserialize, Serialize};
+use std::borrow::Borrow;
 
 /// Which cells a grid covers.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,13 +107,14 @@ pub fn start_in_fixed(first: &Scan) -> Pose2 {
 
 /// The reading that reaches farthest from the grid frame's origin: `(scan index, reading index, reach
 /// in metres)`, for saying which one made a grid too large.
-fn farthest_reading(
-    scans: &[Scan],
+fn farthest_reading<S: Borrow<Scan>>(
+    scans: impl Iterator<Item = S>,
     frame_from_start: Pose2,
     reach: &dyn Fn(&Scan, &Beam) -> f64,
 ) -> Option<(usize, usize, f64)> {
     let mut best: Option<(usize, usize, f64)> = None;
-    for (i, s) in scans.iter().enumerate() {
+    for (i, s) in scans.enumerate() {
+        let s = s.borrow();
         for (j, b) in beams(s, frame_from_start).enumerate() {
             let d = b.origin.norm() + reach(s, &b);
             if best.is_none_or(|x| d > x.2) {
@@ -125,9 +127,22 @@ fn farthest_reading(
 
 /// Builds one evidence grid from the scans of a case with `config`.
 pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
+    build_grid_from(|| scans.iter(), config)
+}
+
+/// [`build_grid`] from scans made on demand: `scans()` is called a few times (to check them, to size the
+/// grid, to fuse them) and must yield the same scans each time. A long log's scans need not all be held
+/// at once; the grid is the same as [`build_grid`]'s of the same scans.
+pub fn build_grid_from<I, S>(scans: impl Fn() -> I, config: &GridConfig) -> Result<EvidenceGrid>
+where
+    I: Iterator<Item = S>,
+    S: Borrow<Scan>,
+{
     config.validate()?;
-    let first = scans.first().ok_or(GridError::NoScans)?;
-    for s in scans {
+    let first = scans().next().ok_or(GridError::NoScans)?;
+    let first = first.borrow();
+    for s in scans() {
+        let s = s.borrow();
         let ok = [
             s.robot_in_fixed.x_m,
             s.robot_in_fixed.y_m,
@@ -157,7 +172,8 @@ pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
         }
         Extent::Touched => {
             let (mut lo, mut hi) = (Vec2::new(f64::MAX, f64::MAX), Vec2::new(f64::MIN, f64::MIN));
-            for s in scans {
+            for s in scans() {
+                let s = s.borrow();
                 let m = model(s.kind);
                 for b in beams(s, frame_from_start) {
                     let reach = m.reach_m(&b);
@@ -178,12 +194,18 @@ pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
             let rows = ((hi.y / cs).floor() - r0 + 1.0).max(1.0);
             if let Err(e) = check_dims(rows as u64, cols as u64) {
                 let reach = |s: &Scan, b: &Beam| model(s.kind).reach_m(b);
-                let Some((scan, reading, reach_m)) = farthest_reading(scans, frame_from_start, &reach) else {
+                let Some((scan, reading, reach_m)) = farthest_reading(scans(), frame_from_start, &reach)
+                else {
                     return Err(e);
                 };
-                let s = &scans[scan];
+                let s = scans().nth(scan).ok_or(e)?;
+                let s = s.borrow();
                 return Err(GridError::ReadingTooFar {
-                    error: Box::new(e),
+                    error: Box::new(GridError::TooLarge {
+                        rows: rows as u64,
+                        cols: cols as u64,
+                        limit: crate::MAX_CELLS,
+                    }),
                     scan,
                     stamp_ns: s.stamp_ns,
                     reading,
@@ -203,7 +225,8 @@ pub fn build_grid(scans: &[Scan], config: &GridConfig) -> Result<EvidenceGrid> {
     let mut acc = vec![0i64; geometry.len()];
     let mut touched = vec![false; geometry.len()];
     let cols = geometry.cols;
-    for s in scans {
+    for s in scans() {
+        let s = s.borrow();
         let m = model(s.kind);
         for b in beams(s, frame_from_start) {
             m.evidence(&b, &geometry, &mut |r, c, l| {

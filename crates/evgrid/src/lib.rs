@@ -38,7 +38,7 @@ pub mod io;
 mod model;
 mod prob;
 
-pub use builder::{build_grid, start_in_fixed, Extent, GridConfig};
+pub use builder::{build_grid, build_grid_from, start_in_fixed, Extent, GridConfig};
 pub use error::{GridError, Result};
 pub use grid::{check_dims, EvidenceGrid, GridGeometry, MAX_CELLS};
 pub use model::{Beam, InverseSensorModel, LaserBeamModel, SonarConeModel};

@@ -10,8 +10,9 @@
 //!
 //! Each laser line's pose is its own: poses are never looked up by time. Times are only kept in order:
 //! logs print them with `%g` (six significant digits, so hundreds of lines share one time) or let them
-//! jump back, so where the file's times do not increase they are spread evenly, in file order, between
-//! the distinct times around them, and [`CarmenLog::restamped`] says how many lines that touched.
+//! jump back, so where the times of the laser lines (or of the odometry lines) do not increase they are
+//! spread evenly, in file order, between the distinct times around them, and
+//! [`CarmenLog::restamped_scans`] says how many laser lines that touched.
 
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
@@ -52,8 +53,11 @@ pub struct CarmenLog {
     pub max_range_m: f64,
     /// Where it came from.
     pub max_range_source: MaxRangeSource,
-    /// Laser and odometry lines whose time did not increase and was spread (0 in a well-kept log).
-    pub restamped: usize,
+    /// Laser lines whose time did not increase over the laser line before and was spread (0 in a
+    /// well-kept log).
+    pub restamped_scans: usize,
+    /// Odometry lines likewise (FR079 follows each scan with an `ODOM` line at time 0).
+    pub restamped_odometry: usize,
 }
 
 fn err(line: usize, reason: impl Into<String>) -> LogError {
@@ -148,8 +152,6 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
     };
     let mut scans = Vec::new();
     let mut odometry = Vec::new();
-    // Which of the two lists each time belongs to, in file order.
-    let mut order: Vec<(bool, u64)> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let ln = i + 1;
         let mut f = line.split_ascii_whitespace();
@@ -193,7 +195,6 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
                 }
                 let pose = Pose2::new(num(1 + n, "x")?, num(2 + n, "y")?, num(3 + n, "theta")?);
                 let t = stamp(num(7 + n, "timestamp")?, ln)?;
-                order.push((true, t));
                 scans.push(Scan {
                     stamp_ns: t,
                     robot_in_fixed: pose,
@@ -207,7 +208,6 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
             Some("ODOM") => {
                 let pose = Pose2::new(num(0, "x")?, num(1, "y")?, num(2, "theta")?);
                 let t = stamp(num(6, "timestamp")?, ln)?;
-                order.push((false, t));
                 odometry.push((t, pose));
             }
             _ => {}
@@ -216,19 +216,18 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
     if scans.is_empty() {
         return Err(err(0, "no FLASER or RLASER lines: not a CARMEN laser log"));
     }
-    let mut times: Vec<u64> = order.iter().map(|o| o.1).collect();
-    let restamped = spread_times(&mut times);
-    let (mut si, mut oi) = (0, 0);
-    for ((is_scan, _), t) in order.iter().zip(times) {
-        if *is_scan {
-            scans[si].stamp_ns = t;
-            si += 1;
-        } else {
-            odometry[oi].0 = t;
-            oi += 1;
-        }
+    // Each stream on its own: an ODOM line may share its laser line's time.
+    let mut times: Vec<u64> = scans.iter().map(|s| s.stamp_ns).collect();
+    let restamped_scans = spread_times(&mut times);
+    for (s, t) in scans.iter_mut().zip(times) {
+        s.stamp_ns = t;
     }
-    Ok(CarmenLog { scans, odometry, max_range_m, max_range_source, restamped })
+    let mut times: Vec<u64> = odometry.iter().map(|o| o.0).collect();
+    let restamped_odometry = spread_times(&mut times);
+    for (o, t) in odometry.iter_mut().zip(times) {
+        o.0 = t;
+    }
+    Ok(CarmenLog { scans, odometry, max_range_m, max_range_source, restamped_scans, restamped_odometry })
 }
 
 #[cfg(test)]
@@ -303,7 +302,7 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
         let text =
             format!("{}{}{}ODOM 9 0 0 0 0 0 1.13487e+09 h 1.13487e+09\n", line(1.0), line(2.0), line(3.0));
         let log = parse_carmen(text.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(log.restamped, 2);
+        assert_eq!((log.restamped_scans, log.restamped_odometry), (2, 0));
         let xs: Vec<f64> = log.scans.iter().map(|s| s.robot_in_fixed.x_m).collect();
         assert_eq!(xs, [1.0, 2.0, 3.0]);
         assert!(log.scans.windows(2).all(|w| w[0].stamp_ns < w[1].stamp_ns));

@@ -226,6 +226,18 @@ impl TransformBuffer {
         Some(latest)
     }
 
+    /// Whether every edge between `target` and `source` is static (so a lookup between them is the same
+    /// at every time). False when they are not connected.
+    pub fn is_static_between(&self, target: &str, source: &str) -> bool {
+        let (up_t, up_s) = (self.chain(target), self.chain(source));
+        let Some(common) = up_s.iter().position(|f| up_t.contains(f)) else { return false };
+        let t_links = up_t.iter().position(|f| *f == up_s[common]).unwrap_or(0);
+        up_s[..common]
+            .iter()
+            .chain(&up_t[..t_links])
+            .all(|c| matches!(self.edges.get(*c).map(|e| &e.samples), Some(Samples::Static(_))))
+    }
+
     /// `parent_from_child` of the edge above `child` at `stamp_ns`.
     fn edge_at(&self, child: &str, e: &Edge, stamp_ns: u64) -> Result<Isometry3<f64>> {
         let v = match &e.samples {
@@ -352,6 +364,8 @@ mod tests {
         let s = ok(tf.lookup("laser", "sonar", 10));
         assert!((s.translation.vector - Vector3::new(-0.5, 0.3, 0.0)).norm() < 1e-12);
         assert!((s.rotation.angle() - PI).abs() < 1e-12);
+        assert!(tf.is_static_between("base_footprint", "laser") && tf.is_static_between("laser", "sonar"));
+        assert!(!tf.is_static_between("odom", "laser") && !tf.is_static_between("laser", "nowhere"));
     }
 
     #[test]

@@ -42,4 +42,6 @@ fn freiburg_079_takes_its_max_range_from_the_param_line() {
     assert_eq!(log.max_range_m, 80.99);
     assert_eq!(log.max_range_source, sensorlog::carmen::MaxRangeSource::Param);
     assert!(log.scans.windows(2).all(|w| w[0].stamp_ns < w[1].stamp_ns));
+    // Its laser times increase; each scan is followed by an ODOM line stamped 0, which is spread.
+    assert_eq!((log.restamped_scans, log.restamped_odometry), (0, 4791));
 }

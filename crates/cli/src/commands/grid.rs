@@ -4,7 +4,7 @@ use super::{grid_config, write_grid};
 use crate::args::GridArgs;
 use crate::fsio::check_parent;
 use anyhow::{bail, Context, Result};
-use sensorlog::bag::{read_log_stream, ReadOptions};
+use sensorlog::bag::ReadOptions;
 use sensorlog::Provenance;
 
 pub fn run(a: GridArgs) -> Result<()> {
@@ -23,31 +23,33 @@ pub fn run(a: GridArgs) -> Result<()> {
         strict: a.strict,
         ..ReadOptions::default()
     };
-    // Only the chosen scans are kept: the log itself is streamed, never held whole.
-    let (mut index, mut t0) = (0usize, None);
-    let mut selected = Vec::new();
-    let (log_provenance, report) = read_log_stream(std::io::BufReader::new(file), len, &options, |scan| {
-        let t0 = *t0.get_or_insert(scan.stamp_ns);
-        let secs = scan.stamp_ns.saturating_sub(t0) as f64 * 1e-9;
-        if a.scans.as_ref().is_none_or(|r| r.contains(index))
-            && a.time.as_ref().is_none_or(|r| r.contains(secs))
-        {
-            selected.push(scan);
-        }
-        index += 1;
-    })
-    .with_context(|| format!("reading log {path}"))?;
-    if selected.is_empty() {
-        bail!("no scans of {path} ({index} in all) fall in the chosen range");
-    }
-    let grid = evgrid::build_grid(&selected, &cfg)
+    let (log_provenance, report, log) =
+        sensorlog::bag::open_log(std::io::BufReader::new(file), len, &options)
+            .with_context(|| format!("reading log {path}"))?;
+    // The chosen scans, made anew each time the grid builder walks them: a long log's scans are never
+    // all held at once.
+    let t0 = log.stamps().next().unwrap_or(0);
+    let chosen: Vec<usize> = log
+        .stamps()
+        .enumerate()
+        .filter(|(i, stamp)| {
+            let secs = stamp.saturating_sub(t0) as f64 * 1e-9;
+            a.scans.is_none_or(|r| r.contains(*i)) && a.time.is_none_or(|r| r.contains(secs))
+        })
+        .map(|(i, _)| i)
+        .collect();
+    let Some(first) = chosen.first().and_then(|&i| log.scan(i)) else {
+        bail!("no scans of {path} ({} in all) fall in the chosen range", log.len());
+    };
+    let count = chosen.len();
+    let grid = evgrid::build_grid_from(|| chosen.iter().filter_map(|&i| log.scan(i)), &cfg)
         .with_context(|| format!("building the grid from {path} (scan indices count the chosen scans)"))?;
     let provenance = Provenance {
         source_log: Some(path.clone()),
-        scans: Some(selected.len() as u64),
-        first_scan_stamp_ns: Some(selected[0].stamp_ns),
+        scans: Some(count as u64),
+        first_scan_stamp_ns: Some(first.stamp_ns),
         fixed_frame: Some(report.fixed_frame.clone()),
-        start_in_fixed: Some(evgrid::start_in_fixed(&selected[0])),
+        start_in_fixed: Some(evgrid::start_in_fixed(&first)),
         ..log_provenance
     };
     write_grid(&a.out, &grid, &provenance)?;
@@ -59,12 +61,6 @@ pub fn run(a: GridArgs) -> Result<()> {
         eprintln!("warning: {path}: {note}");
     }
     eprintln!("{path}: {}", report.summary());
-    eprintln!(
-        "wrote {} x {} grid from {} scans to {}",
-        grid.rows(),
-        grid.cols(),
-        selected.len(),
-        a.out.display()
-    );
+    eprintln!("wrote {} x {} grid from {} scans to {}", grid.rows(), grid.cols(), count, a.out.display());
     Ok(())
 }

@@ -33,11 +33,12 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
             let out =
                 sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, &provenance, &options)
                     .context("encoding MCAP log")?;
-            if log.restamped > 0 {
+            if log.restamped_scans + log.restamped_odometry > 0 {
                 eprintln!(
-                    "warning: {path}: {} lines' times did not increase (printed with too few digits, or \
-                     jumping back): spread evenly in file order; each scan keeps its own pose",
-                    log.restamped
+                    "warning: {path}: the times of {} laser and {} odometry lines did not increase (printed \
+                     with too few digits, or jumping back): spread evenly in file order; each scan keeps its \
+                     own pose",
+                    log.restamped_scans, log.restamped_odometry
                 );
             }
             let max_from = match log.max_range_source {

@@ -21,7 +21,8 @@ mod tests;
 pub mod write;
 
 pub use read::{
-    read_log, read_log_stream, PoseSource, ReadOptions, ReadReport, ReadingSkip, ScanSkip, SensorLog,
+    open_log, read_log, read_log_stream, PlacedLog, PoseSource, ReadOptions, ReadReport, ReadingSkip,
+    ScanSkip, SensorLog,
 };
 pub use write::{write_log_bytes, write_log_with_odometry, LogOptions, LogWriter};
 

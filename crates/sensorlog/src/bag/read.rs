@@ -620,16 +620,119 @@ fn pick_frame(
     })
 }
 
+/// A log read and its scans' poses resolved: the scans, kept compact (as their messages had them), are
+/// placed anew each time [`PlacedLog::scans`] is walked, so a long log's scans never need to be held
+/// as [`Scan`]s all at once.
+pub struct PlacedLog {
+    raw: Vec<RawScan>,
+    /// Indices into `raw` of the scans that were placed.
+    usable: Vec<usize>,
+    tf: TransformBuffer,
+    fixed: String,
+    base: String,
+    /// Mounts whose chain to the base frame is static, looked up once.
+    static_mounts: HashMap<String, Isometry3<f64>>,
+    cap_m: f64,
+    max_tilt_rad: f64,
+}
+
+impl std::fmt::Debug for PlacedLog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PlacedLog").field("scans", &self.usable.len()).field("fixed", &self.fixed).finish()
+    }
+}
+
+/// Why one raw scan could not be placed, with what to tell.
+struct Unplaced {
+    why: ScanSkip,
+    failure: Option<String>,
+    tilt: Option<(String, f64)>,
+}
+
+impl PlacedLog {
+    /// Places one raw scan: its robot pose and mounts at its stamp, its readings by REP 117.
+    fn place(
+        &self,
+        raw: &RawScan,
+        skipped: &mut BTreeMap<ReadingSkip, u64>,
+    ) -> std::result::Result<Scan, Unplaced> {
+        let t = raw.stamp_ns;
+        let fail = |e: &TfError| Unplaced {
+            why: tf_skip(e),
+            failure: Some(format!("{} scan at {t} ns: {e}", raw.topic)),
+            tilt: None,
+        };
+        let robot = self.tf.lookup(&self.fixed, &self.base, t).map_err(|e| fail(&e))?;
+        let mut unplaced = None;
+        let mut mounts = |frame: &str| -> std::result::Result<Mount, ScanSkip> {
+            let iso = match self.static_mounts.get(frame) {
+                Some(iso) => *iso,
+                None => self.tf.lookup(&self.base, frame, t).map_err(|e| {
+                    let u = fail(&e);
+                    let why = u.why;
+                    unplaced = Some(u);
+                    why
+                })?,
+            };
+            Mount::new(iso, self.max_tilt_rad).map_err(|tilt| {
+                unplaced = Some(Unplaced {
+                    why: ScanSkip::Tilted,
+                    failure: None,
+                    tilt: Some((frame.to_string(), tilt)),
+                });
+                ScanSkip::Tilted
+            })
+        };
+        match readings(raw, &mut mounts, self.cap_m, skipped) {
+            Ok((kind, half_width_rad, min_range_m, max_range_m, readings)) => Ok(Scan {
+                stamp_ns: t,
+                robot_in_fixed: Pose2::from_isometry3(&robot),
+                kind,
+                half_width_rad,
+                min_range_m,
+                max_range_m,
+                readings,
+            }),
+            Err(why) => Err(unplaced.unwrap_or(Unplaced { why, failure: None, tilt: None })),
+        }
+    }
+
+    /// Scans placed.
+    pub fn len(&self) -> usize {
+        self.usable.len()
+    }
+
+    /// Whether no scan was placed (never, for a log that [`open_log`] returned).
+    pub fn is_empty(&self) -> bool {
+        self.usable.is_empty()
+    }
+
+    /// The placed scans in file order, made anew on each call (the same each time).
+    pub fn scans(&self) -> impl Iterator<Item = Scan> + '_ {
+        (0..self.len()).filter_map(|i| self.scan(i))
+    }
+
+    /// The stamps of the placed scans, nanoseconds, in file order (nothing is placed to give them).
+    pub fn stamps(&self) -> impl Iterator<Item = u64> + '_ {
+        self.usable.iter().map(|&i| self.raw[i].stamp_ns)
+    }
+
+    /// The `index`-th placed scan, made anew.
+    pub fn scan(&self, index: usize) -> Option<Scan> {
+        let raw = &self.raw[*self.usable.get(index)?];
+        self.place(raw, &mut BTreeMap::new()).ok()
+    }
+}
+
 /// Reads a sensor log from a stream of `len` bytes (a file: it is read once, front to back, and never
-/// held whole), calling `on_scan` with each placed scan in file order. Returns the log's provenance and
-/// what was used and skipped. Fails when no scan is usable, and under [`ReadOptions::strict`] when any
-/// was skipped.
-pub fn read_log_stream(
+/// held whole) and resolves every scan's pose. Returns the log's provenance, what was used and skipped,
+/// and the placed scans. Fails when no scan is usable, and under [`ReadOptions::strict`] when any was
+/// skipped.
+pub fn open_log(
     src: impl Read,
     len: u64,
     options: &ReadOptions,
-    mut on_scan: impl FnMut(Scan),
-) -> Result<(Provenance, ReadReport)> {
+) -> Result<(Provenance, ReadReport, PlacedLog)> {
     let c = read_messages(src, len, options)?;
     let mut report = c.report;
     let mut tf = TransformBuffer::new(options.tolerance_ns, options.max_gap_ns);
@@ -686,80 +789,80 @@ pub fn read_log_stream(
     let base = pick_frame(&tf, &options.base_frame, ["base_link", "base_footprint"], "base").map_err(hint)?;
     report.fixed_frame = fixed.clone();
     report.base_frame = base.clone();
-    let cap = options.max_range_m.unwrap_or(f64::INFINITY);
-    let mut mount_cache: HashMap<String, std::result::Result<Isometry3<f64>, ScanSkip>> = HashMap::new();
-    let mut tilted: BTreeMap<String, f64> = BTreeMap::new();
-    let mut first_failure: Option<String> = None;
+    let mut static_mounts = HashMap::new();
     for raw in &c.scans {
-        let t = raw.stamp_ns;
-        let robot = match tf.lookup(&fixed, &base, t) {
-            Ok(iso) => Pose2::from_isometry3(&iso),
-            Err(e) => {
-                *report.scans_skipped.entry(tf_skip(&e)).or_default() += 1;
-                first_failure.get_or_insert_with(|| format!("{} scan at {t} ns: {e}", raw.topic));
-                continue;
-            }
+        let frames: Vec<&str> = match &raw.kind {
+            RawKind::Laser { frame, .. } => vec![frame.as_str()],
+            RawKind::Sonar { readings, .. } => readings.iter().map(|r| r.0.as_str()).collect(),
         };
-        let mut mounts = |frame: &str| -> std::result::Result<Mount, ScanSkip> {
-            // Mounts on a static chain are looked up once; a moving one at each scan's stamp.
-            let iso = match mount_cache.get(frame) {
-                Some(m) => *m,
-                None => {
-                    let looked = tf.lookup(&base, frame, t);
-                    let is_static =
-                        tf.latest_along(frame) == Some(u64::MAX) && tf.latest_along(&base) == Some(u64::MAX);
-                    let m = looked.map_err(|e| {
-                        first_failure.get_or_insert_with(|| format!("{} scan at {t} ns: {e}", raw.topic));
-                        tf_skip(&e)
-                    });
-                    if is_static || matches!(m, Err(ScanSkip::NoMount)) {
-                        mount_cache.insert(frame.to_string(), m);
-                    }
-                    m
+        for f in frames {
+            if !static_mounts.contains_key(f) && tf.is_static_between(&base, f) {
+                if let Ok(iso) = tf.lookup(&base, f, 0) {
+                    static_mounts.insert(f.to_string(), iso);
                 }
-            };
-            Mount::new(iso?, options.max_tilt_rad).map_err(|tilt| {
-                tilted.insert(frame.to_string(), tilt);
-                ScanSkip::Tilted
-            })
-        };
-        match readings(raw, &mut mounts, cap, &mut report.readings_skipped) {
-            Ok((kind, half_width_rad, min_range_m, max_range_m, readings)) => {
-                report.scans_used += 1;
-                on_scan(Scan {
-                    stamp_ns: t,
-                    robot_in_fixed: robot,
-                    kind,
-                    half_width_rad,
-                    min_range_m,
-                    max_range_m,
-                    readings,
-                });
             }
-            Err(why) => *report.scans_skipped.entry(why).or_default() += 1,
         }
     }
+    let mut log = PlacedLog {
+        raw: c.scans,
+        usable: Vec::new(),
+        tf,
+        fixed,
+        base,
+        static_mounts,
+        cap_m: options.max_range_m.unwrap_or(f64::INFINITY),
+        max_tilt_rad: options.max_tilt_rad,
+    };
+    let mut tilted: BTreeMap<String, f64> = BTreeMap::new();
+    let mut first_failure: Option<String> = None;
+    for (i, raw) in log.raw.iter().enumerate() {
+        match log.place(raw, &mut report.readings_skipped) {
+            Ok(_) => log.usable.push(i),
+            Err(u) => {
+                *report.scans_skipped.entry(u.why).or_default() += 1;
+                if let Some(f) = u.failure {
+                    first_failure.get_or_insert(f);
+                }
+                if let Some((frame, tilt)) = u.tilt {
+                    tilted.insert(frame, tilt);
+                }
+            }
+        }
+    }
+    report.scans_used = log.usable.len();
     for (frame, tilt) in &tilted {
         report.notes.push(format!(
-            "sensor frame '{frame}' is tilted {:.1} degrees from the {base} plane (a planar grid takes at most {:.1})",
+            "sensor frame '{frame}' is tilted {:.1} degrees from the {} plane (a planar grid takes at most {:.1})",
             tilt.to_degrees(),
+            log.base,
             options.max_tilt_rad.to_degrees()
         ));
     }
     if report.scans_used == 0 {
-        let why = tilted
-            .keys()
-            .next()
-            .map(|f| report.notes.last().cloned().unwrap_or_else(|| f.clone()))
-            .or(first_failure)
-            .unwrap_or_default();
-        return Err(LogError::Log(format!("no usable scans ({}): {why}", report.summary())));
+        let why = if tilted.is_empty() { first_failure } else { report.notes.last().cloned() };
+        return Err(LogError::Log(format!(
+            "no usable scans ({}): {}",
+            report.summary(),
+            why.unwrap_or_default()
+        )));
     }
     if options.strict && (report.skipped() > 0 || !report.notes.is_empty()) {
         let why = report.notes.first().cloned().or(first_failure).unwrap_or_default();
         return Err(LogError::Log(format!("strict: {}: {why}", report.summary())));
     }
     let provenance = Provenance::from_metadata(&c.metadata)?;
+    Ok((provenance, report, log))
+}
+
+/// [`open_log`], then `on_scan` with each placed scan in file order.
+pub fn read_log_stream(
+    src: impl Read,
+    len: u64,
+    options: &ReadOptions,
+    on_scan: impl FnMut(Scan),
+) -> Result<(Provenance, ReadReport)> {
+    let (provenance, report, log) = open_log(src, len, options)?;
+    log.scans().for_each(on_scan);
     Ok((provenance, report))
 }
 
