@@ -281,7 +281,7 @@ pub struct GridArgs {
     /// The robot's body frame [default: base_link if the log has it, else base_footprint].
     #[arg(long)]
     pub base_frame: Option<String>,
-    /// Where poses come from: tf (/tf and /tf_static), or odometry[:TOPIC] (nav_msgs/msg/Odometry;
+    /// Where poses come from: tf (/tf and /tf_static), odometry or odometry:TOPIC (nav_msgs/msg/Odometry;
     /// TOPIC defaults to /odom).
     #[arg(long, value_name = "tf|odometry[:TOPIC]", value_parser = values::pose_source, default_value = "tf")]
     pub pose_source: sensorlog::bag::PoseSource,
