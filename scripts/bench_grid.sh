@@ -4,11 +4,7 @@
 # Usage: scripts/bench_grid.sh [DIR]   (DIR keeps the bags between runs; default target/bench-bags)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv=target/interop-venv
-if [[ ! -x $venv/bin/python ]] || ! $venv/bin/python -c 'import mcap, mcap_ros2' 2>/dev/null; then
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet --disable-pip-version-check mcap==1.6.0 mcap-ros2-support==0.6.0
-fi
+source scripts/venv.sh
 dir=${1:-target/bench-bags}
 mkdir -p "$dir"
 if [[ ! -s $dir/hour.mcap || ! -s $dir/camera.mcap ]]; then

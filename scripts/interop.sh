@@ -4,11 +4,7 @@
 # robots (scripts/foreign_bags.py), in a venv under target/. Usage: scripts/interop.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv=target/interop-venv
-if [[ ! -x $venv/bin/python ]] || ! $venv/bin/python -c 'import mcap, mcap_ros2' 2>/dev/null; then
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet --disable-pip-version-check mcap==1.6.0 mcap-ros2-support==0.6.0
-fi
+source scripts/venv.sh
 cargo build --quiet -p placelearn-cli
 bin=target/debug/placelearn
 work=$(mktemp -d)

@@ -26,7 +26,8 @@ pub struct RangeReading {
 /// The readings taken at one robot pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scan {
-    /// Time stamp, nanoseconds since the start of the log.
+    /// Time stamp, nanoseconds: the sensor's header stamp (since the epoch in a robot's bag, since the
+    /// start of a simulated case).
     pub stamp_ns: u64,
     /// The robot (`base_link`) in the log's fixed frame: for a simulated case `odom`, the case's start
     /// frame (odometry plus compass); for a recorded log, the frame its poses are given in.
