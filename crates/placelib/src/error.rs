@@ -12,6 +12,21 @@ pub enum PlaceError {
         /// Stored cell size, metres.
         stored_m: f64,
     },
+    /// Two grids whose shapes are too different to register by FFT (a tall one against a wide one).
+    #[error(
+        "grids of {} x {} and {} x {} cells are too different in shape to register: their correlation needs {cells} FFT cells, over the limit of {limit}",
+        query.0, query.1, stored.0, stored.1
+    )]
+    PairTooLarge {
+        /// Query crop, rows x columns.
+        query: (usize, usize),
+        /// Stored crop, rows x columns.
+        stored: (usize, usize),
+        /// FFT cells the pair needs.
+        cells: usize,
+        /// The limit.
+        limit: usize,
+    },
     /// Recognition against a library with no grids.
     #[error("the library is empty: train it with some grids first")]
     EmptyLibrary,

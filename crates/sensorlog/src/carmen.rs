@@ -19,9 +19,6 @@ use crate::geom::Pose2;
 use crate::scan::{RangeReading, Scan, SensorKind};
 use std::io::Read;
 
-/// Largest decompressed log accepted (256 MiB; real logs are tens of MB), so that a gzip bomb cannot
-/// exhaust memory.
-pub const MAX_LOG_BYTES: u64 = 256 << 20;
 /// The no-return range (metres) when neither the caller nor a `PARAM` line gives one.
 pub const DEFAULT_MAX_RANGE_M: f64 = 80.0;
 /// Most beams per laser line accepted.
@@ -66,17 +63,22 @@ fn err(line: usize, reason: impl Into<String>) -> LogError {
 
 /// Decompresses (if gzip) with the size limit, and checks the text is UTF-8.
 pub fn decode_text(bytes: &[u8]) -> Result<String> {
+    // Real logs are tens of MB; a gzip bomb cannot exhaust memory.
+    let max = crate::input::Limit::CarmenLog.bytes();
     let raw = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::MultiGzDecoder::new(bytes)
-            .take(MAX_LOG_BYTES + 1)
+            .take(max + 1)
             .read_to_end(&mut out)
             .map_err(|e| err(0, format!("gzip: {e}")))?;
-        if out.len() as u64 > MAX_LOG_BYTES {
-            return Err(err(0, format!("decompresses to more than {MAX_LOG_BYTES} bytes")));
+        if out.len() as u64 > max {
+            return Err(err(0, format!("decompresses to more than {}", crate::input::human_bytes(max))));
         }
         out
     } else {
+        if bytes.len() as u64 > max {
+            return Err(err(0, format!("is more than {}", crate::input::human_bytes(max))));
+        }
         bytes.to_vec()
     };
     String::from_utf8(raw).map_err(|e| err(0, format!("not text: {e}")))

@@ -16,6 +16,14 @@ pub enum LogError {
         /// What the valid range is.
         reason: String,
     },
+    /// An input file that is not a regular file, or larger than its limit.
+    #[error("{}: {reason}", path.display())]
+    Input {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// A map_server YAML file that cannot be understood.
     #[error("map file {path}: {}{reason}", line.map(|l| format!("line {l}: ")).unwrap_or_default())]
     MapYaml {

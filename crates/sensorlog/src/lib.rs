@@ -8,6 +8,7 @@
 //! - [`cdr`]: the workspace's one ROS 2 CDR encoder and decoder, and the `ros2msg` schema texts.
 //! - [`bag`]: sensor logs as ROS 2 MCAP files, written and read back into scans; [`occupancy`]:
 //!   `nav_msgs/msg/OccupancyGrid` messages and map files.
+//! - [`input`]: input files read within stated limits (regular files only, bytes capped per format).
 //! - [`tf`]: a tf2-style transform buffer (chained, interpolated, with a tolerance).
 //! - [`carmen`]: CARMEN laser logs; [`map_server`]: ROS map_server YAML + PGM/PNG maps.
 //! - [`Provenance`]: where a log or grid came from (world, place, ground-truth start pose, source), typed
@@ -46,6 +47,7 @@ pub mod carmen;
 pub mod cdr;
 mod error;
 pub mod geom;
+pub mod input;
 pub mod map_server;
 pub mod occupancy;
 mod provenance;

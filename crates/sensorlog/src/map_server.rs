@@ -150,13 +150,24 @@ pub struct GreyImage {
     pub pixels: Vec<u8>,
 }
 
-/// Bytes the decoder may allocate for one image beyond its 8-bit grey pixels (an RGBA decode of the
-/// largest accepted image).
-const MAX_DECODE_BYTES: u64 = 4 * (MAX_IMAGE_SIDE as u64) * (MAX_IMAGE_SIDE as u64);
+/// Most pixels in one image, by default (25 Mi: a 5000 x 5000 plan, 250 m a side at 5 cm a pixel; the
+/// shared plans are under 1 Mi). `PLACELEARN_MAX_PIXELS` sets another limit. A world holds about 12 bytes
+/// a pixel, so the default bounds a plan's world to about 300 MB.
+pub const DEFAULT_MAX_PIXELS: u64 = 25 << 20;
+
+/// The pixel limit in force: `PLACELEARN_MAX_PIXELS`, else [`DEFAULT_MAX_PIXELS`].
+pub fn max_pixels() -> u64 {
+    std::env::var("PLACELEARN_MAX_PIXELS")
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(DEFAULT_MAX_PIXELS)
+}
 
 /// Reads an 8-bit grey image from PNG (grey, grey + alpha, RGB or RGBA, 8 or 16 bits; colour reduced to
 /// grey as `(299 R + 587 G + 114 B) / 1000`, alpha ignored) or PGM (binary or ASCII, any maxval, scaled
-/// to 0..255), refusing images over [`MAX_IMAGE_SIDE`] a side before decoding them.
+/// to 0..255), refusing images over [`MAX_IMAGE_SIDE`] a side or [`max_pixels`] in all from their header,
+/// before decoding them.
 pub fn read_grey_image(bytes: &[u8], path: &Path) -> Result<GreyImage> {
     use image::{DynamicImage, ImageFormat, ImageReader};
     let err = |reason: String| LogError::Image { path: path.to_path_buf(), reason };
@@ -168,11 +179,25 @@ pub fn read_grey_image(bytes: &[u8], path: &Path) -> Result<GreyImage> {
         return Err(err("not a PNG or PGM image".into()));
     };
     let name = if format == ImageFormat::Png { "PNG" } else { "PGM" };
+    let (w, h) = ImageReader::with_format(std::io::Cursor::new(bytes), format)
+        .into_dimensions()
+        .map_err(|e| err(format!("{name}: {e}")))?;
+    let max = max_pixels();
+    if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
+        return Err(err(format!("{name}: {w} x {h} is larger than the limit of {MAX_IMAGE_SIDE} pixels a side")));
+    }
+    if u64::from(w) * u64::from(h) > max {
+        return Err(err(format!(
+            "{name}: {w} x {h} = {} pixels is over the limit of {max} (PLACELEARN_MAX_PIXELS raises it)",
+            u64::from(w) * u64::from(h)
+        )));
+    }
     let mut reader = ImageReader::with_format(std::io::Cursor::new(bytes), format);
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_IMAGE_SIDE);
     limits.max_image_height = Some(MAX_IMAGE_SIDE);
-    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    // The widest decode (16-bit RGBA) of the largest accepted image.
+    limits.max_alloc = Some(8 * max);
     reader.limits(limits);
     let decoded = reader.decode().map_err(|e| match e {
         image::ImageError::Limits(_) => {

@@ -1,6 +1,5 @@
 //! The crate's error type.
 
-use std::path::PathBuf;
 
 /// Everything that can go wrong while building worlds or simulating.
 #[derive(Debug, thiserror::Error)]
@@ -43,14 +42,6 @@ pub enum SimError {
         clearance_m: f64,
         /// How many poses were tried.
         attempts: usize,
-    },
-    /// A file that could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
     },
     /// Sensor data or a map file that cannot be read (from [`sensorlog`]).
     #[error(transparent)]

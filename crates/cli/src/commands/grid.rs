@@ -11,8 +11,9 @@ pub fn run(a: GridArgs) -> Result<()> {
     let cfg = grid_config(&a.grid)?;
     check_parent(&a.out)?;
     let path = a.log.display().to_string();
+    let len = sensorlog::input::check_regular(&a.log, sensorlog::input::Limit::SensorLog)
+        .with_context(|| format!("reading log {path}"))?;
     let file = std::fs::File::open(&a.log).with_context(|| format!("reading log {path}"))?;
-    let len = file.metadata().with_context(|| format!("reading log {path}"))?.len();
     let options = ReadOptions {
         fixed_frame: a.fixed_frame.clone(),
         base_frame: a.base_frame.clone(),

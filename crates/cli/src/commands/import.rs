@@ -12,7 +12,8 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
         ImportCommand::Carmen(a) => {
             check_parent(&a.out)?;
             let path = a.log.display().to_string();
-            let bytes = std::fs::read(&a.log).with_context(|| format!("reading {path}"))?;
+            let bytes = sensorlog::input::read_file(&a.log, sensorlog::input::Limit::CarmenLog)
+                .with_context(|| format!("reading {path}"))?;
             let log = sensorlog::carmen::parse_carmen(&bytes, a.max_range)
                 .with_context(|| format!("reading CARMEN log {path}"))?;
             let corrected = a.log.file_name().is_some_and(|n| n.to_string_lossy().contains("corrected"));

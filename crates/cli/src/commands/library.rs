@@ -12,6 +12,7 @@ use crate::args::{
 use crate::fsio::{check_parent, temp_affixes, write_atomic};
 use anyhow::{bail, Context, Result};
 use placelib::{Engine, Metric, PlaceLibrary, RecognizeConfig, Rule, SearchOptions};
+use sensorlog::input::Limit;
 use sensorlog::Provenance;
 use serde_json::{json, Value};
 use std::fs::File;
@@ -19,7 +20,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Largest library file read (4 GiB).
-const MAX_LIBRARY_BYTES: u64 = 4 << 30;
 
 fn lock_path(lib: &Path) -> PathBuf {
     let name = lib.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -56,15 +56,7 @@ fn lock(lib: &Path) -> Result<WriteLock> {
 
 fn load(lib: &Path) -> Result<PlaceLibrary> {
     let ctx = || format!("reading library {}", lib.display());
-    let meta = std::fs::metadata(lib).with_context(ctx)?;
-    if meta.len() > MAX_LIBRARY_BYTES {
-        bail!(
-            "reading library {}: {} bytes exceeds the limit of {MAX_LIBRARY_BYTES}",
-            lib.display(),
-            meta.len()
-        );
-    }
-    let bytes = std::fs::read(lib).with_context(ctx)?;
+    let bytes = sensorlog::input::read_file(lib, Limit::Library).with_context(ctx)?;
     PlaceLibrary::from_bytes(&bytes).with_context(ctx)
 }
 

@@ -50,7 +50,8 @@ pub fn grid_config(a: &GridOptions) -> Result<GridConfig> {
 
 /// Reads a grid file (JSON or binary) with its provenance.
 pub fn read_grid(path: &Path) -> Result<(EvidenceGrid, Provenance)> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading grid {}", path.display()))?;
+    let bytes = sensorlog::input::read_file(path, sensorlog::input::Limit::Grid)
+        .with_context(|| format!("reading grid {}", path.display()))?;
     evgrid::io::from_bytes(&bytes).with_context(|| format!("reading grid {}", path.display()))
 }
 

@@ -122,15 +122,35 @@ impl<'a, T> CellPair<'a, T> {
     }
 }
 
+/// Most cells of one FFT (16 Mi: 128 MiB a complex f32 buffer). Two grids of very different shape (a
+/// tall one against a wide one) would need a correlation far larger than their overlap can be; such a
+/// pair is refused before anything is allocated.
+pub const MAX_FFT_CELLS: usize = 1 << 24;
+
+/// Refuses a pair whose crops need an FFT larger than [`MAX_FFT_CELLS`].
+pub(crate) fn check_fft_size(q: Rect, s: Rect) -> Result<()> {
+    let (h, w) = shape_for(q, s);
+    if h.saturating_mul(w) > MAX_FFT_CELLS {
+        return Err(PlaceError::PairTooLarge {
+            query: (q.rows, q.cols),
+            stored: (s.rows, s.cols),
+            cells: h.saturating_mul(w),
+            limit: MAX_FFT_CELLS,
+        });
+    }
+    Ok(())
+}
+
 /// The FFT shape for a pair of crops.
 pub(crate) fn shape_for(q: Rect, s: Rect) -> (usize, usize) {
     (fast_len(q.rows + s.rows - 1), fast_len(q.cols + s.cols - 1))
 }
 
-/// The FFT shape for a pair: `shape` if it is large enough (a library's common shape), else the pair's own.
+/// The FFT shape for a pair: `shape` if it is large enough (a library's common shape) and within
+/// [`MAX_FFT_CELLS`], else the pair's own.
 pub(crate) fn pick_shape(q: Rect, s: Rect, shape: Option<(usize, usize)>) -> (usize, usize) {
     match shape {
-        Some((h, w)) if h >= q.rows + s.rows - 1 && w >= q.cols + s.cols - 1 => (h, w),
+        Some((h, w)) if h >= q.rows + s.rows - 1 && w >= q.cols + s.cols - 1 && h.saturating_mul(w) <= MAX_FFT_CELLS => (h, w),
         _ => shape_for(q, s),
     }
 }

@@ -60,7 +60,8 @@ pub use naive::register_naive;
 use crate::error::Result;
 use crate::metric::Metric;
 use crate::prepared::PreparedGrid;
-use domain::{check_cells, Domain};
+pub use domain::MAX_FFT_CELLS;
+use domain::{check_cells, check_fft_size, Domain};
 use evgrid::EvidenceGrid;
 use serde::{Deserialize, Serialize};
 
@@ -206,6 +207,10 @@ pub(crate) fn register_prepared(
     stats: &mut SearchStats,
 ) -> Result<Registration> {
     check_cells(q.grid(), s.grid())?;
+    match *metric {
+        Metric::Lps { lo, hi } => check_fft_size(q.lps_rect(lo, hi), s.lps_rect(lo, hi))?,
+        Metric::Mb => check_fft_size(q.mb().rect, s.mb().rect)?,
+    }
     let d = Domain::new(q.size(), s.size(), window);
     let best = match *metric {
         Metric::Lps { lo, hi } => lps::lps_fast(q, s, lo, hi, &d, shape, stats),

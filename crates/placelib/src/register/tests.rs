@@ -138,3 +138,23 @@ fn a_sharp_peak_leaves_one_tile_of_rows_to_invert() {
         assert_eq!(rows, crate::fft2::TILE, "{metric:?}");
     }
 }
+
+#[test]
+fn grids_too_different_in_shape_are_refused_before_anything_is_allocated() {
+    use evgrid::GridGeometry;
+    let line = |rows: usize, cols: usize| {
+        let p: Vec<f64> = (0..rows * cols).map(|i| if i % 3 == 0 { 0.9 } else { 0.2 }).collect();
+        EvidenceGrid::from_probabilities(GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] }, &p)
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (wide, tall) = (line(1, 100_000), line(100_000, 1));
+    let (lo, hi) = crate::metric::LPS_THRESHOLDS;
+    for metric in [Metric::Mb, Metric::Lps { lo, hi }] {
+        let e = register(&wide, &tall, &metric, Engine::Fast, &SearchOptions::default()).err();
+        let text = e.map(|e| e.to_string()).unwrap_or_default();
+        assert!(text.contains("1 x 100000 and 100000 x 1 cells are too different in shape"), "{text}");
+    }
+    // Thin grids of matching shape still register.
+    let r = register(&wide, &line(1, 90_000), &Metric::Mb, Engine::Fast, &SearchOptions::default());
+    assert!(r.is_ok(), "{r:?}");
+}

@@ -4,7 +4,8 @@
 //! Unknown cells block rays and are never free for the robot (they are outside the mapped building).
 
 use super::{normalise_adjacency, Geometry, Hit, Place, RayCaster, Region, World};
-use crate::error::{Result, SimError};
+use crate::error::Result;
+use sensorlog::input::Limit;
 use sensorlog::map_server::{read_grey_image, GreyImage, MapYaml};
 use sensorlog::{LogError, Vec2};
 use std::collections::VecDeque;
@@ -181,8 +182,8 @@ impl RayCaster for RasterMap {
 /// Minimum area of a labelled region to count as a place, square metres.
 pub const MIN_PLACE_AREA_M2: f64 = 1.0;
 
-fn read_file(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|source| SimError::Io { path: path.to_path_buf(), source })
+fn read_file(path: &Path, limit: Limit) -> Result<Vec<u8>> {
+    Ok(sensorlog::input::read_file(path, limit)?)
 }
 
 /// Loads a raster world from a map_server YAML file, with places from a ground-truth segmentation image
@@ -191,7 +192,7 @@ fn read_file(path: &Path) -> Result<Vec<u8>> {
 /// `labels`: the segmentation image; `None` looks for `STEM_gt_segmentation.png` beside the map image,
 /// and without one the world has no places.
 pub fn load_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> {
-    let text = String::from_utf8(read_file(yaml_path)?).map_err(|_| LogError::MapYaml {
+    let text = String::from_utf8(read_file(yaml_path, Limit::MapYaml)?).map_err(|_| LogError::MapYaml {
         path: yaml_path.to_path_buf(),
         line: None,
         reason: "not UTF-8 text".into(),
@@ -199,20 +200,22 @@ pub fn load_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> 
     let yaml = MapYaml::parse(&text, yaml_path)?;
     let dir = yaml_path.parent().unwrap_or(Path::new("."));
     let image_path = if yaml.image.is_absolute() { yaml.image.clone() } else { dir.join(&yaml.image) };
-    let img = read_grey_image(&read_file(&image_path)?, &image_path)?;
+    let img = read_grey_image(&read_file(&image_path, Limit::Image)?, &image_path)?;
     let mut map = RasterMap::from_image(&img, &yaml);
     let label_path = match labels {
         Some(p) => Some(p.to_path_buf()),
         None => {
             let stem = image_path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
             let guess = image_path.with_file_name(format!("{stem}_gt_segmentation.png"));
-            guess.exists().then_some(guess)
+            // A name that is there but cannot be followed (a symlink loop, a dangling link) is an error,
+            // not "no places".
+            std::fs::symlink_metadata(&guess).is_ok().then_some(guess)
         }
     };
     let mut places = Vec::new();
     let mut adjacency = Vec::new();
     if let Some(lp) = label_path {
-        let limg = read_grey_image(&read_file(&lp)?, &lp)?;
+        let limg = read_grey_image(&read_file(&lp, Limit::Image)?, &lp)?;
         if (limg.width, limg.height) != (img.width, img.height) {
             return Err(LogError::Image {
                 path: lp,

@@ -1,0 +1,165 @@
+//! Reading input files within stated limits: only regular files (a FIFO would block forever, a device
+//! such as `/dev/zero` never ends), and never more bytes than the format can honestly need.
+//!
+//! Every limit is in [`Limit`]; `PLACELEARN_MAX_INPUT_MB` raises (or lowers) all byte limits at once,
+//! for a user whose real files are larger than ours.
+
+use crate::error::{LogError, Result};
+use std::io::Read;
+use std::path::Path;
+
+/// Byte limits of the files placelearn reads, by kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Limit {
+    /// A map_server YAML file: 1 MiB.
+    MapYaml,
+    /// A plan or ground-truth image (PNG or PGM): 256 MiB (decoded size is limited separately).
+    Image,
+    /// A CARMEN log, plain or gzip (and its decompressed text): 256 MiB.
+    CarmenLog,
+    /// A grid file, JSON or binary: 1 GiB (a grid of the largest size, 64 Mi cells, as JSON).
+    Grid,
+    /// A place library: 4 GiB.
+    Library,
+    /// A sensor log: streamed, so no byte limit (and `PLACELEARN_MAX_INPUT_MB` does not apply).
+    SensorLog,
+}
+
+impl Limit {
+    /// The limit in bytes, after `PLACELEARN_MAX_INPUT_MB` if it is set (it sets every limit to that many
+    /// MiB, but never below 1 MiB).
+    pub fn bytes(self) -> u64 {
+        if self == Limit::SensorLog {
+            return u64::MAX;
+        }
+        if let Some(mb) =
+            std::env::var("PLACELEARN_MAX_INPUT_MB").ok().and_then(|v| v.trim().parse::<u64>().ok())
+        {
+            return mb.max(1).saturating_mul(1 << 20);
+        }
+        match self {
+            Limit::MapYaml => 1 << 20,
+            Limit::Image | Limit::CarmenLog => 256 << 20,
+            Limit::Grid => 1 << 30,
+            Limit::Library => 4 << 30,
+            Limit::SensorLog => u64::MAX,
+        }
+    }
+
+    /// What the limit is for, in words.
+    pub fn what(self) -> &'static str {
+        match self {
+            Limit::MapYaml => "a map YAML file",
+            Limit::Image => "an image",
+            Limit::CarmenLog => "a CARMEN log",
+            Limit::Grid => "a grid file",
+            Limit::Library => "a place library",
+            Limit::SensorLog => "a sensor log",
+        }
+    }
+}
+
+/// Bytes as a person reads them: `512 B`, `1.5 MiB`, `8 GiB`.
+pub fn human_bytes(n: u64) -> String {
+    const UNITS: [&str; 4] = ["KiB", "MiB", "GiB", "TiB"];
+    if n < 1024 {
+        return format!("{n} B");
+    }
+    let mut v = n as f64 / 1024.0;
+    let mut unit = 0;
+    while v >= 1024.0 && unit + 1 < UNITS.len() {
+        v /= 1024.0;
+        unit += 1;
+    }
+    let text = format!("{v:.1}");
+    format!("{} {}", text.strip_suffix(".0").unwrap_or(&text), UNITS[unit])
+}
+
+fn io_error(path: &Path, reason: impl Into<String>) -> LogError {
+    LogError::Input { path: path.to_path_buf(), reason: reason.into() }
+}
+
+/// Checks that `path` is a regular file (following symlinks) of at most `limit` bytes, without opening it
+/// (opening a FIFO blocks); returns its size.
+pub fn check_regular(path: &Path, limit: Limit) -> Result<u64> {
+    let meta = std::fs::metadata(path).map_err(|e| io_error(path, e.to_string()))?;
+    let ft = meta.file_type();
+    if !ft.is_file() {
+        #[cfg(unix)]
+        let kind = {
+            use std::os::unix::fs::FileTypeExt;
+            if ft.is_dir() {
+                "a folder"
+            } else if ft.is_fifo() {
+                "a FIFO"
+            } else if ft.is_socket() {
+                "a socket"
+            } else if ft.is_char_device() || ft.is_block_device() {
+                "a device"
+            } else {
+                "not a regular file"
+            }
+        };
+        #[cfg(not(unix))]
+        let kind = if ft.is_dir() { "a folder" } else { "not a regular file" };
+        return Err(io_error(path, format!("is {kind}, not a file")));
+    }
+    let max = limit.bytes();
+    if meta.len() > max {
+        return Err(io_error(
+            path,
+            format!(
+                "is {}, over the {} limit for {} (PLACELEARN_MAX_INPUT_MB raises it)",
+                human_bytes(meta.len()),
+                human_bytes(max),
+                limit.what()
+            ),
+        ));
+    }
+    Ok(meta.len())
+}
+
+/// Reads a whole regular file of at most `limit` bytes (see [`check_regular`]); a file that grows past the
+/// limit while it is read is refused too.
+pub fn read_file(path: &Path, limit: Limit) -> Result<Vec<u8>> {
+    let len = check_regular(path, limit)?;
+    let file = std::fs::File::open(path).map_err(|e| io_error(path, e.to_string()))?;
+    let max = limit.bytes();
+    let mut out = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
+    file.take(max + 1).read_to_end(&mut out).map_err(|e| io_error(path, e.to_string()))?;
+    if out.len() as u64 > max {
+        return Err(io_error(path, format!("grew past the {} limit for {}", human_bytes(max), limit.what())));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_read_as_people_write_them() {
+        assert_eq!(human_bytes(512), "512 B");
+        assert_eq!(human_bytes(1536), "1.5 KiB");
+        assert_eq!(human_bytes(4 << 30), "4 GiB");
+    }
+
+    #[test]
+    fn folders_and_devices_are_refused_before_they_are_opened() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let e = read_file(dir.path(), Limit::Grid).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("is a folder, not a file"), "{e}");
+        #[cfg(unix)]
+        {
+            let e = read_file(Path::new("/dev/zero"), Limit::Grid)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            assert!(e.contains("is a device, not a file"), "{e}");
+        }
+        let f = dir.path().join("big.yaml");
+        std::fs::write(&f, vec![b'#'; (1 << 20) + 1]).unwrap_or_else(|e| panic!("{e}"));
+        let e = read_file(&f, Limit::MapYaml).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("over the 1 MiB limit for a map YAML file"), "{e}");
+    }
+}
