@@ -491,8 +491,8 @@ fn train_recognize_match_inspect_forget() {
     ok(&["forget", "--library", &lib_s, "--place", "f"]);
     let v = json(&ok(&["inspect", &lib_s, "--json"]).stdout);
     assert_eq!(v["grids"], 10);
-    fails(&["forget", "--library", &lib_s, "--place", "nowhere"], &["no place 'nowhere'"]);
-    fails(&["inspect", &lib_s, "--place", "nowhere"], &["no place 'nowhere'"]);
+    fails(&["forget", "--library", &lib_s, "--place", "nowhere"], &["no place \"nowhere\""]);
+    fails(&["inspect", &lib_s, "--place", "nowhere"], &["no place \"nowhere\""]);
     fails(&["forget", "--library", &lib_s, "--entry", "999"], &["no entry 999"]);
 }
 

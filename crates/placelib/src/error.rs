@@ -31,7 +31,7 @@ pub enum PlaceError {
     #[error("the library is empty: train it with some grids first")]
     EmptyLibrary,
     /// A place name the library does not have.
-    #[error("no place '{place}' in the library (places: {known})")]
+    #[error("no place {place} in the library (places: {known})")]
     UnknownPlace {
         /// The name asked for.
         place: String,

@@ -74,7 +74,8 @@ impl PlaceLibrary {
         out.extend_from_slice(LIBRARY_MAGIC);
         out.extend_from_slice(&LIBRARY_VERSION.to_le_bytes());
         out.extend_from_slice(&0u32.to_le_bytes());
-        let next = self.entries().iter().map(|e| e.id + 1).max().unwrap_or(0);
+        // The next id, not one past the largest in use: an id forgotten stays used.
+        let next = self.next_id().max(self.entries().iter().map(|e| e.id + 1).max().unwrap_or(0));
         out.extend_from_slice(&next.to_le_bytes());
         out.extend_from_slice(&(self.places().len() as u32).to_le_bytes());
         for p in self.places() {
@@ -120,11 +121,16 @@ impl PlaceLibrary {
         if flags != 0 {
             return Err(PlaceError::Malformed(format!("unknown flags {flags:#x}")));
         }
-        let _next = r.u64("next id")?;
+        let next = r.u64("next id")?;
         let n_places = r.count(4, "places")?;
         let mut places = Vec::with_capacity(n_places);
+        let mut seen = std::collections::HashSet::with_capacity(n_places);
         for _ in 0..n_places {
-            places.push(r.string("place name")?);
+            let name = r.string("place name")?;
+            if !seen.insert(name.clone()) {
+                return Err(PlaceError::Malformed(format!("place {name:?} is listed twice")));
+            }
+            places.push(name);
         }
         let n_entries = r.count(8 + 4 + 4 + 4, "entries")?;
         let mut lib = PlaceLibrary::new();
@@ -142,6 +148,7 @@ impl PlaceLibrary {
         if r.pos != body.len() {
             return Err(PlaceError::Malformed(format!("{} bytes after the last entry", body.len() - r.pos)));
         }
+        lib.raise_next_id(next);
         Ok(lib)
     }
 }
@@ -163,6 +170,32 @@ mod tests {
                 .unwrap_or_else(|e| panic!("{e}"));
         }
         l
+    }
+
+    #[test]
+    fn an_id_forgotten_is_never_given_again_even_across_a_save() {
+        let mut l = lib();
+        let newest = l.entries().last().map(|e| e.id).unwrap_or_default();
+        l.remove(newest).unwrap_or_else(|e| panic!("{e}"));
+        let mut back = PlaceLibrary::from_bytes(&l.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
+        let id = back.insert("c", grid(0.5), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+        assert!(id > newest, "id {id} reused (newest was {newest})");
+    }
+
+    #[test]
+    fn a_place_listed_twice_is_refused() {
+        let mut l = PlaceLibrary::new();
+        l.insert("a", grid(0.9), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+        l.insert("b", grid(0.9), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+        let mut b = l.to_bytes();
+        // The two names are "a" and "b", one byte each: make the second "a" and fix the checksum.
+        let at = b.windows(5).position(|w| w == [1, 0, 0, 0, b'b']).unwrap_or_else(|| panic!("no name"));
+        b[at + 4] = b'a';
+        let n = b.len() - 4;
+        let crc = crc32fast::hash(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+        let e = PlaceLibrary::from_bytes(&b).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("place \"a\" is listed twice"), "{e}");
     }
 
     #[test]

@@ -12,6 +12,7 @@ use evgrid::EvidenceGrid;
 use rayon::prelude::*;
 use sensorlog::Provenance;
 use serde::{Deserialize, Serialize};
+use std::collections::{HashMap, HashSet};
 
 /// Recognition settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -104,17 +105,54 @@ pub struct PlaceLibrary {
     places: Vec<String>,
     entries: Vec<Entry>,
     next_id: u64,
+    /// Index of each place name in `places`, and the ids in use: inserting stays constant time, so that
+    /// loading a library is linear in its entries.
+    place_index: HashMap<String, usize>,
+    ids: HashSet<u64>,
+    /// The largest LPS crop stored so far, rows and columns (never shrinks on removal: a larger common
+    /// FFT shape is still a correct one).
+    max_lps_crop: (usize, usize),
+}
+
+/// A name as an error message shows it: control characters escaped, at most 40 characters.
+pub fn shown_name(name: &str) -> String {
+    let n = name.chars().count();
+    if n <= 40 {
+        format!("{name:?}")
+    } else {
+        let head: String = name.chars().take(40).collect();
+        format!("{head:?}... ({n} characters)")
+    }
+}
+
+/// Whether `c` would change how the text around it reads (bidirectional controls and other format
+/// characters such as U+202E, zero-width joiners).
+fn is_format_char(c: char) -> bool {
+    matches!(c, '\u{00AD}' | '\u{061C}' | '\u{180E}' | '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}'
+        | '\u{2060}'..='\u{206F}' | '\u{FEFF}' | '\u{FFF9}'..='\u{FFFB}')
 }
 
 fn check_place_name(name: &str) -> Result<()> {
-    if name.is_empty() || name.len() > MAX_PLACE_NAME || name.chars().any(char::is_control) {
-        return Err(invalid(
+    let chars = name.chars().count();
+    let reason = if name.trim().is_empty() {
+        Some("is blank".to_string())
+    } else if name.trim() != name {
+        Some("starts or ends with white space".to_string())
+    } else if chars > MAX_PLACE_NAME {
+        Some(format!("has {chars} characters, more than {MAX_PLACE_NAME}"))
+    } else if name.chars().any(|c| c.is_control() || is_format_char(c)) {
+        Some("holds control or format characters".to_string())
+    } else {
+        None
+    };
+    match reason {
+        Some(reason) => Err(invalid(
             "place name",
-            format!("{name:?}"),
-            format!("must be 1 to {MAX_PLACE_NAME} printable characters"),
-        ));
+            shown_name(name),
+            format!("{reason}; a place name is 1 to {MAX_PLACE_NAME} printable characters"),
+        )),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 impl PlaceLibrary {
@@ -150,15 +188,26 @@ impl PlaceLibrary {
 
     /// The index of a place.
     pub fn place_index(&self, name: &str) -> Result<usize> {
-        self.places.iter().position(|p| p == name).ok_or_else(|| PlaceError::UnknownPlace {
-            place: name.to_string(),
+        self.place_index.get(name).copied().ok_or_else(|| PlaceError::UnknownPlace {
+            place: shown_name(name),
             known: if self.places.is_empty() { "none".into() } else { self.places.join(", ") },
         })
+    }
+
+    /// The id the next inserted grid gets (ids are never reused, even after the newest is removed).
+    pub fn next_id(&self) -> u64 {
+        self.next_id
+    }
+
+    /// Makes the next id at least `next` (a library file keeps its counter).
+    pub(crate) fn raise_next_id(&mut self, next: u64) {
+        self.next_id = self.next_id.max(next);
     }
 
     /// Stores a grid under a place (lazy learning); returns its id. All grids must share one cell size.
     /// The grid's LPS spectrum is computed now, so that recognition only transforms the query.
     pub fn insert(&mut self, place: &str, grid: EvidenceGrid, provenance: Provenance) -> Result<u64> {
+        check_place_name(place)?;
         self.insert_with_id(place, grid, provenance, self.next_id)
     }
 
@@ -170,30 +219,39 @@ impl PlaceLibrary {
         provenance: Provenance,
         id: u64,
     ) -> Result<u64> {
-        check_place_name(place)?;
+        // A stored name was checked when it was inserted (by the rules of its day); one that could be
+        // printed to a terminal as a command is refused all the same.
+        if place.is_empty() || place.chars().any(|c| c.is_control() || is_format_char(c)) {
+            return Err(PlaceError::Malformed(format!("place name {} is not printable", shown_name(place))));
+        }
         if let Some(cs) = self.cell_size_m() {
             if (cs - grid.cell_size_m()).abs() > 1e-9 * cs {
                 return Err(PlaceError::CellSizeMismatch { query_m: grid.cell_size_m(), stored_m: cs });
             }
         }
-        if self.entries.iter().any(|e| e.id == id) {
+        if self.ids.contains(&id) {
             return Err(PlaceError::Malformed(format!("duplicate entry id {id}")));
         }
-        let p = match self.places.iter().position(|p| p == place) {
-            Some(i) => i,
+        let p = match self.place_index.get(place) {
+            Some(&i) => i,
             None => {
                 self.places.push(place.to_string());
+                self.place_index.insert(place.to_string(), self.places.len() - 1);
                 self.places.len() - 1
             }
         };
         let prepared = PreparedGrid::new(grid);
-        self.entries.push(Entry { id, place: p, provenance, grid: prepared });
-        self.next_id = self.next_id.max(id + 1);
         let (lo, hi) = crate::metric::LPS_THRESHOLDS;
-        let shape = self.shape(&Metric::LPS, None);
+        let crop = prepared.lps_rect(lo, hi);
+        self.max_lps_crop = (self.max_lps_crop.0.max(crop.rows), self.max_lps_crop.1.max(crop.cols));
+        self.entries.push(Entry { id, place: p, provenance, grid: prepared });
+        self.ids.insert(id);
+        self.next_id = self.next_id.max(id + 1);
+        let (r, c) = self.max_lps_crop;
+        let shape = (r > 0).then(|| (fast_len(r * 2 - 1), fast_len(c * 2 - 1)));
         if let (Some(e), Some((h, w))) = (self.entries.last(), shape) {
             let d = e.grid.lps(lo, hi);
-            if !d.rect.is_empty() {
+            if !d.rect.is_empty() && h.saturating_mul(w) <= crate::register::MAX_FFT_CELLS {
                 // Computed now into the entry's cache, so that recognition only transforms the query.
                 drop(d.spectrum(&crate::fft2::Fft2::plan(h, w)));
             }
@@ -205,6 +263,7 @@ impl PlaceLibrary {
     pub fn remove(&mut self, id: u64) -> Result<()> {
         let i = self.entries.iter().position(|e| e.id == id).ok_or(PlaceError::UnknownEntry { id })?;
         self.entries.remove(i);
+        self.ids.remove(&id);
         Ok(())
     }
 
@@ -212,7 +271,14 @@ impl PlaceLibrary {
     pub fn remove_place(&mut self, name: &str) -> Result<usize> {
         let p = self.place_index(name)?;
         let before = self.entries.len();
-        self.entries.retain(|e| e.place != p);
+        let ids = &mut self.ids;
+        self.entries.retain(|e| {
+            let keep = e.place != p;
+            if !keep {
+                ids.remove(&e.id);
+            }
+            keep
+        });
         Ok(before - self.entries.len())
     }
 
@@ -302,5 +368,34 @@ impl PlaceLibrary {
             ranked,
             matches: self.entries.iter().map(|e| e.id).zip(regs.iter().copied()).collect(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn place_names_are_printable_trimmed_and_counted_in_characters() {
+        for ok in ["a", "room 12", "Büro", &"é".repeat(MAX_PLACE_NAME)] {
+            assert!(check_place_name(ok).is_ok(), "{ok:?}");
+        }
+        let bad = [
+            ("", "blank"),
+            (" ", "blank"),
+            ("a ", "white space"),
+            ("a\nb", "control"),
+            ("a\u{1b}[31m", "control"),
+            ("evil\u{202E}txt", "format"),
+            (&"é".repeat(MAX_PLACE_NAME + 1), "129 characters"),
+        ];
+        for (name, why) in bad {
+            let e = check_place_name(name).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains(why), "{name:?}: {e}");
+            assert!(!e.chars().any(|c| c.is_control()), "{name:?}: the message echoes a control character");
+        }
+        // A huge name is shown in part.
+        let e = check_place_name(&"x".repeat(10_000_000)).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.len() < 300 && e.contains("(10000000 characters)"), "{}", &e[..e.len().min(300)]);
     }
 }

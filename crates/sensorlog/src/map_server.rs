@@ -184,7 +184,9 @@ pub fn read_grey_image(bytes: &[u8], path: &Path) -> Result<GreyImage> {
         .map_err(|e| err(format!("{name}: {e}")))?;
     let max = max_pixels();
     if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
-        return Err(err(format!("{name}: {w} x {h} is larger than the limit of {MAX_IMAGE_SIDE} pixels a side")));
+        return Err(err(format!(
+            "{name}: {w} x {h} is larger than the limit of {MAX_IMAGE_SIDE} pixels a side"
+        )));
     }
     if u64::from(w) * u64::from(h) > max {
         return Err(err(format!(

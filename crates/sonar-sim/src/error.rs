@@ -1,6 +1,5 @@
 //! The crate's error type.
 
-
 /// Everything that can go wrong while building worlds or simulating.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

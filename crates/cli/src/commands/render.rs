@@ -23,6 +23,16 @@ fn grid(a: GridRenderArgs) -> Result<()> {
         a.scale
     );
     let (grid, _) = read_grid(&a.grid)?;
+    // 3 bytes a pixel in the picture, about as much again to encode it.
+    let (w, h) = (grid.cols() as u64 * u64::from(a.scale), grid.rows() as u64 * u64::from(a.scale));
+    let max = sensorlog::map_server::max_pixels();
+    anyhow::ensure!(
+        w * h <= max,
+        "rendering {} at --scale {} makes a {w} x {h} picture, over the limit of {max} pixels \
+         (a smaller --scale, or PLACELEARN_MAX_PIXELS)",
+        a.grid.display(),
+        a.scale
+    );
     let (lo, hi) = placelib::LPS_THRESHOLDS;
     let style = if a.ternary { GridStyle::Ternary { lo, hi } } else { GridStyle::Shaded };
     write_atomic(&a.out, &render_grid(&grid, a.scale, style).to_png()?)

@@ -129,6 +129,10 @@ pub const MAX_FFT_CELLS: usize = 1 << 24;
 
 /// Refuses a pair whose crops need an FFT larger than [`MAX_FFT_CELLS`].
 pub(crate) fn check_fft_size(q: Rect, s: Rect) -> Result<()> {
+    if q.is_empty() || s.is_empty() {
+        // Nothing to correlate: no FFT at all.
+        return Ok(());
+    }
     let (h, w) = shape_for(q, s);
     if h.saturating_mul(w) > MAX_FFT_CELLS {
         return Err(PlaceError::PairTooLarge {
@@ -150,7 +154,13 @@ pub(crate) fn shape_for(q: Rect, s: Rect) -> (usize, usize) {
 /// [`MAX_FFT_CELLS`], else the pair's own.
 pub(crate) fn pick_shape(q: Rect, s: Rect, shape: Option<(usize, usize)>) -> (usize, usize) {
     match shape {
-        Some((h, w)) if h >= q.rows + s.rows - 1 && w >= q.cols + s.cols - 1 && h.saturating_mul(w) <= MAX_FFT_CELLS => (h, w),
+        Some((h, w))
+            if h >= q.rows + s.rows - 1
+                && w >= q.cols + s.cols - 1
+                && h.saturating_mul(w) <= MAX_FFT_CELLS =>
+        {
+            (h, w)
+        }
         _ => shape_for(q, s),
     }
 }

@@ -144,8 +144,11 @@ fn grids_too_different_in_shape_are_refused_before_anything_is_allocated() {
     use evgrid::GridGeometry;
     let line = |rows: usize, cols: usize| {
         let p: Vec<f64> = (0..rows * cols).map(|i| if i % 3 == 0 { 0.9 } else { 0.2 }).collect();
-        EvidenceGrid::from_probabilities(GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] }, &p)
-            .unwrap_or_else(|e| panic!("{e}"))
+        EvidenceGrid::from_probabilities(
+            GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] },
+            &p,
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
     };
     let (wide, tall) = (line(1, 100_000), line(100_000, 1));
     let (lo, hi) = crate::metric::LPS_THRESHOLDS;
