@@ -19,7 +19,6 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Largest library file read (4 GiB).
 
 fn lock_path(lib: &Path) -> PathBuf {
     let name = lib.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
