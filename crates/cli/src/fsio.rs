@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use std::fs::{self, File};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The prefix and suffix of `target`'s temporary files (`.NAME.<random>.tmp`), which a library writer
 /// that finds one while holding the lock knows was left by a writer that died.
@@ -25,10 +25,58 @@ fn fault(point: &str) {
 #[cfg(not(feature = "fault-injection"))]
 fn fault(_point: &str) {}
 
-/// Writes `bytes` to `path` atomically.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let (prefix, suffix) = temp_affixes(path);
+/// The file a write to `path` must replace: `path` itself, or, when `path` is a symlink, the file it
+/// points to (so the link stays a link). Refuses to replace anything but a regular file (a device, a
+/// FIFO, a folder) and a dangling link.
+pub fn resolve_output(path: &Path) -> Result<PathBuf> {
+    let meta = match fs::symlink_metadata(path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(path.to_path_buf()),
+        Err(e) => return Err(e).with_context(|| format!("writing {}", path.display())),
+    };
+    let real = if meta.file_type().is_symlink() {
+        fs::canonicalize(path).with_context(|| {
+            format!("writing {}: a symlink to nowhere that can be written", path.display())
+        })?
+    } else {
+        path.to_path_buf()
+    };
+    let meta = fs::metadata(&real).with_context(|| format!("writing {}", path.display()))?;
+    if !meta.is_file() {
+        let kind = if meta.is_dir() { "a folder" } else { "not a regular file (a device, FIFO or socket)" };
+        anyhow::bail!("refusing to replace {}: it is {kind}", path.display());
+    }
+    Ok(real)
+}
+
+/// A file written but not yet in place: renamed over its target by [`Staged::commit`], removed if dropped.
+pub struct Staged {
+    tmp: tempfile::NamedTempFile,
+    target: PathBuf,
+    shown: PathBuf,
+}
+
+impl Staged {
+    /// Puts the file in place and syncs its folder.
+    pub fn commit(self) -> Result<()> {
+        let ctx = || format!("writing {}", self.shown.display());
+        self.tmp.persist(&self.target).map_err(|e| e.error).with_context(ctx)?;
+        fault("after-rename");
+        // Persist the rename; not every platform can open a folder, and the data is already in place,
+        // so a folder that cannot be synced is not an error.
+        let dir = self.target.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if let Ok(d) = File::open(dir) {
+            d.sync_all().ok();
+        }
+        Ok(())
+    }
+}
+
+/// Writes `bytes` to a temporary file beside `path`'s real target (see [`resolve_output`]), fsynced.
+pub fn stage(path: &Path, bytes: &[u8]) -> Result<Staged> {
+    let target = resolve_output(path)?;
+    let dir = target.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let (prefix, suffix) = temp_affixes(&target);
     let ctx = || format!("writing {}", path.display());
     // Dropped on any error before persist: the temporary file is removed.
     let mut tmp =
@@ -36,12 +84,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     tmp.write_all(bytes).with_context(ctx)?;
     tmp.as_file().sync_all().with_context(ctx)?;
     fault("after-write");
-    tmp.persist(path).map_err(|e| e.error).with_context(ctx)?;
-    fault("after-rename");
-    // Persist the rename; not every platform can open a folder, and the data is already in place, so a
-    // folder that cannot be synced is not an error.
-    if let Ok(d) = File::open(dir) {
-        d.sync_all().ok();
+    Ok(Staged { tmp, target, shown: path.to_path_buf() })
+}
+
+/// Writes `bytes` to `path` atomically (through a symlink to its target).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    stage(path, bytes)?.commit()
+}
+
+/// Writes several files, each atomically, none before all are written: a failure while writing leaves
+/// every target as it was.
+pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
+    let staged = files.iter().map(|(p, b)| stage(p, b)).collect::<Result<Vec<_>>>()?;
+    for s in staged {
+        s.commit()?;
     }
     Ok(())
 }
@@ -55,8 +111,11 @@ pub fn create_dir(path: &Path) -> Result<()> {
 pub fn check_parent(path: &Path) -> Result<()> {
     match path.parent().filter(|d| !d.as_os_str().is_empty()) {
         Some(d) if !d.is_dir() => {
+            if d.exists() {
+                anyhow::bail!("cannot write {}: {} is not a folder", path.display(), d.display())
+            }
             anyhow::bail!("cannot write {}: folder {} does not exist", path.display(), d.display())
         }
-        _ => Ok(()),
+        _ => resolve_output(path).map(|_| ()),
     }
 }

@@ -112,7 +112,11 @@ pub enum GridError {
 }
 
 pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> GridError {
-    GridError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+    GridError::InvalidParameter {
+        name,
+        value: sensorlog::shown_value(value.to_string()),
+        reason: reason.into(),
+    }
 }
 
 /// Shorthand for results of this crate.

@@ -25,8 +25,10 @@ impl GridGeometry {
     /// Checks sizes (against [`MAX_CELLS`]), cell size and origin.
     pub fn validate(&self) -> Result<()> {
         check_dims(self.rows as u64, self.cols as u64)?;
-        if !self.cell_size_m.is_finite() || self.cell_size_m <= 0.0 || self.cell_size_m > 100.0 {
-            return Err(invalid("cell size", self.cell_size_m, "must be above 0 and at most 100 m"));
+        // A millimetre to 100 m: anything finer is no sensor's grid, and makes every size in metres
+        // underflow.
+        if !(self.cell_size_m.is_finite() && (1e-3..=100.0).contains(&self.cell_size_m)) {
+            return Err(invalid("cell size", self.cell_size_m, "must be 0.001 to 100 m"));
         }
         if !self.origin_m.iter().all(|v| v.is_finite() && v.abs() < 1e9) {
             return Err(invalid("origin", format!("{:?}", self.origin_m), "must be finite"));

@@ -63,60 +63,163 @@ fn format_f32(v: f32) -> String {
     }
 }
 
-fn field<'a>(m: &'a Map<String, Value>, k: &str) -> Result<&'a Value> {
-    m.get(k).ok_or_else(|| GridError::Json(format!("missing field '{k}'")))
+/// Most bytes the extra (provenance) fields of a grid file may take, in all: a simulated case's
+/// provenance is about 2 KiB. Fields this version does not know are kept, so they travel into every
+/// grid and library made from the file; this keeps them from growing without end.
+pub const MAX_EXTRA_FIELD_BYTES: usize = 256 << 10;
+
+/// A grid JSON object as read: the grid's own fields typed, the others kept as the text they are (so
+/// that a huge unknown field is measured, not parsed).
+#[derive(Default)]
+struct GridJson<'a> {
+    format: Option<String>,
+    version: Option<u64>,
+    rows: Option<u64>,
+    cols: Option<u64>,
+    cell_size_m: Option<f64>,
+    origin_m: Option<[f64; 2]>,
+    probabilities: Option<Vec<f64>>,
+    extra: Vec<(String, &'a serde_json::value::RawValue)>,
 }
 
-fn uint(m: &Map<String, Value>, k: &str) -> Result<u64> {
-    field(m, k)?.as_u64().ok_or_else(|| GridError::Json(format!("'{k}' must be a non-negative whole number")))
+/// The `probabilities` array, read with each bad value named by its cell.
+struct Probabilities(Vec<f64>);
+
+impl<'de> serde::Deserialize<'de> for Probabilities {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Probabilities;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("an array of numbers")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> std::result::Result<Self::Value, A::Error> {
+                use serde::de::Error;
+                let mut v = Vec::with_capacity(a.size_hint().unwrap_or(0).min(1 << 20));
+                loop {
+                    let i = v.len();
+                    match a.next_element::<f64>() {
+                        Ok(Some(p)) => v.push(p),
+                        Ok(None) => return Ok(Probabilities(v)),
+                        Err(e) => {
+                            let e = e.to_string();
+                            let what = e.split(" at line").next().unwrap_or(&e);
+                            return Err(A::Error::custom(format!("probability of cell {i}: {what}")));
+                        }
+                    }
+                }
+            }
+        }
+        d.deserialize_seq(V)
+    }
 }
 
-fn num(v: &Value, k: &str) -> Result<f64> {
-    v.as_f64().ok_or_else(|| GridError::Json(format!("'{k}' must be a number")))
+impl<'de> serde::Deserialize<'de> for GridJson<'de> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = GridJson<'de>;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> std::result::Result<Self::Value, A::Error> {
+                use serde::de::Error;
+                let mut g = GridJson::default();
+                let mut extra_bytes = 0usize;
+                while let Some(k) = a.next_key::<std::borrow::Cow<'de, str>>()? {
+                    match k.as_ref() {
+                        "format" => g.format = Some(a.next_value()?),
+                        "version" => {
+                            g.version = Some(a.next_value().map_err(|_| {
+                                A::Error::custom("'version' must be a non-negative whole number")
+                            })?)
+                        }
+                        "rows" => {
+                            g.rows = Some(a.next_value().map_err(|_| {
+                                A::Error::custom("'rows' must be a non-negative whole number")
+                            })?)
+                        }
+                        "cols" => {
+                            g.cols = Some(a.next_value().map_err(|_| {
+                                A::Error::custom("'cols' must be a non-negative whole number")
+                            })?)
+                        }
+                        "cell_size_m" => {
+                            g.cell_size_m = Some(
+                                a.next_value()
+                                    .map_err(|_| A::Error::custom("'cell_size_m' must be a number"))?,
+                            )
+                        }
+                        "origin_m" => {
+                            g.origin_m = Some(
+                                a.next_value().map_err(|_| A::Error::custom("'origin_m' must be [x, y]"))?,
+                            )
+                        }
+                        "probabilities" => g.probabilities = Some(a.next_value::<Probabilities>()?.0),
+                        _ => {
+                            let raw: &'de serde_json::value::RawValue = a.next_value()?;
+                            extra_bytes += k.len() + raw.get().len();
+                            if extra_bytes > MAX_EXTRA_FIELD_BYTES {
+                                return Err(A::Error::custom(format!(
+                                    "its extra (provenance) fields take more than the limit of {MAX_EXTRA_FIELD_BYTES} bytes"
+                                )));
+                            }
+                            g.extra.push((k.into_owned(), raw));
+                        }
+                    }
+                }
+                Ok(g)
+            }
+        }
+        d.deserialize_map(V)
+    }
 }
 
-/// Parses version-1 grid JSON; returns the grid and its provenance (the extra fields).
+/// Parses version-1 grid JSON; returns the grid and its provenance (the extra fields, at most
+/// [`MAX_EXTRA_FIELD_BYTES`]). Memory: the text, plus 8 bytes a cell while the grid is built.
 pub fn from_json(text: &str) -> Result<(EvidenceGrid, Provenance)> {
-    let v: Value = serde_json::from_str(text).map_err(|e| GridError::Json(e.to_string()))?;
-    let Value::Object(mut m) = v else {
-        return Err(GridError::WrongFormat("the JSON is not an object".into()));
-    };
-    match m.get("format").and_then(Value::as_str) {
+    let g: GridJson<'_> = serde_json::from_str(text).map_err(|e| {
+        if e.is_data() && e.to_string().contains("a JSON object") {
+            GridError::WrongFormat("the JSON is not an object".into())
+        } else {
+            GridError::Json(e.to_string())
+        }
+    })?;
+    match g.format.as_deref() {
         Some(JSON_FORMAT) => {}
         Some(other) => {
             return Err(GridError::WrongFormat(format!("format is '{other}', want '{JSON_FORMAT}'")))
         }
         None => return Err(GridError::WrongFormat("no 'format' field".into())),
     }
-    let version = uint(&m, "version")?;
+    let missing = |k: &str| GridError::Json(format!("missing field '{k}'"));
+    let version = g.version.ok_or_else(|| missing("version"))?;
     if version != VERSION {
         return Err(GridError::UnsupportedVersion { found: version, supported: VERSION });
     }
-    let rows = uint(&m, "rows")?;
-    let cols = uint(&m, "cols")?;
+    let rows = g.rows.ok_or_else(|| missing("rows"))?;
+    let cols = g.cols.ok_or_else(|| missing("cols"))?;
     check_dims(rows, cols)?;
-    let cell_size_m = num(field(&m, "cell_size_m")?, "cell_size_m")?;
-    let origin = field(&m, "origin_m")?
-        .as_array()
-        .filter(|a| a.len() == 2)
-        .ok_or_else(|| GridError::Json("'origin_m' must be [x, y]".into()))?;
-    let origin_m = [num(&origin[0], "origin_m")?, num(&origin[1], "origin_m")?];
-    let probs = field(&m, "probabilities")?
-        .as_array()
-        .ok_or_else(|| GridError::Json("'probabilities' must be an array".into()))?;
+    let cell_size_m = g.cell_size_m.ok_or_else(|| missing("cell_size_m"))?;
+    let origin_m = g.origin_m.ok_or_else(|| missing("origin_m"))?;
+    let values = g.probabilities.ok_or_else(|| missing("probabilities"))?;
     let expected = rows * cols;
-    if probs.len() as u64 != expected {
-        return Err(GridError::SizeMismatch { rows, cols, expected, got: probs.len() as u64 });
+    if values.len() as u64 != expected {
+        return Err(GridError::SizeMismatch { rows, cols, expected, got: values.len() as u64 });
     }
-    let values = probs
-        .iter()
-        .enumerate()
-        .map(|(index, p)| p.as_f64().ok_or(GridError::BadProbability { index, value: f64::NAN }))
-        .collect::<Result<Vec<f64>>>()?;
     let geometry = GridGeometry { rows: rows as usize, cols: cols as usize, cell_size_m, origin_m };
     let grid = EvidenceGrid::from_probabilities(geometry, &values)?;
-    for k in ["format", "version", "rows", "cols", "cell_size_m", "origin_m", "probabilities"] {
-        m.remove(k);
+    drop(values);
+    let mut m = Map::new();
+    for (k, raw) in g.extra {
+        let v: Value = serde_json::from_str(raw.get()).map_err(|e| GridError::Json(e.to_string()))?;
+        m.insert(k, v);
     }
     Ok((grid, Provenance::from_json_map(m)?))
 }
@@ -170,8 +273,14 @@ pub fn from_binary(b: &[u8]) -> Result<EvidenceGrid> {
     check_dims(rows, cols)?;
     let n = (rows * cols) as usize;
     let want = HEADER + 4 * n + 4;
-    if b.len() != want {
+    if b.len() < want {
         return Err(GridError::Truncated(format!("{} bytes, a {rows} x {cols} grid needs {want}", b.len())));
+    }
+    if b.len() > want {
+        return Err(GridError::WrongFormat(format!(
+            "{} bytes after the end of a {rows} x {cols} grid",
+            b.len() - want
+        )));
     }
     let stored = u32_at(b, want - 4);
     let computed = crc32fast::hash(&b[..want - 4]);
@@ -262,6 +371,15 @@ mod tests {
             (ok.replace("\"probabilities\":[0.5", "\"probabilities\":[1.5"), "1.5"),
             (ok.replace("\"probabilities\":[0.5", "\"probabilities\":[NaN"), "grid JSON"),
             (ok.replace("\"probabilities\":[0.5", "\"probabilities\":[null"), "cell 0"),
+            (
+                ok.replace("\"probabilities\":[0.5", "\"probabilities\":[true"),
+                "probability of cell 0: invalid type: boolean",
+            ),
+            (ok.replace("\"cell_size_m\":0.1", "\"cell_size_m\":5e-324"), "must be 0.001 to 100 m"),
+            (
+                ok.replacen("{", &format!("{{\"junk\":\"{}\",", "x".repeat(MAX_EXTRA_FIELD_BYTES)), 1),
+                "more than the limit",
+            ),
             (ok[..ok.len() / 2].to_string(), "grid JSON"),
         ];
         for (text, want) in cases {

@@ -85,7 +85,11 @@ pub enum PlaceError {
 }
 
 pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> PlaceError {
-    PlaceError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+    PlaceError::InvalidParameter {
+        name,
+        value: sensorlog::shown_value(value.to_string()),
+        reason: reason.into(),
+    }
 }
 
 /// Shorthand for results of this crate.

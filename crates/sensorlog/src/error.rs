@@ -54,7 +54,7 @@ pub enum LogError {
         reason: String,
     },
     /// A malformed CARMEN log line (line 0: the file as a whole).
-    #[error("CARMEN log line {line}: {reason}")]
+    #[error("CARMEN log {}{reason}", if *line > 0 { format!("line {line}: ") } else { String::new() })]
     Carmen {
         /// 1-based line number.
         line: usize,
@@ -79,5 +79,14 @@ impl From<mcap::McapError> for LogError {
 pub type Result<T, E = LogError> = std::result::Result<T, E>;
 
 pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> LogError {
-    LogError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+    LogError::InvalidParameter { name, value: shown_value(value.to_string()), reason: reason.into() }
+}
+
+/// A value as an error message shows it: a number that would print with more than 16 characters
+/// (`1e300` prints 301 digits) in exponent form, anything else as it is.
+pub fn shown_value(text: String) -> String {
+    match text.parse::<f64>() {
+        Ok(v) if text.len() > 16 && v.is_finite() => format!("{v:e}"),
+        _ => text,
+    }
 }

@@ -54,7 +54,7 @@ mod provenance;
 mod scan;
 pub mod tf;
 
-pub use error::{LogError, Result};
+pub use error::{shown_value, LogError, Result};
 pub use geom::{wrap_angle, Pose2, Vec2};
 pub use provenance::{Provenance, PROVENANCE_VERSION};
 pub use scan::{RangeReading, Scan, SensorKind};

@@ -90,10 +90,14 @@ impl MapYaml {
             }
         };
         let resolution_m = finite(&raw.resolution, "resolution")?;
-        if resolution_m <= 0.0 {
+        // A micrometre to a kilometre a pixel: beyond either, areas and distances stop meaning anything.
+        if !(1e-6..=1e3).contains(&resolution_m) {
             return Err(err(
                 at(&raw.resolution.referenced),
-                format!("resolution must be positive, found {resolution_m}"),
+                format!(
+                    "resolution must be 1e-6 to 1000 m a pixel, found {}",
+                    crate::shown_value(resolution_m.to_string())
+                ),
             ));
         }
         let origin_line = at(&raw.origin.referenced);
@@ -244,9 +248,16 @@ pub const PIXEL_UNKNOWN: u8 = 205;
 /// default thresholds; `image_name` is written as given (relative to the YAML's folder).
 pub fn map_yaml_text(image_name: &str, resolution_m: f64, origin_m: [f64; 2], yaw_rad: f64) -> String {
     format!(
-        "image: {image_name}\nmode: trinary\nresolution: {resolution_m}\norigin: [{}, {}, {yaw_rad:?}]\nnegate: 0\noccupied_thresh: {DEFAULT_OCCUPIED_THRESH}\nfree_thresh: {DEFAULT_FREE_THRESH}\n",
-        origin_m[0], origin_m[1]
+        "image: {}\nmode: trinary\nresolution: {resolution_m}\norigin: [{}, {}, {yaw_rad:?}]\nnegate: 0\noccupied_thresh: {DEFAULT_OCCUPIED_THRESH}\nfree_thresh: {DEFAULT_FREE_THRESH}\n",
+        yaml_quoted(image_name),
+        origin_m[0],
+        origin_m[1]
     )
+}
+
+/// `text` as a YAML single-quoted scalar (a `'` doubled), so that `#`, `:` and the like stay part of it.
+fn yaml_quoted(text: &str) -> String {
+    format!("'{}'", text.replace('\'', "''"))
 }
 
 /// A binary (P5) PGM of `image`, row 0 at the top, with `comment` in its header.
@@ -315,6 +326,16 @@ mod tests {
         assert_eq!(yaml.image, PathBuf::from("t.pgm"));
         assert_eq!((yaml.resolution_m, yaml.origin), (0.05, [-1.5, 2.0, 0.0]));
         assert_eq!((yaml.occupied_thresh, yaml.free_thresh), (0.65, 0.196));
+        // One document only: a second could say another image.
+        let two = format!("{}---\nimage: /dev/zero\n", map_yaml_text("t.pgm", 0.05, [0.0, 0.0], 0.0));
+        let e = MapYaml::parse(&two, Path::new("t.yaml")).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("document"), "{e}");
+        // A name that YAML would read otherwise (a comment, a key, a quote) stays the name.
+        for name in ["a#b.pgm", "x: y.pgm", "it's.pgm", "- [z].pgm"] {
+            let yaml = MapYaml::parse(&map_yaml_text(name, 0.05, [0.0, 0.0], 0.0), Path::new("t.yaml"))
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(yaml.image, PathBuf::from(name));
+        }
     }
 
     #[test]
@@ -323,6 +344,6 @@ mod tests {
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();
-        assert!(e.contains("m.yaml: line 2") && e.contains("positive"), "{e}");
+        assert!(e.contains("m.yaml: line 2") && e.contains("1e-6 to 1000 m"), "{e}");
     }
 }

@@ -72,7 +72,7 @@ proptest! {
                     prop_assert!(s.readings.iter().all(|r| (0.0..=80.0).contains(&r.range_m)));
                 }
             }
-            Err(e) => assert_one_line(&e.to_string(), "CARMEN log line "),
+            Err(e) => assert_one_line(&e.to_string(), "CARMEN log "),
         }
     }
 

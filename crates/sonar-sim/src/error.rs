@@ -51,5 +51,9 @@ pub enum SimError {
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
 
 pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> SimError {
-    SimError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+    SimError::InvalidParameter {
+        name,
+        value: sensorlog::shown_value(value.to_string()),
+        reason: reason.into(),
+    }
 }

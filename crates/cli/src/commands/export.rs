@@ -2,7 +2,7 @@
 
 use super::read_grid;
 use crate::args::{ExportArgs, ExportFormat};
-use crate::fsio::{check_parent, write_atomic};
+use crate::fsio::{check_parent, write_all_atomic, write_atomic};
 use anyhow::{Context, Result};
 use sensorlog::Provenance;
 
@@ -18,10 +18,15 @@ pub fn run(a: ExportArgs) -> Result<()> {
             );
             let pgm_path = a.out.with_extension("pgm");
             let name = pgm_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            anyhow::ensure!(
+                !name.chars().any(char::is_control),
+                "--out {:?}: a map image name with control characters cannot be written into YAML",
+                a.out.display().to_string()
+            );
             let (lo, hi) = placelib::LPS_THRESHOLDS;
             let (yaml, pgm) = evgrid::export::ros_map(&grid, &provenance, &name, lo, hi);
-            write_atomic(&pgm_path, &pgm)?;
-            write_atomic(&a.out, yaml.as_bytes())?;
+            // Both or neither: the YAML names the PGM.
+            write_all_atomic(&[(&pgm_path, &pgm), (&a.out, yaml.as_bytes())])?;
         }
         ExportFormat::Mcap => {
             let provenance = Provenance { source_grid: Some(a.grid.display().to_string()), ..provenance };

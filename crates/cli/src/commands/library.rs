@@ -19,7 +19,6 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-
 fn lock_path(lib: &Path) -> PathBuf {
     let name = lib.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     lib.with_file_name(format!("{name}.lock"))
@@ -28,7 +27,11 @@ fn lock_path(lib: &Path) -> PathBuf {
 /// Holds the library's writer lock until dropped.
 struct WriteLock(#[allow(dead_code)] File);
 
+/// Locks the library's real file (through a symlink), so that writers using different paths to one
+/// library still exclude each other.
 fn lock(lib: &Path) -> Result<WriteLock> {
+    let real = crate::fsio::resolve_output(lib)?;
+    let lib = real.as_path();
     let p = lock_path(lib);
     let f = File::options()
         .create(true)

@@ -61,40 +61,48 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         a.cases
     );
     let jobs: Vec<(usize, u64)> = places.iter().flat_map(|&p| (0..a.cases).map(move |c| (p, c))).collect();
-    let pb = bar(jobs.len() as u64, "simulating");
-    // Simulate everything before writing anything, so a failure leaves no partial output.
-    let logs = jobs
-        .par_iter()
-        .map(|&(p, c)| {
-            let case = simulate_case(&world, p, &cfg, a.seed, c)
-                .with_context(|| format!("simulating case {c} of place '{}'", world.places[p].name))?;
-            let provenance = case_provenance(&case, &cfg)?;
-            let bytes = write_log_bytes(&case.scans, &provenance).context("encoding MCAP log")?;
-            let grid = evgrid::build_grid(&case.scans, &grid_cfg).context("building the grid")?;
-            // The grid carries the log's provenance.
-            let grid_json = evgrid::io::to_json(&grid, &provenance).into_bytes();
-            pb.inc(1);
-            Ok((case, bytes, grid_json))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    pb.finish_and_clear();
     create_dir(&a.out)?;
-    let mut cases = Vec::new();
-    for (case, bytes, grid_json) in &logs {
-        let stem = format!("{}-{:03}", sanitise(&case.place), case.case_index);
-        let name = format!("{stem}.mcap");
-        let grid = format!("{stem}.grid.json");
-        write_atomic(&a.out.join(&name), bytes)?;
-        write_atomic(&a.out.join(&grid), grid_json)?;
-        cases.push(ManifestCase {
-            log: name,
-            grid,
-            place: case.place.clone(),
-            case_index: case.case_index,
-            start_in_world: case.start_in_world,
-            scans: case.scans.len(),
-        });
+    // A folder is complete when it has a manifest, which is written last: first take away an old one
+    // (it would describe files about to be replaced) and the temporary files a killed run left.
+    clear_previous_run(&a.out)?;
+    let pb = bar(jobs.len() as u64, "simulating");
+    // Cases are simulated a batch at a time and written as each batch is done, so memory holds one
+    // batch, not the whole run.
+    let batch = (4 * rayon::current_num_threads()).max(16);
+    let mut cases = Vec::with_capacity(jobs.len());
+    for chunk in jobs.chunks(batch) {
+        let logs = chunk
+            .par_iter()
+            .map(|&(p, c)| {
+                let case = simulate_case(&world, p, &cfg, a.seed, c)
+                    .with_context(|| format!("simulating case {c} of place '{}'", world.places[p].name))?;
+                let provenance = case_provenance(&case, &cfg)?;
+                let bytes = write_log_bytes(&case.scans, &provenance).context("encoding MCAP log")?;
+                let grid = evgrid::build_grid(&case.scans, &grid_cfg).context("building the grid")?;
+                // The grid carries the log's provenance.
+                let grid_json = evgrid::io::to_json(&grid, &provenance).into_bytes();
+                pb.inc(1);
+                Ok((case, bytes, grid_json))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        for (case, bytes, grid_json) in &logs {
+            let stem = format!("{}-{:03}", sanitise(&case.place), case.case_index);
+            let name = format!("{stem}.mcap");
+            let grid = format!("{stem}.grid.json");
+            write_atomic(&a.out.join(&name), bytes)?;
+            write_atomic(&a.out.join(&grid), grid_json)?;
+            cases.push(ManifestCase {
+                log: name,
+                grid,
+                place: case.place.clone(),
+                case_index: case.case_index,
+                start_in_world: case.start_in_world,
+                scans: case.scans.len(),
+            });
+        }
     }
+    pb.finish_and_clear();
+    let written = cases.len();
     let manifest = Manifest {
         format: "placelearn-simulation",
         version: 1,
@@ -105,7 +113,28 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         cases,
     };
     write_atomic(&a.out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
-    eprintln!("wrote {} logs, their grids and manifest.json to {}", logs.len(), a.out.display());
+    eprintln!("wrote {written} logs, their grids and manifest.json to {}", a.out.display());
+    Ok(())
+}
+
+/// Removes `dir`'s manifest and the temporary files of ours a killed run left there (`.NAME.*.tmp` for
+/// a log, grid or manifest).
+fn clear_previous_run(dir: &std::path::Path) -> Result<()> {
+    let manifest = dir.join("manifest.json");
+    match std::fs::remove_file(&manifest) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e).with_context(|| format!("removing the old {}", manifest.display())),
+    }
+    let rd = std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?;
+    for e in rd.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        let ours = [".mcap.", ".grid.json.", "manifest.json."].iter().any(|k| n.contains(k));
+        if n.starts_with('.') && n.ends_with(".tmp") && ours {
+            // A leftover that cannot be removed only costs disk space.
+            std::fs::remove_file(e.path()).ok();
+        }
+    }
     Ok(())
 }
 

@@ -422,7 +422,8 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
                             fixed_distance.insert(topic.to_string(), min);
                             return Ok(());
                         }
-                        let valid = fov.is_finite() && fov >= 0.0 && min.is_finite() && min >= 0.0;
+                        // A zero field of view is no cone at all.
+                        let valid = fov.is_finite() && fov > 0.0 && min.is_finite() && min >= 0.0;
                         if !(valid && max.is_finite() && max > min) {
                             *c.report.scans_skipped.entry(ScanSkip::InvalidHeader).or_default() += 1;
                             return Ok(());
@@ -458,7 +459,10 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
                         let max = f64::from(r.f32().map_err(e)?);
                         let ranges = r.f32_seq().map_err(e)?;
                         let stamp = if stamp == 0 { header.log_time } else { stamp };
-                        let valid = a0.is_finite() && inc.is_finite() && min.is_finite() && min >= 0.0;
+                        // Beams at one angle (an increment of 0) are no scan.
+                        let spread = ranges.len() < 2 || inc != 0.0;
+                        let valid =
+                            a0.is_finite() && inc.is_finite() && spread && min.is_finite() && min >= 0.0;
                         if !(valid && max.is_finite() && max > min) {
                             *c.report.scans_skipped.entry(ScanSkip::InvalidHeader).or_default() += 1;
                             return Ok(());

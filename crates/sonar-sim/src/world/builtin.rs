@@ -25,6 +25,16 @@ pub fn builtin_names() -> &'static [&'static str] {
 /// Resolves a world name: a built-in name, `building:N` (`building` alone is 40 rooms), or a path to a
 /// map_server YAML file (places from `labels` or the `_gt_segmentation.png` beside it).
 pub fn world_by_name(name: &str, labels: Option<&Path>) -> Result<World> {
+    let is_map = name.ends_with(".yaml") || name.ends_with(".yml");
+    if let (Some(l), false) = (labels, is_map) {
+        return Err(crate::error::invalid(
+            "labels",
+            l.display(),
+            format!(
+                "a ground-truth image applies to a map_server plan (.yaml), not the built-in world '{name}'"
+            ),
+        ));
+    }
     match name {
         "office" => Ok(office()),
         "four-rooms" => Ok(four_rooms(false)),
@@ -37,7 +47,7 @@ pub fn world_by_name(name: &str, labels: Option<&Path>) -> Result<World> {
                 })?;
                 return building(n, 1);
             }
-            if name.ends_with(".yaml") || name.ends_with(".yml") {
+            if is_map {
                 return super::raster::load_map_world(Path::new(name), labels);
             }
             Err(SimError::UnknownWorld {
