@@ -184,7 +184,7 @@ fn bad_input_fails_cleanly_and_writes_nothing() {
     };
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
         (sim(&["--world", "atlantis"]), vec!["unknown world 'atlantis'"]),
-        (sim(&["--places", "a,zz"]), vec!["no place 'zz'", "a, b, c"]),
+        (sim(&["--places", "a,zz"]), vec!["no place \"zz\"", "a, b, c"]),
         (sim(&["--error=-0.1"]), vec!["error", "-0.1"]),
         (sim(&["--halfcone-deg", "90"]), vec!["halfcone", "90"]),
         (sim(&["--rays", "0"]), vec!["rays per cone", "0"]),

@@ -13,7 +13,7 @@ pub enum SimError {
         known: String,
     },
     /// A place name that the world does not have.
-    #[error("world '{world}' has no place '{place}' (places: {known})")]
+    #[error("world '{world}' has no place {place:?} (places: {known})")]
     UnknownPlace {
         /// The world.
         world: String,

@@ -97,8 +97,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let mut lib = if a.library.exists() { load(&a.library)? } else { PlaceLibrary::new() };
     for (path, grid, provenance) in grids {
         let provenance = Provenance { source_grid: Some(path.display().to_string()), ..provenance };
-        lib.insert(&a.place, grid, provenance)
-            .with_context(|| format!("adding {} to place '{}'", path.display(), a.place))?;
+        lib.insert(&a.place, grid, provenance).with_context(|| {
+            format!("adding {} to place {}", path.display(), placelib::shown_name(&a.place))
+        })?;
     }
     save(&a.library, &lib)?;
     eprintln!("library {}: {} grids in {} places", a.library.display(), lib.len(), lib.places().len());
