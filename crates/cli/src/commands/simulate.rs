@@ -61,10 +61,6 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         a.cases
     );
     let jobs: Vec<(usize, u64)> = places.iter().flat_map(|&p| (0..a.cases).map(move |c| (p, c))).collect();
-    create_dir(&a.out)?;
-    // A folder is complete when it has a manifest, which is written last: first take away an old one
-    // (it would describe files about to be replaced) and the temporary files a killed run left.
-    clear_previous_run(&a.out)?;
     let pb = bar(jobs.len() as u64, "simulating");
     // Cases are simulated a batch at a time and written as each batch is done, so memory holds one
     // batch, not the whole run.
@@ -85,6 +81,14 @@ pub fn run(a: SimulateArgs) -> Result<()> {
                 Ok((case, bytes, grid_json))
             })
             .collect::<Result<Vec<_>>>()?;
+        if cases.is_empty() {
+            // The folder is made once the first batch is done (a run that fails at once leaves
+            // nothing). It is complete when it has a manifest, which is written last: first take away
+            // an old one (it would describe files about to be replaced) and the temporary files a killed
+            // run left.
+            create_dir(&a.out)?;
+            clear_previous_run(&a.out)?;
+        }
         for (case, bytes, grid_json) in &logs {
             let stem = format!("{}-{:03}", sanitise(&case.place), case.case_index);
             let name = format!("{stem}.mcap");
