@@ -156,8 +156,8 @@ pub struct GreyImage {
 
 /// Most pixels in one image, by default (25 Mi: a 5000 x 5000 plan, 250 m a side at 5 cm a pixel; the
 /// shared plans are under 1 Mi). `PLACELEARN_MAX_PIXELS` sets another limit. A world made from a plan and
-/// its ground-truth image holds about 35 bytes a pixel (555 MB measured for 4000 x 4000), so the default
-/// bounds it to under 1 GB.
+/// its ground-truth image holds about 27 bytes a pixel (428 MB measured for 4000 x 4000), so the default
+/// bounds it to under 750 MB.
 pub const DEFAULT_MAX_PIXELS: u64 = 25 << 20;
 
 /// The pixel limit in force: `PLACELEARN_MAX_PIXELS`, else [`DEFAULT_MAX_PIXELS`].

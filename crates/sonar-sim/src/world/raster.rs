@@ -239,7 +239,9 @@ fn label_places(map: &mut RasterMap, limg: &GreyImage) -> (Vec<Place>, Vec<(usiz
     // Label image in map orientation (row 0 at the bottom), white = candidate.
     let white = |ix: usize, iy: usize| limg.pixels[(h - 1 - iy) * w + ix] >= 250;
     let mut comp = vec![0u32; w * h];
-    let mut regions: Vec<(u32, Vec<usize>)> = Vec::new();
+    // Each region's component, cell count and bounding box (x0, y0, x1, y1): no list of its cells, so
+    // memory stays a few bytes a pixel.
+    let mut regions: Vec<(u32, usize, [usize; 4])> = Vec::new();
     let mut next = 0u32;
     // Scan in image order (top-left first) so place numbering reads like the picture.
     for row in 0..h {
@@ -250,44 +252,37 @@ fn label_places(map: &mut RasterMap, limg: &GreyImage) -> (Vec<Place>, Vec<(usiz
                 continue;
             }
             next += 1;
-            let mut members = vec![idx];
+            let (mut count, mut bbox) = (0usize, [ix, iy, ix, iy]);
             comp[idx] = next;
             let mut q = VecDeque::from([idx]);
             while let Some(i) = q.pop_front() {
                 let (x, y) = (i % w, i / w);
+                count += 1;
+                bbox = [bbox[0].min(x), bbox[1].min(y), bbox[2].max(x), bbox[3].max(y)];
                 let nbrs = [(x.wrapping_sub(1), y), (x + 1, y), (x, y.wrapping_sub(1)), (x, y + 1)];
                 for (nx, ny) in nbrs {
                     if nx < w && ny < h {
                         let j = ny * w + nx;
                         if comp[j] == 0 && white(nx, ny) {
                             comp[j] = next;
-                            members.push(j);
                             q.push_back(j);
                         }
                     }
                 }
             }
-            regions.push((next, members));
+            regions.push((next, count, bbox));
         }
     }
     let cell_area = map.resolution_m * map.resolution_m;
     let mut places = Vec::new();
     let mut label_of_comp = vec![0u32; next as usize + 1];
-    for (c, members) in &regions {
-        let area = members.len() as f64 * cell_area;
+    for &(c, count, [x0, y0, x1, y1]) in &regions {
+        let area = count as f64 * cell_area;
         if area < MIN_PLACE_AREA_M2 {
             continue;
         }
         let label = places.len() as u32 + 1;
-        label_of_comp[*c as usize] = label;
-        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
-        for &i in members {
-            let (x, y) = (i % w, i / w);
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
+        label_of_comp[c as usize] = label;
         let lo = map.origin + Vec2::new(x0 as f64, y0 as f64) * map.resolution_m;
         let hi = map.origin + Vec2::new((x1 + 1) as f64, (y1 + 1) as f64) * map.resolution_m;
         places.push(Place {
