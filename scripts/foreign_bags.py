@@ -177,6 +177,10 @@ def write_bag(path, layout):
             if t > DURATION_S + 0.1:
                 break
             x, y, yaw = robot_at(t)
+            gap = layout.get("tf_gap_s")
+            if gap and gap[0] < t < gap[1]:
+                k += 1
+                continue
             if layout.get("pose") == "odometry":
                 odo = {
                     "header": {"stamp": stamp(ns), "frame_id": "odom"},
@@ -344,6 +348,7 @@ LAYOUTS = [
     ("scan-7ms-before-tf", {"tf_late_ns": 7_000_000}, [], ("walls", "odom", (0, 0, 0))),
     ("scan-250ms-before-tf", {"tf_late_ns": 250_000_000}, [], ("walls", "odom", (0, 0, 0), "2 before the first pose")),
     ("scan-250ms-before-tf-strict", {"tf_late_ns": 250_000_000}, ["--strict"], ("refused", "before the first pose")),
+    ("tf-dropout-2s", {"tf_gap_s": (1.0, 3.0)}, [], ("walls", "odom", (0, 0, 0), "19 in a gap between poses")),
     ("upside-down-laser", {"upside_down": True, "mount": {"roll": math.pi}}, [], ("walls", "odom", (0, 0, 0))),
     ("tilted-laser", {"mount": {"pitch": 0.5}}, [], ("refused", "tilted 28.6 degrees")),
     ("stamp-25ms-before-log-time", {"log_delay_ns": 25_000_000}, [], ("walls", "odom", (0, 0, 0))),

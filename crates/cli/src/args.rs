@@ -292,6 +292,11 @@ pub struct GridArgs {
     #[arg(long, value_name = "SECONDS", value_parser = values::seconds_ns, allow_hyphen_values = true,
           default_value = "0.05")]
     pub tf_tolerance: u64,
+    /// The longest gap (seconds) between two samples of a transform that is interpolated across (raise it
+    /// for a map -> odom published only on each SLAM update).
+    #[arg(long, value_name = "SECONDS", value_parser = values::seconds_ns, allow_hyphen_values = true,
+          default_value = "1")]
+    pub tf_max_gap: u64,
     /// Skip readings beyond this range (metres), whatever the messages' range_max.
     #[arg(long, value_parser = values::metres)]
     pub max_range: Option<f64>,

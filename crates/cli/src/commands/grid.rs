@@ -20,6 +20,7 @@ pub fn run(a: GridArgs) -> Result<()> {
         pose_source: a.pose_source.clone(),
         topics: a.topics.clone(),
         tolerance_ns: a.tf_tolerance,
+        max_gap_ns: a.tf_max_gap,
         max_range_m: a.max_range,
         strict: a.strict,
         ..ReadOptions::default()
