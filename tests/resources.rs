@@ -57,7 +57,7 @@ fn refused(args: &[&str], words: &[&str]) {
     assert_eq!(
         o.code,
         Some(1),
-        "placelearn {args:?}: exit {:?} (a signal: an abort or a kill): {}",
+        "placelearn {args:?}: exit {:?}, want 1 (None: killed by a signal, an abort or the time box): {}",
         o.code,
         o.stderr
     );
@@ -225,6 +225,24 @@ fn outputs_respect_what_is_there() {
     let meta = std::fs::symlink_metadata(&fifo).unwrap_or_else(|e| panic!("{e}"));
     assert!(meta.file_type().is_fifo(), "the FIFO was replaced");
     refused(&["export", &g, "--format", "mcap", "--out", &s(d)], &[]);
+    // A device node as the output (our own, in the temporary folder: as root, `--out /dev/full` once
+    // replaced the real one). Making a node needs root; without it this part cannot run and says so.
+    let node = d.join("null-device");
+    if Command::new("mknod").arg(&node).args(["c", "1", "3"]).status().is_ok_and(|st| st.success()) {
+        refused(
+            &["export", &g, "--format", "mcap", "--out", &s(&node)],
+            &["refusing to replace", "not a regular file"],
+        );
+        let meta = std::fs::symlink_metadata(&node).unwrap_or_else(|e| panic!("{e}"));
+        assert!(meta.file_type().is_char_device(), "the device node was replaced");
+        // And through a symlink to it.
+        let link = d.join("to-device");
+        std::os::unix::fs::symlink(&node, &link).unwrap_or_else(|e| panic!("{e}"));
+        refused(&["export", &g, "--format", "mcap", "--out", &s(&link)], &["refusing to replace"]);
+        assert!(std::fs::symlink_metadata(&node).is_ok_and(|m| m.file_type().is_char_device()));
+    } else {
+        eprintln!("resources: not root, so the device-node output case was not run");
+    }
 
     // 8. A library reached through a symlink: written at its target, the link stays a link.
     let real = d.join("real.placelib");
