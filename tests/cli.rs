@@ -462,6 +462,33 @@ fn train_recognize_match_inspect_forget() {
         assert!(probs.windows(2).all(|w| w[0] >= w[1]), "most probable first: {probs:?}");
         assert_eq!(r["probability"].as_f64(), probs.first().copied());
     }
+    // Several queries at once, named and listed (a file, standard input): one JSON line each, in order.
+    let other_query = sim.join("e-002.grid.json").to_string_lossy().into_owned();
+    let lines = |o: &Output| -> Vec<serde_json::Value> {
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect()
+    };
+    let both = lines(&ok(&["recognize", "--library", &lib_s, "--json", &query_s, &other_query]));
+    assert_eq!(both.len(), 2);
+    assert_eq!((both[0]["grid"].as_str(), both[0]["place"].as_str()), (Some(query_s.as_str()), Some("d")));
+    assert_eq!(both[1]["grid"].as_str(), Some(other_query.as_str()));
+    let list = dir.path().join("queries.txt");
+    write(&list, format!("# two grids\n{query_s}\n\n{other_query}\n"));
+    let listed =
+        lines(&ok(&["recognize", "--library", &lib_s, "--json", "--queries", &list.to_string_lossy()]));
+    assert_eq!(listed, both);
+    let mut child = bin()
+        .args(["recognize", "--library", &lib_s, "--json", &query_s, "--queries", "-"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    use std::io::Write as _;
+    if let Some(mut stdin) = child.stdin.take() {
+        writeln!(stdin, "{other_query}").unwrap_or_else(|e| panic!("{e}"));
+    }
+    let piped = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(lines(&piped), both);
+    fails(&["recognize", "--library", &lib_s, &query_s, "nowhere.grid.json"], &["nowhere.grid.json"]);
     // match: JSON with DESIGN's convention.
     let m = json(&ok(&["match", &query_s, &own.to_string_lossy(), "--json"]).stdout);
     assert_eq!((m["dx"].as_i64(), m["dy"].as_i64()), (Some(c0 as i64), Some(r0 as i64)));

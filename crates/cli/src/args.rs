@@ -152,8 +152,12 @@ pub struct RecognizeArgs {
     /// The library file.
     #[arg(long)]
     pub library: PathBuf,
-    /// The grid to recognise.
-    pub grid: PathBuf,
+    /// The grids to recognise (the library is read and prepared once for all of them).
+    #[arg(required_unless_present = "queries")]
+    pub grids: Vec<PathBuf>,
+    /// A file naming more grids to recognise, one path a line ("-": standard input).
+    #[arg(long, value_name = "FILE")]
+    pub queries: Option<PathBuf>,
     /// Registration options.
     #[command(flatten)]
     pub register: RegisterOptions,
@@ -163,7 +167,7 @@ pub struct RecognizeArgs {
     /// Places to list.
     #[arg(long, default_value_t = 3)]
     pub top: usize,
-    /// Print JSON.
+    /// Print JSON: one line per query (JSON Lines), in the order given.
     #[arg(long)]
     pub json: bool,
 }

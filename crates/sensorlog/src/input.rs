@@ -23,6 +23,8 @@ pub enum Limit {
     Library,
     /// A sensor log: streamed, so no byte limit (and `PLACELEARN_MAX_INPUT_MB` does not apply).
     SensorLog,
+    /// A list of file names, one a line: 16 MiB.
+    FileList,
 }
 
 impl Limit {
@@ -40,6 +42,7 @@ impl Limit {
         match self {
             Limit::MapYaml => 1 << 20,
             Limit::Image | Limit::CarmenLog => 256 << 20,
+            Limit::FileList => 16 << 20,
             Limit::Grid => 1 << 30,
             Limit::Library => 4 << 30,
             Limit::SensorLog => u64::MAX,
@@ -55,6 +58,7 @@ impl Limit {
             Limit::Grid => "a grid file",
             Limit::Library => "a place library",
             Limit::SensorLog => "a sensor log",
+            Limit::FileList => "a list of files",
         }
     }
 }

@@ -106,10 +106,33 @@ pub fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// The query grids of `recognize`: those named, then those the `--queries` file lists.
+fn query_paths(a: &RecognizeArgs) -> Result<Vec<PathBuf>> {
+    let mut paths = a.grids.clone();
+    if let Some(list) = &a.queries {
+        let text = if list.as_os_str() == "-" {
+            let mut t = String::new();
+            std::io::Read::read_to_string(&mut std::io::stdin(), &mut t)
+                .context("reading queries from standard input")?;
+            t
+        } else {
+            let bytes = sensorlog::input::read_file(list, Limit::FileList)
+                .with_context(|| format!("reading the query list {}", list.display()))?;
+            String::from_utf8(bytes)
+                .map_err(|_| anyhow::anyhow!("query list {} is not UTF-8 text", list.display()))?
+        };
+        paths.extend(
+            text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).map(PathBuf::from),
+        );
+    }
+    anyhow::ensure!(!paths.is_empty(), "no grids to recognise");
+    Ok(paths)
+}
+
 pub fn recognize(a: RecognizeArgs) -> Result<()> {
     let opts = search_options(&a.register)?;
+    let paths = query_paths(&a)?;
     let lib = load(&a.library)?;
-    let (grid, query) = read_grid(&a.grid)?;
     let cfg = RecognizeConfig {
         metric: metric(a.register.metric),
         rule: match a.rule {
@@ -120,50 +143,59 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
         search: opts,
         parallel: true,
     };
-    let r = lib.recognize(&grid, &cfg).with_context(|| format!("recognising {}", a.grid.display()))?;
-    // With simulated ground truth on both sides (same world, and the right place), the localisation error.
-    let entry = lib.entries().iter().find(|e| e.id == r.entry);
-    let error_m = entry.and_then(|e| {
-        let stored = &e.provenance;
-        let same_place = query.world.is_some() && query.world == stored.world && query.place == stored.place;
-        let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
-        same_place.then(|| placelib::localisation_error_m(r.position_m, q, s))
-    });
     let mut out = std::io::stdout().lock();
-    if a.json {
-        let v = json!({
-            "place": r.place,
-            "probability": r.probability,
-            "entry": r.entry,
-            "score": json_num(r.registration.score),
-            "dx": r.registration.dx,
-            "dy": r.registration.dy,
-            "overlap": r.registration.overlap,
-            "rotation_deg": r.registration.rotation_rad.to_degrees(),
-            "position_m": r.position_m,
-            "position_error_m": error_m,
-            "ranked": r.ranked.iter().take(a.top).map(|p| json!({
-                "place": p.place, "probability": p.probability, "best_score": json_num(p.best_score), "best_entry": p.best_entry,
-            })).collect::<Vec<_>>(),
+    for path in &paths {
+        let (grid, query) = read_grid(path)?;
+        let r = lib.recognize(&grid, &cfg).with_context(|| format!("recognising {}", path.display()))?;
+        // With simulated ground truth on both sides (same world, and the right place), the localisation
+        // error.
+        let entry = lib.entries().iter().find(|e| e.id == r.entry);
+        let error_m = entry.and_then(|e| {
+            let stored = &e.provenance;
+            let same_place =
+                query.world.is_some() && query.world == stored.world && query.place == stored.place;
+            let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
+            same_place.then(|| placelib::localisation_error_m(r.position_m, q, s))
         });
-        writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
-        return Ok(());
-    }
-    writeln!(
-        out,
-        "{}  (p = {:.3}; entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{})",
-        r.place,
-        r.probability,
-        r.entry,
-        r.registration.score,
-        r.registration.dx,
-        r.registration.dy,
-        r.position_m[0],
-        r.position_m[1],
-        error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default()
-    )?;
-    for p in r.ranked.iter().take(a.top) {
-        writeln!(out, "  {:<16} p = {:.3}  best score {}", p.place, p.probability, p.best_score)?;
+        if a.json {
+            let v = json!({
+                "grid": path.display().to_string(),
+                "place": r.place,
+                "probability": r.probability,
+                "entry": r.entry,
+                "score": json_num(r.registration.score),
+                "dx": r.registration.dx,
+                "dy": r.registration.dy,
+                "overlap": r.registration.overlap,
+                "rotation_deg": r.registration.rotation_rad.to_degrees(),
+                "position_m": r.position_m,
+                "position_error_m": error_m,
+                "ranked": r.ranked.iter().take(a.top).map(|p| json!({
+                    "place": p.place, "probability": p.probability, "best_score": json_num(p.best_score), "best_entry": p.best_entry,
+                })).collect::<Vec<_>>(),
+            });
+            writeln!(out, "{}", serde_json::to_string(&v)?)?;
+            continue;
+        }
+        if paths.len() > 1 {
+            writeln!(out, "{}:", path.display())?;
+        }
+        writeln!(
+            out,
+            "{}  (p = {:.3}; entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{})",
+            r.place,
+            r.probability,
+            r.entry,
+            r.registration.score,
+            r.registration.dx,
+            r.registration.dy,
+            r.position_m[0],
+            r.position_m[1],
+            error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default()
+        )?;
+        for p in r.ranked.iter().take(a.top) {
+            writeln!(out, "  {:<16} p = {:.3}  best score {}", p.place, p.probability, p.best_score)?;
+        }
     }
     Ok(())
 }
