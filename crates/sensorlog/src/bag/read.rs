@@ -299,9 +299,37 @@ struct Collected {
     report: ReadReport,
     /// LaserScan and Range topics of the file, with their schema.
     sensor_topics: BTreeMap<String, String>,
-    odometry_topic_seen: bool,
     /// Topics of `nav_msgs/msg/Odometry` (for a hint when the transforms give no pose).
     odometry_topics: Vec<String>,
+}
+
+/// Reads a header, a child frame id and seven doubles (translation or position, then a quaternion): a
+/// `geometry_msgs/TransformStamped`, and the start of a `nav_msgs/Odometry`.
+fn stamped_transform(
+    r: &mut CdrReader<'_>,
+) -> std::result::Result<(u64, String, String, [f64; 7]), cdr::CdrError> {
+    let (stamp, parent) = r.header()?;
+    let child = r.string()?;
+    let mut v = [0.0f64; 7];
+    for x in &mut v {
+        *x = r.f64()?;
+    }
+    Ok((stamp, parent, child, v))
+}
+
+/// Counts a refused transform under its topic and edge, keeping the first reason.
+fn refuse(
+    refused: &mut BTreeMap<String, (u64, String)>,
+    topic: &str,
+    parent: &str,
+    child: &str,
+    index: u64,
+    why: String,
+) {
+    refused
+        .entry(format!("{topic}: {parent} -> {child}"))
+        .or_insert((0, format!("message {index}: {why}")))
+        .0 += 1;
 }
 
 fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Collected> {
@@ -312,7 +340,6 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
         scans: Vec::new(),
         report: ReadReport::default(),
         sensor_topics: BTreeMap::new(),
-        odometry_topic_seen: false,
         odometry_topics: Vec::new(),
     };
     let mut fixed_distance: BTreeMap<String, f64> = BTreeMap::new();
@@ -342,14 +369,11 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
                 if schema == ODOMETRY {
                     c.odometry_topics.push(ch.topic.clone());
                 }
-                if odom_topic == Some(ch.topic.as_str()) {
-                    if schema != ODOMETRY {
-                        return Err(LogError::Log(format!(
-                            "pose topic {} holds {schema}, not {ODOMETRY}",
-                            ch.topic
-                        )));
-                    }
-                    c.odometry_topic_seen = true;
+                if odom_topic == Some(ch.topic.as_str()) && schema != ODOMETRY {
+                    return Err(LogError::Log(format!(
+                        "pose topic {} holds {schema}, not {ODOMETRY}",
+                        ch.topic
+                    )));
                 }
                 let cdr = ch.message_encoding == "cdr";
                 channels.insert(ch.id, ChannelInfo { topic: ch.topic, schema, cdr, count: 0 });
@@ -374,39 +398,21 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
                         let mut r = CdrReader::new(&data).map_err(e)?;
                         let n = r.seq_len(60).map_err(e)?;
                         for _ in 0..n {
-                            let (stamp, parent) = r.header().map_err(e)?;
-                            let child = r.string().map_err(e)?;
-                            let mut v = [0.0f64; 7];
-                            for x in &mut v {
-                                *x = r.f64().map_err(e)?;
-                            }
+                            let (stamp, parent, child, v) = stamped_transform(&mut r).map_err(e)?;
                             match isometry(v) {
                                 Ok(iso) => c.transforms.push((parent, child, stamp, iso, is_static)),
-                                Err(reason) => {
-                                    let entry = bad_transforms
-                                        .entry(format!("{topic}: {parent} -> {child}"))
-                                        .or_insert((0, format!("message {index}: {reason}")));
-                                    entry.0 += 1;
-                                }
+                                Err(why) => refuse(&mut bad_transforms, topic, &parent, &child, index, why),
                             }
                         }
                     }
                     ODOMETRY if odom_topic == Some(topic) => {
+                        // An Odometry starts as a TransformStamped does: header, child frame, then the
+                        // pose's position and orientation.
                         let mut r = CdrReader::new(&data).map_err(e)?;
-                        let (stamp, parent) = r.header().map_err(e)?;
-                        let child = r.string().map_err(e)?;
-                        let mut v = [0.0f64; 7];
-                        for x in &mut v {
-                            *x = r.f64().map_err(e)?;
-                        }
+                        let (stamp, parent, child, v) = stamped_transform(&mut r).map_err(e)?;
                         match isometry(v) {
                             Ok(iso) => c.odometry.push((parent, child, stamp, iso)),
-                            Err(reason) => {
-                                let entry = bad_transforms
-                                    .entry(format!("{topic}: {parent} -> {child}"))
-                                    .or_insert((0, format!("message {index}: {reason}")));
-                                entry.0 += 1;
-                            }
+                            Err(why) => refuse(&mut bad_transforms, topic, &parent, &child, index, why),
                         }
                     }
                     RANGE if selected(topic) => {
@@ -506,7 +512,7 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
             }
         }
     }
-    if let (Some(topic), false) = (odom_topic, c.odometry_topic_seen) {
+    if let Some(topic) = odom_topic.filter(|t| !c.odometry_topics.iter().any(|o| o == t)) {
         return Err(LogError::Log(format!("pose topic {topic} is not in the log")));
     }
     Ok(c)

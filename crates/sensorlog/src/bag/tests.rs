@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::{Pose2, Provenance, RangeReading, Scan, SensorKind};
+use std::collections::BTreeMap;
 
 /// A sonar ring's scans: 16 sonars every 22.5 degrees on a 0.225 m ring, the robot turning 1 degree a
 /// scan (what the simulator writes, made here without it).
@@ -172,4 +173,79 @@ fn compressed_chunks_larger_than_the_file_read_back() {
         let log = read_log(&bytes).unwrap_or_else(|e| panic!("{compression:?}: {e}"));
         assert_eq!(log.scans.len(), 3000);
     }
+}
+
+/// One TFMessage `parent -> child` at `stamp_ns`: translation `(x, 0, 0)`, rotation `q` (`[qx, qy, qz, qw]`).
+fn tf_msg(stamp_ns: u64, parent: &str, child: &str, x: f64, q: [f64; 4]) -> Vec<u8> {
+    let mut w = crate::cdr::CdrWriter::new();
+    w.u32(1);
+    w.header(stamp_ns, parent);
+    w.string(child);
+    for v in [x, 0.0, 0.0].into_iter().chain(q) {
+        w.f64(v);
+    }
+    w.finish()
+}
+
+/// A three-beam LaserScan in frame `laser` at `stamp_ns`.
+fn laser_msg(stamp_ns: u64) -> Vec<u8> {
+    let mut w = crate::cdr::CdrWriter::new();
+    w.header(stamp_ns, "laser");
+    for v in [-1.0f32, 1.0, 1.0, 0.0, 0.1, 0.0, 10.0] {
+        w.f32(v);
+    }
+    w.f32_seq(&[2.0, 2.0, 2.0]);
+    w.f32_seq(&[]);
+    w.finish()
+}
+
+#[test]
+fn a_transform_that_is_no_rotation_is_refused_and_named_and_the_rest_is_used() {
+    const ID: [f64; 4] = [0.0, 0.0, 0.0, 1.0];
+    let (t0, t1) = (1_000_000_000u64, 1_100_000_000u64);
+    let mut cur = std::io::Cursor::new(Vec::new());
+    {
+        let mut w = create_writer(&mut cur, LOG_FORMAT, LOG_VERSION, Default::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let tf = crate::cdr::tf_message_schema();
+        let tf = w
+            .add_schema("tf2_msgs/msg/TFMessage", "ros2msg", tf.as_bytes())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let ls = crate::cdr::laser_scan_schema();
+        let ls = w
+            .add_schema("sensor_msgs/msg/LaserScan", "ros2msg", ls.as_bytes())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let none = BTreeMap::new();
+        let ch_static = w.add_channel(tf, "/tf_static", "cdr", &none).unwrap_or_else(|e| panic!("{e}"));
+        let ch_tf = w.add_channel(tf, "/tf", "cdr", &none).unwrap_or_else(|e| panic!("{e}"));
+        let ch_scan = w.add_channel(ls, "/scan", "cdr", &none).unwrap_or_else(|e| panic!("{e}"));
+        let messages = [
+            (ch_static, t0, tf_msg(t0, "base_link", "laser", 0.0, ID)),
+            (ch_tf, t0, tf_msg(t0, "odom", "base_link", 0.0, ID)),
+            (ch_scan, t0, laser_msg(t0)),
+            (ch_tf, t0 + 50_000_000, tf_msg(t0 + 50_000_000, "odom", "base_link", 0.5, [0.0; 4])),
+            (ch_tf, t1, tf_msg(t1, "odom", "base_link", 1.0, ID)),
+            (ch_scan, t1, laser_msg(t1)),
+        ];
+        for (channel_id, t, data) in messages {
+            let header =
+                mcap::records::MessageHeader { channel_id, sequence: 0, log_time: t, publish_time: t };
+            w.write_to_known_channel(&header, &data).unwrap_or_else(|e| panic!("{e}"));
+        }
+        w.finish().unwrap_or_else(|e| panic!("{e}"));
+    }
+    let bytes = cur.into_inner();
+    let mut scans = Vec::new();
+    let (_, report) =
+        read_log_stream(&bytes[..], bytes.len() as u64, &ReadOptions::default(), |s| scans.push(s))
+            .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(scans.len(), 2, "both scans keep their poses");
+    assert_eq!((scans[0].robot_in_fixed.x_m, scans[1].robot_in_fixed.x_m), (0.0, 1.0));
+    let named = report.notes.iter().any(|n| {
+        n.contains("/tf: odom -> base_link: 1 transforms refused (message 1:") && n.contains("not a rotation")
+    });
+    assert!(named, "{:?}", report.notes);
+    let strict = ReadOptions { strict: true, ..ReadOptions::default() };
+    let e = read_log_stream(&bytes[..], bytes.len() as u64, &strict, |_| {}).err().map(|e| e.to_string());
+    assert!(e.unwrap_or_default().contains("strict"));
 }
