@@ -198,14 +198,10 @@ where
                 else {
                     return Err(e);
                 };
-                let s = scans().nth(scan).ok_or(e)?;
+                let Some(s) = scans().nth(scan) else { return Err(e) };
                 let s = s.borrow();
                 return Err(GridError::ReadingTooFar {
-                    error: Box::new(GridError::TooLarge {
-                        rows: rows as u64,
-                        cols: cols as u64,
-                        limit: crate::MAX_CELLS,
-                    }),
+                    error: Box::new(e),
                     scan,
                     stamp_ns: s.stamp_ns,
                     reading,
