@@ -48,7 +48,7 @@ pub struct BestMatch {
 
 impl BestMatch {
     /// Whether `self` ranks before `other` by score, then overlap, then storage order.
-    fn beats(&self, other: &BestMatch) -> bool {
+    pub(crate) fn beats(&self, other: &BestMatch) -> bool {
         let (a, b) = (&self.matched, &other.matched);
         if a.score != b.score {
             return a.score > b.score;

@@ -39,6 +39,7 @@ mod library;
 mod localise;
 mod metric;
 mod prepared;
+pub mod prune;
 pub mod register;
 pub mod rotate;
 pub mod testgrids;
@@ -50,6 +51,7 @@ pub use library::{shown_name, Entry, PlaceLibrary, RankedPlace, Recognition, Rec
 pub use localise::{localisation_error_m, true_offset_m};
 pub use metric::{ternary, CellMetric, Metric, LPS_THRESHOLDS};
 pub use prepared::PreparedGrid;
+pub use prune::{recognize_pruned, GridSummary, PlaceMatch, PrunedRecognition};
 pub use register::{
     register, register_naive, register_pair, Engine, Query, Registration, RotationSearch, SearchOptions,
 };

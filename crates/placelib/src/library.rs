@@ -7,6 +7,7 @@ use crate::error::{invalid, PlaceError, Result};
 use crate::fft2::fast_len;
 use crate::metric::Metric;
 use crate::prepared::PreparedGrid;
+use crate::prune::{recognize_pruned, Candidate, GridSummary, PrunedRecognition, Visit};
 use crate::register::{register_query, Engine, Query, Registration, SearchOptions};
 use evgrid::EvidenceGrid;
 use rayon::prelude::*;
@@ -51,6 +52,7 @@ pub struct Entry {
     /// Where the grid came from (source file, world, place, ground-truth pose...).
     pub provenance: Provenance,
     grid: PreparedGrid,
+    summary: GridSummary,
 }
 
 impl Entry {
@@ -58,9 +60,16 @@ impl Entry {
     pub fn grid(&self) -> &EvidenceGrid {
         self.grid.grid()
     }
+    /// The grid's block summary, for pruned recognition.
+    pub fn summary(&self) -> &GridSummary {
+        &self.summary
+    }
     /// Bytes held for this entry, cached spectra included (the provenance counted at its JSON size).
     pub fn memory_bytes(&self) -> usize {
-        self.grid.memory_bytes() + std::mem::size_of::<Provenance>() + self.provenance.to_json_text().len()
+        self.grid.memory_bytes()
+            + self.summary.memory_bytes()
+            + std::mem::size_of::<Provenance>()
+            + self.provenance.to_json_text().len()
     }
 }
 
@@ -240,11 +249,12 @@ impl PlaceLibrary {
                 self.places.len() - 1
             }
         };
+        let summary = GridSummary::of(&grid);
         let prepared = PreparedGrid::new(grid);
         let (lo, hi) = crate::metric::LPS_THRESHOLDS;
         let crop = prepared.lps_rect(lo, hi);
         self.max_lps_crop = (self.max_lps_crop.0.max(crop.rows), self.max_lps_crop.1.max(crop.cols));
-        self.entries.push(Entry { id, place: p, provenance, grid: prepared });
+        self.entries.push(Entry { id, place: p, provenance, grid: prepared, summary });
         self.ids.insert(id);
         self.next_id = self.next_id.max(id + 1);
         let (r, c) = self.max_lps_crop;
@@ -334,6 +344,49 @@ impl PlaceLibrary {
         } else {
             self.entries.iter().map(one).collect()
         }
+    }
+
+    /// Best-match recognition that registers only the grids that can still be among the best `top`
+    /// places ([`crate::prune`]): the same place, grid and registration as [`PlaceLibrary::recognize`],
+    /// and the same first `top` places, without the probabilities.
+    ///
+    /// ```
+    /// use evgrid::{build_grid, GridConfig};
+    /// use placelib::{PlaceLibrary, RecognizeConfig};
+    /// use sonar_sim::{office, simulate_case, SimConfig};
+    ///
+    /// let world = office();
+    /// let grid = |place: &str, case| -> Result<_, Box<dyn std::error::Error>> {
+    ///     let c = simulate_case(&world, world.place_index(place)?, &SimConfig::default(), 7, case)?;
+    ///     Ok(build_grid(&c.scans, &GridConfig::default())?)
+    /// };
+    /// let mut lib = PlaceLibrary::new();
+    /// for place in ["a", "b", "c"] {
+    ///     lib.insert(place, grid(place, 0)?, Default::default())?;
+    /// }
+    /// let query = grid("b", 1)?;
+    /// let cfg = RecognizeConfig::default();
+    /// let pruned = lib.recognize_pruned(&query, &cfg, 1)?;
+    /// let full = lib.recognize(&query, &cfg)?;
+    /// assert_eq!((pruned.entry, pruned.registration), (full.entry, full.registration));
+    /// assert!(pruned.visited <= lib.len());
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn recognize_pruned(
+        &self,
+        query: &EvidenceGrid,
+        cfg: &RecognizeConfig,
+        top: usize,
+    ) -> Result<PrunedRecognition> {
+        let candidates: Vec<Candidate<'_>> = self
+            .entries
+            .iter()
+            .map(|e| Candidate { id: e.id, place: e.place, summary: &e.summary })
+            .collect();
+        let mut load = |ix: &[usize]| -> Result<Vec<Visit<'_>>> {
+            Ok(ix.iter().map(|&i| Visit::Borrowed(&self.entries[i].grid)).collect())
+        };
+        recognize_pruned(query, &self.places, &candidates, &mut load, cfg, top)
     }
 
     /// Recognises the place of `query`.

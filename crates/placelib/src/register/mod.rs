@@ -83,6 +83,11 @@ pub struct Registration {
     pub offset_m: [f64; 2],
 }
 
+/// The shifts searched between grids of these sizes (for library-level bounds).
+pub(crate) fn domain_for(q: (usize, usize), s: (usize, usize), window: Option<u32>) -> Domain {
+    Domain::new(q, s, window)
+}
+
 /// `offset_m` of a shift between two grids.
 pub fn offset_m(query: &EvidenceGrid, stored: &EvidenceGrid, dx: i64, dy: i64) -> [f64; 2] {
     let cs = stored.cell_size_m();
