@@ -47,7 +47,9 @@ pub mod testgrids;
 pub use decision::{Match, Rule, Tally};
 pub use error::{PlaceError, Result};
 pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
-pub use library::{shown_name, Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig};
+pub use library::{
+    check_place_name, decide, shown_name, Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig,
+};
 pub use localise::{localisation_error_m, true_offset_m};
 pub use metric::{ternary, CellMetric, Metric, LPS_THRESHOLDS};
 pub use prepared::PreparedGrid;

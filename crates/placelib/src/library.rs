@@ -141,7 +141,8 @@ fn is_format_char(c: char) -> bool {
         | '\u{2060}'..='\u{206F}' | '\u{FEFF}' | '\u{FFF9}'..='\u{FFFB}')
 }
 
-fn check_place_name(name: &str) -> Result<()> {
+/// Checks a new place name: 1 to [`MAX_PLACE_NAME`] printable characters, no white space at either end.
+pub fn check_place_name(name: &str) -> Result<()> {
     let chars = name.chars().count();
     let reason = if name.trim().is_empty() {
         Some("is blank".to_string())
@@ -392,36 +393,59 @@ impl PlaceLibrary {
     /// Recognises the place of `query`.
     pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {
         let regs = self.match_all(query, cfg)?;
-        let mut tally = Tally::new(self.places.len(), cfg.rule);
-        for (e, r) in self.entries.iter().zip(&regs) {
-            tally.add(Match { place: e.place, score: r.score, overlap: r.overlap });
-        }
-        let probs = tally.probabilities();
-        let ranked: Vec<RankedPlace> = tally
-            .ranked()
-            .into_iter()
-            .filter_map(|p| {
-                tally.best()[p].map(|b| RankedPlace {
-                    place: self.places[p].clone(),
-                    probability: probs[p],
-                    best_score: b.matched.score,
-                    best_entry: self.entries[b.index].id,
-                })
-            })
-            .collect();
-        let top = tally.predicted().ok_or(PlaceError::EmptyLibrary)?;
-        let i = tally.best()[top].ok_or(PlaceError::EmptyLibrary)?.index;
-        let registration = regs[i];
-        Ok(Recognition {
-            place: self.places[top].clone(),
-            probability: probs[top],
-            entry: self.entries[i].id,
-            registration,
-            position_m: registration.offset_m,
-            ranked,
-            matches: self.entries.iter().map(|e| e.id).zip(regs.iter().copied()).collect(),
-        })
+        let stored: Vec<(u64, usize)> = self.entries.iter().map(|e| (e.id, e.place)).collect();
+        decide(&self.places, &stored, regs, cfg.rule)
     }
+}
+
+/// The full search's decision from every stored grid's registration: `stored` holds each grid's id and
+/// place index in library order, `regs` their registrations in the same order (a library kept elsewhere,
+/// such as a database, decides with this too).
+pub fn decide(
+    places: &[String],
+    stored: &[(u64, usize)],
+    regs: Vec<Registration>,
+    rule: Rule,
+) -> Result<Recognition> {
+    if stored.len() != regs.len() {
+        return Err(invalid(
+            "registrations",
+            regs.len(),
+            format!("need one per stored grid ({})", stored.len()),
+        ));
+    }
+    if let Some(&(id, p)) = stored.iter().find(|(_, p)| *p >= places.len()) {
+        return Err(PlaceError::Malformed(format!("entry {id} names place {p} of {}", places.len())));
+    }
+    let mut tally = Tally::new(places.len(), rule);
+    for (&(_, place), r) in stored.iter().zip(&regs) {
+        tally.add(Match { place, score: r.score, overlap: r.overlap });
+    }
+    let probs = tally.probabilities();
+    let ranked: Vec<RankedPlace> = tally
+        .ranked()
+        .into_iter()
+        .filter_map(|p| {
+            tally.best()[p].map(|b| RankedPlace {
+                place: places[p].clone(),
+                probability: probs[p],
+                best_score: b.matched.score,
+                best_entry: stored[b.index].0,
+            })
+        })
+        .collect();
+    let top = tally.predicted().ok_or(PlaceError::EmptyLibrary)?;
+    let i = tally.best()[top].ok_or(PlaceError::EmptyLibrary)?.index;
+    let registration = regs[i];
+    Ok(Recognition {
+        place: places[top].clone(),
+        probability: probs[top],
+        entry: stored[i].0,
+        registration,
+        position_m: registration.offset_m,
+        ranked,
+        matches: stored.iter().map(|e| e.0).zip(regs).collect(),
+    })
 }
 
 #[cfg(test)]

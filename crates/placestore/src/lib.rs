@@ -1,0 +1,718 @@
+//! # placestore
+//!
+//! The place library as an embedded SQLite database (rusqlite with SQLite compiled in, so nothing is
+//! needed on the machine), for libraries of tens of thousands of grids:
+//!
+//! - one row per stored grid with its provenance, its block summary for pruning
+//!   ([`placelib::GridSummary`]) and the grid in evgrid's binary form; a schema version and an
+//!   application id, so that a database of another program or of a newer placelearn is refused;
+//! - [`Store::insert`] appends in one transaction, whose cost does not grow with the library; `forget` is
+//!   a delete;
+//! - WAL journal: readers keep reading a consistent snapshot while a writer trains, writers wait for
+//!   each other up to a busy timeout, and crash safety (SIGKILL, power loss with `synchronous = FULL`)
+//!   comes from the database, not from our own lock file and rename;
+//! - recognition reads only the summaries up front and loads a stored grid when the search visits it
+//!   ([`Snapshot::recognize_pruned`]); the full search ([`Snapshot::recognize`]) streams every grid in
+//!   batches, so memory is bounded either way.
+//!
+//! Schema (version 1):
+//!
+//! ```sql
+//! PRAGMA application_id = 0x504C4C42;  -- "PLLB"
+//! PRAGMA user_version = 1;
+//! CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);   -- next_id
+//! CREATE TABLE places (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE);
+//! CREATE TABLE entries (id INTEGER PRIMARY KEY, place INTEGER NOT NULL REFERENCES places(id),
+//!     rows INTEGER NOT NULL, cols INTEGER NOT NULL, cell_size_m REAL NOT NULL,
+//!     provenance TEXT NOT NULL, summary BLOB NOT NULL, grid BLOB NOT NULL);
+//! ```
+//!
+//! Places keep the order they were first stored in, entries the order of their ids (the order of
+//! storage): the full search's tie-breaks are those of [`placelib::PlaceLibrary`].
+//!
+//! ```
+//! use evgrid::{EvidenceGrid, GridGeometry};
+//! use placestore::Store;
+//! use sensorlog::Provenance;
+//!
+//! let dir = tempfile::tempdir()?;
+//! let path = dir.path().join("lib.placedb");
+//! let g = GridGeometry { rows: 16, cols: 16, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+//! let grid = |v: f64| EvidenceGrid::from_probabilities(g, &[v; 256]);
+//! let mut store = Store::open_or_create(&path, Default::default())?;
+//! store.insert(vec![("hall".into(), grid(0.9)?, Provenance::new()), ("lab".into(), grid(0.1)?, Provenance::new())])?;
+//! let reader = Store::open(&path, Default::default())?;
+//! let snapshot = reader.snapshot()?;
+//! let r = snapshot.recognize_pruned(&grid(0.1)?, &Default::default(), 1)?;
+//! assert_eq!(r.place, "lab");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![warn(missing_docs)]
+
+use evgrid::EvidenceGrid;
+use placelib::prune::{Candidate, Visit};
+use placelib::{
+    GridSummary, PlaceError, PlaceLibrary, PreparedGrid, PrunedRecognition, Recognition, RecognizeConfig,
+};
+use rayon::prelude::*;
+use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior};
+use sensorlog::Provenance;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// `PRAGMA application_id` of a placelearn library ("PLLB").
+pub const APPLICATION_ID: i32 = 0x504C_4C42;
+/// The schema version this build writes and reads.
+pub const SCHEMA_VERSION: i32 = 1;
+/// Stored grids registered per step of the full search.
+const STREAM_BATCH: usize = 64;
+
+/// Everything that can go wrong with a stored library.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StoreError {
+    /// No library at the path.
+    #[error("no library there (train one first)")]
+    Missing,
+    /// A file that is not a placelearn library database.
+    #[error("not a placelearn library: {0}")]
+    NotOurs(String),
+    /// A version-1 library file (`.placelib`, written before the database).
+    #[error("a version-1 library file (written before libraries became databases): convert it with `placelearn library import OLD NEW`")]
+    LegacyFile,
+    /// A library of a newer schema.
+    #[error(
+        "library schema version {found} is newer than this build reads ({supported}); upgrade placelearn"
+    )]
+    NewerSchema {
+        /// Version in the database.
+        found: i32,
+        /// Version this build reads.
+        supported: i32,
+    },
+    /// Another writer held the library longer than the busy timeout.
+    #[error("the library is locked by another process (waited {waited_ms} ms); nothing was changed")]
+    Busy {
+        /// How long we waited, milliseconds.
+        waited_ms: u128,
+    },
+    /// The file or its directory cannot be written.
+    #[error("the library is read-only; nothing was changed")]
+    ReadOnly,
+    /// The disk filled up during a change, which was rolled back.
+    #[error("the disk is full; nothing of this change was stored")]
+    DiskFull,
+    /// A stored row that does not decode.
+    #[error("stored entry {id} is damaged: {why}")]
+    Damaged {
+        /// Entry id.
+        id: u64,
+        /// What is wrong.
+        why: String,
+    },
+    /// A library problem (names, cell sizes, recognition).
+    #[error(transparent)]
+    Place(#[from] PlaceError),
+    /// Any other database error.
+    #[error("database error: {0}")]
+    Sqlite(String),
+}
+
+/// Shorthand for results of this crate.
+pub type Result<T, E = StoreError> = std::result::Result<T, E>;
+
+/// How to open a library.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OpenOptions {
+    /// How long a writer waits for another one before giving up.
+    pub busy_timeout: Duration,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        Self { busy_timeout: Duration::from_secs(30) }
+    }
+}
+
+/// A placelearn library database.
+#[derive(Debug)]
+pub struct Store {
+    conn: Connection,
+    path: PathBuf,
+    options: OpenOptions,
+}
+
+/// One stored grid's row, without the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EntryInfo {
+    /// Entry id.
+    pub id: u64,
+    /// Place name.
+    pub place: String,
+    /// Rows and columns of the grid.
+    pub size: (usize, usize),
+    /// Where the grid came from.
+    pub provenance: Provenance,
+}
+
+fn classify(e: rusqlite::Error, options: &OpenOptions) -> StoreError {
+    if let rusqlite::Error::SqliteFailure(f, ref msg) = e {
+        return match f.code {
+            ErrorCode::DatabaseBusy | ErrorCode::DatabaseLocked => {
+                StoreError::Busy { waited_ms: options.busy_timeout.as_millis() }
+            }
+            ErrorCode::ReadOnly => StoreError::ReadOnly,
+            ErrorCode::DiskFull => StoreError::DiskFull,
+            ErrorCode::NotADatabase => StoreError::NotOurs("not an SQLite database".into()),
+            ErrorCode::DatabaseCorrupt => StoreError::NotOurs("the database is corrupt".into()),
+            _ => StoreError::Sqlite(msg.clone().unwrap_or_else(|| f.to_string())),
+        };
+    }
+    StoreError::Sqlite(e.to_string())
+}
+
+/// Whether the bytes at the start of `path` are a version-1 library file's.
+fn is_legacy(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 8];
+    std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok()
+        && &head == placelib::LIBRARY_MAGIC
+}
+
+/// Whether `path` can be opened for writing (false on a read-only file system, even for root).
+fn writable(path: &Path) -> bool {
+    std::fs::OpenOptions::new().write(true).open(path).is_ok()
+}
+
+impl Store {
+    /// Opens an existing library for reading (and for [`Store::insert`] and the forgets if the file is
+    /// writable). A file on read-only media is opened immutable.
+    pub fn open(path: &Path, options: OpenOptions) -> Result<Self> {
+        if !path.exists() {
+            return Err(StoreError::Missing);
+        }
+        if is_legacy(path) {
+            return Err(StoreError::LegacyFile);
+        }
+        let conn = if writable(path) {
+            Connection::open_with_flags(
+                path,
+                OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            )
+        } else {
+            // Nobody can write it, so no -shm file is needed (nor could one be made beside it).
+            let uri = format!("file:{}?immutable=1", uri_path(path));
+            Connection::open_with_flags(
+                uri,
+                OpenFlags::SQLITE_OPEN_READ_ONLY
+                    | OpenFlags::SQLITE_OPEN_URI
+                    | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            )
+        }
+        .map_err(|e| classify(e, &options))?;
+        let store = Self { conn, path: path.to_path_buf(), options };
+        store.configure()?;
+        match store.check_header()? {
+            true => Ok(store),
+            false => Err(StoreError::NotOurs("an empty database".into())),
+        }
+    }
+
+    /// Opens a library for writing, creating it (and its schema) if the file does not exist.
+    pub fn open_or_create(path: &Path, options: OpenOptions) -> Result<Self> {
+        if is_legacy(path) {
+            return Err(StoreError::LegacyFile);
+        }
+        let existed = path.exists();
+        if existed && !writable(path) {
+            return Err(StoreError::ReadOnly);
+        }
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE
+                | OpenFlags::SQLITE_OPEN_CREATE
+                | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|e| classify(e, &options))?;
+        let mut store = Self { conn, path: path.to_path_buf(), options };
+        store.configure()?;
+        if !store.check_header()? {
+            store.create_schema()?;
+        }
+        Ok(store)
+    }
+
+    /// The library's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn err(&self, e: rusqlite::Error) -> StoreError {
+        classify(e, &self.options)
+    }
+
+    fn configure(&self) -> Result<()> {
+        self.conn.busy_timeout(self.options.busy_timeout).map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// Checks the application id and schema version: `Ok(false)` for a database that is still empty
+    /// (no tables, no id), ours to create.
+    fn check_header(&self) -> Result<bool> {
+        let q = |pragma: &str| -> Result<i32> {
+            self.conn.pragma_query_value(None, pragma, |r| r.get(0)).map_err(|e| self.err(e))
+        };
+        let app = q("application_id")?;
+        let version = q("user_version")?;
+        if app == 0 && version == 0 {
+            let tables: i64 = self
+                .conn
+                .query_row("SELECT count(*) FROM sqlite_master", [], |r| r.get(0))
+                .map_err(|e| self.err(e))?;
+            if tables == 0 {
+                return Ok(false);
+            }
+        }
+        if app != APPLICATION_ID {
+            return Err(StoreError::NotOurs(format!(
+                "an SQLite database of another application (application id {app:#x})"
+            )));
+        }
+        if version > SCHEMA_VERSION {
+            return Err(StoreError::NewerSchema { found: version, supported: SCHEMA_VERSION });
+        }
+        if version < 1 {
+            return Err(StoreError::NotOurs(format!("schema version {version}")));
+        }
+        Ok(true)
+    }
+
+    fn create_schema(&mut self) -> Result<()> {
+        // WAL: readers beside a writer. Set outside the transaction (it cannot change inside one).
+        self.conn.pragma_update(None, "journal_mode", "WAL").map_err(|e| self.err(e))?;
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|e| classify(e, &self.options))?;
+        // Another process may have created it while we waited for the lock.
+        let app: i32 = tx
+            .pragma_query_value(None, "application_id", |r| r.get(0))
+            .map_err(|e| classify(e, &self.options))?;
+        if app == 0 {
+            tx.execute_batch(&format!(
+                "PRAGMA application_id = {APPLICATION_ID};
+                 PRAGMA user_version = {SCHEMA_VERSION};
+                 CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);
+                 INSERT INTO meta VALUES ('next_id', 0);
+                 CREATE TABLE places (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE);
+                 CREATE TABLE entries (
+                     id INTEGER PRIMARY KEY,
+                     place INTEGER NOT NULL REFERENCES places(id),
+                     rows INTEGER NOT NULL,
+                     cols INTEGER NOT NULL,
+                     cell_size_m REAL NOT NULL,
+                     provenance TEXT NOT NULL,
+                     summary BLOB NOT NULL,
+                     grid BLOB NOT NULL);
+                 CREATE INDEX entries_by_place ON entries(place);"
+            ))
+            .map_err(|e| classify(e, &self.options))?;
+        }
+        tx.commit().map_err(|e| classify(e, &self.options))?;
+        self.check_header()?;
+        Ok(())
+    }
+
+    /// Number of stored grids.
+    pub fn len(&self) -> Result<usize> {
+        let n: i64 =
+            self.conn.query_row("SELECT count(*) FROM entries", [], |r| r.get(0)).map_err(|e| self.err(e))?;
+        Ok(n as usize)
+    }
+
+    /// Whether no grid is stored.
+    pub fn is_empty(&self) -> Result<bool> {
+        Ok(self.len()? == 0)
+    }
+
+    /// Place names with their grid counts, in the order first stored.
+    pub fn counts(&self) -> Result<Vec<(String, usize)>> {
+        let mut st = self
+            .conn
+            .prepare("SELECT p.name, (SELECT count(*) FROM entries e WHERE e.place = p.id) FROM places p ORDER BY p.id")
+            .map_err(|e| self.err(e))?;
+        let rows = st
+            .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)? as usize)))
+            .map_err(|e| self.err(e))?;
+        rows.collect::<rusqlite::Result<_>>().map_err(|e| self.err(e))
+    }
+
+    /// The cell size of the stored grids (`None` while empty).
+    pub fn cell_size_m(&self) -> Result<Option<f64>> {
+        self.conn
+            .query_row("SELECT cell_size_m FROM entries ORDER BY id LIMIT 1", [], |r| r.get(0))
+            .optional()
+            .map_err(|e| self.err(e))
+    }
+
+    /// The id the next stored grid gets (ids are never reused).
+    pub fn next_id(&self) -> Result<u64> {
+        let n: i64 = self
+            .conn
+            .query_row("SELECT value FROM meta WHERE key = 'next_id'", [], |r| r.get(0))
+            .map_err(|e| self.err(e))?;
+        Ok(n as u64)
+    }
+
+    /// Every entry without its grid, in storage order (only those of `place` when given).
+    pub fn entries(&self, place: Option<&str>) -> Result<Vec<EntryInfo>> {
+        let mut st = self
+            .conn
+            .prepare(
+                "SELECT e.id, p.name, e.rows, e.cols, e.provenance FROM entries e JOIN places p ON p.id = e.place
+                 WHERE ?1 IS NULL OR p.name = ?1 ORDER BY e.id",
+            )
+            .map_err(|e| self.err(e))?;
+        let rows = st
+            .query_map(params![place], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, i64>(2)?,
+                    r.get::<_, i64>(3)?,
+                    r.get::<_, String>(4)?,
+                ))
+            })
+            .map_err(|e| self.err(e))?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (id, place, rows, cols, prov) = row.map_err(|e| self.err(e))?;
+            let provenance = Provenance::from_json_text(&prov)
+                .map_err(|e| StoreError::Damaged { id: id as u64, why: e.to_string() })?;
+            out.push(EntryInfo { id: id as u64, place, size: (rows as usize, cols as usize), provenance });
+        }
+        Ok(out)
+    }
+
+    /// Stores labelled grids, all in one transaction (all or none); returns their ids. Every grid must
+    /// share the library's cell size; a new place name is checked ([`placelib::check_place_name`]).
+    pub fn insert(&mut self, grids: Vec<(String, EvidenceGrid, Provenance)>) -> Result<Vec<u64>> {
+        // Everything that can be computed outside the lock is.
+        let rows: Vec<_> = grids
+            .into_par_iter()
+            .map(|(place, grid, prov)| {
+                let summary = GridSummary::of(&grid).to_bytes();
+                let bytes = evgrid::io::to_binary(&grid);
+                (place, grid.rows(), grid.cols(), grid.cell_size_m(), prov.to_json_text(), summary, bytes)
+            })
+            .collect();
+        let options = self.options;
+        let e = move |e: rusqlite::Error| classify(e, &options);
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        let mut cell: Option<f64> = tx
+            .query_row("SELECT cell_size_m FROM entries ORDER BY id LIMIT 1", [], |r| r.get(0))
+            .optional()
+            .map_err(e)?;
+        let mut next: i64 =
+            tx.query_row("SELECT value FROM meta WHERE key = 'next_id'", [], |r| r.get(0)).map_err(e)?;
+        let mut ids = Vec::with_capacity(rows.len());
+        {
+            let mut find = tx.prepare_cached("SELECT id FROM places WHERE name = ?1").map_err(e)?;
+            let mut add_place = tx.prepare_cached("INSERT INTO places (name) VALUES (?1)").map_err(e)?;
+            let mut add = tx
+                .prepare_cached(
+                    "INSERT INTO entries (id, place, rows, cols, cell_size_m, provenance, summary, grid)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                )
+                .map_err(e)?;
+            for (place, r, c, cs, prov, summary, bytes) in rows {
+                if let Some(stored) = cell {
+                    if (stored - cs).abs() > 1e-9 * stored {
+                        return Err(PlaceError::CellSizeMismatch { query_m: cs, stored_m: stored }.into());
+                    }
+                }
+                cell = Some(cs);
+                let pid: i64 = match find.query_row(params![place], |r| r.get(0)).optional().map_err(e)? {
+                    Some(p) => p,
+                    None => {
+                        placelib::check_place_name(&place)?;
+                        add_place.execute(params![place]).map_err(e)?;
+                        tx.last_insert_rowid()
+                    }
+                };
+                add.execute(params![next, pid, r as i64, c as i64, cs, prov, summary, bytes]).map_err(e)?;
+                ids.push(next as u64);
+                next += 1;
+            }
+        }
+        tx.execute("UPDATE meta SET value = ?1 WHERE key = 'next_id'", params![next]).map_err(e)?;
+        tx.commit().map_err(e)?;
+        Ok(ids)
+    }
+
+    /// Removes every grid of a place and the place; returns how many grids.
+    pub fn forget_place(&mut self, name: &str) -> Result<usize> {
+        let options = self.options;
+        let e = move |e: rusqlite::Error| classify(e, &options);
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        let pid: Option<i64> = tx
+            .query_row("SELECT id FROM places WHERE name = ?1", params![name], |r| r.get(0))
+            .optional()
+            .map_err(e)?;
+        let Some(pid) = pid else {
+            let known: Vec<String> = {
+                let mut st = tx.prepare("SELECT name FROM places ORDER BY id").map_err(e)?;
+                let names =
+                    st.query_map([], |r| r.get(0)).map_err(e)?.collect::<rusqlite::Result<_>>().map_err(e)?;
+                names
+            };
+            return Err(PlaceError::UnknownPlace {
+                place: placelib::shown_name(name),
+                known: if known.is_empty() { "none".into() } else { known.join(", ") },
+            }
+            .into());
+        };
+        let n = tx.execute("DELETE FROM entries WHERE place = ?1", params![pid]).map_err(e)?;
+        tx.execute("DELETE FROM places WHERE id = ?1", params![pid]).map_err(e)?;
+        tx.commit().map_err(e)?;
+        Ok(n)
+    }
+
+    /// Removes one grid (its place stays, even when it has no grid left).
+    pub fn forget_entry(&mut self, id: u64) -> Result<()> {
+        let n = self
+            .conn
+            .execute("DELETE FROM entries WHERE id = ?1", params![id as i64])
+            .map_err(|e| self.err(e))?;
+        if n == 0 {
+            return Err(PlaceError::UnknownEntry { id }.into());
+        }
+        Ok(())
+    }
+
+    /// Copies a library held in memory (one read from a version-1 file) into this empty store, keeping
+    /// its places, ids, order and id counter, in one transaction.
+    pub fn import(&mut self, lib: &PlaceLibrary) -> Result<usize> {
+        if !self.is_empty()? || !self.counts()?.is_empty() {
+            return Err(StoreError::Sqlite("importing needs an empty library".into()));
+        }
+        let options = self.options;
+        let e = move |e: rusqlite::Error| classify(e, &options);
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        {
+            let mut add_place = tx.prepare("INSERT INTO places (id, name) VALUES (?1, ?2)").map_err(e)?;
+            for (i, p) in lib.places().iter().enumerate() {
+                add_place.execute(params![i as i64, p]).map_err(e)?;
+            }
+            let mut add = tx
+                .prepare(
+                    "INSERT INTO entries (id, place, rows, cols, cell_size_m, provenance, summary, grid)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                )
+                .map_err(e)?;
+            let mut last: Option<u64> = None;
+            for en in lib.entries() {
+                if last.is_some_and(|l| en.id <= l) {
+                    return Err(StoreError::Sqlite(format!(
+                        "entry ids are not in storage order ({} after {:?}): the database keeps entries in id order",
+                        en.id, last
+                    )));
+                }
+                last = Some(en.id);
+                let g = en.grid();
+                add.execute(params![
+                    en.id as i64,
+                    en.place as i64,
+                    g.rows() as i64,
+                    g.cols() as i64,
+                    g.cell_size_m(),
+                    en.provenance.to_json_text(),
+                    en.summary().to_bytes(),
+                    evgrid::io::to_binary(g)
+                ])
+                .map_err(e)?;
+            }
+        }
+        let next = lib.next_id().max(lib.entries().iter().map(|e| e.id + 1).max().unwrap_or(0));
+        tx.execute("UPDATE meta SET value = ?1 WHERE key = 'next_id'", params![next as i64]).map_err(e)?;
+        tx.commit().map_err(e)?;
+        Ok(lib.len())
+    }
+
+    /// Starts a read snapshot: the places and every stored grid's summary are read now, grids when they
+    /// are visited; a writer's later commits are not seen by it.
+    pub fn snapshot(&self) -> Result<Snapshot<'_>> {
+        self.conn.execute_batch("BEGIN DEFERRED").map_err(|e| self.err(e))?;
+        let snap = Snapshot { store: self, places: Vec::new(), entries: Vec::new() };
+        snap.fill()
+    }
+}
+
+/// `path` as the path part of an SQLite URI.
+fn uri_path(path: &Path) -> String {
+    let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = String::new();
+    for b in abs.to_string_lossy().bytes() {
+        if b.is_ascii_alphanumeric() || b"/-_.~".contains(&b) {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
+/// A consistent view of a library for recognising one query or many: places and summaries in memory,
+/// grids read when visited. Ends its read transaction when dropped.
+#[derive(Debug)]
+pub struct Snapshot<'a> {
+    store: &'a Store,
+    places: Vec<String>,
+    /// `(id, place index, summary)` in storage order.
+    entries: Vec<(u64, usize, GridSummary)>,
+}
+
+impl Drop for Snapshot<'_> {
+    fn drop(&mut self) {
+        // Ending a read transaction cannot lose anything; a failure leaves it to the connection's close.
+        self.store.conn.execute_batch("ROLLBACK").ok();
+    }
+}
+
+impl<'a> Snapshot<'a> {
+    fn fill(mut self) -> Result<Self> {
+        let conn = &self.store.conn;
+        let err = |e| self.store.err(e);
+        let mut st = conn.prepare("SELECT id, name FROM places ORDER BY id").map_err(err)?;
+        let places: Vec<(i64, String)> = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(err)?
+            .collect::<rusqlite::Result<_>>()
+            .map_err(err)?;
+        let index: std::collections::HashMap<i64, usize> =
+            places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
+        let mut st = conn.prepare("SELECT id, place, summary FROM entries ORDER BY id").map_err(err)?;
+        let mut rows = st.query([]).map_err(err)?;
+        let mut entries = Vec::new();
+        while let Some(r) = rows.next().map_err(err)? {
+            let id = r.get::<_, i64>(0).map_err(err)? as u64;
+            let pid: i64 = r.get(1).map_err(err)?;
+            let place = *index
+                .get(&pid)
+                .ok_or_else(|| StoreError::Damaged { id, why: format!("names no place ({pid})") })?;
+            let blob = r
+                .get_ref(2)
+                .map_err(err)?
+                .as_blob()
+                .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+            let summary =
+                GridSummary::from_bytes(blob).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+            entries.push((id, place, summary));
+        }
+        drop(rows);
+        drop(st);
+        self.places = places.into_iter().map(|(_, n)| n).collect();
+        self.entries = entries;
+        Ok(self)
+    }
+
+    /// Place names, in the order first stored.
+    pub fn places(&self) -> &[String] {
+        &self.places
+    }
+
+    /// Number of stored grids.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Whether no grid is stored.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    fn load(&self, ids: &[u64]) -> Result<Vec<PreparedGrid>> {
+        let err = |e| self.store.err(e);
+        let mut st = self.store.conn.prepare_cached("SELECT grid FROM entries WHERE id = ?1").map_err(err)?;
+        ids.iter()
+            .map(|&id| {
+                let bytes: Vec<u8> = st.query_row(params![id as i64], |r| r.get(0)).map_err(err)?;
+                let g = evgrid::io::from_binary(&bytes)
+                    .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+                Ok(PreparedGrid::new(g))
+            })
+            .collect()
+    }
+
+    fn check_cell_size(&self, query: &EvidenceGrid) -> Result<()> {
+        if let Some(cs) = self.store.cell_size_m()? {
+            if (cs - query.cell_size_m()).abs() > 1e-9 * cs {
+                return Err(
+                    PlaceError::CellSizeMismatch { query_m: query.cell_size_m(), stored_m: cs }.into()
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Best-match recognition that loads and registers only the grids that can still be among the best
+    /// `top` places: exactly the full search's place, grid, registration and first `top` places
+    /// ([`placelib::prune`]).
+    pub fn recognize_pruned(
+        &self,
+        query: &EvidenceGrid,
+        cfg: &RecognizeConfig,
+        top: usize,
+    ) -> Result<PrunedRecognition> {
+        self.check_cell_size(query)?;
+        let candidates: Vec<Candidate<'_>> = self
+            .entries
+            .iter()
+            .map(|(id, place, summary)| Candidate { id: *id, place: *place, summary })
+            .collect();
+        let mut failure: Option<StoreError> = None;
+        let mut load = |ix: &[usize]| -> placelib::Result<Vec<Visit<'static>>> {
+            let ids: Vec<u64> = ix.iter().map(|&i| self.entries[i].0).collect();
+            match self.load(&ids) {
+                Ok(v) => Ok(v.into_iter().map(Visit::Owned).collect()),
+                Err(e) => {
+                    let msg = e.to_string();
+                    failure = Some(e);
+                    Err(PlaceError::Malformed(msg))
+                }
+            }
+        };
+        let r = placelib::recognize_pruned(query, &self.places, &candidates, &mut load, cfg, top);
+        match (r, failure) {
+            (_, Some(e)) => Err(e),
+            (r, None) => Ok(r?),
+        }
+    }
+
+    /// The full search, with the rule's probabilities: every stored grid is loaded and registered, in
+    /// batches, so memory stays that of one batch.
+    pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {
+        cfg.metric.validate()?;
+        if self.entries.is_empty() {
+            return Err(PlaceError::EmptyLibrary.into());
+        }
+        self.check_cell_size(query)?;
+        let q = placelib::Query::new(query.clone());
+        let mut regs = Vec::with_capacity(self.entries.len());
+        for chunk in self.entries.chunks(STREAM_BATCH) {
+            let ids: Vec<u64> = chunk.iter().map(|e| e.0).collect();
+            let grids = self.load(&ids)?;
+            let one = |g: &PreparedGrid| placelib::register_pair(&q, g, &cfg.metric, cfg.engine, &cfg.search);
+            let batch: Vec<placelib::Result<_>> = if cfg.parallel {
+                grids.par_iter().map(one).collect()
+            } else {
+                grids.iter().map(one).collect()
+            };
+            for r in batch {
+                regs.push(r?);
+            }
+        }
+        let stored: Vec<(u64, usize)> = self.entries.iter().map(|e| (e.0, e.1)).collect();
+        Ok(placelib::decide(&self.places, &stored, regs, cfg.rule)?)
+    }
+}

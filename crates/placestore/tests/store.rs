@@ -1,0 +1,196 @@
+//! The database library against the in-memory one: the same answers (pruned and full), a version-1
+//! file imported whole, ids never reused, and every refusal with its own error.
+
+use evgrid::{build_grid, EvidenceGrid, GridConfig, GridGeometry};
+use placelib::{Metric, PlaceLibrary, RecognizeConfig, Rule};
+use placestore::{OpenOptions, Store, StoreError};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sensorlog::Provenance;
+use sonar_sim::{office, simulate_case, SimConfig};
+use std::time::Duration;
+
+fn random_grid(x: &mut ChaCha8Rng, max_side: usize) -> EvidenceGrid {
+    let (rows, cols) = (x.random_range(1..=max_side), x.random_range(1..=max_side));
+    let p: Vec<f64> = (0..rows * cols).map(|_| [0.1, 0.5, 0.9, 0.3, 0.75][x.random_range(0..5)]).collect();
+    let g = GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+    EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn fail<T>(r: Result<T, StoreError>) -> StoreError {
+    match r {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => e,
+    }
+}
+
+/// The same grids in memory and in a database.
+fn both(grids: Vec<(String, EvidenceGrid)>, dir: &std::path::Path) -> (PlaceLibrary, Store) {
+    let mut lib = PlaceLibrary::new();
+    for (p, g) in &grids {
+        lib.insert(p, g.clone(), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let path = dir.join("lib.placedb");
+    let mut store = Store::open_or_create(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    store
+        .insert(grids.into_iter().map(|(p, g)| (p, g, Provenance::new())).collect())
+        .unwrap_or_else(|e| panic!("{e}"));
+    (lib, store)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(40))]
+
+    #[test]
+    fn the_store_answers_as_the_library_in_memory(seed in any::<u64>(), n in 1usize..12, mb in any::<bool>(), top in 1usize..4) {
+        let mut x = ChaCha8Rng::seed_from_u64(seed);
+        let grids: Vec<(String, EvidenceGrid)> =
+            (0..n).map(|_| (format!("p{}", x.random_range(0..3)), random_grid(&mut x, 30))).collect();
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let (lib, store) = both(grids, dir.path());
+        let query = random_grid(&mut x, 30);
+        let cfg = RecognizeConfig { metric: if mb { Metric::Mb } else { Metric::LPS }, ..RecognizeConfig::default() };
+        let snap = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        prop_assert_eq!(snap.recognize(&query, &cfg).unwrap_or_else(|e| panic!("{e}")), lib.recognize(&query, &cfg).unwrap_or_else(|e| panic!("{e}")));
+        let avg = RecognizeConfig { rule: Rule::Averaging, ..cfg };
+        prop_assert_eq!(snap.recognize(&query, &avg).unwrap_or_else(|e| panic!("{e}")), lib.recognize(&query, &avg).unwrap_or_else(|e| panic!("{e}")));
+        prop_assert_eq!(
+            snap.recognize_pruned(&query, &cfg, top).unwrap_or_else(|e| panic!("{e}")),
+            lib.recognize_pruned(&query, &cfg, top).unwrap_or_else(|e| panic!("{e}"))
+        );
+    }
+}
+
+#[test]
+fn a_simulated_library_answers_alike_and_a_version_1_file_imports_whole() {
+    let world = office();
+    let mut grids = Vec::new();
+    for (p, place) in world.places.iter().enumerate() {
+        for case in 0..4 {
+            let c =
+                simulate_case(&world, p, &SimConfig::default(), 5, case).unwrap_or_else(|e| panic!("{e}"));
+            grids.push((
+                place.name.clone(),
+                build_grid(&c.scans, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}")),
+            ));
+        }
+    }
+    let queries: Vec<EvidenceGrid> = grids.iter().skip(3).step_by(4).map(|(_, g)| g.clone()).collect();
+    let stored: Vec<(String, EvidenceGrid)> =
+        grids.into_iter().enumerate().filter(|(i, _)| i % 4 != 3).map(|(_, g)| g).collect();
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let (mut lib, store) = both(stored, dir.path());
+    let cfg = RecognizeConfig::default();
+    {
+        let snap = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        for q in &queries {
+            assert_eq!(snap.recognize(q, &cfg).ok(), lib.recognize(q, &cfg).ok());
+            assert_eq!(snap.recognize_pruned(q, &cfg, 2).ok(), lib.recognize_pruned(q, &cfg, 2).ok());
+        }
+    }
+    // A version-1 file (the newest grid forgotten, so its id is used up) imports with its ids and counter.
+    let newest = lib.entries().last().map(|e| e.id).unwrap_or_default();
+    lib.remove(newest).unwrap_or_else(|e| panic!("{e}"));
+    let v1 = PlaceLibrary::from_bytes(&lib.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.path().join("imported.placedb");
+    let mut imported = Store::open_or_create(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(imported.import(&v1).unwrap_or_else(|e| panic!("{e}")), v1.len());
+    assert_eq!(imported.counts().unwrap_or_else(|e| panic!("{e}")), v1.counts());
+    let ids: Vec<u64> =
+        imported.entries(None).unwrap_or_else(|e| panic!("{e}")).iter().map(|e| e.id).collect();
+    assert_eq!(ids, v1.entries().iter().map(|e| e.id).collect::<Vec<_>>());
+    {
+        let snap = imported.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        for q in &queries {
+            assert_eq!(snap.recognize(q, &cfg).ok(), v1.recognize(q, &cfg).ok());
+        }
+    }
+    let id = imported
+        .insert(vec![("a".into(), queries[0].clone(), Provenance::new())])
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(id[0] > newest, "id {} reused (newest was {newest})", id[0]);
+    assert!(matches!(fail(imported.import(&v1)), StoreError::Sqlite(m) if m.contains("empty")));
+    // The version-1 file itself is recognised as one and not opened as a database.
+    let old = dir.path().join("old.placelib");
+    std::fs::write(&old, lib.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(fail(Store::open(&old, OpenOptions::default())), StoreError::LegacyFile));
+    assert!(matches!(fail(Store::open_or_create(&old, OpenOptions::default())), StoreError::LegacyFile));
+}
+
+#[test]
+fn forgetting_deletes_and_ids_are_never_reused() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(3);
+    let grids: Vec<(String, EvidenceGrid)> =
+        ["a", "b", "a"].iter().map(|p| (p.to_string(), random_grid(&mut x, 10))).collect();
+    let (_, mut store) = both(grids, dir.path());
+    assert_eq!(store.forget_place("a").unwrap_or_else(|e| panic!("{e}")), 2);
+    store.forget_entry(1).unwrap_or_else(|e| panic!("{e}"));
+    assert!(store.is_empty().unwrap_or(false));
+    assert!(matches!(
+        fail(store.forget_entry(1)),
+        StoreError::Place(placelib::PlaceError::UnknownEntry { id: 1 })
+    ));
+    assert!(fail(store.forget_place("zz")).to_string().contains("no place \"zz\""));
+    let ids = store
+        .insert(vec![("c".into(), random_grid(&mut x, 10), Provenance::new())])
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(ids, vec![3]);
+    // A grid of another cell size, or a bad name, stores nothing of its transaction.
+    let g = GridGeometry { rows: 2, cols: 2, cell_size_m: 0.2, origin_m: [0.0, 0.0] };
+    let other = EvidenceGrid::from_probabilities(g, &[0.9; 4]).unwrap_or_else(|e| panic!("{e}"));
+    let e = fail(store.insert(vec![
+        ("d".into(), random_grid(&mut x, 10), Provenance::new()),
+        ("d".into(), other, Provenance::new()),
+    ]));
+    assert!(e.to_string().contains("cell sizes differ"), "{e}");
+    assert!(fail(store.insert(vec![(" d".into(), random_grid(&mut x, 10), Provenance::new())]))
+        .to_string()
+        .contains("white space"));
+    assert_eq!(store.len().unwrap_or(0), 1);
+    assert_eq!(store.next_id().unwrap_or(0), 4);
+}
+
+#[test]
+fn foreign_newer_and_locked_databases_are_refused() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let opts = OpenOptions::default();
+    // Another application's database.
+    let other = dir.path().join("other.db");
+    let c = rusqlite::Connection::open(&other).unwrap_or_else(|e| panic!("{e}"));
+    c.execute_batch("CREATE TABLE t (x); INSERT INTO t VALUES (1);").unwrap_or_else(|e| panic!("{e}"));
+    drop(c);
+    for r in [Store::open(&other, opts), Store::open_or_create(&other, opts)] {
+        let e = fail(r).to_string();
+        assert!(e.contains("another application"), "{e}");
+    }
+    // Not a database at all.
+    let text = dir.path().join("notes.txt");
+    std::fs::write(&text, "x".repeat(5000)).unwrap_or_else(|e| panic!("{e}"));
+    assert!(fail(Store::open(&text, opts)).to_string().contains("not an SQLite database"));
+    assert_eq!(std::fs::read(&text).map(|b| b.len()).unwrap_or(0), 5000, "the file was changed");
+    // A newer schema.
+    let path = dir.path().join("lib.placedb");
+    drop(Store::open_or_create(&path, opts).unwrap_or_else(|e| panic!("{e}")));
+    let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+    c.pragma_update(None, "user_version", 2).unwrap_or_else(|e| panic!("{e}"));
+    drop(c);
+    let e = fail(Store::open(&path, opts)).to_string();
+    assert!(e.contains("schema version 2 is newer"), "{e}");
+    // A writer that holds the lock past the busy timeout.
+    let path = dir.path().join("busy.placedb");
+    drop(Store::open_or_create(&path, opts).unwrap_or_else(|e| panic!("{e}")));
+    let holder = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+    holder.execute_batch("BEGIN IMMEDIATE").unwrap_or_else(|e| panic!("{e}"));
+    let short = OpenOptions { busy_timeout: Duration::from_millis(200) };
+    let mut s = Store::open(&path, short).unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(1);
+    let e = fail(s.insert(vec![("a".into(), random_grid(&mut x, 5), Provenance::new())]));
+    assert!(matches!(e, StoreError::Busy { waited_ms: 200 }), "{e}");
+    // Readers are not held up by the writer.
+    assert_eq!(s.snapshot().map(|v| v.len()).ok(), Some(0));
+    holder.execute_batch("ROLLBACK").unwrap_or_else(|e| panic!("{e}"));
+    assert!(s.insert(vec![("a".into(), random_grid(&mut x, 5), Provenance::new())]).is_ok());
+    assert!(matches!(fail(Store::open(&dir.path().join("none"), opts)), StoreError::Missing));
+}
