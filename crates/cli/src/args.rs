@@ -45,6 +45,9 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Remove a place's grids, or one entry, from a library.
     Forget(ForgetArgs),
+    /// Library maintenance: convert a version-1 library file into a library database.
+    #[command(subcommand)]
+    Library(LibraryCommand),
     /// Reproduce the paper's experiments: JSON, CSV, plots and REPORT.md.
     Experiment(ExperimentArgs),
 }
@@ -132,10 +135,18 @@ pub struct RegisterOptions {
     pub engine: EngineArg,
 }
 
+/// How long a writer waits for another one (seconds).
+#[derive(Debug, Args, Clone)]
+pub struct WriterOptions {
+    /// Seconds to wait while another process writes the library, before giving up.
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0, value_parser = values::busy_timeout)]
+    pub busy_timeout: f64,
+}
+
 /// `placelearn train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The library file (.placelib).
+    /// The library (an SQLite database; created if missing).
     #[arg(long)]
     pub library: PathBuf,
     /// The place the grids show.
@@ -144,6 +155,9 @@ pub struct TrainArgs {
     /// Grid files.
     #[arg(required = true)]
     pub grids: Vec<PathBuf>,
+    /// Waiting for other writers.
+    #[command(flatten)]
+    pub writer: WriterOptions,
 }
 
 /// `placelearn recognize`.
@@ -164,9 +178,13 @@ pub struct RecognizeArgs {
     /// Recognition rule.
     #[arg(long, value_enum, default_value = "best-match")]
     pub rule: RuleArg,
-    /// Places to list.
-    #[arg(long, default_value_t = 3)]
+    /// Places to list (best match: the search goes on until these are certain).
+    #[arg(long, default_value_t = 3, value_parser = values::at_least_one)]
     pub top: usize,
+    /// Register every stored grid, to give each place's probability under the rule (averaging always
+    /// does); without it, best match registers only the grids that can still win.
+    #[arg(long)]
+    pub probabilities: bool,
     /// Print JSON: one line per query (JSON Lines), in the order given.
     #[arg(long)]
     pub json: bool,
@@ -212,6 +230,26 @@ pub struct ForgetArgs {
     /// Remove the entry with this id.
     #[arg(long)]
     pub entry: Option<u64>,
+    /// Waiting for other writers.
+    #[command(flatten)]
+    pub writer: WriterOptions,
+}
+
+/// `placelearn library`.
+#[derive(Debug, Subcommand)]
+pub enum LibraryCommand {
+    /// Convert a version-1 library file (.placelib) into a library database, keeping its places, entry
+    /// ids and order; the old file is left as it is.
+    Import(LibraryImportArgs),
+}
+
+/// `placelearn library import`.
+#[derive(Debug, Args)]
+pub struct LibraryImportArgs {
+    /// The version-1 library file.
+    pub old: PathBuf,
+    /// The library database to create (must not exist).
+    pub new: PathBuf,
 }
 
 /// `placelearn import`.

@@ -24,8 +24,13 @@
 //! CREATE TABLE places (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE);
 //! CREATE TABLE entries (id INTEGER PRIMARY KEY, place INTEGER NOT NULL REFERENCES places(id),
 //!     rows INTEGER NOT NULL, cols INTEGER NOT NULL, cell_size_m REAL NOT NULL,
-//!     provenance TEXT NOT NULL, summary BLOB NOT NULL, grid BLOB NOT NULL);
+//!     provenance TEXT NOT NULL, summary BLOB NOT NULL, grid BLOB NOT NULL,
+//!     summary_crc INTEGER NOT NULL, grid_crc INTEGER NOT NULL);
 //! ```
+//!
+//! SQLite keeps no checksum of its pages, so each row carries CRC-32s of its summary and of its grid
+//! with its provenance, checked whenever they are read: a flipped bit is an error naming the entry,
+//! never a silently different grid.
 //!
 //! Places keep the order they were first stored in, entries the order of their ids (the order of
 //! storage): the full search's tie-breaks are those of [`placelib::PlaceLibrary`].
@@ -171,7 +176,24 @@ fn classify(e: rusqlite::Error, options: &OpenOptions) -> StoreError {
     StoreError::Sqlite(e.to_string())
 }
 
-/// Whether the bytes at the start of `path` are a version-1 library file's.
+/// A fault to inject, for the crash tests (built only with the `fault-injection` feature): the process
+/// aborts at the named point, as a crash or SIGKILL there would end it.
+#[cfg(feature = "fault-injection")]
+fn fault(point: &str) {
+    if std::env::var_os("PLACELEARN_FAULT").is_some_and(|v| v == point) {
+        std::process::abort();
+    }
+}
+
+#[cfg(not(feature = "fault-injection"))]
+fn fault(_point: &str) {}
+
+/// Whether the bytes at the start of `path` are a version-1 library file's (`.placelib`, read by
+/// [`placelib::PlaceLibrary::from_bytes`]).
+pub fn is_version_1_file(path: &Path) -> bool {
+    is_legacy(path)
+}
+
 fn is_legacy(path: &Path) -> bool {
     use std::io::Read;
     let mut head = [0u8; 8];
@@ -313,7 +335,9 @@ impl Store {
                      cell_size_m REAL NOT NULL,
                      provenance TEXT NOT NULL,
                      summary BLOB NOT NULL,
-                     grid BLOB NOT NULL);
+                     grid BLOB NOT NULL,
+                     summary_crc INTEGER NOT NULL,
+                     grid_crc INTEGER NOT NULL);
                  CREATE INDEX entries_by_place ON entries(place);"
             ))
             .map_err(|e| classify(e, &self.options))?;
@@ -421,11 +445,12 @@ impl Store {
             let mut add_place = tx.prepare_cached("INSERT INTO places (name) VALUES (?1)").map_err(e)?;
             let mut add = tx
                 .prepare_cached(
-                    "INSERT INTO entries (id, place, rows, cols, cell_size_m, provenance, summary, grid)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                    "INSERT INTO entries (id, place, rows, cols, cell_size_m, provenance, summary, grid, summary_crc, grid_crc)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 )
                 .map_err(e)?;
             for (place, r, c, cs, prov, summary, bytes) in rows {
+                let (scrc, gcrc) = (crc32fast::hash(&summary), grid_crc(&bytes, &prov));
                 if let Some(stored) = cell {
                     if (stored - cs).abs() > 1e-9 * stored {
                         return Err(PlaceError::CellSizeMismatch { query_m: cs, stored_m: stored }.into());
@@ -440,13 +465,16 @@ impl Store {
                         tx.last_insert_rowid()
                     }
                 };
-                add.execute(params![next, pid, r as i64, c as i64, cs, prov, summary, bytes]).map_err(e)?;
+                add.execute(params![next, pid, r as i64, c as i64, cs, prov, summary, bytes, scrc, gcrc])
+                    .map_err(e)?;
                 ids.push(next as u64);
                 next += 1;
             }
         }
         tx.execute("UPDATE meta SET value = ?1 WHERE key = 'next_id'", params![next]).map_err(e)?;
+        fault("before-commit");
         tx.commit().map_err(e)?;
+        fault("after-commit");
         Ok(ids)
     }
 
@@ -506,8 +534,8 @@ impl Store {
             }
             let mut add = tx
                 .prepare(
-                    "INSERT INTO entries (id, place, rows, cols, cell_size_m, provenance, summary, grid)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                    "INSERT INTO entries (id, place, rows, cols, cell_size_m, provenance, summary, grid, summary_crc, grid_crc)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 )
                 .map_err(e)?;
             let mut last: Option<u64> = None;
@@ -520,15 +548,20 @@ impl Store {
                 }
                 last = Some(en.id);
                 let g = en.grid();
+                let (prov, summary, bytes) =
+                    (en.provenance.to_json_text(), en.summary().to_bytes(), evgrid::io::to_binary(g));
+                let (scrc, gcrc) = (crc32fast::hash(&summary), grid_crc(&bytes, &prov));
                 add.execute(params![
                     en.id as i64,
                     en.place as i64,
                     g.rows() as i64,
                     g.cols() as i64,
                     g.cell_size_m(),
-                    en.provenance.to_json_text(),
-                    en.summary().to_bytes(),
-                    evgrid::io::to_binary(g)
+                    prov,
+                    summary,
+                    bytes,
+                    scrc,
+                    gcrc
                 ])
                 .map_err(e)?;
             }
@@ -539,6 +572,17 @@ impl Store {
         Ok(lib.len())
     }
 
+    /// Where a stored grid came from.
+    pub fn provenance(&self, id: u64) -> Result<Provenance> {
+        let text: Option<String> = self
+            .conn
+            .query_row("SELECT provenance FROM entries WHERE id = ?1", params![id as i64], |r| r.get(0))
+            .optional()
+            .map_err(|e| self.err(e))?;
+        let text = text.ok_or(PlaceError::UnknownEntry { id })?;
+        Provenance::from_json_text(&text).map_err(|e| StoreError::Damaged { id, why: e.to_string() })
+    }
+
     /// Starts a read snapshot: the places and every stored grid's summary are read now, grids when they
     /// are visited; a writer's later commits are not seen by it.
     pub fn snapshot(&self) -> Result<Snapshot<'_>> {
@@ -546,6 +590,25 @@ impl Store {
         let snap = Snapshot { store: self, places: Vec::new(), entries: Vec::new() };
         snap.fill()
     }
+}
+
+/// The CRC-32 of a row's grid bytes and provenance text.
+fn grid_crc(grid: &[u8], provenance: &str) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(grid);
+    h.update(provenance.as_bytes());
+    h.finalize()
+}
+
+/// Checks a stored CRC.
+fn check_crc(id: u64, what: &str, stored: i64, computed: u32) -> Result<()> {
+    if stored != i64::from(computed) {
+        return Err(StoreError::Damaged {
+            id,
+            why: format!("its {what} checksum does not match (stored {stored:08x}, computed {computed:08x})"),
+        });
+    }
+    Ok(())
 }
 
 /// `path` as the path part of an SQLite URI.
@@ -591,7 +654,8 @@ impl<'a> Snapshot<'a> {
             .map_err(err)?;
         let index: std::collections::HashMap<i64, usize> =
             places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
-        let mut st = conn.prepare("SELECT id, place, summary FROM entries ORDER BY id").map_err(err)?;
+        let mut st =
+            conn.prepare("SELECT id, place, summary, summary_crc FROM entries ORDER BY id").map_err(err)?;
         let mut rows = st.query([]).map_err(err)?;
         let mut entries = Vec::new();
         while let Some(r) = rows.next().map_err(err)? {
@@ -605,6 +669,7 @@ impl<'a> Snapshot<'a> {
                 .map_err(err)?
                 .as_blob()
                 .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+            check_crc(id, "summary", r.get(3).map_err(err)?, crc32fast::hash(blob))?;
             let summary =
                 GridSummary::from_bytes(blob).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
             entries.push((id, place, summary));
@@ -626,6 +691,11 @@ impl<'a> Snapshot<'a> {
         self.entries.len()
     }
 
+    /// Where a stored grid came from (as of this snapshot).
+    pub fn provenance(&self, id: u64) -> Result<Provenance> {
+        self.store.provenance(id)
+    }
+
     /// Whether no grid is stored.
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
@@ -633,10 +703,17 @@ impl<'a> Snapshot<'a> {
 
     fn load(&self, ids: &[u64]) -> Result<Vec<PreparedGrid>> {
         let err = |e| self.store.err(e);
-        let mut st = self.store.conn.prepare_cached("SELECT grid FROM entries WHERE id = ?1").map_err(err)?;
+        let mut st = self
+            .store
+            .conn
+            .prepare_cached("SELECT grid, provenance, grid_crc FROM entries WHERE id = ?1")
+            .map_err(err)?;
         ids.iter()
             .map(|&id| {
-                let bytes: Vec<u8> = st.query_row(params![id as i64], |r| r.get(0)).map_err(err)?;
+                let (bytes, prov, crc): (Vec<u8>, String, i64) = st
+                    .query_row(params![id as i64], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+                    .map_err(err)?;
+                check_crc(id, "grid", crc, grid_crc(&bytes, &prov))?;
                 let g = evgrid::io::from_binary(&bytes)
                     .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
                 Ok(PreparedGrid::new(g))

@@ -194,3 +194,41 @@ fn foreign_newer_and_locked_databases_are_refused() {
     assert!(s.insert(vec![("a".into(), random_grid(&mut x, 5), Provenance::new())]).is_ok());
     assert!(matches!(fail(Store::open(&dir.path().join("none"), opts)), StoreError::Missing));
 }
+
+#[test]
+fn a_flipped_bit_in_a_stored_row_is_an_error_naming_the_entry() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(9);
+    let grids: Vec<(String, EvidenceGrid)> =
+        ["a", "b"].iter().map(|p| (p.to_string(), random_grid(&mut x, 20))).collect();
+    let query = grids[0].1.clone();
+    let (_, store) = both(grids, dir.path());
+    let path = store.path().to_path_buf();
+    drop(store);
+    for column in ["grid", "summary"] {
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        let mut blob: Vec<u8> = c
+            .query_row(&format!("SELECT {column} FROM entries WHERE id = 1"), [], |r| r.get(0))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let at = blob.len() - 3;
+        blob[at] ^= 0x04;
+        c.execute(&format!("UPDATE entries SET {column} = ?1 WHERE id = 1"), [&blob])
+            .unwrap_or_else(|e| panic!("{e}"));
+        drop(c);
+        let s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let cfg = RecognizeConfig::default();
+        let e = match s.snapshot() {
+            Ok(snap) => fail(snap.recognize(&query, &cfg)),
+            Err(e) => e,
+        };
+        assert!(
+            matches!(&e, StoreError::Damaged { id: 1, why } if why.contains(&format!("its {column} checksum"))),
+            "{column}: {e}"
+        );
+        // Put it back for the next column.
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        blob[at] ^= 0x04;
+        c.execute(&format!("UPDATE entries SET {column} = ?1 WHERE id = 1"), [&blob])
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+}

@@ -25,13 +25,15 @@ pub enum Limit {
     SensorLog,
     /// A list of file names, one a line: 16 MiB.
     FileList,
+    /// A library database: read a page at a time as needed, so no byte limit.
+    Database,
 }
 
 impl Limit {
     /// The limit in bytes, after `PLACELEARN_MAX_INPUT_MB` if it is set (it sets every limit to that many
     /// MiB, but never below 1 MiB).
     pub fn bytes(self) -> u64 {
-        if self == Limit::SensorLog {
+        if matches!(self, Limit::SensorLog | Limit::Database) {
             return u64::MAX;
         }
         if let Some(mb) =
@@ -45,7 +47,7 @@ impl Limit {
             Limit::FileList => 16 << 20,
             Limit::Grid => 1 << 30,
             Limit::Library => 4 << 30,
-            Limit::SensorLog => u64::MAX,
+            Limit::SensorLog | Limit::Database => u64::MAX,
         }
     }
 
@@ -56,7 +58,8 @@ impl Limit {
             Limit::Image => "an image",
             Limit::CarmenLog => "a CARMEN log",
             Limit::Grid => "a grid file",
-            Limit::Library => "a place library",
+            Limit::Library => "a version-1 place library",
+            Limit::Database => "a library database",
             Limit::SensorLog => "a sensor log",
             Limit::FileList => "a list of files",
         }

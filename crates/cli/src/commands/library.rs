@@ -1,73 +1,75 @@
-//! `placelearn train`, `recognize`, `match`, `inspect` and `forget`: the place library on disk.
+//! `placelearn train`, `recognize`, `match`, `inspect`, `forget` and `library import`: the place library
+//! on disk.
 //!
-//! Library files are replaced atomically (temp file, fsync, rename); writers take an exclusive lock on
-//! `LIB.lock` for the whole read-modify-write, so concurrent `train` runs lose no grid. Readers need no
-//! lock: they always see a complete old or new file.
+//! A library is an SQLite database (placestore): `train` appends in one transaction, `forget` deletes,
+//! readers see a consistent snapshot while a writer trains, and writers wait for each other up to
+//! `--busy-timeout`. Version-1 library files (`.placelib`, one file rewritten whole on every change) are
+//! still read by `recognize` and `inspect`; `library import` converts one for the commands that write.
 
 use super::read_grid;
 use crate::args::{
-    EngineArg, ForgetArgs, InspectArgs, MatchArgs, MetricArg, RecognizeArgs, RegisterOptions, RuleArg,
-    TrainArgs,
+    EngineArg, ForgetArgs, InspectArgs, LibraryImportArgs, MatchArgs, MetricArg, RecognizeArgs,
+    RegisterOptions, RuleArg, TrainArgs, WriterOptions,
 };
-use crate::fsio::{check_parent, temp_affixes, write_atomic};
+use crate::fsio::check_parent;
 use anyhow::{bail, Context, Result};
-use placelib::{Engine, Metric, PlaceLibrary, RecognizeConfig, Rule, SearchOptions};
+use placelib::{
+    Engine, Metric, PlaceLibrary, PrunedRecognition, Recognition, RecognizeConfig, Registration, Rule,
+    SearchOptions,
+};
+use placestore::{OpenOptions, Snapshot, Store, StoreError};
 use sensorlog::input::Limit;
 use sensorlog::Provenance;
 use serde_json::{json, Value};
-use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
-fn lock_path(lib: &Path) -> PathBuf {
-    let name = lib.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    lib.with_file_name(format!("{name}.lock"))
-}
-
-/// Holds the library's writer lock until dropped.
-struct WriteLock(#[allow(dead_code)] File);
-
-/// Locks the library's real file (through a symlink), so that writers using different paths to one
-/// library still exclude each other.
-fn lock(lib: &Path) -> Result<WriteLock> {
-    let real = crate::fsio::resolve_output(lib)?;
-    let lib = real.as_path();
-    let p = lock_path(lib);
-    let f = File::options()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&p)
-        .with_context(|| format!("opening lock file {}", p.display()))?;
-    f.lock().with_context(|| format!("locking {}", p.display()))?;
-    // Every writer holds this lock while its temp file exists, so any temp file of this library seen
-    // now was left by a writer that died: remove it.
-    let (prefix, suffix) = temp_affixes(lib);
-    let dir = lib.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    if let Ok(rd) = std::fs::read_dir(dir) {
-        for e in rd.flatten() {
-            let n = e.file_name().to_string_lossy().into_owned();
-            if n.starts_with(&prefix) && n.ends_with(suffix) {
-                // A leftover that cannot be removed only costs disk space.
-                std::fs::remove_file(e.path()).ok();
-            }
-        }
+fn open_options(w: Option<&WriterOptions>) -> OpenOptions {
+    match w {
+        Some(w) => OpenOptions { busy_timeout: Duration::from_secs_f64(w.busy_timeout) },
+        None => OpenOptions::default(),
     }
-    Ok(WriteLock(f))
 }
 
-fn load(lib: &Path) -> Result<PlaceLibrary> {
-    let ctx = || format!("reading library {}", lib.display());
-    let bytes = sensorlog::input::read_file(lib, Limit::Library).with_context(ctx)?;
-    PlaceLibrary::from_bytes(&bytes).with_context(ctx)
+/// A store error with the library's path, and the command that fixes a version-1 file.
+fn store_error(e: StoreError, lib: &Path) -> anyhow::Error {
+    match e {
+        StoreError::LegacyFile => anyhow::anyhow!(
+            "library {} is a version-1 library file, which only recognize and inspect read: convert it with `placelearn library import {} NEW`",
+            lib.display(),
+            lib.display()
+        ),
+        e => anyhow::Error::new(e).context(format!("library {}", lib.display())),
+    }
 }
 
-fn save(lib: &Path, l: &PlaceLibrary) -> Result<()> {
-    write_atomic(lib, &l.to_bytes())
+/// A library for reading: a database, or a version-1 file read whole.
+enum Source {
+    Db(Store),
+    V1(PlaceLibrary),
 }
 
-fn search_options(a: &RegisterOptions) -> Result<SearchOptions> {
-    Ok(SearchOptions { window: a.window, rotation: a.rotate })
+fn open_read(lib: &Path) -> Result<Source> {
+    if placestore::is_version_1_file(lib) {
+        let ctx = || format!("reading library {}", lib.display());
+        let bytes = sensorlog::input::read_file(lib, Limit::Library).with_context(ctx)?;
+        return Ok(Source::V1(PlaceLibrary::from_bytes(&bytes).with_context(ctx)?));
+    }
+    // Refuse a folder, a device or a FIFO before SQLite sees it.
+    sensorlog::input::check_regular(lib, Limit::Database)
+        .with_context(|| format!("reading library {}", lib.display()))?;
+    Store::open(lib, OpenOptions::default()).map(Source::Db).map_err(|e| store_error(e, lib))
+}
+
+/// Opens a library for writing (created if missing); the path's folder and kind are checked first.
+fn open_write(lib: &Path, w: &WriterOptions) -> Result<Store> {
+    check_parent(lib)?;
+    Store::open_or_create(lib, open_options(Some(w))).map_err(|e| store_error(e, lib))
+}
+
+fn search_options(a: &RegisterOptions) -> SearchOptions {
+    SearchOptions { window: a.window, rotation: a.rotate }
 }
 
 fn metric(m: MetricArg) -> Metric {
@@ -89,20 +91,27 @@ fn json_num(v: f64) -> Value {
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
-    check_parent(&a.library)?;
     // Read and check every grid before touching the library.
-    let grids =
-        a.grids.iter().map(|p| read_grid(p).map(|(g, extra)| (p, g, extra))).collect::<Result<Vec<_>>>()?;
-    let _lock = lock(&a.library)?;
-    let mut lib = if a.library.exists() { load(&a.library)? } else { PlaceLibrary::new() };
-    for (path, grid, provenance) in grids {
-        let provenance = Provenance { source_grid: Some(path.display().to_string()), ..provenance };
-        lib.insert(&a.place, grid, provenance).with_context(|| {
-            format!("adding {} to place {}", path.display(), placelib::shown_name(&a.place))
-        })?;
-    }
-    save(&a.library, &lib)?;
-    eprintln!("library {}: {} grids in {} places", a.library.display(), lib.len(), lib.places().len());
+    let grids = a
+        .grids
+        .iter()
+        .map(|p| {
+            read_grid(p).map(|(g, extra)| {
+                let provenance = Provenance { source_grid: Some(p.display().to_string()), ..extra };
+                (a.place.clone(), g, provenance)
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut store = open_write(&a.library, &a.writer)?;
+    let n = grids.len();
+    store
+        .insert(grids)
+        .map_err(|e| store_error(e, &a.library))
+        .with_context(|| format!("adding {n} grids to place {}", placelib::shown_name(&a.place)))?;
+    let (len, places) = (store.len(), store.counts().map(|c| c.len()));
+    let (len, places) =
+        (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);
+    eprintln!("library {}: {len} grids in {places} places", a.library.display());
     Ok(())
 }
 
@@ -129,51 +138,143 @@ fn query_paths(a: &RecognizeArgs) -> Result<Vec<PathBuf>> {
     Ok(paths)
 }
 
+/// What `recognize` prints of one query, from the full or the pruned search.
+struct Answer {
+    place: String,
+    /// The rule's probability (full search only).
+    probability: Option<f64>,
+    entry: u64,
+    registration: Registration,
+    /// `(place, probability, best score, best entry)`, best first.
+    ranked: Vec<(String, Option<f64>, f64, u64)>,
+    /// Grids registered, of those stored.
+    visited: usize,
+    stored: usize,
+}
+
+impl From<Recognition> for Answer {
+    fn from(r: Recognition) -> Self {
+        Self {
+            place: r.place,
+            probability: Some(r.probability),
+            entry: r.entry,
+            registration: r.registration,
+            ranked: r
+                .ranked
+                .into_iter()
+                .map(|p| (p.place, Some(p.probability), p.best_score, p.best_entry))
+                .collect(),
+            visited: r.matches.len(),
+            stored: r.matches.len(),
+        }
+    }
+}
+
+impl From<PrunedRecognition> for Answer {
+    fn from(r: PrunedRecognition) -> Self {
+        Self {
+            place: r.place,
+            probability: None,
+            entry: r.entry,
+            registration: r.registration,
+            ranked: r.ranked.into_iter().map(|p| (p.place, None, p.best_score, p.best_entry)).collect(),
+            visited: r.visited,
+            stored: r.stored,
+        }
+    }
+}
+
+/// A library prepared for many queries.
+enum Prepared<'a> {
+    Db(Snapshot<'a>),
+    V1(&'a PlaceLibrary),
+}
+
+impl Prepared<'_> {
+    fn recognize(
+        &self,
+        grid: &evgrid::EvidenceGrid,
+        cfg: &RecognizeConfig,
+        full: bool,
+        top: usize,
+    ) -> Result<Answer> {
+        Ok(match (self, full) {
+            (Prepared::Db(s), true) => s.recognize(grid, cfg)?.into(),
+            (Prepared::Db(s), false) => s.recognize_pruned(grid, cfg, top)?.into(),
+            (Prepared::V1(l), true) => l.recognize(grid, cfg)?.into(),
+            (Prepared::V1(l), false) => l.recognize_pruned(grid, cfg, top)?.into(),
+        })
+    }
+
+    fn provenance(&self, id: u64) -> Option<Provenance> {
+        match self {
+            Prepared::Db(s) => s.provenance(id).ok(),
+            Prepared::V1(l) => l.entries().iter().find(|e| e.id == id).map(|e| e.provenance.clone()),
+        }
+    }
+}
+
 pub fn recognize(a: RecognizeArgs) -> Result<()> {
-    let opts = search_options(&a.register)?;
     let paths = query_paths(&a)?;
-    let lib = load(&a.library)?;
+    let source = open_read(&a.library)?;
+    let rule = match a.rule {
+        RuleArg::BestMatch => Rule::BestMatch,
+        RuleArg::Averaging => Rule::Averaging,
+    };
     let cfg = RecognizeConfig {
         metric: metric(a.register.metric),
-        rule: match a.rule {
-            RuleArg::BestMatch => Rule::BestMatch,
-            RuleArg::Averaging => Rule::Averaging,
-        },
+        rule,
         engine: engine(a.register.engine),
-        search: opts,
+        search: search_options(&a.register),
         parallel: true,
+    };
+    // Averaging sums every grid's support, and probabilities normalise every place's weight: both need
+    // every score. Best match alone can stop early.
+    let full = a.probabilities || rule == Rule::Averaging;
+    let prepared = match &source {
+        Source::Db(store) => Prepared::Db(store.snapshot().map_err(|e| store_error(e, &a.library))?),
+        Source::V1(lib) => Prepared::V1(lib),
     };
     let mut out = std::io::stdout().lock();
     for path in &paths {
         let (grid, query) = read_grid(path)?;
-        let r = lib.recognize(&grid, &cfg).with_context(|| format!("recognising {}", path.display()))?;
+        let r = prepared
+            .recognize(&grid, &cfg, full, a.top)
+            .with_context(|| format!("recognising {} against {}", path.display(), a.library.display()))?;
         // With simulated ground truth on both sides (same world, and the right place), the localisation
         // error.
-        let entry = lib.entries().iter().find(|e| e.id == r.entry);
-        let error_m = entry.and_then(|e| {
-            let stored = &e.provenance;
+        let position_m = r.registration.offset_m;
+        let error_m = prepared.provenance(r.entry).and_then(|stored| {
             let same_place =
                 query.world.is_some() && query.world == stored.world && query.place == stored.place;
             let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
-            same_place.then(|| placelib::localisation_error_m(r.position_m, q, s))
+            same_place.then(|| placelib::localisation_error_m(position_m, q, s))
         });
         if a.json {
-            let v = json!({
+            let mut v = json!({
                 "grid": path.display().to_string(),
                 "place": r.place,
-                "probability": r.probability,
                 "entry": r.entry,
                 "score": json_num(r.registration.score),
                 "dx": r.registration.dx,
                 "dy": r.registration.dy,
                 "overlap": r.registration.overlap,
                 "rotation_deg": r.registration.rotation_rad.to_degrees(),
-                "position_m": r.position_m,
+                "position_m": position_m,
                 "position_error_m": error_m,
-                "ranked": r.ranked.iter().take(a.top).map(|p| json!({
-                    "place": p.place, "probability": p.probability, "best_score": json_num(p.best_score), "best_entry": p.best_entry,
-                })).collect::<Vec<_>>(),
+                "registered": r.visited,
+                "stored": r.stored,
+                "ranked": r.ranked.iter().take(a.top).map(|(place, p, score, entry)| {
+                    let mut v = json!({"place": place, "best_score": json_num(*score), "best_entry": entry});
+                    if let Some(p) = p {
+                        v["probability"] = json!(p);
+                    }
+                    v
+                }).collect::<Vec<_>>(),
             });
+            if let Some(p) = r.probability {
+                v["probability"] = json!(p);
+            }
             writeln!(out, "{}", serde_json::to_string(&v)?)?;
             continue;
         }
@@ -182,26 +283,31 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
         }
         writeln!(
             out,
-            "{}  (p = {:.3}; entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{})",
+            "{}  ({}entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{}; {} of {} grids registered)",
             r.place,
-            r.probability,
+            r.probability.map(|p| format!("p = {p:.3}; ")).unwrap_or_default(),
             r.entry,
             r.registration.score,
             r.registration.dx,
             r.registration.dy,
-            r.position_m[0],
-            r.position_m[1],
-            error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default()
+            position_m[0],
+            position_m[1],
+            error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default(),
+            r.visited,
+            r.stored,
         )?;
-        for p in r.ranked.iter().take(a.top) {
-            writeln!(out, "  {:<16} p = {:.3}  best score {}", p.place, p.probability, p.best_score)?;
+        for (place, p, score, _) in r.ranked.iter().take(a.top) {
+            match p {
+                Some(p) => writeln!(out, "  {place:<16} p = {p:.3}  best score {score}")?,
+                None => writeln!(out, "  {place:<16} best score {score}")?,
+            }
         }
     }
     Ok(())
 }
 
 pub fn match_grids(a: MatchArgs) -> Result<()> {
-    let opts = search_options(&a.register)?;
+    let opts = search_options(&a.register);
     let (q, _) = read_grid(&a.query)?;
     let (s, _) = read_grid(&a.stored)?;
     let r = placelib::register(&q, &s, &metric(a.register.metric), engine(a.register.engine), &opts)
@@ -236,18 +342,59 @@ pub fn match_grids(a: MatchArgs) -> Result<()> {
 }
 
 pub fn inspect(a: InspectArgs) -> Result<()> {
-    let lib = load(&a.library)?;
-    let only = a.place.as_deref().map(|p| lib.place_index(p)).transpose()?;
-    let entries: Vec<_> = lib.entries().iter().filter(|e| only.is_none_or(|p| e.place == p)).collect();
+    let source = open_read(&a.library)?;
+    let ctx = |e| store_error(e, &a.library);
+    // (places with counts, cell size, entries as (id, place, rows, cols, provenance), format)
+    let (counts, cell, entries, format) = match &source {
+        Source::Db(s) => {
+            let counts = s.counts().map_err(ctx)?;
+            if let Some(p) = &a.place {
+                if !counts.iter().any(|(n, _)| n == p) {
+                    let known: Vec<&str> = counts.iter().map(|(n, _)| n.as_str()).collect();
+                    return Err(placelib::PlaceError::UnknownPlace {
+                        place: placelib::shown_name(p),
+                        known: if known.is_empty() { "none".into() } else { known.join(", ") },
+                    }
+                    .into());
+                }
+            }
+            let entries = s
+                .entries(a.place.as_deref())
+                .map_err(ctx)?
+                .into_iter()
+                .map(|e| (e.id, e.place, e.size.0, e.size.1, e.provenance))
+                .collect::<Vec<_>>();
+            (counts, s.cell_size_m().map_err(ctx)?, entries, "database")
+        }
+        Source::V1(lib) => {
+            let only = a.place.as_deref().map(|p| lib.place_index(p)).transpose()?;
+            let entries = lib
+                .entries()
+                .iter()
+                .filter(|e| only.is_none_or(|p| e.place == p))
+                .map(|e| {
+                    (
+                        e.id,
+                        lib.places()[e.place].clone(),
+                        e.grid().rows(),
+                        e.grid().cols(),
+                        e.provenance.clone(),
+                    )
+                })
+                .collect::<Vec<_>>();
+            (lib.counts(), lib.cell_size_m(), entries, "version-1 file")
+        }
+    };
+    let grids: usize = counts.iter().map(|(_, n)| n).sum();
     let mut out = std::io::stdout().lock();
     if a.json {
         let v = json!({
-            "grids": lib.len(),
-            "cell_size_m": lib.cell_size_m(),
-            "places": lib.counts().iter().map(|(p, n)| json!({"place": p, "grids": n})).collect::<Vec<_>>(),
-            "entries": entries.iter().map(|e| json!({
-                "id": e.id, "place": lib.places()[e.place], "rows": e.grid().rows(), "cols": e.grid().cols(),
-                "provenance": e.provenance.to_json_map(),
+            "format": format,
+            "grids": grids,
+            "cell_size_m": cell,
+            "places": counts.iter().map(|(p, n)| json!({"place": p, "grids": n})).collect::<Vec<_>>(),
+            "entries": entries.iter().map(|(id, place, rows, cols, prov)| json!({
+                "id": id, "place": place, "rows": rows, "cols": cols, "provenance": prov.to_json_map(),
             })).collect::<Vec<_>>(),
         });
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
@@ -255,42 +402,74 @@ pub fn inspect(a: InspectArgs) -> Result<()> {
     }
     writeln!(
         out,
-        "{}: {} grids, {} places, cell size {}",
+        "{} ({format}): {grids} grids, {} places, cell size {}",
         a.library.display(),
-        lib.len(),
-        lib.places().len(),
-        lib.cell_size_m().map(|c| format!("{c} m")).unwrap_or_else(|| "-".into())
+        counts.len(),
+        cell.map(|c| format!("{c} m")).unwrap_or_else(|| "-".into())
     )?;
-    for (p, n) in lib.counts() {
+    for (p, n) in &counts {
         if a.place.as_deref().is_none_or(|q| q == p) {
             writeln!(out, "  {p:<16} {n} grids")?;
         }
     }
-    for e in entries {
-        writeln!(
-            out,
-            "  entry {:>4}  {:<16} {} x {} cells",
-            e.id,
-            lib.places()[e.place],
-            e.grid().rows(),
-            e.grid().cols()
-        )?;
+    for (id, place, rows, cols, _) in entries {
+        writeln!(out, "  entry {id:>4}  {place:<16} {rows} x {cols} cells")?;
     }
     Ok(())
 }
 
 pub fn forget(a: ForgetArgs) -> Result<()> {
-    let _lock = lock(&a.library)?;
-    let mut lib = load(&a.library)?;
+    if !a.library.exists() {
+        bail!("library {}: no library there", a.library.display());
+    }
+    let mut store = open_write(&a.library, &a.writer)?;
     let removed = match (&a.place, a.entry) {
-        (Some(p), _) => lib.remove_place(p)?,
+        (Some(p), _) => store.forget_place(p).map_err(|e| store_error(e, &a.library))?,
         (None, Some(id)) => {
-            lib.remove(id)?;
+            store.forget_entry(id).map_err(|e| store_error(e, &a.library))?;
             1
         }
         (None, None) => bail!("say --place or --entry"),
     };
-    save(&a.library, &lib)?;
-    eprintln!("removed {removed} grids; {} left", lib.len());
+    let left = store.len().map_err(|e| store_error(e, &a.library))?;
+    eprintln!("removed {removed} grids; {left} left");
+    Ok(())
+}
+
+pub fn import(a: LibraryImportArgs) -> Result<()> {
+    let ctx = || format!("reading library {}", a.old.display());
+    if !placestore::is_version_1_file(&a.old) {
+        sensorlog::input::check_regular(&a.old, Limit::Library).with_context(ctx)?;
+        bail!("{}: not a version-1 library file (no PLACELIB magic)", a.old.display());
+    }
+    let bytes = sensorlog::input::read_file(&a.old, Limit::Library).with_context(ctx)?;
+    let lib = PlaceLibrary::from_bytes(&bytes).with_context(ctx)?;
+    check_parent(&a.new)?;
+    if a.new.exists() || a.new.symlink_metadata().is_ok() {
+        bail!("{} exists: import writes a new library, give a path that does not exist", a.new.display());
+    }
+    // Built beside the target under a temporary name and renamed into place when complete: an
+    // interrupted import leaves no half-made library.
+    let dir = a.new.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let tmp = tempfile::Builder::new()
+        .prefix(".placelearn-import.")
+        .tempdir_in(dir)
+        .with_context(|| format!("writing {}", a.new.display()))?;
+    let staged = tmp.path().join("library.placedb");
+    {
+        let mut store =
+            Store::open_or_create(&staged, OpenOptions::default()).map_err(|e| store_error(e, &a.new))?;
+        store.import(&lib).map_err(|e| store_error(e, &a.new))?;
+    }
+    // The connection is closed: the WAL is checkpointed into the database file and removed.
+    std::fs::hard_link(&staged, &a.new)
+        .with_context(|| format!("writing {} (it may have appeared meanwhile)", a.new.display()))?;
+    eprintln!(
+        "library {}: {} grids in {} places imported from {}",
+        a.new.display(),
+        lib.len(),
+        lib.places().len(),
+        a.old.display()
+    );
     Ok(())
 }

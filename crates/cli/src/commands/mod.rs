@@ -30,6 +30,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Match(a) => library::match_grids(a),
         Command::Inspect(a) => library::inspect(a),
         Command::Forget(a) => library::forget(a),
+        Command::Library(crate::args::LibraryCommand::Import(a)) => library::import(a),
         Command::Experiment(a) => crate::experiment::run(a),
     }
 }
