@@ -111,7 +111,7 @@ fn every_command_on_every_bad_file() {
     ]);
     let good_grid = read(&work.join("a-000.grid.json"));
     let good_log = read(&work.join("a-000.mcap"));
-    let lib = tmp.path().join("good.placelib");
+    let lib = tmp.path().join("good.placedb");
     let lib_s = lib.to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &work.join("a-000.grid.json").to_string_lossy()]);
     let good_lib = read(&lib);
@@ -162,21 +162,53 @@ fn every_command_on_every_bad_file() {
         assert_eq!(read(&lib), good_lib, "library changed by a bad grid");
     }
 
-    // Libraries.
+    // Libraries. Version-1 files (written by placelib, as before the database): every variant, read by
+    // recognize and inspect, refused by the writers (a good one with the command that converts it).
+    let (grid_a, _) =
+        evgrid::io::from_bytes(&read(&work.join("a-000.grid.json"))).unwrap_or_else(|e| panic!("{e}"));
+    let mut v1 = placelib::PlaceLibrary::new();
+    v1.insert("a", grid_a, sensorlog::Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    let v1_lib = v1.to_bytes();
     let mut libs: Vec<(String, Vec<u8>)> =
-        variants(&good_lib, true).into_iter().map(|(n, b)| (format!("lib-{n}.placelib"), b)).collect();
-    let mut future = good_lib.clone();
+        variants(&v1_lib, true).into_iter().map(|(n, b)| (format!("lib-{n}.placelib"), b)).collect();
+    let mut future = v1_lib.clone();
     future[8..12].copy_from_slice(&7u32.to_le_bytes());
     libs.push(("lib-future.placelib".into(), future));
-    let mut count = good_lib.clone();
+    let mut count = v1_lib.clone();
     count[24..28].copy_from_slice(&u32::MAX.to_le_bytes());
     libs.push(("lib-absurd-count.placelib".into(), count));
+    // Databases: cut at a page boundary or in half, a flipped bit in a stored grid (SQLite keeps no page
+    // checksums; our per-row CRC finds it), the header damaged. (A database cut by a byte or a few
+    // is not in the corpus: SQLite reads a short last page as zeros, so one whose cut-off bytes were
+    // zeros reads back whole.)
+    let page = 4096;
+    let grid_at =
+        good_lib.windows(16).position(|w| w == &bin_grid[bin_grid.len() / 2..bin_grid.len() / 2 + 16]);
+    let grid_at = grid_at.unwrap_or_else(|| panic!("the stored grid's bytes are not in the database"));
+    let mut flipped_grid = good_lib.clone();
+    flipped_grid[grid_at] ^= 0x10;
+    let mut flipped_header = good_lib.clone();
+    flipped_header[0] ^= 0x01;
+    for (n, b) in [
+        ("db-truncated-page", good_lib[..good_lib.len() - page].to_vec()),
+        ("db-truncated-half", good_lib[..good_lib.len() / 2 / page * page].to_vec()),
+        ("db-flipped-grid", flipped_grid),
+        ("db-flipped-header", flipped_header),
+        ("db-header-only", good_lib[..100].to_vec()),
+    ] {
+        libs.push((format!("{n}.placedb"), b));
+    }
     for (name, bytes) in &libs {
         let bad = c.write(name, bytes);
-        c.fails(&bad, &["inspect", "{}"], None);
+        // inspect reads no grid, so a damaged grid is recognize's to find.
+        if !name.contains("flipped-grid") {
+            c.fails(&bad, &["inspect", "{}"], None);
+        }
         c.fails(&bad, &["recognize", "--library", "{}", &g], None);
-        c.fails(&bad, &["train", "--library", "{}", "--place", "z", &g], None);
-        c.fails(&bad, &["forget", "--library", "{}", "--place", "a"], None);
+        if name.ends_with(".placelib") || name.contains("header") {
+            c.fails(&bad, &["train", "--library", "{}", "--place", "z", &g], None);
+            c.fails(&bad, &["forget", "--library", "{}", "--place", "a"], None);
+        }
         assert_eq!(&read(Path::new(&bad)), bytes, "{name} was changed");
     }
 
@@ -316,7 +348,7 @@ fn train_killed_at_random_moments_leaves_the_old_or_the_new_library() {
     let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = tmp.path().join("sim");
     ok(&["simulate", "--world", "office", "--cases", "4", "--out", &sim.to_string_lossy()]);
-    let lib = tmp.path().join("l.placelib");
+    let lib = tmp.path().join("l.placedb");
     let lib_s = lib.to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
     let count = || -> u64 {

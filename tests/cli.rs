@@ -421,7 +421,7 @@ fn office_grids(dir: &Path, cases: &str) -> PathBuf {
 fn train_recognize_match_inspect_forget() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = office_grids(dir.path(), "3");
-    let lib = dir.path().join("office.placelib");
+    let lib = dir.path().join("office.placedb");
     let lib_s = lib.to_string_lossy().into_owned();
     for p in ["a", "b", "c", "d", "e", "f"] {
         let g0 = sim.join(format!("{p}-000.grid.json"));
@@ -448,10 +448,31 @@ fn train_recognize_match_inspect_forget() {
     let query = dir.path().join("d-cut.grid.json");
     write(&query, evgrid::io::to_json(&cut, &provenance));
     let query_s = query.to_string_lossy().into_owned();
-    for extra in [&[][..], &["--metric", "mb"][..], &["--rule", "averaging"][..]] {
+    for extra in
+        [&["--probabilities"][..], &["--metric", "mb", "--probabilities"][..], &["--rule", "averaging"][..]]
+    {
         let mut args = vec!["recognize", "--library", &lib_s, "--json", "--top", "6", &query_s];
         args.extend_from_slice(extra);
         let r = json(&ok(&args).stdout);
+        assert_eq!(r["registered"], 12, "{extra:?}: the full search registers every grid");
+        // Best match without probabilities prunes: the same answer and ranking, no probabilities.
+        if extra.contains(&"--probabilities") {
+            let pruned_args: Vec<&str> = args.iter().copied().filter(|a| *a != "--probabilities").collect();
+            let p = json(&ok(&pruned_args).stdout);
+            for k in ["place", "entry", "score", "dx", "dy", "overlap", "position_m"] {
+                assert_eq!(p[k], r[k], "{extra:?} {k}: pruned {p}, full {r}");
+            }
+            let scores = |v: &serde_json::Value| -> Vec<(String, String)> {
+                v["ranked"].as_array().map_or(vec![], |a| {
+                    a.iter().map(|x| (x["place"].to_string(), x["best_score"].to_string())).collect()
+                })
+            };
+            assert_eq!(scores(&p), scores(&r), "{extra:?}");
+            assert!(
+                p.get("probability").is_none() && p["registered"].as_u64().is_some_and(|n| n <= 12),
+                "{p}"
+            );
+        }
         assert_eq!(r["place"], "d", "{extra:?}: {r}");
         assert_eq!((r["dx"].as_i64(), r["dy"].as_i64()), (Some(c0 as i64), Some(r0 as i64)), "{extra:?}");
         assert!(r["position_error_m"].as_f64().is_some_and(|e| e < 1e-9), "{r}");
@@ -527,7 +548,7 @@ fn train_recognize_match_inspect_forget() {
 fn bad_libraries_fail_cleanly_and_stay_unchanged() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = office_grids(dir.path(), "1");
-    let lib = dir.path().join("l.placelib");
+    let lib = dir.path().join("l.placedb");
     let lib_s = lib.to_string_lossy().into_owned();
     let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &g]);
@@ -546,18 +567,22 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
     fails(&["recognize", "--library", &lib_s, &coarse.to_string_lossy()], &["0.2", "0.1"]);
     assert_eq!(read(&lib), good, "library changed");
     fails(&["train", "--library", &lib_s, "--place", "", &g], &["place name"]);
-    // Corrupt, truncated, future and foreign files.
-    let mut flipped = good.clone();
-    flipped[good.len() / 2] ^= 0x20;
-    let mut future = good.clone();
+    // Version-1 files (written by placelib as before the database): corrupt, truncated, future and
+    // foreign ones are refused; a good one is read by recognize and inspect, and writers point to
+    // `library import`.
+    let (grid, _) = grid_file(Path::new(&g));
+    let mut v1 = placelib::PlaceLibrary::new();
+    v1.insert("a", grid, sensorlog::Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    let v1_bytes = v1.to_bytes();
+    let mut flipped = v1_bytes.clone();
+    flipped[v1_bytes.len() / 2] ^= 0x20;
+    let mut future = v1_bytes.clone();
     future[8] = 9;
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
         ("flip.placelib", flipped, "checksum"),
-        ("cut.placelib", good[..good.len() - 10].to_vec(), "checksum"),
-        ("tiny.placelib", good[..12].to_vec(), "too short"),
+        ("cut.placelib", v1_bytes[..v1_bytes.len() - 10].to_vec(), "checksum"),
+        ("tiny.placelib", v1_bytes[..12].to_vec(), "too short"),
         ("future.placelib", future, "version 9"),
-        ("grid.placelib", read(Path::new(&g)), "not a placelearn library"),
-        ("empty.placelib", Vec::new(), "not a placelearn library"),
     ];
     for (name, bytes, word) in &cases {
         let p = dir.path().join(name);
@@ -565,15 +590,67 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
         let ps = p.to_string_lossy().into_owned();
         fails(&["inspect", &ps], &[name, word]);
         fails(&["recognize", "--library", &ps, &g], &[name, word]);
+        fails(&["train", "--library", &ps, "--place", "x", &g], &[name, "library import"]);
+        assert_eq!(&read(&p), bytes, "{name} changed");
+    }
+    let old = dir.path().join("old.placelib");
+    write(&old, &v1_bytes);
+    let old_s = old.to_string_lossy().into_owned();
+    assert_eq!(json(&ok(&["inspect", &old_s, "--json"]).stdout)["format"], "version-1 file");
+    assert_eq!(json(&ok(&["recognize", "--library", &old_s, "--json", &g]).stdout)["place"], "a");
+    fails(&["forget", "--library", &old_s, "--place", "a"], &["old.placelib", "library import"]);
+    // Imported: the same answer from the database, the old file untouched; an existing target refused.
+    let new = dir.path().join("new.placedb");
+    let new_s = new.to_string_lossy().into_owned();
+    ok(&["library", "import", &old_s, &new_s]);
+    assert_eq!(read(&old), v1_bytes);
+    assert_eq!(
+        json(&ok(&["recognize", "--library", &new_s, "--json", &g]).stdout),
+        json(&ok(&["recognize", "--library", &old_s, "--json", &g]).stdout)
+    );
+    fails(&["library", "import", &old_s, &new_s], &["new.placedb", "path exists"]);
+    fails(
+        &["library", "import", &lib_s, &dir.path().join("x.placedb").to_string_lossy()],
+        &["not a version-1"],
+    );
+    // Files that are not our databases: a grid, text, another program's SQLite database, a newer
+    // schema; none is changed.
+    let foreign = dir.path().join("foreign.db");
+    let c = rusqlite::Connection::open(&foreign).unwrap_or_else(|e| panic!("{e}"));
+    c.execute_batch("CREATE TABLE notes (t TEXT); INSERT INTO notes VALUES ('mine');")
+        .unwrap_or_else(|e| panic!("{e}"));
+    drop(c);
+    let newer = dir.path().join("newer.placedb");
+    write(&newer, &good);
+    let c = rusqlite::Connection::open(&newer).unwrap_or_else(|e| panic!("{e}"));
+    c.pragma_update(None, "user_version", 3).unwrap_or_else(|e| panic!("{e}"));
+    drop(c);
+    let others: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("grid.placedb", read(Path::new(&g)), "not an SQLite database"),
+        (
+            "text.placedb",
+            b"just some text, long enough to look like a file header of something".repeat(20),
+            "not an SQLite database",
+        ),
+        ("foreign.db", read(&foreign), "another application"),
+        ("newer.placedb", read(&newer), "schema version 3 is newer"),
+    ];
+    for (name, bytes, word) in &others {
+        let p = dir.path().join(name);
+        write(&p, bytes);
+        let ps = p.to_string_lossy().into_owned();
+        fails(&["inspect", &ps], &[name, word]);
+        fails(&["recognize", "--library", &ps, &g], &[name, word]);
         fails(&["train", "--library", &ps, "--place", "x", &g], &[name, word]);
+        fails(&["forget", "--library", &ps, "--place", "x"], &[name, word]);
         assert_eq!(&read(&p), bytes, "{name} changed");
     }
     // An empty library.
     ok(&["forget", "--library", &lib_s, "--place", "a"]);
     fails(&["recognize", "--library", &lib_s, &g], &["library is empty"]);
     fails(
-        &["recognize", "--library", &dir.path().join("none.placelib").to_string_lossy(), &g],
-        &["none.placelib"],
+        &["recognize", "--library", &dir.path().join("none.placedb").to_string_lossy(), &g],
+        &["none.placedb", "No such file"],
     );
 }
 
@@ -582,14 +659,13 @@ fn bad_libraries_fail_cleanly_and_stay_unchanged() {
 fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = office_grids(dir.path(), "1");
-    let lib = dir.path().join("l.placelib");
+    let lib = dir.path().join("l.placedb");
     let lib_s = lib.to_string_lossy().into_owned();
     ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
     let grids = |lib: &str| json(&ok(&["inspect", lib, "--json"]).stdout)["grids"].as_u64();
-    let temps = || files_in(dir.path()).into_iter().filter(|n| n.ends_with(".tmp")).count();
-    // (crash point, grids after the crash, temp files left)
-    for (point, want, left) in [("after-write", 1, 1), ("after-rename", 2, 0)] {
-        let before = read(&lib);
+    // (crash point, grids after the crash): the process aborts with its transaction open, or just
+    // after it committed.
+    for (point, want) in [("before-commit", 1), ("after-commit", 2)] {
         let o = bin()
             .env("PLACELEARN_FAULT", point)
             .args([
@@ -604,14 +680,10 @@ fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {
             .unwrap_or_else(|e| panic!("{e}"));
         assert!(!o.status.success(), "{point}: the fault hook should have killed the writer");
         assert_eq!(grids(&lib_s), Some(want), "{point}");
-        if want == 1 {
-            assert_eq!(read(&lib), before, "{point}: old library intact");
-        }
-        assert_eq!(temps(), left, "{point}: the crashed writer's temp files");
-        // The next writer succeeds, and clears the crashed one's temp file.
-        ok(&["forget", "--library", &lib_s, "--place", "a"]);
-        ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
-        assert_eq!(temps(), 0, "{point}");
+        // The next writer succeeds.
+        ok(&["train", "--library", &lib_s, "--place", "c", &sim.join("c-000.grid.json").to_string_lossy()]);
+        assert_eq!(grids(&lib_s), Some(want + 1), "{point}");
+        ok(&["forget", "--library", &lib_s, "--place", "c"]);
         if want == 2 {
             ok(&["forget", "--library", &lib_s, "--place", "b"]);
         }
@@ -627,24 +699,44 @@ fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {
 fn concurrent_trains_lose_no_grid() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let sim = office_grids(dir.path(), "2");
-    let lib = dir.path().join("l.placelib");
-    let children: Vec<_> = ["a", "b", "c", "d", "e", "f"]
-        .iter()
-        .map(|p| {
+    // 20 writers at once into a library that does not exist yet (so they also race to create it),
+    // and readers beside them.
+    let lib = dir.path().join("l.placedb");
+    let places = ["a", "b", "c", "d", "e", "f"];
+    let children: Vec<_> = (0..20)
+        .map(|i| {
+            let p = places[i % 6];
             bin()
                 .args(["train", "--library", &lib.to_string_lossy(), "--place", p])
                 .arg(sim.join(format!("{p}-000.grid.json")))
                 .arg(sim.join(format!("{p}-001.grid.json")))
+                .stderr(std::process::Stdio::piped())
                 .spawn()
                 .unwrap_or_else(|e| panic!("{e}"))
         })
         .collect();
-    for mut c in children {
-        assert!(c.wait().map(|s| s.success()).unwrap_or(false));
+    for _ in 0..5 {
+        // A reader sees some whole number of trains (or no library yet), never half of one.
+        let o = bin()
+            .args(["inspect", &lib.to_string_lossy(), "--json"])
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        if o.status.success() {
+            let n = json(&o.stdout)["grids"].as_u64().unwrap_or(1);
+            assert_eq!(n % 2, 0, "a reader saw {n} grids");
+        }
+    }
+    for c in children {
+        let o = c.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let v = json(&ok(&["inspect", &lib.to_string_lossy(), "--json"]).stdout);
-    assert_eq!(v["grids"], 12, "{v}");
+    assert_eq!(v["grids"], 40, "{v}");
     assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
+    let ids: std::collections::BTreeSet<u64> = v["entries"]
+        .as_array()
+        .map_or(Default::default(), |a| a.iter().filter_map(|e| e["id"].as_u64()).collect());
+    assert_eq!(ids, (0..40).collect(), "ids are unique and dense");
 }
 
 #[test]

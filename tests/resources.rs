@@ -189,7 +189,7 @@ fn special_and_huge_inputs_end_in_one_clear_line() {
     let wide = write_grid(d, "wide.grid", &grid(1, 100_000));
     let tall = write_grid(d, "tall.grid", &grid(100_000, 1));
     refused(&["match", &wide, &tall], &["too different in shape"]);
-    let lib = s(&d.join("l.placelib"));
+    let lib = s(&d.join("l.placedb"));
     works(&["train", "--library", &lib, "--place", "corridor", &tall]);
     refused(&["recognize", "--library", &lib, &wide], &["too different in shape"]);
 
@@ -245,8 +245,8 @@ fn outputs_respect_what_is_there() {
     }
 
     // 8. A library reached through a symlink: written at its target, the link stays a link.
-    let real = d.join("real.placelib");
-    let link = d.join("link.placelib");
+    let real = d.join("real.placedb");
+    let link = d.join("link.placedb");
     works(&["train", "--library", &s(&real), "--place", "a", &g]);
     std::os::unix::fs::symlink(&real, &link).unwrap_or_else(|e| panic!("{e}"));
     works(&["train", "--library", &s(&link), "--place", "b", &g]);

@@ -129,6 +129,24 @@ pub fn metres(text: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// A busy timeout: 0 to one day, seconds.
+pub fn busy_timeout(text: &str) -> Result<f64, String> {
+    let v: f64 = text.trim().parse().map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if !(0.0..=86_400.0).contains(&v) {
+        return Err(format!("{v} s: must be 0 to 86400 seconds"));
+    }
+    Ok(v)
+}
+
+/// A count of at least 1.
+pub fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(_) => Err(format!("{text:?} is not a whole number")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,23 +185,5 @@ mod tests {
         assert_eq!(seconds_ns("0.05"), Ok(50_000_000));
         assert!(seconds_ns("-1").is_err() && seconds_ns("61").is_err() && seconds_ns("x").is_err());
         assert!(metres("0").is_err() && metres("inf").is_err() && metres("30") == Ok(30.0));
-    }
-}
-
-/// A busy timeout: 0 to one day, seconds.
-pub fn busy_timeout(text: &str) -> Result<f64, String> {
-    let v: f64 = text.trim().parse().map_err(|_| format!("{text:?} is not a number of seconds"))?;
-    if !(0.0..=86_400.0).contains(&v) {
-        return Err(format!("{v} s: must be 0 to 86400 seconds"));
-    }
-    Ok(v)
-}
-
-/// A count of at least 1.
-pub fn at_least_one(text: &str) -> Result<usize, String> {
-    match text.trim().parse::<usize>() {
-        Ok(0) => Err("must be at least 1".into()),
-        Ok(n) => Ok(n),
-        Err(_) => Err(format!("{text:?} is not a whole number")),
     }
 }

@@ -49,6 +49,9 @@ const LEVELS: [usize; 3] = [32, 16, 8];
 /// number of threads).
 const BATCH: usize = 16;
 const SUMMARY_MAGIC: &[u8; 4] = b"PSM1";
+/// Most block pairs one bound may visit (coarse shifts times the query's blocks that can score), about
+/// what a registration of two 256 x 256 grids costs.
+const BOUND_BUDGET: u64 = 1 << 22;
 
 /// Per-block counts and sums of one grid (blocks of [`SUMMARY_BLOCK`] cells, row-major).
 #[derive(Debug, Clone, PartialEq)]
@@ -302,6 +305,13 @@ fn pair_bound(q: &QueryLevel, s: &Level, window: Option<u32>) -> f64 {
     let d = crate::register::domain_for((q.level.rows, q.level.cols), (s.rows, s.cols), window);
     let ((y0, y1), (x0, x1)) = (d.dy_range(), d.dx_range());
     if y0 > y1 || x0 > x1 {
+        return f64::INFINITY;
+    }
+    // A bound that would cost more than a registration is not worth it (large or very different grids
+    // at fine blocks): no bound, and the search goes on to the next step.
+    let shifts =
+        ((y1.div_euclid(b) - y0.div_euclid(b) + 1) * (x1.div_euclid(b) - x0.div_euclid(b) + 1)) as u64;
+    if shifts.saturating_mul(q.nonzero.len() as u64) > BOUND_BUDGET {
         return f64::INFINITY;
     }
     let (w, [np, nn, nk]) = neighbourhoods(s);

@@ -104,6 +104,9 @@ pub enum StoreError {
     /// The file or its directory cannot be written.
     #[error("the library is read-only; nothing was changed")]
     ReadOnly,
+    /// A new library's path is taken.
+    #[error("the path exists: a new library needs a path that does not")]
+    Exists,
     /// The disk filled up during a change, which was rolled back.
     #[error("the disk is full; nothing of this change was stored")]
     DiskFull,
@@ -240,28 +243,82 @@ impl Store {
         }
     }
 
-    /// Opens a library for writing, creating it (and its schema) if the file does not exist.
+    /// Opens a library for writing, creating it (and its schema) if the file does not exist. A new
+    /// library is made under a temporary name beside `path` and linked into place whole, so that a file
+    /// at `path` is always a complete library or someone else's: writers racing to create one all end
+    /// up in the same, and an existing empty file is refused rather than taken over.
     pub fn open_or_create(path: &Path, options: OpenOptions) -> Result<Self> {
         if is_legacy(path) {
             return Err(StoreError::LegacyFile);
         }
-        let existed = path.exists();
-        if existed && !writable(path) {
+        if std::fs::symlink_metadata(path).is_err() {
+            // Another process may link its new library first: then both use that one.
+            Self::create_beside(path, options, |_| Ok(()), true)?;
+        }
+        if !writable(path) {
             return Err(StoreError::ReadOnly);
         }
         let conn = Connection::open_with_flags(
             path,
-            OpenFlags::SQLITE_OPEN_READ_WRITE
-                | OpenFlags::SQLITE_OPEN_CREATE
-                | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )
         .map_err(|e| classify(e, &options))?;
-        let mut store = Self { conn, path: path.to_path_buf(), options };
+        let store = Self { conn, path: path.to_path_buf(), options };
         store.configure()?;
-        if !store.check_header()? {
-            store.create_schema()?;
+        match store.check_header()? {
+            true => Ok(store),
+            false => Err(StoreError::NotOurs("an empty file".into())),
         }
-        Ok(store)
+    }
+
+    /// Creates a new library at `path` holding a copy of `lib` (one read from a version-1 file), with its
+    /// places, ids, order and id counter; refuses a `path` that exists. Made under a temporary name and
+    /// linked into place whole: an interrupted import leaves nothing at `path`.
+    pub fn create_from(path: &Path, lib: &PlaceLibrary, options: OpenOptions) -> Result<()> {
+        if std::fs::symlink_metadata(path).is_ok() {
+            return Err(StoreError::Exists);
+        }
+        Self::create_beside(path, options, |s| s.import(lib).map(drop), false)
+    }
+
+    /// Creates a library at a temporary name in `path`'s folder, fills it, and links it to `path`; when
+    /// `path` appeared meanwhile, that is fine if `shared`, else [`StoreError::Exists`].
+    fn create_beside(
+        path: &Path,
+        options: OpenOptions,
+        fill: impl FnOnce(&mut Store) -> Result<()>,
+        shared: bool,
+    ) -> Result<()> {
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let io = |e: std::io::Error| match e.kind() {
+            std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem => {
+                StoreError::ReadOnly
+            }
+            std::io::ErrorKind::StorageFull => StoreError::DiskFull,
+            _ => StoreError::Sqlite(format!("creating the library: {e}")),
+        };
+        let tmp = tempfile::Builder::new().prefix(".placelearn-new-library.").tempdir_in(dir).map_err(io)?;
+        let staged = tmp.path().join("library.placedb");
+        {
+            let conn = Connection::open_with_flags(
+                &staged,
+                OpenFlags::SQLITE_OPEN_READ_WRITE
+                    | OpenFlags::SQLITE_OPEN_CREATE
+                    | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+            )
+            .map_err(|e| classify(e, &options))?;
+            let mut store = Self { conn, path: staged.clone(), options };
+            store.configure()?;
+            store.create_schema()?;
+            fill(&mut store)?;
+            // Closed here: the WAL is checkpointed into the file and removed.
+        }
+        match std::fs::hard_link(&staged, path) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && shared => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(StoreError::Exists),
+            Err(e) => Err(io(e)),
+        }
     }
 
     /// The library's path.
@@ -309,6 +366,7 @@ impl Store {
         Ok(true)
     }
 
+    /// Writes the schema into a new, empty database (one no other process can see yet).
     fn create_schema(&mut self) -> Result<()> {
         // WAL: readers beside a writer. Set outside the transaction (it cannot change inside one).
         self.conn.pragma_update(None, "journal_mode", "WAL").map_err(|e| self.err(e))?;
@@ -316,11 +374,7 @@ impl Store {
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .map_err(|e| classify(e, &self.options))?;
-        // Another process may have created it while we waited for the lock.
-        let app: i32 = tx
-            .pragma_query_value(None, "application_id", |r| r.get(0))
-            .map_err(|e| classify(e, &self.options))?;
-        if app == 0 {
+        {
             tx.execute_batch(&format!(
                 "PRAGMA application_id = {APPLICATION_ID};
                  PRAGMA user_version = {SCHEMA_VERSION};
@@ -518,9 +572,9 @@ impl Store {
         Ok(())
     }
 
-    /// Copies a library held in memory (one read from a version-1 file) into this empty store, keeping
-    /// its places, ids, order and id counter, in one transaction.
-    pub fn import(&mut self, lib: &PlaceLibrary) -> Result<usize> {
+    /// Copies a library held in memory into this empty store, keeping its places, ids, order and id
+    /// counter, in one transaction.
+    fn import(&mut self, lib: &PlaceLibrary) -> Result<usize> {
         if !self.is_empty()? || !self.counts()?.is_empty() {
             return Err(StoreError::Sqlite("importing needs an empty library".into()));
         }

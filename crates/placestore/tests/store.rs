@@ -94,8 +94,10 @@ fn a_simulated_library_answers_alike_and_a_version_1_file_imports_whole() {
     lib.remove(newest).unwrap_or_else(|e| panic!("{e}"));
     let v1 = PlaceLibrary::from_bytes(&lib.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.path().join("imported.placedb");
-    let mut imported = Store::open_or_create(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(imported.import(&v1).unwrap_or_else(|e| panic!("{e}")), v1.len());
+    Store::create_from(&path, &v1, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(fail(Store::create_from(&path, &v1, OpenOptions::default())), StoreError::Exists));
+    let mut imported = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(imported.len().unwrap_or(0), v1.len());
     assert_eq!(imported.counts().unwrap_or_else(|e| panic!("{e}")), v1.counts());
     let ids: Vec<u64> =
         imported.entries(None).unwrap_or_else(|e| panic!("{e}")).iter().map(|e| e.id).collect();
@@ -110,7 +112,6 @@ fn a_simulated_library_answers_alike_and_a_version_1_file_imports_whole() {
         .insert(vec![("a".into(), queries[0].clone(), Provenance::new())])
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(id[0] > newest, "id {} reused (newest was {newest})", id[0]);
-    assert!(matches!(fail(imported.import(&v1)), StoreError::Sqlite(m) if m.contains("empty")));
     // The version-1 file itself is recognised as one and not opened as a database.
     let old = dir.path().join("old.placelib");
     std::fs::write(&old, lib.to_bytes()).unwrap_or_else(|e| panic!("{e}"));

@@ -445,25 +445,7 @@ pub fn import(a: LibraryImportArgs) -> Result<()> {
     let bytes = sensorlog::input::read_file(&a.old, Limit::Library).with_context(ctx)?;
     let lib = PlaceLibrary::from_bytes(&bytes).with_context(ctx)?;
     check_parent(&a.new)?;
-    if a.new.exists() || a.new.symlink_metadata().is_ok() {
-        bail!("{} exists: import writes a new library, give a path that does not exist", a.new.display());
-    }
-    // Built beside the target under a temporary name and renamed into place when complete: an
-    // interrupted import leaves no half-made library.
-    let dir = a.new.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let tmp = tempfile::Builder::new()
-        .prefix(".placelearn-import.")
-        .tempdir_in(dir)
-        .with_context(|| format!("writing {}", a.new.display()))?;
-    let staged = tmp.path().join("library.placedb");
-    {
-        let mut store =
-            Store::open_or_create(&staged, OpenOptions::default()).map_err(|e| store_error(e, &a.new))?;
-        store.import(&lib).map_err(|e| store_error(e, &a.new))?;
-    }
-    // The connection is closed: the WAL is checkpointed into the database file and removed.
-    std::fs::hard_link(&staged, &a.new)
-        .with_context(|| format!("writing {} (it may have appeared meanwhile)", a.new.display()))?;
+    Store::create_from(&a.new, &lib, OpenOptions::default()).map_err(|e| store_error(e, &a.new))?;
     eprintln!(
         "library {}: {} grids in {} places imported from {}",
         a.new.display(),
