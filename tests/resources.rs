@@ -310,3 +310,110 @@ fn a_library_of_many_small_entries_loads_in_linear_time() {
     let stderr = works(&["inspect", &s(&path)]);
     assert!(!stderr.contains("error"), "{stderr}");
 }
+
+/// A small tmpfs mounted for one test (root only), unmounted when dropped.
+struct Mount(PathBuf);
+
+impl Mount {
+    fn tmpfs(at: &Path, size: &str) -> Option<Mount> {
+        std::fs::create_dir_all(at).unwrap_or_else(|e| panic!("{e}"));
+        let st = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .stderr(Stdio::null())
+            .status();
+        st.is_ok_and(|st| st.success()).then(|| Mount(at.to_path_buf()))
+    }
+    fn read_only(&self) {
+        let st = Command::new("mount").args(["-o", "remount,ro"]).arg(&self.0).status();
+        assert!(st.is_ok_and(|st| st.success()), "remounting {} read-only", self.0.display());
+    }
+}
+
+impl Drop for Mount {
+    fn drop(&mut self) {
+        Command::new("umount").arg("-l").arg(&self.0).status().ok();
+    }
+}
+
+fn grids_in(lib: &str) -> u64 {
+    let o = Command::new(env!("CARGO_BIN_EXE_placelearn")).args(["inspect", lib, "--json"]).output();
+    let o = o.unwrap_or_else(|e| panic!("{e}"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}"));
+    v["grids"].as_u64().unwrap_or(u64::MAX)
+}
+
+#[test]
+fn a_library_on_full_read_only_or_locked_storage_fails_in_one_line_and_loses_nothing() {
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let d = tmp.path();
+    let small = write_grid(d, "small.grid", &grid(20, 20));
+    // 200 x 200 cells, 160 KB each: 20 of them do not fit in 2 MB.
+    let big: Vec<String> = (0..20).map(|i| write_grid(d, &format!("big{i}.grid"), &grid(200, 200))).collect();
+    let big: Vec<&str> = big.iter().map(String::as_str).collect();
+
+    // A full disk: a 2 MB tmpfs as root; else a file-size limit (`ulimit -f`) on the writer.
+    let full_dir = d.join("full");
+    let mount = Mount::tmpfs(&full_dir, "2m");
+    std::fs::create_dir_all(&full_dir).unwrap_or_else(|e| panic!("{e}"));
+    let lib = s(&full_dir.join("l.placedb"));
+    works(&["train", "--library", &lib, "--place", "a", &small]);
+    let mut args = vec!["train", "--library", &lib, "--place", "b"];
+    args.extend(&big);
+    if mount.is_some() {
+        refused(&args, &["l.placedb", "disk is full", "nothing of this change was stored"]);
+    } else {
+        eprintln!("resources: not root, so the full disk is a file-size limit rather than a full tmpfs");
+        let o = Command::new("sh")
+            .arg("-c")
+            .arg("trap '' XFSZ; ulimit -f 1024; exec \"$0\" \"$@\"")
+            .arg(env!("CARGO_BIN_EXE_placelearn"))
+            .args(&args)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.trim_end().lines().count() == 1, "{err}");
+        assert!(err.contains("l.placedb") && (err.contains("disk is full") || err.contains("I/O")), "{err}");
+    }
+    assert_eq!(grids_in(&lib), 1, "the failed train stored something, or lost the grid before it");
+    works(&["train", "--library", &lib, "--place", "c", &small]);
+    assert_eq!(grids_in(&lib), 2);
+
+    // Read-only: a read-only mount as root (root writes through file modes), else a file without write
+    // permission. Readers work; writers say so; nothing changes.
+    let ro_dir = d.join("ro");
+    let mount = Mount::tmpfs(&ro_dir, "8m");
+    std::fs::create_dir_all(&ro_dir).unwrap_or_else(|e| panic!("{e}"));
+    let lib = s(&ro_dir.join("l.placedb"));
+    works(&["train", "--library", &lib, "--place", "a", &small]);
+    let before = std::fs::read(&lib).unwrap_or_else(|e| panic!("{e}"));
+    match &mount {
+        Some(m) => m.read_only(),
+        None => {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&lib, std::fs::Permissions::from_mode(0o444)).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    works(&["recognize", "--library", &lib, &small]);
+    works(&["inspect", &lib]);
+    refused(&["train", "--library", &lib, "--place", "b", &small], &["l.placedb", "read-only"]);
+    refused(&["forget", "--library", &lib, "--place", "a"], &["l.placedb", "read-only"]);
+    assert_eq!(std::fs::read(&lib).unwrap_or_else(|e| panic!("{e}")), before, "the read-only library changed");
+    drop(mount);
+
+    // Locked: another process holds the write lock past --busy-timeout; readers are not held up.
+    let lib = s(&d.join("locked.placedb"));
+    works(&["train", "--library", &lib, "--place", "a", &small]);
+    let holder = rusqlite::Connection::open(&lib).unwrap_or_else(|e| panic!("{e}"));
+    holder.execute_batch("BEGIN IMMEDIATE").unwrap_or_else(|e| panic!("{e}"));
+    refused(
+        &["train", "--library", &lib, "--place", "b", &small, "--busy-timeout", "0.3"],
+        &["locked.placedb", "locked by another process", "300 ms", "nothing was changed"],
+    );
+    works(&["recognize", "--library", &lib, &small]);
+    holder.execute_batch("ROLLBACK").unwrap_or_else(|e| panic!("{e}"));
+    drop(holder);
+    works(&["train", "--library", &lib, "--place", "b", &small]);
+    assert_eq!(grids_in(&lib), 2);
+}
