@@ -448,16 +448,15 @@ fn train_recognize_match_inspect_forget() {
     let query = dir.path().join("d-cut.grid.json");
     write(&query, evgrid::io::to_json(&cut, &provenance));
     let query_s = query.to_string_lossy().into_owned();
-    for extra in
-        [&["--probabilities"][..], &["--metric", "mb", "--probabilities"][..], &["--rule", "averaging"][..]]
-    {
+    for extra in [&[][..], &["--metric", "mb"][..], &["--rule", "averaging"][..]] {
         let mut args = vec!["recognize", "--library", &lib_s, "--json", "--top", "6", &query_s];
         args.extend_from_slice(extra);
         let r = json(&ok(&args).stdout);
         assert_eq!(r["registered"], 12, "{extra:?}: the full search registers every grid");
         // Best match without probabilities prunes: the same answer and ranking, no probabilities.
-        if extra.contains(&"--probabilities") {
-            let pruned_args: Vec<&str> = args.iter().copied().filter(|a| *a != "--probabilities").collect();
+        if !extra.contains(&"averaging") {
+            let mut pruned_args = args.clone();
+            pruned_args.push("--prune");
             let p = json(&ok(&pruned_args).stdout);
             for k in ["place", "entry", "score", "dx", "dy", "overlap", "position_m"] {
                 assert_eq!(p[k], r[k], "{extra:?} {k}: pruned {p}, full {r}");

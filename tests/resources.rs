@@ -392,14 +392,19 @@ fn a_library_on_full_read_only_or_locked_storage_fails_in_one_line_and_loses_not
         Some(m) => m.read_only(),
         None => {
             use std::os::unix::fs::PermissionsExt;
-            std::fs::set_permissions(&lib, std::fs::Permissions::from_mode(0o444)).unwrap_or_else(|e| panic!("{e}"));
+            std::fs::set_permissions(&lib, std::fs::Permissions::from_mode(0o444))
+                .unwrap_or_else(|e| panic!("{e}"));
         }
     }
     works(&["recognize", "--library", &lib, &small]);
     works(&["inspect", &lib]);
     refused(&["train", "--library", &lib, "--place", "b", &small], &["l.placedb", "read-only"]);
     refused(&["forget", "--library", &lib, "--place", "a"], &["l.placedb", "read-only"]);
-    assert_eq!(std::fs::read(&lib).unwrap_or_else(|e| panic!("{e}")), before, "the read-only library changed");
+    assert_eq!(
+        std::fs::read(&lib).unwrap_or_else(|e| panic!("{e}")),
+        before,
+        "the read-only library changed"
+    );
     drop(mount);
 
     // Locked: another process holds the write lock past --busy-timeout; readers are not held up.

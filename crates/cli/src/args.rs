@@ -181,10 +181,10 @@ pub struct RecognizeArgs {
     /// Places to list (best match: the search goes on until these are certain).
     #[arg(long, default_value_t = 3, value_parser = values::at_least_one)]
     pub top: usize,
-    /// Register every stored grid, to give each place's probability under the rule (averaging always
-    /// does); without it, best match registers only the grids that can still win.
-    #[arg(long)]
-    pub probabilities: bool,
+    /// Best match only: register just the stored grids whose score bound can still reach the best
+    /// (exact: the same place, grid and top places), without the probabilities, which need every score.
+    #[arg(long, conflicts_with = "rule")]
+    pub prune: bool,
     /// Print JSON: one line per query (JSON Lines), in the order given.
     #[arg(long)]
     pub json: bool,

@@ -44,10 +44,12 @@ use std::collections::BinaryHeap;
 /// Block size of a stored summary, cells.
 pub const SUMMARY_BLOCK: usize = 8;
 /// The resolutions of the bounds, blocks of cells, coarsest first.
-const LEVELS: [usize; 3] = [32, 16, 8];
-/// Stored grids handled per step of the search (fixed, so that the grids visited do not depend on the
-/// number of threads).
-const BATCH: usize = 16;
+const LEVELS: [usize; 2] = [32, 16];
+/// Stored grids handled per step of the search: the first step takes 4, each next one twice as many, up
+/// to 64 (small steps first, so that a best score is known early and prunes the rest; a schedule fixed
+/// in advance, so that the grids visited do not depend on the number of threads).
+const FIRST_BATCH: usize = 4;
+const BATCH: usize = 64;
 const SUMMARY_MAGIC: &[u8; 4] = b"PSM1";
 /// Most block pairs one bound may visit (coarse shifts times the query's blocks that can score), about
 /// what a registration of two 256 x 256 grids costs.
@@ -394,21 +396,30 @@ pub struct Candidate<'a> {
     pub summary: &'a GridSummary,
 }
 
-/// A stored grid handed to the search: borrowed from memory or loaded for the visit.
-#[derive(Debug)]
+/// A stored grid handed to the search: borrowed from memory, or read and still to be decoded (the
+/// decoding runs on the search's worker threads, beside the registrations).
 pub enum Visit<'a> {
     /// A grid the caller holds.
     Borrowed(&'a PreparedGrid),
-    /// A grid loaded for this visit (dropped after it).
-    Owned(PreparedGrid),
+    /// A grid to decode for this visit (dropped after it).
+    Decode(Box<dyn FnOnce() -> Result<PreparedGrid> + Send + 'a>),
 }
 
-impl std::ops::Deref for Visit<'_> {
-    type Target = PreparedGrid;
-    fn deref(&self) -> &PreparedGrid {
+impl std::fmt::Debug for Visit<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Visit::Borrowed(g) => g,
-            Visit::Owned(g) => g,
+            Visit::Borrowed(_) => f.write_str("Visit::Borrowed"),
+            Visit::Decode(_) => f.write_str("Visit::Decode"),
+        }
+    }
+}
+
+impl Visit<'_> {
+    /// Registers `q` against this grid.
+    fn register(self, q: &Query, cfg: &RecognizeConfig) -> Result<Registration> {
+        match self {
+            Visit::Borrowed(g) => register_query(q, g, &cfg.metric, cfg.engine, &cfg.search, None),
+            Visit::Decode(load) => register_query(q, &load()?, &cfg.metric, cfg.engine, &cfg.search, None),
         }
     }
 }
@@ -523,10 +534,13 @@ pub fn recognize_pruned<'a>(
         scores.sort_by(|a, b| b.total_cmp(a));
         scores[top - 1]
     };
+    let mut steps = 0u32;
     loop {
         let t = threshold(&best);
-        let mut batch = Vec::with_capacity(BATCH);
-        while batch.len() < BATCH && heap.peek().is_some_and(|p| p.bound >= t) {
+        let size = (FIRST_BATCH << steps.min(4)).min(BATCH);
+        steps += 1;
+        let mut batch = Vec::with_capacity(size);
+        while batch.len() < size && heap.peek().is_some_and(|p| p.bound >= t) {
             batch.extend(heap.pop());
         }
         if batch.is_empty() {
@@ -554,9 +568,12 @@ pub fn recognize_pruned<'a>(
                 indices.len()
             )));
         }
-        let one = |g: &Visit<'a>| register_query(&q, g, &cfg.metric, cfg.engine, &cfg.search, None);
-        let regs: Vec<Result<Registration>> =
-            if cfg.parallel { grids.par_iter().map(one).collect() } else { grids.iter().map(one).collect() };
+        let one = |g: Visit<'a>| g.register(&q, cfg);
+        let regs: Vec<Result<Registration>> = if cfg.parallel {
+            grids.into_par_iter().map(one).collect()
+        } else {
+            grids.into_iter().map(one).collect()
+        };
         for (&i, r) in indices.iter().zip(regs) {
             let r = r?;
             let c = &candidates[i];

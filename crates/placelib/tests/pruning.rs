@@ -131,6 +131,20 @@ proptest! {
     }
 }
 
+/// The 15 x 15 cells at the centre of `g`: a grid with too few known cells to win against a whole room.
+fn centre_cut(g: &EvidenceGrid) -> EvidenceGrid {
+    let (r0, c0) = (g.rows().saturating_sub(15) / 2, g.cols().saturating_sub(15) / 2);
+    let (rows, cols) = (15.min(g.rows()), 15.min(g.cols()));
+    let cells: Vec<f32> = (r0..r0 + rows)
+        .flat_map(|r| g.log_odds_cells()[r * g.cols() + c0..r * g.cols() + c0 + cols].to_vec())
+        .collect();
+    let geometry = GridGeometry { rows, cols, ..*g.geometry() };
+    EvidenceGrid::from_log_odds(geometry, cells).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The office's rooms, five cases each, and as many small cut-outs of them stored as places of their
+/// own (a library of grids of very different extents): the full search's answers, and the cut-outs,
+/// whose bounds cannot reach a whole room's score, left unregistered.
 #[test]
 fn pruned_equals_full_on_a_simulated_library_and_registers_fewer_grids() {
     let world = office();
@@ -142,6 +156,8 @@ fn pruned_equals_full_on_a_simulated_library_and_registers_fewer_grids() {
             let c = simulate_case(&world, p, &sim, 11, case).unwrap_or_else(|e| panic!("{e}"));
             let g = build_grid(&c.scans, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
             if case < 5 {
+                lib.insert(&format!("{} cut", place.name), centre_cut(&g), Provenance::new())
+                    .unwrap_or_else(|e| panic!("{e}"));
                 lib.insert(&place.name, g, Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
             } else {
                 queries.push(g);
@@ -157,6 +173,7 @@ fn pruned_equals_full_on_a_simulated_library_and_registers_fewer_grids() {
         }
     }
     let stored = 2 * queries.len() * lib.len();
-    assert!(visited < stored, "pruning registered {visited} of {stored} pairs");
+    // At most the whole rooms: every cut-out is pruned.
+    assert!(visited <= stored / 2, "pruning registered {visited} of {stored} pairs");
     eprintln!("registered {visited} of {stored} pairs");
 }

@@ -58,6 +58,7 @@ use evgrid::EvidenceGrid;
 use placelib::prune::{Candidate, Visit};
 use placelib::{
     GridSummary, PlaceError, PlaceLibrary, PreparedGrid, PrunedRecognition, Recognition, RecognizeConfig,
+    Registration,
 };
 use rayon::prelude::*;
 use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior};
@@ -646,6 +647,12 @@ impl Store {
     }
 }
 
+/// A stored grid's bytes as a grid ready to register.
+fn decode(id: u64, bytes: &[u8]) -> Result<PreparedGrid> {
+    let g = evgrid::io::from_binary(bytes).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+    Ok(PreparedGrid::new(g))
+}
+
 /// The CRC-32 of a row's grid bytes and provenance text.
 fn grid_crc(grid: &[u8], provenance: &str) -> u32 {
     let mut h = crc32fast::Hasher::new();
@@ -755,7 +762,9 @@ impl<'a> Snapshot<'a> {
         self.entries.is_empty()
     }
 
-    fn load(&self, ids: &[u64]) -> Result<Vec<PreparedGrid>> {
+    /// Reads stored grids' bytes and checks their CRCs (in the calling thread: the connection is
+    /// not shared); decoding is left to [`decode`], which can run on any thread.
+    fn load(&self, ids: &[u64]) -> Result<Vec<(u64, Vec<u8>)>> {
         let err = |e| self.store.err(e);
         let mut st = self
             .store
@@ -768,9 +777,7 @@ impl<'a> Snapshot<'a> {
                     .query_row(params![id as i64], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
                     .map_err(err)?;
                 check_crc(id, "grid", crc, grid_crc(&bytes, &prov))?;
-                let g = evgrid::io::from_binary(&bytes)
-                    .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
-                Ok(PreparedGrid::new(g))
+                Ok((id, bytes))
             })
             .collect()
     }
@@ -805,7 +812,14 @@ impl<'a> Snapshot<'a> {
         let mut load = |ix: &[usize]| -> placelib::Result<Vec<Visit<'static>>> {
             let ids: Vec<u64> = ix.iter().map(|&i| self.entries[i].0).collect();
             match self.load(&ids) {
-                Ok(v) => Ok(v.into_iter().map(Visit::Owned).collect()),
+                Ok(v) => Ok(v
+                    .into_iter()
+                    .map(|(id, bytes)| {
+                        Visit::Decode(Box::new(move || {
+                            decode(id, &bytes).map_err(|e| PlaceError::Malformed(e.to_string()))
+                        }))
+                    })
+                    .collect()),
                 Err(e) => {
                     let msg = e.to_string();
                     failure = Some(e);
@@ -833,11 +847,14 @@ impl<'a> Snapshot<'a> {
         for chunk in self.entries.chunks(STREAM_BATCH) {
             let ids: Vec<u64> = chunk.iter().map(|e| e.0).collect();
             let grids = self.load(&ids)?;
-            let one = |g: &PreparedGrid| placelib::register_pair(&q, g, &cfg.metric, cfg.engine, &cfg.search);
-            let batch: Vec<placelib::Result<_>> = if cfg.parallel {
-                grids.par_iter().map(one).collect()
+            let one = |(id, bytes): (u64, Vec<u8>)| -> Result<Registration> {
+                let g = decode(id, &bytes)?;
+                Ok(placelib::register_pair(&q, &g, &cfg.metric, cfg.engine, &cfg.search)?)
+            };
+            let batch: Vec<Result<Registration>> = if cfg.parallel {
+                grids.into_par_iter().map(one).collect()
             } else {
-                grids.iter().map(one).collect()
+                grids.into_iter().map(one).collect()
             };
             for r in batch {
                 regs.push(r?);

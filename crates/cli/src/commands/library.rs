@@ -228,9 +228,9 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
         search: search_options(&a.register),
         parallel: true,
     };
-    // Averaging sums every grid's support, and probabilities normalise every place's weight: both need
-    // every score. Best match alone can stop early.
-    let full = a.probabilities || rule == Rule::Averaging;
+    // Probabilities normalise every place's weight (and averaging sums every grid's support): they need
+    // every score. Pruned best match can stop early.
+    let full = !a.prune;
     let prepared = match &source {
         Source::Db(store) => Prepared::Db(store.snapshot().map_err(|e| store_error(e, &a.library))?),
         Source::V1(lib) => Prepared::V1(lib),
