@@ -803,3 +803,60 @@ fn experiments_repeat_byte_for_byte_on_one_or_two_threads() {
         );
     }
 }
+
+#[test]
+fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let full = dir.path().join("full");
+    let parts = dir.path().join("parts");
+    ok(&["experiment", "all", "--quick", "--out", &full.to_string_lossy()]);
+    let shards: Vec<_> = (0..3)
+        .map(|i| {
+            bin()
+                .args(["experiment", "all", "--quick", "--shard", &format!("{i}/3"), "--out"])
+                .arg(&parts)
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    for s in shards {
+        let o = s.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(files_in(&parts), ["partial-0-of-3.json", "partial-1-of-3.json", "partial-2-of-3.json"]);
+    let merged = dir.path().join("merged");
+    ok(&["experiment", "merge", &parts.to_string_lossy(), "--out", &merged.to_string_lossy()]);
+    let names = files_in(&full);
+    assert_eq!(files_in(&merged), names);
+    for n in &names {
+        assert!(
+            read(&full.join(n)) == read(&merged.join(n)),
+            "{n} differs between the sharded and unsharded runs"
+        );
+    }
+    // A shard missing, a shard twice, a shard of another sweep: refused, nothing written.
+    let p = |i: usize| parts.join(format!("partial-{i}-of-3.json")).to_string_lossy().into_owned();
+    let out = dir.path().join("bad");
+    let out_s = out.to_string_lossy().into_owned();
+    fails(&["experiment", "merge", &p(0), &p(1), "--out", &out_s], &["shards 2 of 3 are missing"]);
+    fails(&["experiment", "merge", &p(0), &p(1), &p(1), "--out", &out_s], &["both shard 1 of 3"]);
+    let other = dir.path().join("other");
+    ok(&[
+        "experiment",
+        "history",
+        "--quick",
+        "--seed",
+        "5",
+        "--shard",
+        "2/3",
+        "--out",
+        &other.to_string_lossy(),
+    ]);
+    let o = other.join("partial-2-of-3.json").to_string_lossy().into_owned();
+    fails(&["experiment", "merge", &p(0), &p(1), &o, "--out", &out_s], &["another sweep"]);
+    fails(&["experiment", "merge", "--out", &out_s], &["partial results"]);
+    fails(&["experiment", "merge", &p(0), "--runs", "3", "--out", &out_s], &["from the partial results"]);
+    fails(&["experiment", "all", "--shard", "3/3", "--out", &out_s], &["0 <= I < N"]);
+    assert!(!out.exists(), "a refused merge wrote {}", out.display());
+}

@@ -53,7 +53,8 @@ pub enum Command {
 }
 
 /// Which experiment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum ExperimentKind {
     /// The learning curve, confusion matrix and localisation (office, one-position, error 0.15).
     LearningCurve,
@@ -69,6 +70,8 @@ pub enum ExperimentKind {
     Sensitivity,
     /// All of them.
     All,
+    /// Join the partial results of a sharded sweep (`--shard I/N`) into the files of the whole run.
+    Merge,
 }
 
 /// `placelearn experiment`.
@@ -89,6 +92,12 @@ pub struct ExperimentArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Compute only shard I of N (0 <= I < N) of the experiment's simulated conditions and write them as
+    /// OUT/partial-I-of-N.json; `experiment merge` joins the N partials into the whole run's files.
+    #[arg(long, value_name = "I/N", value_parser = crate::experiment::parse_shard)]
+    pub shard: Option<crate::experiment::Shard>,
+    /// With merge: the shards' partial results (files, or folders holding them).
+    pub partials: Vec<PathBuf>,
 }
 
 /// Cell metrics.

@@ -4,6 +4,14 @@
 
 mod plot;
 mod report;
+mod shard;
+
+pub use shard::Shard;
+
+/// Parses `--shard I/N`.
+pub fn parse_shard(text: &str) -> Result<Shard, String> {
+    Shard::parse(text)
+}
 
 use crate::args::{ExperimentArgs, ExperimentKind};
 use crate::fsio::{create_dir, write_atomic};
@@ -33,6 +41,8 @@ struct Runner {
     quick: bool,
     per_place: usize,
     matrices: BTreeMap<String, Arc<ScoreMatrix>>,
+    /// Merging shards: every matrix is given, none is computed.
+    cached_only: bool,
 }
 
 fn world(name: &str) -> Result<World> {
@@ -40,11 +50,28 @@ fn world(name: &str) -> Result<World> {
 }
 
 impl Runner {
+    fn new(seed: u64, runs: usize, quick: bool) -> Self {
+        Self {
+            seed,
+            runs,
+            quick,
+            per_place: protocol::GRIDS_PER_PLACE,
+            matrices: BTreeMap::new(),
+            cached_only: false,
+        }
+    }
+
+    /// A runner that only replays the given matrices (merging shards).
+    fn cached(seed: u64, runs: usize, quick: bool, matrices: BTreeMap<String, Arc<ScoreMatrix>>) -> Self {
+        Self { matrices, cached_only: true, ..Self::new(seed, runs, quick) }
+    }
+
     /// The score matrix of a condition, computed once per command.
     fn matrix(&mut self, c: &Condition) -> Result<Arc<ScoreMatrix>> {
         if let Some(m) = self.matrices.get(&c.key()) {
             return Ok(m.clone());
         }
+        anyhow::ensure!(!self.cached_only, "the partial results lack condition {}", c.label());
         let w = world(&c.world)?;
         let GridSet { grids, labels, start_in_world, places } =
             simulate_grid_set(&w, c, self.seed, self.per_place)
@@ -382,19 +409,9 @@ fn sensitivity(r: &mut Runner, out: &mut Output) -> Result<()> {
     Ok(())
 }
 
-/// Runs the asked experiments and writes every file (only after all of them succeeded).
-pub fn run(a: ExperimentArgs) -> Result<()> {
-    let runs = protocol::runs(a.runs, a.quick);
-    anyhow::ensure!((1..=100_000).contains(&runs), "--runs must be 1 to 100000, found {runs}");
-    let mut r = Runner {
-        seed: a.seed,
-        runs,
-        quick: a.quick,
-        per_place: protocol::GRIDS_PER_PLACE,
-        matrices: BTreeMap::new(),
-    };
-    let mut out = Output::default();
-    let kinds: Vec<ExperimentKind> = match a.which {
+/// The experiments `kind` stands for, in the order they run.
+fn kinds(kind: ExperimentKind) -> Vec<ExperimentKind> {
+    match kind {
         ExperimentKind::All => vec![
             ExperimentKind::LearningCurve,
             ExperimentKind::Noise,
@@ -403,44 +420,112 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             ExperimentKind::History,
             ExperimentKind::Sensitivity,
         ],
+        ExperimentKind::Merge => vec![],
         k => vec![k],
-    };
-    let started = std::time::Instant::now();
-    for k in &kinds {
+    }
+}
+
+/// The simulated conditions (score matrices) an experiment asks for, in the order it asks, without
+/// repeats: what `--shard` divides. Each list follows its experiment's loops above; a condition missed
+/// here is not computed by any shard, and the merge says which.
+fn conditions(kind: ExperimentKind, quick: bool) -> Vec<Condition> {
+    let base = || Condition::office("one-position", 0.15, 0);
+    let mut all = Vec::new();
+    for k in kinds(kind) {
         match k {
-            ExperimentKind::LearningCurve => learning(&mut r, &mut out)?,
-            ExperimentKind::Noise => noise(&mut r, &mut out)?,
-            ExperimentKind::Metric => metric(&mut r, &mut out)?,
-            ExperimentKind::Places => places(&mut r, &mut out)?,
-            ExperimentKind::History => history(&mut r, &mut out)?,
-            ExperimentKind::Sensitivity => sensitivity(&mut r, &mut out)?,
-            ExperimentKind::All => {}
+            ExperimentKind::LearningCurve => {
+                let sets = if quick { 1 } else { protocol::LEARNING_GRID_SETS };
+                all.extend((0..sets).map(|set| Condition::office("one-position", 0.15, set)));
+            }
+            ExperimentKind::Noise => {
+                for s in STRATEGIES {
+                    all.extend(noise_levels(quick).into_iter().map(|e| Condition::office(s, e, 0)));
+                }
+            }
+            ExperimentKind::Metric => {
+                for st in metric_storages(quick) {
+                    for m in [Metric::LPS, Metric::Mb] {
+                        all.push(Condition { storage: st, metric: m, ..base() });
+                    }
+                }
+            }
+            ExperimentKind::Places => all.extend(STRATEGIES.iter().map(|s| Condition::office(s, 0.15, 0))),
+            ExperimentKind::History => all
+                .extend(["four-rooms", "four-rooms-closed"].map(|w| Condition { world: w.into(), ..base() })),
+            ExperimentKind::Sensitivity => all.extend(
+                sensitivity_variants(quick)
+                    .into_iter()
+                    .map(|(_, overrides)| Condition { overrides, ..base() }),
+            ),
+            ExperimentKind::All | ExperimentKind::Merge => {}
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    all.retain(|c| seen.insert(c.key()));
+    all
+}
+
+/// Runs the asked experiments (or one shard of them, or the merge of the shards) and writes every
+/// file, only after all of them succeeded.
+pub fn run(a: ExperimentArgs) -> Result<()> {
+    if a.which == ExperimentKind::Merge {
+        anyhow::ensure!(a.shard.is_none(), "merge joins shards: --shard is for the shards themselves");
+        anyhow::ensure!(!a.partials.is_empty(), "merge needs the shards' partial results (files or folders)");
+        anyhow::ensure!(
+            a.runs.is_none() && !a.quick,
+            "merge takes --runs, --quick and --seed from the partial results; give them to the shards"
+        );
+        return shard::merge(&a.partials, &a.out);
+    }
+    anyhow::ensure!(a.partials.is_empty(), "only merge takes partial results");
+    let runs = protocol::runs(a.runs, a.quick);
+    anyhow::ensure!((1..=100_000).contains(&runs), "--runs must be 1 to 100000, found {runs}");
+    let mut r = Runner::new(a.seed, runs, a.quick);
+    if let Some(s) = a.shard {
+        return shard::run_shard(a.which, &mut r, s, &a.out);
+    }
+    execute(a.which, &mut r, a.seed, runs, a.quick, &a.out)
+}
+
+/// Runs the experiments of `kind` with `r` and writes their files into `out`.
+fn execute(
+    kind: ExperimentKind,
+    r: &mut Runner,
+    seed: u64,
+    runs: usize,
+    quick: bool,
+    out_dir: &Path,
+) -> Result<()> {
+    let mut out = Output::default();
+    let started = std::time::Instant::now();
+    for k in kinds(kind) {
+        match k {
+            ExperimentKind::LearningCurve => learning(r, &mut out)?,
+            ExperimentKind::Noise => noise(r, &mut out)?,
+            ExperimentKind::Metric => metric(r, &mut out)?,
+            ExperimentKind::Places => places(r, &mut out)?,
+            ExperimentKind::History => history(r, &mut out)?,
+            ExperimentKind::Sensitivity => sensitivity(r, &mut out)?,
+            ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }
     let results = json!({
         "format": "placelearn-experiments",
         "version": 1,
-        "seed": a.seed,
+        "seed": seed,
         "runs": runs,
-        "quick": a.quick,
+        "quick": quick,
         "grids_per_place": r.per_place,
         "simulator": SimConfig::default(),
         "grid": GridConfig::default(),
         "experiments": out.json,
     });
-    create_dir(&a.out)?;
+    create_dir(out_dir)?;
     for (name, bytes) in &out.files {
-        write_atomic(&a.out.join(name), bytes)?;
+        write_atomic(&out_dir.join(name), bytes)?;
     }
-    write_atomic(&a.out.join("results.json"), serde_json::to_string_pretty(&results)?.as_bytes())?;
-    write_atomic(
-        &a.out.join("REPORT.md"),
-        report::document(&out.sections, a.seed, runs, a.quick).as_bytes(),
-    )?;
-    eprintln!(
-        "wrote {} in {:.1} s",
-        Path::new(&a.out).join("REPORT.md").display(),
-        started.elapsed().as_secs_f64()
-    );
+    write_atomic(&out_dir.join("results.json"), serde_json::to_string_pretty(&results)?.as_bytes())?;
+    write_atomic(&out_dir.join("REPORT.md"), report::document(&out.sections, seed, runs, quick).as_bytes())?;
+    eprintln!("wrote {} in {:.1} s", out_dir.join("REPORT.md").display(), started.elapsed().as_secs_f64());
     Ok(())
 }
