@@ -154,6 +154,7 @@ fn special_and_huge_inputs_end_in_one_clear_line() {
         &["/dev/zero", "is a device, not a file"],
     );
     refused(&["worlds", "--world", &yaml(d, "fifo.yaml", &fifo_s)], &["is a FIFO, not a file"]);
+    let small = write_grid(d, "small-f.grid", &grid(3, 3));
     for (args, what) in [
         (vec!["render", "grid", "/dev/zero", "--out", &png], "is a device"),
         (vec!["inspect", "/dev/zero"], "is a device"),
@@ -161,6 +162,9 @@ fn special_and_huge_inputs_end_in_one_clear_line() {
         (vec!["import", "carmen", "/dev/zero", "--out", &mcap], "is a device"),
         (vec!["render", "grid", &fifo_s, "--out", &png], "is a FIFO"),
         (vec!["grid", &fifo_s, "--out", &out], "is a FIFO"),
+        (vec!["inspect", &fifo_s], "is a FIFO"),
+        (vec!["recognize", "--library", &fifo_s, &small], "is a FIFO"),
+        (vec!["train", "--library", &fifo_s, "--place", "a", &small], "not a regular file"),
         (vec!["inspect", &s(d)], "is a folder"),
     ] {
         refused(&args, &[what]);

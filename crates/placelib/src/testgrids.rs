@@ -38,3 +38,42 @@ pub fn synthetic_pair(n: usize, seed: u64, ternary: bool) -> evgrid::Result<(Evi
     let g = GridGeometry { rows: n, cols: n, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
     Ok((EvidenceGrid::from_probabilities(g, &query)?, EvidenceGrid::from_probabilities(g, &stored)?))
 }
+
+/// Case `case` of room `room` of a synthetic building of `side x side` cell grids (0.1 m cells): a
+/// rectangle of 3 to 12 m (fixed per room) with 2-cell walls and up to three pieces of furniture, placed
+/// at a random offset in the grid per case with 10% of its cells redrawn; unknown outside. Rooms of alike
+/// sizes look alike: the worst case for library-level pruning (`benches/scale.sh`, `benches/library.rs`).
+pub fn random_room(room: usize, case: usize, side: usize) -> evgrid::Result<EvidenceGrid> {
+    let mut r = ChaCha8Rng::seed_from_u64(room as u64);
+    let max = side.clamp(16, 120);
+    let (h, w) = (r.random_range(max / 4..max), r.random_range(max / 4..max));
+    let furniture: Vec<(usize, usize, usize, usize)> = (0..r.random_range(0..4))
+        .map(|_| {
+            (r.random_range(2..h - 6), r.random_range(2..w - 6), r.random_range(2..6), r.random_range(2..6))
+        })
+        .collect();
+    let mut c = ChaCha8Rng::seed_from_u64(((room as u64) << 20) | case as u64);
+    let (r0, c0) = (c.random_range(0..=side - h), c.random_range(0..=side - w));
+    let p: Vec<f64> = (0..side * side)
+        .map(|k| {
+            let (y, x) = (k / side, k % side);
+            if y < r0 || x < c0 || y >= r0 + h || x >= c0 + w {
+                return 0.5;
+            }
+            let (y, x) = (y - r0, x - c0);
+            if c.random::<f64>() < 0.1 {
+                return [0.5, 0.2, 0.85][c.random_range(0..3)];
+            }
+            let wall = y < 2 || x < 2 || y >= h - 2 || x >= w - 2;
+            let block =
+                furniture.iter().any(|&(fy, fx, fh, fw)| y >= fy && y < fy + fh && x >= fx && x < fx + fw);
+            if wall || block {
+                0.9
+            } else {
+                0.2
+            }
+        })
+        .collect();
+    let g = GridGeometry { rows: side, cols: side, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+    EvidenceGrid::from_probabilities(g, &p)
+}

@@ -11,7 +11,7 @@
 //!   fixed 128 x 128 window around the start), queries a sixth case of random rooms.
 #![allow(clippy::print_stdout)]
 
-use evgrid::{build_grid, EvidenceGrid, Extent, GridConfig, GridGeometry};
+use evgrid::{build_grid, EvidenceGrid, Extent, GridConfig};
 use placelib::PlaceLibrary;
 use placestore::{OpenOptions, Store};
 use rand::{Rng, SeedableRng};
@@ -23,41 +23,6 @@ use std::path::Path;
 const SIDE: usize = 128;
 const CASES: usize = 5;
 
-/// Room `room`'s case `case`: a random rectangle (fixed per room), shifted and noised per case.
-fn random_room(room: usize, case: usize) -> EvidenceGrid {
-    let mut r = ChaCha8Rng::seed_from_u64(room as u64);
-    let (h, w) = (r.random_range(30..120usize), r.random_range(30..120usize));
-    let furniture: Vec<(usize, usize, usize, usize)> = (0..r.random_range(0..4))
-        .map(|_| {
-            (r.random_range(2..h - 8), r.random_range(2..w - 8), r.random_range(2..8), r.random_range(2..8))
-        })
-        .collect();
-    let mut c = ChaCha8Rng::seed_from_u64((room as u64) << 20 | case as u64);
-    let (r0, c0) = (c.random_range(0..=SIDE - h), c.random_range(0..=SIDE - w));
-    let p: Vec<f64> = (0..SIDE * SIDE)
-        .map(|k| {
-            let (y, x) = (k / SIDE, k % SIDE);
-            if y < r0 || x < c0 || y >= r0 + h || x >= c0 + w {
-                return 0.5;
-            }
-            let (y, x) = (y - r0, x - c0);
-            if c.random::<f64>() < 0.1 {
-                return [0.5, 0.2, 0.85][c.random_range(0..3)];
-            }
-            let wall = y < 2 || x < 2 || y >= h - 2 || x >= w - 2;
-            let block =
-                furniture.iter().any(|&(fy, fx, fh, fw)| y >= fy && y < fy + fh && x >= fx && x < fx + fw);
-            if wall || block {
-                0.9
-            } else {
-                0.2
-            }
-        })
-        .collect();
-    let g = GridGeometry { rows: SIDE, cols: SIDE, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
-    EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"))
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let usage = "usage: make_library random|building N OUT_DIR";
@@ -68,7 +33,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rooms = n.div_ceil(CASES);
     // (place, grid) for the library, the grids to train, the queries.
     let make: Box<dyn Fn(usize, usize) -> Result<EvidenceGrid, String> + Sync> = match kind {
-        "random" => Box::new(|room, case| Ok(random_room(room, case))),
+        "random" => Box::new(|room, case| {
+            placelib::testgrids::random_room(room, case, SIDE).map_err(|e| e.to_string())
+        }),
         "building" => {
             let world = sonar_sim::building(rooms, 1).map_err(|e| e.to_string())?;
             let sim = sonar_sim::SimConfig::default();

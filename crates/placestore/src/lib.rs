@@ -72,6 +72,9 @@ pub const APPLICATION_ID: i32 = 0x504C_4C42;
 pub const SCHEMA_VERSION: i32 = 1;
 /// Stored grids registered per step of the full search.
 const STREAM_BATCH: usize = 64;
+/// Largest FFT shared by every pair of a many-query search (1 Mi cells, 4 MB a spectrum): grids larger
+/// than 512 x 512 cells go in their pairs' own shapes.
+const SHARED_SHAPE_CELLS: usize = 1 << 20;
 
 /// Everything that can go wrong with a stored library.
 #[derive(Debug, thiserror::Error)]
@@ -200,6 +203,10 @@ pub fn is_version_1_file(path: &Path) -> bool {
 
 fn is_legacy(path: &Path) -> bool {
     use std::io::Read;
+    // Only a regular file is opened to look (opening a FIFO would block).
+    if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+        return false;
+    }
     let mut head = [0u8; 8];
     std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok()
         && &head == placelib::LIBRARY_MAGIC
@@ -333,6 +340,8 @@ impl Store {
 
     fn configure(&self) -> Result<()> {
         self.conn.busy_timeout(self.options.busy_timeout).map_err(|e| self.err(e))?;
+        // A commit is on disk when it returns (WAL fsynced), not only safe from a crash of the process.
+        self.conn.pragma_update(None, "synchronous", "FULL").map_err(|e| self.err(e))?;
         Ok(())
     }
 
@@ -832,6 +841,88 @@ impl<'a> Snapshot<'a> {
             (_, Some(e)) => Err(e),
             (r, None) => Ok(r?),
         }
+    }
+
+    /// The full search for many queries at once: every stored grid is read, decoded and transformed
+    /// once for all of them (in batches, so memory stays that of one batch and the queries), and each
+    /// query gets exactly what [`Snapshot::recognize`] gives it. A query's own failure (another cell size,
+    /// a pair too different in shape) is its result; a failure to read the library fails the call.
+    pub fn recognize_many(
+        &self,
+        queries: &[EvidenceGrid],
+        cfg: &RecognizeConfig,
+    ) -> Result<Vec<Result<Recognition>>> {
+        cfg.metric.validate()?;
+        if self.entries.is_empty() {
+            return Err(PlaceError::EmptyLibrary.into());
+        }
+        let cell = self.store.cell_size_m()?;
+        let mut failed: Vec<Option<StoreError>> = queries
+            .iter()
+            .map(|q| match cell {
+                Some(cs) if (cs - q.cell_size_m()).abs() > 1e-9 * cs => {
+                    Some(PlaceError::CellSizeMismatch { query_m: q.cell_size_m(), stored_m: cs }.into())
+                }
+                _ => None,
+            })
+            .collect();
+        let prepared: Vec<placelib::Query> =
+            queries.iter().map(|q| placelib::Query::new(q.clone())).collect();
+        // One FFT shape for every pair (when it stays small), so each grid is transformed once.
+        let (mut rows, mut cols) = (0, 0);
+        for (r, c) in
+            self.entries.iter().map(|e| e.2.size()).chain(queries.iter().map(|q| (q.rows(), q.cols())))
+        {
+            rows = rows.max(r);
+            cols = cols.max(c);
+        }
+        let shape = placelib::register::shared_shape(rows, cols, SHARED_SHAPE_CELLS);
+        let nq = queries.len();
+        let mut regs: Vec<Vec<Registration>> = vec![Vec::with_capacity(self.entries.len()); nq];
+        for chunk in self.entries.chunks(STREAM_BATCH) {
+            let ids: Vec<u64> = chunk.iter().map(|e| e.0).collect();
+            let bytes = self.load(&ids)?;
+            let grids: Vec<Result<PreparedGrid>> = bytes.par_iter().map(|(id, b)| decode(*id, b)).collect();
+            let grids = grids.into_iter().collect::<Result<Vec<_>>>()?;
+            let live: Vec<usize> = (0..nq).filter(|&q| failed[q].is_none()).collect();
+            let pairs: Vec<(usize, usize)> =
+                (0..grids.len()).flat_map(|s| live.iter().map(move |&q| (s, q))).collect();
+            let one = |&(s, q): &(usize, usize)| {
+                placelib::register::register_pair_shaped(
+                    &prepared[q],
+                    &grids[s],
+                    &cfg.metric,
+                    cfg.engine,
+                    &cfg.search,
+                    shape,
+                )
+            };
+            let out: Vec<placelib::Result<Registration>> = if cfg.parallel {
+                pairs.par_iter().map(one).collect()
+            } else {
+                pairs.iter().map(one).collect()
+            };
+            for (&(_, q), r) in pairs.iter().zip(out) {
+                match r {
+                    Ok(r) if failed[q].is_none() => regs[q].push(r),
+                    Ok(_) => {}
+                    Err(e) => {
+                        if failed[q].is_none() {
+                            failed[q] = Some(e.into());
+                        }
+                    }
+                }
+            }
+        }
+        let stored: Vec<(u64, usize)> = self.entries.iter().map(|e| (e.0, e.1)).collect();
+        Ok(regs
+            .into_iter()
+            .zip(failed)
+            .map(|(r, f)| match f {
+                Some(e) => Err(e),
+                None => Ok(placelib::decide(&self.places, &stored, r, cfg.rule)?),
+            })
+            .collect())
     }
 
     /// The full search, with the rule's probabilities: every stored grid is loaded and registered, in

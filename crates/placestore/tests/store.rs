@@ -53,6 +53,12 @@ proptest! {
         let cfg = RecognizeConfig { metric: if mb { Metric::Mb } else { Metric::LPS }, ..RecognizeConfig::default() };
         let snap = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
         prop_assert_eq!(snap.recognize(&query, &cfg).unwrap_or_else(|e| panic!("{e}")), lib.recognize(&query, &cfg).unwrap_or_else(|e| panic!("{e}")));
+        // Many queries at once: each gets what it gets alone.
+        let queries = vec![query.clone(), random_grid(&mut x, 30), lib.entries()[0].grid().clone()];
+        let many = snap.recognize_many(&queries, &cfg).unwrap_or_else(|e| panic!("{e}"));
+        for (q, r) in queries.iter().zip(many) {
+            prop_assert_eq!(r.ok(), lib.recognize(q, &cfg).ok());
+        }
         let avg = RecognizeConfig { rule: Rule::Averaging, ..cfg };
         prop_assert_eq!(snap.recognize(&query, &avg).unwrap_or_else(|e| panic!("{e}")), lib.recognize(&query, &avg).unwrap_or_else(|e| panic!("{e}")));
         prop_assert_eq!(

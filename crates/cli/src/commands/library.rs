@@ -51,14 +51,13 @@ enum Source {
 }
 
 fn open_read(lib: &Path) -> Result<Source> {
+    let ctx = || format!("reading library {}", lib.display());
+    // Refuse a folder, a device or a FIFO before anything opens it.
+    sensorlog::input::check_regular(lib, Limit::Database).with_context(ctx)?;
     if placestore::is_version_1_file(lib) {
-        let ctx = || format!("reading library {}", lib.display());
         let bytes = sensorlog::input::read_file(lib, Limit::Library).with_context(ctx)?;
         return Ok(Source::V1(PlaceLibrary::from_bytes(&bytes).with_context(ctx)?));
     }
-    // Refuse a folder, a device or a FIFO before SQLite sees it.
-    sensorlog::input::check_regular(lib, Limit::Database)
-        .with_context(|| format!("reading library {}", lib.display()))?;
     Store::open(lib, OpenOptions::default()).map(Source::Db).map_err(|e| store_error(e, lib))
 }
 
@@ -191,18 +190,30 @@ enum Prepared<'a> {
 }
 
 impl Prepared<'_> {
+    /// Recognises a group of queries: the database's full search reads every stored grid once for the
+    /// whole group; the other searches go query by query.
     fn recognize(
         &self,
-        grid: &evgrid::EvidenceGrid,
+        grids: &[evgrid::EvidenceGrid],
         cfg: &RecognizeConfig,
         full: bool,
         top: usize,
-    ) -> Result<Answer> {
+    ) -> Result<Vec<Result<Answer>>> {
+        let one = |g: &evgrid::EvidenceGrid| -> Result<Answer> {
+            Ok(match (self, full) {
+                (Prepared::Db(s), true) => s.recognize(g, cfg)?.into(),
+                (Prepared::Db(s), false) => s.recognize_pruned(g, cfg, top)?.into(),
+                (Prepared::V1(l), true) => l.recognize(g, cfg)?.into(),
+                (Prepared::V1(l), false) => l.recognize_pruned(g, cfg, top)?.into(),
+            })
+        };
         Ok(match (self, full) {
-            (Prepared::Db(s), true) => s.recognize(grid, cfg)?.into(),
-            (Prepared::Db(s), false) => s.recognize_pruned(grid, cfg, top)?.into(),
-            (Prepared::V1(l), true) => l.recognize(grid, cfg)?.into(),
-            (Prepared::V1(l), false) => l.recognize_pruned(grid, cfg, top)?.into(),
+            (Prepared::Db(s), true) if grids.len() > 1 => s
+                .recognize_many(grids, cfg)?
+                .into_iter()
+                .map(|r| r.map(Answer::from).map_err(anyhow::Error::new))
+                .collect(),
+            _ => grids.iter().map(one).collect(),
         })
     }
 
@@ -236,71 +247,93 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
         Source::V1(lib) => Prepared::V1(lib),
     };
     let mut out = std::io::stdout().lock();
-    for path in &paths {
-        let (grid, query) = read_grid(path)?;
-        let r = prepared
-            .recognize(&grid, &cfg, full, a.top)
-            .with_context(|| format!("recognising {} against {}", path.display(), a.library.display()))?;
-        // With simulated ground truth on both sides (same world, and the right place), the localisation
-        // error.
-        let position_m = r.registration.offset_m;
-        let error_m = prepared.provenance(r.entry).and_then(|stored| {
-            let same_place =
-                query.world.is_some() && query.world == stored.world && query.place == stored.place;
-            let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
-            same_place.then(|| placelib::localisation_error_m(position_m, q, s))
+    // Queries go in groups: read (each checked first), recognised together, printed in order.
+    for group in paths.chunks(QUERY_GROUP) {
+        let read = group.iter().map(|p| read_grid(p)).collect::<Result<Vec<_>>>()?;
+        let (grids, provenances): (Vec<_>, Vec<_>) = read.into_iter().unzip();
+        let answers = prepared
+            .recognize(&grids, &cfg, full, a.top)
+            .with_context(|| format!("recognising against {}", a.library.display()))?;
+        for ((path, query), r) in group.iter().zip(&provenances).zip(answers) {
+            let r =
+                r.with_context(|| format!("recognising {} against {}", path.display(), a.library.display()))?;
+            write_answer(&mut out, &a, path, query, &r, &prepared, paths.len() > 1)?;
+        }
+    }
+    Ok(())
+}
+
+/// Queries read and recognised together (the database's full search reads each stored grid once for a
+/// group).
+const QUERY_GROUP: usize = 64;
+
+fn write_answer(
+    out: &mut impl Write,
+    a: &RecognizeArgs,
+    path: &Path,
+    query: &Provenance,
+    r: &Answer,
+    prepared: &Prepared<'_>,
+    many: bool,
+) -> Result<()> {
+    // With simulated ground truth on both sides (same world, and the right place), the localisation
+    // error.
+    let position_m = r.registration.offset_m;
+    let error_m = prepared.provenance(r.entry).and_then(|stored| {
+        let same_place = query.world.is_some() && query.world == stored.world && query.place == stored.place;
+        let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
+        same_place.then(|| placelib::localisation_error_m(position_m, q, s))
+    });
+    if a.json {
+        let mut v = json!({
+            "grid": path.display().to_string(),
+            "place": r.place,
+            "entry": r.entry,
+            "score": json_num(r.registration.score),
+            "dx": r.registration.dx,
+            "dy": r.registration.dy,
+            "overlap": r.registration.overlap,
+            "rotation_deg": r.registration.rotation_rad.to_degrees(),
+            "position_m": position_m,
+            "position_error_m": error_m,
+            "registered": r.visited,
+            "stored": r.stored,
+            "ranked": r.ranked.iter().take(a.top).map(|(place, p, score, entry)| {
+                let mut v = json!({"place": place, "best_score": json_num(*score), "best_entry": entry});
+                if let Some(p) = p {
+                    v["probability"] = json!(p);
+                }
+                v
+            }).collect::<Vec<_>>(),
         });
-        if a.json {
-            let mut v = json!({
-                "grid": path.display().to_string(),
-                "place": r.place,
-                "entry": r.entry,
-                "score": json_num(r.registration.score),
-                "dx": r.registration.dx,
-                "dy": r.registration.dy,
-                "overlap": r.registration.overlap,
-                "rotation_deg": r.registration.rotation_rad.to_degrees(),
-                "position_m": position_m,
-                "position_error_m": error_m,
-                "registered": r.visited,
-                "stored": r.stored,
-                "ranked": r.ranked.iter().take(a.top).map(|(place, p, score, entry)| {
-                    let mut v = json!({"place": place, "best_score": json_num(*score), "best_entry": entry});
-                    if let Some(p) = p {
-                        v["probability"] = json!(p);
-                    }
-                    v
-                }).collect::<Vec<_>>(),
-            });
-            if let Some(p) = r.probability {
-                v["probability"] = json!(p);
-            }
-            writeln!(out, "{}", serde_json::to_string(&v)?)?;
-            continue;
+        if let Some(p) = r.probability {
+            v["probability"] = json!(p);
         }
-        if paths.len() > 1 {
-            writeln!(out, "{}:", path.display())?;
-        }
-        writeln!(
-            out,
-            "{}  ({}entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{}; {} of {} grids registered)",
-            r.place,
-            r.probability.map(|p| format!("p = {p:.3}; ")).unwrap_or_default(),
-            r.entry,
-            r.registration.score,
-            r.registration.dx,
-            r.registration.dy,
-            position_m[0],
-            position_m[1],
-            error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default(),
-            r.visited,
-            r.stored,
-        )?;
-        for (place, p, score, _) in r.ranked.iter().take(a.top) {
-            match p {
-                Some(p) => writeln!(out, "  {place:<16} p = {p:.3}  best score {score}")?,
-                None => writeln!(out, "  {place:<16} best score {score}")?,
-            }
+        writeln!(out, "{}", serde_json::to_string(&v)?)?;
+        return Ok(());
+    }
+    if many {
+        writeln!(out, "{}:", path.display())?;
+    }
+    writeln!(
+        out,
+        "{}  ({}entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{}; {} of {} grids registered)",
+        r.place,
+        r.probability.map(|p| format!("p = {p:.3}; ")).unwrap_or_default(),
+        r.entry,
+        r.registration.score,
+        r.registration.dx,
+        r.registration.dy,
+        position_m[0],
+        position_m[1],
+        error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default(),
+        r.visited,
+        r.stored,
+    )?;
+    for (place, p, score, _) in r.ranked.iter().take(a.top) {
+        match p {
+            Some(p) => writeln!(out, "  {place:<16} p = {p:.3}  best score {score}")?,
+            None => writeln!(out, "  {place:<16} best score {score}")?,
         }
     }
     Ok(())

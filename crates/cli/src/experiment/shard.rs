@@ -52,7 +52,10 @@ fn hex(values: impl Iterator<Item = f64>) -> String {
 }
 
 fn unhex(text: &str, what: &str) -> Result<Vec<f64>> {
-    ensure!(text.len().is_multiple_of(16) && text.is_ascii(), "{what}: not a whole number of 16-digit floats");
+    ensure!(
+        text.len().is_multiple_of(16) && text.is_ascii(),
+        "{what}: not a whole number of 16-digit floats"
+    );
     (0..text.len() / 16)
         .map(|k| {
             u64::from_str_radix(&text[k * 16..k * 16 + 16], 16)

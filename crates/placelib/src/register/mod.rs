@@ -269,6 +269,30 @@ pub fn register_tuned(
     Ok((r, stats))
 }
 
+/// An FFT shape that fits every pair of grids of at most `rows x cols` cells, for many pairs to share
+/// (each grid's spectrum is then computed once), or `None` when it would exceed `max_cells`.
+pub fn shared_shape(rows: usize, cols: usize, max_cells: usize) -> Option<(usize, usize)> {
+    if rows == 0 || cols == 0 {
+        return None;
+    }
+    let (h, w) = (crate::fft2::fast_len(rows * 2 - 1), crate::fft2::fast_len(cols * 2 - 1));
+    (h.saturating_mul(w) <= max_cells.min(MAX_FFT_CELLS)).then_some((h, w))
+}
+
+/// [`register_pair`] in a shared FFT shape ([`shared_shape`]; used where it is large enough for the
+/// pair, else the pair's own): the answer does not depend on it.
+pub fn register_pair_shaped(
+    query: &Query,
+    stored: &PreparedGrid,
+    metric: &Metric,
+    engine: Engine,
+    opts: &SearchOptions,
+    shape: Option<(usize, usize)>,
+) -> Result<Registration> {
+    metric.validate()?;
+    register_query(query, stored, metric, engine, opts, shape)
+}
+
 /// [`register_pair`] with a library's common FFT shape, where it is large enough.
 pub(crate) fn register_query(
     q: &Query,
