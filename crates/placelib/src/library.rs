@@ -141,7 +141,7 @@ fn is_format_char(c: char) -> bool {
         | '\u{2060}'..='\u{206F}' | '\u{FEFF}' | '\u{FFF9}'..='\u{FFFB}')
 }
 
-/// Checks a new place name: 1 to [`MAX_PLACE_NAME`] printable characters, no white space at either end.
+/// Checks a new place name: 1 to 128 printable characters, no white space at either end.
 pub fn check_place_name(name: &str) -> Result<()> {
     let chars = name.chars().count();
     let reason = if name.trim().is_empty() {
