@@ -656,6 +656,11 @@ impl Store {
     }
 }
 
+/// Stored grids as read: `(id, grid bytes)`.
+type StoredBytes = Vec<(u64, Vec<u8>)>;
+/// Registrations of `(stored index in its batch, query index)` pairs.
+type PairResults = Vec<((usize, usize), placelib::Result<Registration>)>;
+
 /// A stored grid's bytes as a grid ready to register.
 fn decode(id: u64, bytes: &[u8]) -> Result<PreparedGrid> {
     let g = evgrid::io::from_binary(bytes).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
@@ -773,7 +778,7 @@ impl<'a> Snapshot<'a> {
 
     /// Reads stored grids' bytes and checks their CRCs (in the calling thread: the connection is
     /// not shared); decoding is left to [`decode`], which can run on any thread.
-    fn load(&self, ids: &[u64]) -> Result<Vec<(u64, Vec<u8>)>> {
+    fn load(&self, ids: &[u64]) -> Result<StoredBytes> {
         let err = |e| self.store.err(e);
         let mut st = self
             .store
@@ -876,33 +881,55 @@ impl<'a> Snapshot<'a> {
             rows = rows.max(r);
             cols = cols.max(c);
         }
-        let shape = placelib::register::shared_shape(rows, cols, SHARED_SHAPE_CELLS);
+        // (One query transforms each stored grid once anyway: its pairs' own, smaller shapes are cheaper.)
+        let shape = (queries.len() > 1)
+            .then(|| placelib::register::shared_shape(rows, cols, SHARED_SHAPE_CELLS))
+            .flatten();
         let nq = queries.len();
         let mut regs: Vec<Vec<Registration>> = vec![Vec::with_capacity(self.entries.len()); nq];
-        for chunk in self.entries.chunks(STREAM_BATCH) {
-            let ids: Vec<u64> = chunk.iter().map(|e| e.0).collect();
-            let bytes = self.load(&ids)?;
-            let grids: Vec<Result<PreparedGrid>> = bytes.par_iter().map(|(id, b)| decode(*id, b)).collect();
-            let grids = grids.into_iter().collect::<Result<Vec<_>>>()?;
+        let chunks: Vec<Vec<u64>> =
+            self.entries.chunks(STREAM_BATCH).map(|c| c.iter().map(|e| e.0).collect()).collect();
+        // The connection reads in this thread while the workers register the chunk read before.
+        let mut next = Some(self.load(&chunks[0])?);
+        for k in 0..chunks.len() {
+            let bytes = next.take().unwrap_or_default();
             let live: Vec<usize> = (0..nq).filter(|&q| failed[q].is_none()).collect();
-            let pairs: Vec<(usize, usize)> =
-                (0..grids.len()).flat_map(|s| live.iter().map(move |&q| (s, q))).collect();
-            let one = |&(s, q): &(usize, usize)| {
-                placelib::register::register_pair_shaped(
-                    &prepared[q],
-                    &grids[s],
-                    &cfg.metric,
-                    cfg.engine,
-                    &cfg.search,
-                    shape,
-                )
-            };
-            let out: Vec<placelib::Result<Registration>> = if cfg.parallel {
-                pairs.par_iter().map(one).collect()
-            } else {
-                pairs.iter().map(one).collect()
-            };
-            for (&(_, q), r) in pairs.iter().zip(out) {
+            let mut out: Result<PairResults> = Ok(Vec::new());
+            let mut read: Option<Result<StoredBytes>> = None;
+            rayon::in_place_scope(|scope| {
+                scope.spawn(|_| {
+                    out = (|| {
+                        let grids: Vec<Result<PreparedGrid>> =
+                            bytes.par_iter().map(|(id, b)| decode(*id, b)).collect();
+                        let grids = grids.into_iter().collect::<Result<Vec<_>>>()?;
+                        let pairs: Vec<(usize, usize)> =
+                            (0..grids.len()).flat_map(|s| live.iter().map(move |&q| (s, q))).collect();
+                        let one = |&(s, q): &(usize, usize)| {
+                            let r = placelib::register::register_pair_shaped(
+                                &prepared[q],
+                                &grids[s],
+                                &cfg.metric,
+                                cfg.engine,
+                                &cfg.search,
+                                shape,
+                            );
+                            ((s, q), r)
+                        };
+                        Ok(if cfg.parallel {
+                            pairs.par_iter().map(one).collect()
+                        } else {
+                            pairs.iter().map(one).collect()
+                        })
+                    })();
+                });
+                if k + 1 < chunks.len() {
+                    read = Some(self.load(&chunks[k + 1]));
+                }
+            });
+            if let Some(r) = read {
+                next = Some(r?);
+            }
+            for ((_, q), r) in out? {
                 match r {
                     Ok(r) if failed[q].is_none() => regs[q].push(r),
                     Ok(_) => {}
@@ -926,32 +953,9 @@ impl<'a> Snapshot<'a> {
     }
 
     /// The full search, with the rule's probabilities: every stored grid is loaded and registered, in
-    /// batches, so memory stays that of one batch.
+    /// batches, so memory stays that of one batch ([`Snapshot::recognize_many`] of one query).
     pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {
-        cfg.metric.validate()?;
-        if self.entries.is_empty() {
-            return Err(PlaceError::EmptyLibrary.into());
-        }
-        self.check_cell_size(query)?;
-        let q = placelib::Query::new(query.clone());
-        let mut regs = Vec::with_capacity(self.entries.len());
-        for chunk in self.entries.chunks(STREAM_BATCH) {
-            let ids: Vec<u64> = chunk.iter().map(|e| e.0).collect();
-            let grids = self.load(&ids)?;
-            let one = |(id, bytes): (u64, Vec<u8>)| -> Result<Registration> {
-                let g = decode(id, &bytes)?;
-                Ok(placelib::register_pair(&q, &g, &cfg.metric, cfg.engine, &cfg.search)?)
-            };
-            let batch: Vec<Result<Registration>> = if cfg.parallel {
-                grids.into_par_iter().map(one).collect()
-            } else {
-                grids.into_iter().map(one).collect()
-            };
-            for r in batch {
-                regs.push(r?);
-            }
-        }
-        let stored: Vec<(u64, usize)> = self.entries.iter().map(|e| (e.0, e.1)).collect();
-        Ok(placelib::decide(&self.places, &stored, regs, cfg.rule)?)
+        let mut all = self.recognize_many(std::slice::from_ref(query), cfg)?;
+        all.pop().unwrap_or(Err(PlaceError::EmptyLibrary.into()))
     }
 }
