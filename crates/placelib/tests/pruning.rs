@@ -126,8 +126,9 @@ proptest! {
             let e = &lib.entries()[x.random_range(0..n)];
             e.grid().clone()
         };
-        let r = check(&lib, &query, &cfg, top);
-        prop_assert!(r.is_ok(), "{}", r.err().unwrap_or_default());
+        if let Err(e) = check(&lib, &query, &cfg, top) {
+            prop_assert!(false, "{}", e);
+        }
     }
 }
 

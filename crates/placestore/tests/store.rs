@@ -96,7 +96,7 @@ fn a_simulated_library_answers_alike_and_a_version_1_file_imports_whole() {
         }
     }
     // A version-1 file (the newest grid forgotten, so its id is used up) imports with its ids and counter.
-    let newest = lib.entries().last().map(|e| e.id).unwrap_or_default();
+    let newest = lib.entries().last().map(|e| e.id).unwrap_or_else(|| panic!("the library is empty"));
     lib.remove(newest).unwrap_or_else(|e| panic!("{e}"));
     let v1 = PlaceLibrary::from_bytes(&lib.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
     let path = dir.path().join("imported.placedb");
