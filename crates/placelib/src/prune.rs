@@ -277,7 +277,8 @@ impl QueryLevel {
 
 /// The stored side at one resolution: sums over every 2 x 2 neighbourhood of blocks `K..K+1, L..L+1`,
 /// `K` from -1, so that index `(K + 1, L + 1)` holds it.
-fn neighbourhoods(s: &Level) -> (usize, [Vec<f64>; 3]) {
+/// Computed once per stored grid and resolution, for every angle of the query.
+fn neighbourhoods(s: &Level) -> Pooled {
     let (h, w) = (s.brows + 1, s.bcols + 1);
     let at = |v: &Vec<f64>, r: i64, c: i64| -> f64 {
         if r < 0 || c < 0 || r >= s.brows as i64 || c >= s.bcols as i64 {
@@ -297,12 +298,19 @@ fn neighbourhoods(s: &Level) -> (usize, [Vec<f64>; 3]) {
         }
         out
     };
-    (w, [pool(&s.pos), pool(&s.neg), pool(&s.known)])
+    Pooled { w, sums: [pool(&s.pos), pool(&s.neg), pool(&s.known)] }
+}
+
+/// A stored grid's 2 x 2 neighbourhood sums ([`neighbourhoods`]): row length `w`, then occupied (or
+/// positive), free (or negative) and known.
+struct Pooled {
+    w: usize,
+    sums: [Vec<f64>; 3],
 }
 
 /// An upper bound on the best score of `q` against `s` over the shifts of `window`; `+inf` when the
 /// window leaves no shift (the exact registration then says so).
-fn pair_bound(q: &QueryLevel, s: &Level, window: Option<u32>) -> f64 {
+fn pair_bound(q: &QueryLevel, s: &Level, pooled: &Pooled, window: Option<u32>) -> f64 {
     let b = q.level.b as i64;
     let d = crate::register::domain_for((q.level.rows, q.level.cols), (s.rows, s.cols), window);
     let ((y0, y1), (x0, x1)) = (d.dy_range(), d.dx_range());
@@ -316,7 +324,7 @@ fn pair_bound(q: &QueryLevel, s: &Level, window: Option<u32>) -> f64 {
     if shifts.saturating_mul(q.nonzero.len() as u64) > BOUND_BUDGET {
         return f64::INFINITY;
     }
-    let (w, [np, nn, nk]) = neighbourhoods(s);
+    let (w, [np, nn, nk]) = (pooled.w, &pooled.sums);
     let (hb, wb) = (s.brows as i64, s.bcols as i64);
     let kind = q.level.kind;
     let mut best = f64::NEG_INFINITY;
@@ -381,7 +389,11 @@ impl QueryLevels {
 
     fn bound(&self, step: usize, stored: &GridSummary) -> f64 {
         let s = stored.level(&self.metric, LEVELS[step]);
-        self.levels[step].iter().map(|q| pair_bound(q, &s, self.window)).fold(f64::NEG_INFINITY, f64::max)
+        let pooled = neighbourhoods(&s);
+        self.levels[step]
+            .iter()
+            .map(|q| pair_bound(q, &s, &pooled, self.window))
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 }
 
@@ -657,6 +669,6 @@ mod tests {
         let s = grid(8, 8, |r, c| if r * 8 + c < 4 { 0.9 } else { 0.5 });
         let ql = QueryLevel::new(GridSummary::of(&q).level(&Metric::LPS, 8));
         let sl = GridSummary::of(&s).level(&Metric::LPS, 8);
-        assert_eq!(pair_bound(&ql, &sl, None), 4.0);
+        assert_eq!(pair_bound(&ql, &sl, &neighbourhoods(&sl), None), 4.0);
     }
 }

@@ -384,28 +384,26 @@ impl Store {
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)
             .map_err(|e| classify(e, &self.options))?;
-        {
-            tx.execute_batch(&format!(
-                "PRAGMA application_id = {APPLICATION_ID};
-                 PRAGMA user_version = {SCHEMA_VERSION};
-                 CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);
-                 INSERT INTO meta VALUES ('next_id', 0);
-                 CREATE TABLE places (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE);
-                 CREATE TABLE entries (
-                     id INTEGER PRIMARY KEY,
-                     place INTEGER NOT NULL REFERENCES places(id),
-                     rows INTEGER NOT NULL,
-                     cols INTEGER NOT NULL,
-                     cell_size_m REAL NOT NULL,
-                     provenance TEXT NOT NULL,
-                     summary BLOB NOT NULL,
-                     grid BLOB NOT NULL,
-                     summary_crc INTEGER NOT NULL,
-                     grid_crc INTEGER NOT NULL);
-                 CREATE INDEX entries_by_place ON entries(place);"
-            ))
-            .map_err(|e| classify(e, &self.options))?;
-        }
+        tx.execute_batch(&format!(
+            "PRAGMA application_id = {APPLICATION_ID};
+             PRAGMA user_version = {SCHEMA_VERSION};
+             CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);
+             INSERT INTO meta VALUES ('next_id', 0);
+             CREATE TABLE places (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE);
+             CREATE TABLE entries (
+                 id INTEGER PRIMARY KEY,
+                 place INTEGER NOT NULL REFERENCES places(id),
+                 rows INTEGER NOT NULL,
+                 cols INTEGER NOT NULL,
+                 cell_size_m REAL NOT NULL,
+                 provenance TEXT NOT NULL,
+                 summary BLOB NOT NULL,
+                 grid BLOB NOT NULL,
+                 summary_crc INTEGER NOT NULL,
+                 grid_crc INTEGER NOT NULL);
+             CREATE INDEX entries_by_place ON entries(place);"
+        ))
+        .map_err(|e| classify(e, &self.options))?;
         tx.commit().map_err(|e| classify(e, &self.options))?;
         self.check_header()?;
         Ok(())
@@ -861,16 +859,8 @@ impl<'a> Snapshot<'a> {
         if self.entries.is_empty() {
             return Err(PlaceError::EmptyLibrary.into());
         }
-        let cell = self.store.cell_size_m()?;
-        let mut failed: Vec<Option<StoreError>> = queries
-            .iter()
-            .map(|q| match cell {
-                Some(cs) if (cs - q.cell_size_m()).abs() > 1e-9 * cs => {
-                    Some(PlaceError::CellSizeMismatch { query_m: q.cell_size_m(), stored_m: cs }.into())
-                }
-                _ => None,
-            })
-            .collect();
+        let mut failed: Vec<Option<StoreError>> =
+            queries.iter().map(|q| self.check_cell_size(q).err()).collect();
         let prepared: Vec<placelib::Query> =
             queries.iter().map(|q| placelib::Query::new(q.clone())).collect();
         // One FFT shape for every pair (when it stays small), so each grid is transformed once.

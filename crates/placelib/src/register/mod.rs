@@ -249,8 +249,7 @@ pub fn register_pair(
     engine: Engine,
     opts: &SearchOptions,
 ) -> Result<Registration> {
-    metric.validate()?;
-    register_query(query, stored, metric, engine, opts, None)
+    register_pair_shaped(query, stored, metric, engine, opts, None)
 }
 
 /// Registers `query` against `stored` with the fast engine (no rotation) under `tuning`, and says what
