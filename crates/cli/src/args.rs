@@ -64,8 +64,14 @@ pub enum ExperimentKind {
     Metric,
     /// Every subset of 2..6 places; training size to reach 90%.
     Places,
-    /// Previous-place knowledge in the four-room worlds (Table 2).
+    /// Previous-place knowledge in the four-room worlds (Table 2), with the filters as rows.
     History,
+    /// Any world with places (--world): learning curve, leave-one-out, confusions, tours with filters.
+    Building,
+    /// The four shared floor plans (--plans), sonar and laser side by side.
+    Buildings,
+    /// Inexact compass: accuracy and cost against the heading error, with rotation search.
+    Compass,
     /// How the learning curve moves with the simulator and sensor-model parameters we chose.
     Sensitivity,
     /// All of them.
@@ -98,6 +104,45 @@ pub struct ExperimentArgs {
     pub shard: Option<crate::experiment::Shard>,
     /// With merge: the shards' partial results (files, or folders holding them).
     pub partials: Vec<PathBuf>,
+    /// The building experiment's world and protocol.
+    #[command(flatten)]
+    pub building: BuildingArgs,
+    /// Simulator parameters of the building experiment.
+    #[command(flatten)]
+    pub sensor: SensorArgs,
+}
+
+/// The building experiment's options.
+#[derive(Debug, Args, Clone)]
+pub struct BuildingArgs {
+    /// experiment building: the world (a built-in name, building:N, or a map_server .yaml plan).
+    #[arg(long)]
+    pub world: Option<String>,
+    /// experiment building: the plan's ground-truth segmentation image (default: NAME_gt_segmentation.png
+    /// beside the plan's image).
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Cases simulated per place.
+    #[arg(long, default_value_t = placelib::experiment::BuildingConfig::default().cases)]
+    pub cases: usize,
+    /// Cases stored per place (the first ones); the rest are test cases.
+    #[arg(long, default_value_t = placelib::experiment::BuildingConfig::default().stored)]
+    pub stored: usize,
+    /// Grid sets (independent draws of every case) [default: 2; 1 with --quick].
+    #[arg(long)]
+    pub sets: Option<u64>,
+    /// Tours replayed per grid set.
+    #[arg(long, default_value_t = placelib::experiment::tours::TourConfig::default().tours)]
+    pub tours: usize,
+    /// Rooms sensed per tour.
+    #[arg(long, default_value_t = placelib::experiment::tours::TourConfig::default().length)]
+    pub tour_length: usize,
+    /// Probability that the robot senses again in the same room instead of leaving it.
+    #[arg(long, default_value_t = 0.0)]
+    pub stay: f64,
+    /// experiment buildings / all: the folder of the shared floor plans.
+    #[arg(long, default_value = "../shared/data/floorplans")]
+    pub plans: PathBuf,
 }
 
 /// Cell metrics.
@@ -493,6 +538,34 @@ pub struct SensorArgs {
     /// Draw each case's start heading at random instead of facing the world's x axis.
     #[arg(long)]
     pub random_heading: bool,
+    /// Compass error: standard deviation of each case's start heading, degrees (0: exact, as in the
+    /// paper); grids are built as if the compass were right.
+    #[arg(long, default_value_t = 0.0)]
+    pub heading_error: f64,
+    /// The range sensor: the sonar ring, or a 2-D laser scanner fired at the same poses.
+    #[arg(long, value_enum, default_value = "sonar")]
+    pub sensor: SensorArg,
+    /// Laser field of view, degrees (270; 360 for a spinning scanner).
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().fov_deg)]
+    pub laser_fov: f64,
+    /// Degrees between laser beams.
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().resolution_deg)]
+    pub laser_resolution: f64,
+    /// Laser maximum range, metres.
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().max_range_m)]
+    pub laser_max_range: f64,
+    /// Standard deviation of the laser's range noise, metres.
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().sigma_m)]
+    pub laser_sigma: f64,
+}
+
+/// Range sensors the simulator has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SensorArg {
+    /// The Nomad 200's 16-sonar ring (the paper's).
+    Sonar,
+    /// A 2-D laser scanner (Hokuyo UST-10LX class by default).
+    Laser,
 }
 
 /// `placelearn simulate`.

@@ -35,6 +35,7 @@ mod error;
 pub mod experiment;
 mod fft2;
 mod file;
+pub mod filter;
 mod library;
 mod localise;
 mod metric;

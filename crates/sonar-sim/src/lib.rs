@@ -7,6 +7,7 @@
 //!   one ray-casting interface, with named places and their adjacency; the built-in worlds `office`,
 //!   `four-rooms`, `four-rooms-closed` and `building:N`.
 //! - [`sonar`]: the ring, specular reflection and pluggable range noise.
+//! - [`laser`]: a 2-D laser scanner fired at the same poses, for comparison with the ring.
 //! - [`strategy`]: the paper's sensing strategies and the simulation of whole cases, reproducible from a
 //!   seed whatever the thread count.
 //!
@@ -30,11 +31,13 @@
 
 mod error;
 pub mod geom;
+pub mod laser;
 pub mod sonar;
 pub mod strategy;
 pub mod world;
 
 pub use error::{Result, SimError};
+pub use laser::{fire_laser, LaserConfig};
 pub use sonar::{NoiseModel, RangeNoise, SonarConfig, SpecularMode};
 pub use strategy::{case_poses, simulate_case, Case, SensingStrategy, SimConfig};
 pub use world::{building, four_rooms, office, world_by_name, Place, RayCaster, World};

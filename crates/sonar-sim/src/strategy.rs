@@ -6,6 +6,7 @@
 //! odometry and the compass.
 
 use crate::error::{invalid, Result};
+use crate::laser::{fire_laser, LaserConfig};
 use crate::sonar::{fire_ring, CaseRng, NoiseModel, SonarConfig};
 use crate::world::World;
 use rand::{Rng, SeedableRng};
@@ -161,6 +162,14 @@ pub struct SimConfig {
     pub start_heading_rad: Option<f64>,
     /// Time between ring readings, seconds (0.1; used for log stamps).
     pub ring_period_s: f64,
+    /// Standard deviation of the compass error at the start of every case, radians (0: the paper's
+    /// exact compass): the robot's true start heading is `start_heading_rad` plus a normal draw, while
+    /// its grid is built as if the compass were right, so the grid turns by the error.
+    #[serde(default)]
+    pub heading_error_sd_rad: f64,
+    /// A laser scanner in place of the sonar ring (`None`: the ring), fired at the same poses.
+    #[serde(default)]
+    pub laser: Option<LaserConfig>,
 }
 
 /// The paper's default `error` (relative range noise).
@@ -175,6 +184,8 @@ impl Default for SimConfig {
             robot_radius_m: 0.27,
             start_heading_rad: Some(0.0),
             ring_period_s: 0.1,
+            heading_error_sd_rad: 0.0,
+            laser: None,
         }
     }
 }
@@ -192,6 +203,12 @@ impl SimConfig {
             if !h.is_finite() {
                 return Err(invalid("start heading", h, "must be finite"));
             }
+        }
+        if !self.heading_error_sd_rad.is_finite() || !(0.0..=10.0).contains(&self.heading_error_sd_rad) {
+            return Err(invalid("heading error", self.heading_error_sd_rad, "must be 0 to 10 rad"));
+        }
+        if let Some(l) = &self.laser {
+            l.validate()?;
         }
         if !self.ring_period_s.is_finite() || self.ring_period_s <= 0.0 || self.ring_period_s > 3600.0 {
             return Err(invalid("ring period", self.ring_period_s, "must be above 0 and at most 3600 s"));
@@ -263,10 +280,15 @@ fn check_place(world: &World, place: usize) -> Result<()> {
 /// Draws the poses of one case (in the start frame) and the start pose in the world.
 fn plan_case(world: &World, place: usize, cfg: &SimConfig, rng: &mut CaseRng) -> Result<(Pose2, Vec<Pose2>)> {
     let r = cfg.robot_radius_m;
-    let heading = match cfg.start_heading_rad {
+    let mut heading = match cfg.start_heading_rad {
         Some(h) => h,
         None => rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
     };
+    if cfg.heading_error_sd_rad > 0.0 {
+        // Drawn only when asked for, so that exact-compass cases keep their streams.
+        let n: f64 = rng.sample(rand_distr::StandardNormal);
+        heading = sensorlog::wrap_angle(heading + cfg.heading_error_sd_rad * n);
+    }
     let rotations = |n: usize, step_deg: f64, at: Vec2| -> Vec<Pose2> {
         (0..n).map(|k| Pose2::new(at.x, at.y, (k as f64 * step_deg).to_radians())).collect()
     };
@@ -336,8 +358,11 @@ pub fn simulate_case(
     let scans = poses
         .iter()
         .enumerate()
-        .map(|(k, p)| {
-            fire_ring(
+        .map(|(k, p)| match &cfg.laser {
+            Some(laser) => {
+                fire_laser(&world.geometry, laser, start.compose(p), *p, k as u64 * period_ns, &mut rng)
+            }
+            None => fire_ring(
                 &world.geometry,
                 &cfg.sonar,
                 &cfg.noise,
@@ -345,7 +370,7 @@ pub fn simulate_case(
                 *p,
                 k as u64 * period_ns,
                 &mut rng,
-            )
+            ),
         })
         .collect();
     Ok(Case {

@@ -8,7 +8,9 @@ mod render;
 mod simulate;
 mod worlds;
 
-use crate::args::{Cli, Command, GridOptions, NoiseArg, SensorArgs, SpecularArg, StrategyArg, WorldArgs};
+use crate::args::{
+    Cli, Command, GridOptions, NoiseArg, SensorArg, SensorArgs, SpecularArg, StrategyArg, WorldArgs,
+};
 use crate::fsio::write_atomic;
 use anyhow::{Context, Result};
 use evgrid::{EvidenceGrid, Extent, GridConfig, LaserBeamModel, SonarConeModel};
@@ -110,6 +112,14 @@ pub fn sim_config(a: &SensorArgs) -> Result<SimConfig> {
         strategy: strategy(a.strategy),
         robot_radius_m: a.robot_radius,
         start_heading_rad: (!a.random_heading).then_some(0.0),
+        heading_error_sd_rad: a.heading_error.to_radians(),
+        laser: (a.sensor == SensorArg::Laser).then_some(sonar_sim::LaserConfig {
+            fov_deg: a.laser_fov,
+            resolution_deg: a.laser_resolution,
+            max_range_m: a.laser_max_range,
+            sigma_m: a.laser_sigma,
+            ..sonar_sim::LaserConfig::default()
+        }),
         ..SimConfig::default()
     };
     cfg.validate().context("simulator parameters")?;

@@ -159,3 +159,155 @@ pub fn render_world(world: &World, poses: &[Pose2], max_side_px: u32) -> Result<
     }
     Ok(img)
 }
+
+/// The colour of an accuracy from 0 (red) through 0.5 (yellow) to 1 (green).
+pub fn accuracy_colour(a: f64) -> [u8; 3] {
+    let a = if a.is_finite() { a.clamp(0.0, 1.0) } else { 0.0 };
+    let lerp = |x: [f64; 3], y: [f64; 3], t: f64| -> [u8; 3] {
+        [0, 1, 2].map(|i| (x[i] + (y[i] - x[i]) * t).round() as u8)
+    };
+    let (red, yellow, green) = ([215.0, 48.0, 39.0], [254.0, 224.0, 100.0], [26.0, 152.0, 80.0]);
+    if a < 0.5 {
+        lerp(red, yellow, a / 0.5)
+    } else {
+        lerp(yellow, green, (a - 0.5) / 0.5)
+    }
+}
+
+/// Each place's centre: the mean of the plan's pixels inside it (so an L-shaped room's centre lies near
+/// its mass), else its bounding box's centre.
+fn place_centres(world: &World, view: &View, w: u32, h: u32) -> Vec<Vec2> {
+    let mut sum = vec![(Vec2::default(), 0usize); world.places.len()];
+    if let Geometry::Raster(r) = &world.geometry {
+        for y in 0..i64::from(h) {
+            for x in 0..i64::from(w) {
+                let p = view.world_of_px(x, y);
+                if let Some(l) = r.label_at(p) {
+                    if let Some(s) = sum.get_mut(l as usize - 1) {
+                        s.0 = s.0 + p;
+                        s.1 += 1;
+                    }
+                }
+            }
+        }
+    }
+    world
+        .places
+        .iter()
+        .zip(&sum)
+        .map(|(pl, (s, n))| if *n > 0 { *s * (1.0 / *n as f64) } else { (pl.bbox.0 + pl.bbox.1) * 0.5 })
+        .collect()
+}
+
+/// The plan with every place coloured by its accuracy (red 0% to green 100%, a colour key at the
+/// bottom), its name and accuracy written in it, and arrows from a place to the place it is most
+/// mistaken for (`arrows`: true place, predicted place, rate; the line grows with the rate).
+pub fn render_accuracy(
+    world: &World,
+    accuracy: &[f64],
+    arrows: &[(usize, usize, f64)],
+    max_side_px: u32,
+) -> Result<RgbImage> {
+    let (lo, hi) = world.geometry.bounds();
+    let margin = 0.5;
+    let lo = lo - Vec2::new(margin, margin);
+    let hi = hi + Vec2::new(margin, margin);
+    let span = (hi.x - lo.x).max(hi.y - lo.y).max(1e-3);
+    let px_per_m = (f64::from(max_side_px.max(200)) / span).min(60.0);
+    let w = ((hi.x - lo.x) * px_per_m).ceil().max(1.0) as u32;
+    let plan_h = ((hi.y - lo.y) * px_per_m).ceil().max(1.0) as u32;
+    let key_h = 56;
+    let h = plan_h + key_h;
+    let view = View { lo, px_per_m, height: plan_h };
+    let mut img = RgbImage::new(w.max(420), h, [255, 255, 255]);
+    let colour_of = |i: usize| accuracy_colour(accuracy.get(i).copied().unwrap_or(f64::NAN));
+    match &world.geometry {
+        Geometry::Raster(r) => {
+            let (res, origin) = (r.resolution_m(), r.origin());
+            for y in 0..i64::from(plan_h) {
+                for x in 0..i64::from(w) {
+                    let p = view.world_of_px(x, y);
+                    let ix = ((p.x - origin.x) / res).floor() as i64;
+                    let iy = ((p.y - origin.y) / res).floor() as i64;
+                    match r.cell(ix, iy) {
+                        Some(true) => img.blend(x, y, [0, 0, 0], 1.0),
+                        Some(false) => {
+                            if let Some(l) = r.label_at(p) {
+                                img.blend(x, y, colour_of(l as usize - 1), 0.75);
+                            }
+                        }
+                        None => img.blend(x, y, [215, 215, 215], 1.0),
+                    }
+                }
+            }
+        }
+        Geometry::Vector(v) => {
+            for (i, place) in world.places.iter().enumerate() {
+                if let Region::Polygon(poly) = &place.region {
+                    fill_polygon(&mut img, &view, poly, colour_of(i), 0.75);
+                }
+            }
+            let wall_px = (0.12 * px_per_m).max(2.0);
+            for o in v.obstacles() {
+                let (rgb, wpx) = match o.kind {
+                    ObstacleKind::Furniture => ([90, 90, 90], 1.0),
+                    ObstacleKind::Wall => ([0, 0, 0], wall_px),
+                    ObstacleKind::Door { open: true } => continue,
+                    ObstacleKind::Door { open: false } => ([139, 69, 19], wall_px),
+                };
+                for s in o.segments() {
+                    draw_line(&mut img, &view, s.a, s.b, wpx, rgb);
+                }
+            }
+        }
+    }
+    let centres = place_centres(world, &view, w, plan_h);
+    let ink = [20, 20, 90];
+    for &(from, to, rate) in arrows {
+        let (Some(&a), Some(&b)) = (centres.get(from), centres.get(to)) else { continue };
+        let (pa, pb) = (view.px_of_world(a), view.px_of_world(b));
+        let len = (pb.0 - pa.0).hypot(pb.1 - pa.1);
+        if len < 1.0 {
+            continue;
+        }
+        let (ux, uy) = ((pb.0 - pa.0) / len, (pb.1 - pa.1) / len);
+        // Stop short of the names written at both centres.
+        let inset = (0.25 * len).min(18.0);
+        let start = (pa.0 + ux * inset, pa.1 + uy * inset);
+        let tip = (pb.0 - ux * inset, pb.1 - uy * inset);
+        let width = 1.5 + 4.0 * rate.clamp(0.0, 1.0);
+        img.line(start, tip, width, ink);
+        let head = 6.0 + 2.0 * width;
+        for side in [-1.0, 1.0] {
+            let (c, s) = ((0.45f64).cos(), side * (0.45f64).sin());
+            let back = (tip.0 - head * (ux * c - uy * s), tip.1 - head * (uy * c + ux * s));
+            img.line(tip, back, width, ink);
+        }
+    }
+    let size_px = (px_per_m * 0.6).clamp(11.0, 18.0);
+    for (i, c) in centres.iter().enumerate() {
+        let (x, y) = view.px_of_world(*c);
+        let name = world.places[i].name.trim_start_matches("room-");
+        let a = accuracy.get(i).copied().unwrap_or(f64::NAN);
+        img.text_centred(x, y - 0.55 * size_px, name, size_px, [0, 0, 0])?;
+        img.text_centred(x, y + 0.55 * size_px, &format!("{:.0}%", 100.0 * a), size_px * 0.9, [0, 0, 0])?;
+    }
+    // The colour key.
+    let (kx0, kx1, ky) = (60.0, 360.0, f64::from(plan_h) + 14.0);
+    for x in kx0 as i64..kx1 as i64 {
+        let c = accuracy_colour((x as f64 - kx0) / (kx1 - kx0));
+        for y in ky as i64..ky as i64 + 14 {
+            img.blend(x, y, c, 0.75);
+        }
+    }
+    img.text_centred(kx0 - 28.0, ky + 7.0, "0%", 13.0, [0, 0, 0])?;
+    img.text_centred(kx1 + 32.0, ky + 7.0, "100%", 13.0, [0, 0, 0])?;
+    img.text_centred(
+        (kx0 + kx1) / 2.0,
+        ky + 30.0,
+        "leave-one-out top-1 per room; arrow: mistaken for",
+        13.0,
+        [0, 0, 0],
+    )?;
+    Ok(img)
+}

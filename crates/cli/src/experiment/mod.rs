@@ -2,9 +2,12 @@
 //! plots and one REPORT.md. The maths lives in `placelib::experiment`; this module simulates the grid
 //! sets, drives the conditions, and writes the files.
 
+mod building;
 mod plot;
 mod report;
 mod shard;
+
+pub use building::BuildingSpec;
 
 pub use shard::Shard;
 
@@ -43,14 +46,22 @@ struct Runner {
     matrices: BTreeMap<String, Arc<ScoreMatrix>>,
     /// Merging shards: every matrix is given, none is computed.
     cached_only: bool,
+    /// The building experiments' worlds and protocol.
+    spec: BuildingSpec,
+    /// Seconds spent simulating and building grids, and scoring, per computed condition.
+    seconds: BTreeMap<String, (f64, f64)>,
 }
 
 fn world(name: &str) -> Result<World> {
-    sonar_sim::world_by_name(name, None).with_context(|| format!("world {name}"))
+    world_with(name, None)
+}
+
+fn world_with(name: &str, labels: Option<&str>) -> Result<World> {
+    sonar_sim::world_by_name(name, labels.map(Path::new)).with_context(|| format!("world {name}"))
 }
 
 impl Runner {
-    fn new(seed: u64, runs: usize, quick: bool) -> Self {
+    fn new(seed: u64, runs: usize, quick: bool, spec: BuildingSpec) -> Self {
         Self {
             seed,
             runs,
@@ -58,12 +69,20 @@ impl Runner {
             per_place: protocol::GRIDS_PER_PLACE,
             matrices: BTreeMap::new(),
             cached_only: false,
+            spec,
+            seconds: BTreeMap::new(),
         }
     }
 
     /// A runner that only replays the given matrices (merging shards).
-    fn cached(seed: u64, runs: usize, quick: bool, matrices: BTreeMap<String, Arc<ScoreMatrix>>) -> Self {
-        Self { matrices, cached_only: true, ..Self::new(seed, runs, quick) }
+    fn cached(
+        seed: u64,
+        runs: usize,
+        quick: bool,
+        spec: BuildingSpec,
+        matrices: BTreeMap<String, Arc<ScoreMatrix>>,
+    ) -> Self {
+        Self { matrices, cached_only: true, ..Self::new(seed, runs, quick, spec) }
     }
 
     /// The score matrix of a condition, computed once per command.
@@ -72,16 +91,20 @@ impl Runner {
             return Ok(m.clone());
         }
         anyhow::ensure!(!self.cached_only, "the partial results lack condition {}", c.label());
-        let w = world(&c.world)?;
+        let w = world_with(&c.world, c.labels.as_deref())?;
+        let started = std::time::Instant::now();
         let GridSet { grids, labels, start_in_world, places } =
-            simulate_grid_set(&w, c, self.seed, self.per_place)
+            simulate_grid_set(&w, c, self.seed, c.cases.unwrap_or(self.per_place))
                 .with_context(|| format!("simulating {}", c.label()))?;
-        let pb = bar(grids.len() as u64, &format!("{} {:.2}", c.strategy, c.error));
-        let cfg = RecognizeConfig { metric: c.metric, ..RecognizeConfig::default() };
+        let simulated = started.elapsed().as_secs_f64();
+        let pb = bar(grids.len() as u64, &format!("{} {} {:.2}", w.name, c.strategy, c.error));
+        let mut cfg = RecognizeConfig { metric: c.metric, ..RecognizeConfig::default() };
+        cfg.search.rotation = c.overrides.rotation;
         let m = score_matrix(&grids, &labels, &places, Some(start_in_world), &cfg, &|| pb.inc(1))
             .with_context(|| format!("scoring {}", c.label()))?;
         pb.finish_and_clear();
         let m = Arc::new(m);
+        self.seconds.insert(c.key(), (simulated, started.elapsed().as_secs_f64() - simulated));
         self.matrices.insert(c.key(), m.clone());
         Ok(m)
     }
@@ -419,6 +442,8 @@ fn kinds(kind: ExperimentKind) -> Vec<ExperimentKind> {
             ExperimentKind::Places,
             ExperimentKind::History,
             ExperimentKind::Sensitivity,
+            ExperimentKind::Buildings,
+            ExperimentKind::Compass,
         ],
         ExperimentKind::Merge => vec![],
         k => vec![k],
@@ -428,7 +453,7 @@ fn kinds(kind: ExperimentKind) -> Vec<ExperimentKind> {
 /// The simulated conditions (score matrices) an experiment asks for, in the order it asks, without
 /// repeats: what `--shard` divides. Each list follows its experiment's loops above; a condition missed
 /// here is not computed by any shard, and the merge says which.
-fn conditions(kind: ExperimentKind, quick: bool) -> Vec<Condition> {
+fn conditions(kind: ExperimentKind, quick: bool, spec: &BuildingSpec) -> Result<Vec<Condition>> {
     let base = || Condition::office("one-position", 0.15, 0);
     let mut all = Vec::new();
     for k in kinds(kind) {
@@ -457,12 +482,15 @@ fn conditions(kind: ExperimentKind, quick: bool) -> Vec<Condition> {
                     .into_iter()
                     .map(|(_, overrides)| Condition { overrides, ..base() }),
             ),
+            ExperimentKind::Building | ExperimentKind::Buildings | ExperimentKind::Compass => {
+                all.extend(building::conditions(k, quick, spec)?)
+            }
             ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }
     let mut seen = std::collections::HashSet::new();
     all.retain(|c| seen.insert(c.key()));
-    all
+    Ok(all)
 }
 
 /// Runs the asked experiments (or one shard of them, or the merge of the shards) and writes every
@@ -480,7 +508,25 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
     anyhow::ensure!(a.partials.is_empty(), "only merge takes partial results");
     let runs = protocol::runs(a.runs, a.quick);
     anyhow::ensure!((1..=100_000).contains(&runs), "--runs must be 1 to 100000, found {runs}");
-    let mut r = Runner::new(a.seed, runs, a.quick);
+    let spec = BuildingSpec::from_args(&a)?;
+    let building = matches!(
+        a.which,
+        ExperimentKind::Building | ExperimentKind::Buildings | ExperimentKind::All | ExperimentKind::Compass
+    );
+    anyhow::ensure!(
+        building || spec.is_default(a.seed),
+        "the world, simulator and tour options are for experiment building, buildings, compass and all; the paper's experiments run as the paper did"
+    );
+    anyhow::ensure!(
+        a.building.world.is_some() == (a.which == ExperimentKind::Building),
+        "{}",
+        if a.which == ExperimentKind::Building {
+            "experiment building needs --world (a built-in name, building:N, or a map_server .yaml plan)"
+        } else {
+            "--world is for experiment building; buildings and all read the shared plans (--plans)"
+        }
+    );
+    let mut r = Runner::new(a.seed, runs, a.quick, spec);
     if let Some(s) = a.shard {
         return shard::run_shard(a.which, &mut r, s, &a.out);
     }
@@ -506,6 +552,9 @@ fn execute(
             ExperimentKind::Places => places(r, &mut out)?,
             ExperimentKind::History => history(r, &mut out)?,
             ExperimentKind::Sensitivity => sensitivity(r, &mut out)?,
+            ExperimentKind::Building => building::building(r, &mut out)?,
+            ExperimentKind::Buildings => building::buildings(r, &mut out)?,
+            ExperimentKind::Compass => building::compass(r, &mut out)?,
             ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }
@@ -516,6 +565,7 @@ fn execute(
         "runs": runs,
         "quick": quick,
         "grids_per_place": r.per_place,
+        "building": r.spec,
         "simulator": SimConfig::default(),
         "grid": GridConfig::default(),
         "experiments": out.json,

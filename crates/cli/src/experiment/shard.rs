@@ -145,6 +145,9 @@ struct Partial {
     /// Every condition of the sweep (its keys), so that a merge knows what it must have.
     planned: Vec<String>,
     matrices: Vec<MatrixRecord>,
+    /// The building experiments' worlds and protocol (absent in partials of the paper's experiments).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    building: Option<super::BuildingSpec>,
 }
 
 /// The file name of shard `s`'s partial result.
@@ -154,7 +157,7 @@ pub fn partial_name(s: Shard) -> String {
 
 /// Computes shard `s` of the experiment and writes its partial result into `out`.
 pub fn run_shard(kind: ExperimentKind, r: &mut Runner, s: Shard, out: &Path) -> Result<()> {
-    let planned = super::conditions(kind, r.quick);
+    let planned = super::conditions(kind, r.quick, &r.spec)?;
     let mine: Vec<&Condition> =
         planned.iter().enumerate().filter(|(k, _)| k % s.count == s.index).map(|(_, c)| c).collect();
     let mut matrices = Vec::with_capacity(mine.len());
@@ -172,6 +175,7 @@ pub fn run_shard(kind: ExperimentKind, r: &mut Runner, s: Shard, out: &Path) -> 
         shard: s,
         planned: planned.iter().map(Condition::key).collect(),
         matrices,
+        building: Some(r.spec.clone()),
     };
     create_dir(out)?;
     let path = out.join(partial_name(s));
@@ -265,7 +269,7 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
     if let Some(k) = p.planned.iter().find(|k| !matrices.contains_key(*k)) {
         bail!("the partial results lack condition {k}");
     }
-    let mut r = Runner::cached(p.seed, p.runs, p.quick, matrices);
+    let mut r = Runner::cached(p.seed, p.runs, p.quick, p.building.clone().unwrap_or_default(), matrices);
     execute(p.experiment, &mut r, p.seed, p.runs, p.quick, out)
 }
 

@@ -11,6 +11,7 @@
 
 use super::{mean_se, run_rng, ScoreMatrix};
 use crate::decision::{Match, Rule, Tally};
+use crate::filter::paper_markov_step;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -155,15 +156,17 @@ pub fn history_experiment(
                 if *knowledge == Knowledge::StartOnly {
                     prior = one_hot(k, path[0]);
                 } else if *knowledge == Knowledge::Probabilistic {
-                    prior = step(&p_ce(path[0], *rule), &prior, &trans);
+                    prior = paper_markov_step(&p_ce(path[0], *rule), &prior, &trans);
                 }
                 let mut correct = 0;
                 for t in 1..path.len() {
                     let e = p_ce(path[t], *rule);
                     let r = match knowledge {
                         Knowledge::None => e.clone(),
-                        Knowledge::Certain => step(&e, &one_hot(k, path[t - 1]), &trans),
-                        Knowledge::Probabilistic | Knowledge::StartOnly => step(&e, &prior, &trans),
+                        Knowledge::Certain => paper_markov_step(&e, &one_hot(k, path[t - 1]), &trans),
+                        Knowledge::Probabilistic | Knowledge::StartOnly => {
+                            paper_markov_step(&e, &prior, &trans)
+                        }
                     };
                     if argmax(&r) == path[t] {
                         correct += 1;
@@ -195,33 +198,6 @@ fn argmax(v: &[f64]) -> usize {
         }
     }
     b
-}
-
-/// One step of the paper's update: `R(C) = sum_B P(C|E,B) P(B)`. Where a conditional is 0/0 (a place
-/// unreachable from every likely previous place) it is 0; where no place is reachable at all, sensing
-/// alone decides.
-fn step(p_ce: &[f64], p_b: &[f64], trans: &[Vec<f64>]) -> Vec<f64> {
-    let k = p_ce.len();
-    // P(B|C) = P(B) P(C|B) / sum_B' P(B') P(C|B')
-    let p_b_given_c: Vec<Vec<f64>> = (0..k)
-        .map(|c| {
-            let z: f64 = (0..k).map(|b| p_b[b] * trans[b][c]).sum();
-            (0..k).map(|b| if z > 0.0 { p_b[b] * trans[b][c] / z } else { 0.0 }).collect()
-        })
-        .collect();
-    let mut r = vec![0.0; k];
-    for b in 0..k {
-        if p_b[b] == 0.0 {
-            continue;
-        }
-        // P(C|E,B) = P(C|E) P(B|C) / sum_C' P(C'|E) P(B|C')
-        let z: f64 = (0..k).map(|c| p_ce[c] * p_b_given_c[c][b]).sum();
-        for c in 0..k {
-            let v = if z > 0.0 { p_ce[c] * p_b_given_c[c][b] / z } else { p_ce[c] };
-            r[c] += v * p_b[b];
-        }
-    }
-    r
 }
 
 #[cfg(test)]

@@ -4,11 +4,14 @@
 //!
 //! Replays decide through the same [`crate::decision::Tally`] as [`crate::PlaceLibrary`] recognition.
 
+mod building;
 mod curves;
 mod history;
 mod matrix;
 pub mod protocol;
+pub mod tours;
 
+pub use building::{building_study, BuildingConfig, BuildingResult, Confused, StoredPoint};
 pub use curves::{
     confusion_leave_one_out, crossing, learning_curve, predict, subset_curves, Confusion, CurveConfig,
     CurvePoint, SubsetCurves,

@@ -108,6 +108,9 @@ pub struct Overrides {
     pub half_cone_deg: Option<f64>,
     /// Specular threshold `critical`, degrees.
     pub critical_deg: Option<f64>,
+    /// The registration's rotation search.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation: Option<crate::RotationSearch>,
 }
 
 /// One simulated condition of the experiments.
@@ -127,6 +130,16 @@ pub struct Condition {
     pub metric: crate::Metric,
     /// Parameters moved from their defaults.
     pub overrides: Overrides,
+    /// A map_server plan's ground-truth image (`world` is then the plan's YAML path).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<String>,
+    /// The whole simulator configuration, when a command gives one (`strategy` and `error` then only
+    /// name it); `None` builds it from `strategy`, `error` and the overrides.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim: Option<SimConfig>,
+    /// Cases per place (`None`: the experiment's default, the paper's 6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cases: Option<usize>,
 }
 
 impl Condition {
@@ -141,15 +154,29 @@ impl Condition {
             storage: Storage::Default,
             metric: crate::Metric::LPS,
             overrides: Overrides::default(),
+            labels: None,
+            sim: None,
+            cases: None,
         }
     }
 
     /// A key that tells conditions apart (for caching score matrices).
     pub fn key(&self) -> String {
-        format!(
+        let mut key = format!(
             "{}|{}|{}|{}|{:?}|{:?}|{:?}",
             self.world, self.strategy, self.error, self.set, self.storage, self.metric, self.overrides
-        )
+        );
+        // The fields added later only when set, so that the paper's conditions keep their keys.
+        if let Some(l) = &self.labels {
+            key.push_str(&format!("|labels {l}"));
+        }
+        if let Some(sim) = &self.sim {
+            key.push_str(&format!("|sim {}", serde_json::to_string(sim).unwrap_or_default()));
+        }
+        if let Some(c) = self.cases {
+            key.push_str(&format!("|cases {c}"));
+        }
+        key
     }
 
     /// A description for progress and error messages.
@@ -167,6 +194,10 @@ impl Condition {
 
     /// The simulator configuration of this condition.
     pub fn sim_config(&self) -> Result<SimConfig> {
+        if let Some(sim) = &self.sim {
+            sim.validate()?;
+            return Ok(sim.clone());
+        }
         let mut sim = SimConfig {
             strategy: SensingStrategy::from_name(&self.strategy)?,
             noise: NoiseModel::UniformRelative { error: self.error },

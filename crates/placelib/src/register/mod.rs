@@ -136,8 +136,8 @@ impl RotationSearch {
         v
     }
     fn validate(&self) -> Result<()> {
-        if !(self.max_deg.is_finite() && (0.0..=45.0).contains(&self.max_deg)) {
-            return Err(crate::error::invalid("rotation range", self.max_deg, "must be 0 to 45 degrees"));
+        if !(self.max_deg.is_finite() && (0.0..=180.0).contains(&self.max_deg)) {
+            return Err(crate::error::invalid("rotation range", self.max_deg, "must be 0 to 180 degrees"));
         }
         if !(self.step_deg.is_finite() && self.step_deg >= 0.1 && self.step_deg <= 45.0) {
             return Err(crate::error::invalid("rotation step", self.step_deg, "must be 0.1 to 45 degrees"));

@@ -1,0 +1,742 @@
+//! The building experiments: any world with places (`experiment building --world`), the four shared
+//! floor plans with sonar and laser (`experiment buildings`), and the inexact compass (`experiment
+//! compass`). The maths is `placelib::experiment::building_study` and `tours`; this module picks the
+//! conditions, aggregates grid sets, draws and writes.
+
+use super::plot::{Chart, Series};
+use super::{world_with, Output, Runner};
+use crate::args::ExperimentArgs;
+use anyhow::{bail, Context, Result};
+use placelib::experiment::protocol::{Condition, Overrides, Storage};
+use placelib::experiment::tours::{Method, ReliabilityBin};
+use placelib::experiment::{building_study, mean_se, BuildingConfig, BuildingResult};
+use placelib::{Metric, RotationSearch};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use sonar_sim::{LaserConfig, SimConfig, World};
+use std::fmt::Write;
+use std::path::Path;
+
+/// The shared floor plans of `experiment buildings`, fewest rooms first.
+pub const SHARED_PLANS: [&str; 4] = ["Freiburg52_scan", "lab_c_scan", "Freiburg79_scan", "lab_intel"];
+
+/// What the building experiments simulate: given on the command line, kept in a sharded sweep's
+/// partial results so that the merge replays the same experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BuildingSpec {
+    /// `experiment building`'s world.
+    pub world: Option<String>,
+    /// Its ground-truth image.
+    pub labels: Option<String>,
+    /// The simulator.
+    pub sim: SimConfig,
+    /// Cases, split and tours.
+    pub cfg: BuildingConfig,
+    /// Grid sets (`None`: 2, 1 in a quick run).
+    pub sets: Option<u64>,
+    /// The folder of the shared plans.
+    pub plans: String,
+}
+
+impl Default for BuildingSpec {
+    fn default() -> Self {
+        Self {
+            world: None,
+            labels: None,
+            sim: SimConfig::default(),
+            cfg: BuildingConfig::default(),
+            sets: None,
+            plans: "../shared/data/floorplans".into(),
+        }
+    }
+}
+
+impl BuildingSpec {
+    /// The spec of the command line.
+    pub fn from_args(a: &ExperimentArgs) -> Result<Self> {
+        let b = &a.building;
+        let sim = crate::commands::sim_config(&a.sensor)?;
+        let mut cfg = BuildingConfig { cases: b.cases, stored: b.stored, ..BuildingConfig::default() };
+        cfg.tours.tours = b.tours;
+        cfg.tours.length = b.tour_length;
+        cfg.tours.stay = b.stay;
+        cfg.tours.seed = a.seed;
+        anyhow::ensure!(
+            (0.0..1.0).contains(&b.stay),
+            "--stay must be at least 0 and below 1, found {}",
+            b.stay
+        );
+        anyhow::ensure!((2..=1000).contains(&b.cases), "--cases must be 2 to 1000, found {}", b.cases);
+        anyhow::ensure!((1..=100_000).contains(&b.tours), "--tours must be 1 to 100000, found {}", b.tours);
+        anyhow::ensure!(
+            (1..=1000).contains(&b.tour_length),
+            "--tour-length must be 1 to 1000, found {}",
+            b.tour_length
+        );
+        if let Some(s) = b.sets {
+            anyhow::ensure!((1..=100).contains(&s), "--sets must be 1 to 100, found {s}");
+        }
+        cfg.validate().context("--stored")?;
+        Ok(Self {
+            world: b.world.clone(),
+            labels: b.labels.as_ref().map(|p| p.display().to_string()),
+            sim,
+            cfg,
+            sets: b.sets,
+            plans: b.plans.display().to_string(),
+        })
+    }
+
+    /// Whether the command line moved any building option from its default (paper experiments refuse).
+    pub fn is_default(&self, seed: u64) -> bool {
+        let mut d = Self::default();
+        d.cfg.tours.seed = seed;
+        *self == d
+    }
+
+    fn sets(&self, quick: bool) -> u64 {
+        self.sets.unwrap_or(if quick { 1 } else { 2 })
+    }
+
+    /// The plan files of the shared plans: `(yaml path, stem)`, each checked to be there.
+    fn shared_plans(&self) -> Result<Vec<(String, &'static str)>> {
+        let dir = Path::new(&self.plans);
+        if !dir.is_dir() {
+            bail!(
+                "floor plans folder {} not found: the building experiments read the four shared plans from it (give --plans DIR)",
+                dir.display()
+            );
+        }
+        SHARED_PLANS
+            .iter()
+            .map(|stem| {
+                let p = dir.join(format!("{stem}.yaml"));
+                anyhow::ensure!(p.is_file(), "floor plan {} not found", p.display());
+                Ok((p.display().to_string(), *stem))
+            })
+            .collect()
+    }
+}
+
+/// The laser variant of a simulator configuration (same strategy, poses and seed).
+fn with_laser(sim: &SimConfig) -> SimConfig {
+    SimConfig { laser: Some(LaserConfig::default()), ..sim.clone() }
+}
+
+fn sensor_name(sim: &SimConfig) -> &'static str {
+    if sim.laser.is_some() {
+        "laser"
+    } else {
+        "sonar"
+    }
+}
+
+fn condition(
+    world: &str,
+    labels: Option<&str>,
+    sim: &SimConfig,
+    cases: usize,
+    set: u64,
+    rotation: Option<RotationSearch>,
+) -> Condition {
+    let error = match sim.noise {
+        sonar_sim::NoiseModel::UniformRelative { error } => error,
+        sonar_sim::NoiseModel::GaussianRelative { sigma } => sigma,
+    };
+    Condition {
+        world: world.into(),
+        strategy: sim.strategy.name().into(),
+        error,
+        set,
+        storage: Storage::Default,
+        metric: Metric::LPS,
+        overrides: Overrides { rotation, ..Overrides::default() },
+        labels: labels.map(str::to_string),
+        sim: Some(sim.clone()),
+        cases: Some(cases),
+    }
+}
+
+/// One building study to run: a world, a simulator, and the file stem of its pictures.
+struct Study {
+    world: String,
+    labels: Option<String>,
+    sim: SimConfig,
+    stem: String,
+}
+
+fn studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec) -> Result<Vec<Study>> {
+    use crate::args::ExperimentKind as K;
+    Ok(match kind {
+        K::Building => {
+            let world = spec.world.clone().context(
+                "experiment building needs --world (a built-in name, building:N, or a map_server .yaml plan)",
+            )?;
+            let stem = Path::new(&world)
+                .file_stem()
+                .map(|s| s.to_string_lossy().replace(':', "-"))
+                .unwrap_or_else(|| "building".into());
+            vec![Study {
+                world,
+                labels: spec.labels.clone(),
+                sim: spec.sim.clone(),
+                stem: format!("building-{stem}"),
+            }]
+        }
+        K::Buildings => spec
+            .shared_plans()?
+            .into_iter()
+            .flat_map(|(yaml, stem)| {
+                let sonar = SimConfig { laser: None, ..spec.sim.clone() };
+                [sonar.clone(), with_laser(&sonar)].map(|sim| Study {
+                    world: yaml.clone(),
+                    labels: None,
+                    stem: format!("building-{stem}-{}", sensor_name(&sim)),
+                    sim,
+                })
+            })
+            .collect(),
+        _ => Vec::new(),
+    })
+}
+
+/// The conditions (score matrices) of the building experiments of `kind`, in the order they ask.
+pub fn conditions(
+    kind: crate::args::ExperimentKind,
+    quick: bool,
+    spec: &BuildingSpec,
+) -> Result<Vec<Condition>> {
+    let mut out = Vec::new();
+    for s in studies(kind, spec)? {
+        for set in 0..spec.sets(quick) {
+            out.push(condition(&s.world, s.labels.as_deref(), &s.sim, spec.cfg.cases, set, None));
+        }
+    }
+    if kind == crate::args::ExperimentKind::Compass {
+        for c in compass_cases(spec, quick)? {
+            out.push(c.condition);
+        }
+    }
+    Ok(out)
+}
+
+fn pct(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.1}%", 100.0 * v)
+    } else {
+        "-".into()
+    }
+}
+
+/// Mean and 95% interval over grid sets of one number.
+fn over_sets(v: &[f64]) -> (f64, [f64; 2]) {
+    let (m, _, ci) = mean_se(v);
+    (m, ci)
+}
+
+fn pm(v: &[f64]) -> String {
+    let (m, ci) = over_sets(v);
+    if v.len() > 1 {
+        format!("{} ({} to {})", pct(m), pct(ci[0]), pct(ci[1]))
+    } else {
+        pct(m)
+    }
+}
+
+/// The reliability bins of several grid sets pooled (the same bins, counts added).
+fn pooled_bins(results: &[&[ReliabilityBin]]) -> (f64, Vec<ReliabilityBin>) {
+    let Some(first) = results.first() else { return (f64::NAN, Vec::new()) };
+    let mut bins: Vec<ReliabilityBin> = first.to_vec();
+    for b in bins.iter_mut() {
+        b.count = 0;
+        b.confidence = 0.0;
+        b.accuracy = 0.0;
+    }
+    for r in results {
+        for (b, x) in bins.iter_mut().zip(r.iter()) {
+            b.count += x.count;
+            b.confidence += x.confidence * x.count as f64;
+            b.accuracy += x.accuracy * x.count as f64;
+        }
+    }
+    let n: usize = bins.iter().map(|b| b.count).sum();
+    let mut ece = 0.0;
+    for b in bins.iter_mut() {
+        if b.count > 0 {
+            b.confidence /= b.count as f64;
+            b.accuracy /= b.count as f64;
+            ece += b.count as f64 / n.max(1) as f64 * (b.accuracy - b.confidence).abs();
+        }
+    }
+    (ece, bins)
+}
+
+/// What a study reports upwards (for the summary table of several plans).
+pub struct Summary {
+    pub title: String,
+    pub rooms: usize,
+    pub loo_top1: Vec<f64>,
+    /// Per method: accuracy at step 1, at step 5 (or the last), over all steps; per grid set.
+    pub steps: Vec<(Method, Vec<f64>, Vec<f64>, Vec<f64>)>,
+    pub ece: Vec<(Method, f64)>,
+    /// Per method, the mean accuracy at every step.
+    pub per_step: Vec<(Method, Vec<f64>)>,
+    pub seconds: f64,
+    pub grids: usize,
+}
+
+impl Summary {
+    fn at5(&self, m: Method) -> f64 {
+        self.steps.iter().find(|s| s.0 == m).map_or(f64::NAN, |s| over_sets(&s.2).0)
+    }
+}
+
+fn check_world(w: &World) -> Result<()> {
+    if w.places.is_empty() {
+        bail!(
+            "world {} has no places: a map_server plan needs its ground-truth rooms (--labels GT.png, a segmentation image whose white regions are the rooms; by default NAME_gt_segmentation.png beside the plan's image)",
+            w.name
+        );
+    }
+    if w.places.len() < 2 {
+        bail!("world {} has one place ({}): recognising places needs at least two", w.name, w.places[0].name);
+    }
+    Ok(())
+}
+
+/// Runs one building study over every grid set and writes its pictures, JSON and report section.
+fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Summary> {
+    let w = world_with(&s.world, s.labels.as_deref())?;
+    check_world(&w)?;
+    let spec = r.spec.clone();
+    let sets = spec.sets(r.quick);
+    let mut results: Vec<BuildingResult> = Vec::new();
+    let mut seconds = (0.0, 0.0, 0.0);
+    for set in 0..sets {
+        let c = condition(&s.world, s.labels.as_deref(), &s.sim, spec.cfg.cases, set, None);
+        let m = r.matrix(&c)?;
+        if let Some((a, b)) = r.seconds.get(&c.key()) {
+            seconds.0 += a;
+            seconds.1 += b;
+        }
+        let mut cfg = spec.cfg;
+        cfg.tours.seed = r.seed.wrapping_add(set);
+        let started = std::time::Instant::now();
+        results.push(
+            building_study(&m, &w.adjacency, &cfg)
+                .with_context(|| format!("building study of {}", w.name))?,
+        );
+        seconds.2 += started.elapsed().as_secs_f64();
+    }
+    let k = w.places.len();
+    let title = format!("{} ({} rooms, {})", w.name, k, sensor_name(&s.sim));
+    // Learning curve over stored grids per room.
+    let curve_pts: Vec<(usize, Vec<f64>, Vec<f64>)> = (0..spec.cfg.stored)
+        .map(|i| {
+            (
+                i + 1,
+                results.iter().map(|x| x.curve[i].accuracy).collect(),
+                results.iter().map(|x| x.curve[i].top5).collect(),
+            )
+        })
+        .collect();
+    let band = |v: &[f64]| over_sets(v).1;
+    let curve_series = |name: &str, pick: &dyn Fn(&(usize, Vec<f64>, Vec<f64>)) -> &Vec<f64>| Series {
+        name: name.into(),
+        points: curve_pts.iter().map(|p| (p.0 as f64, over_sets(pick(p)).0)).collect(),
+        band: (sets > 1).then(|| {
+            curve_pts
+                .iter()
+                .map(|p| {
+                    let b = band(pick(p));
+                    (b[0], b[1])
+                })
+                .collect()
+        }),
+        dashed: false,
+    };
+    out.chart(
+        &format!("{}-curve", s.stem),
+        &Chart {
+            title: format!("Learning: {title}"),
+            x_label: "grids stored per room".into(),
+            y_label: "accuracy on test cases".into(),
+            y_range: (0.0, 1.0),
+            series: vec![curve_series("top-1", &|p| &p.1), curve_series("top-5", &|p| &p.2)],
+        },
+    )?;
+    // Tours: accuracy against the step.
+    let methods: Vec<Method> = Method::ALL
+        .iter()
+        .copied()
+        .filter(|m| results.iter().all(|x| x.tours.method(*m).is_some()))
+        .collect();
+    let len = spec.cfg.tours.length;
+    let step_of = |m: Method, t: usize| -> Vec<f64> {
+        results
+            .iter()
+            .filter_map(|x| x.tours.method(m).and_then(|r| r.per_step.get(t)).map(|p| p.accuracy))
+            .collect()
+    };
+    let shown = [
+        Method::Sensing,
+        Method::PaperMarkov,
+        Method::Hmm,
+        Method::HmmSmoothed,
+        Method::Odometry,
+        Method::OdometrySmoothed,
+    ];
+    let tour_series: Vec<Series> = shown
+        .iter()
+        .filter(|m| methods.contains(m))
+        .map(|&m| Series {
+            name: m.name().into(),
+            points: (0..len).map(|t| ((t + 1) as f64, over_sets(&step_of(m, t)).0)).collect(),
+            band: (sets > 1 && matches!(m, Method::Sensing | Method::Odometry)).then(|| {
+                (0..len)
+                    .map(|t| {
+                        let b = band(&step_of(m, t));
+                        (b[0], b[1])
+                    })
+                    .collect()
+            }),
+            dashed: false,
+        })
+        .collect();
+    out.chart(
+        &format!("{}-tours", s.stem),
+        &Chart {
+            title: format!("Tours: {title}"),
+            x_label: "step along the tour (rooms sensed)".into(),
+            y_label: "top-1 accuracy".into(),
+            y_range: (0.0, 1.0),
+            series: tour_series,
+        },
+    )?;
+    // Reliability.
+    let pooled: Vec<(Method, f64, Vec<ReliabilityBin>)> = methods
+        .iter()
+        .map(|&m| {
+            let bins: Vec<&[ReliabilityBin]> =
+                results.iter().filter_map(|x| x.tours.method(m)).map(|r| r.reliability.as_slice()).collect();
+            let (ece, b) = pooled_bins(&bins);
+            (m, ece, b)
+        })
+        .collect();
+    let mut rel_series: Vec<Series> = pooled
+        .iter()
+        .filter(|(m, _, _)| {
+            matches!(m, Method::Sensing | Method::SensingCalibrated | Method::Hmm | Method::Odometry)
+        })
+        .map(|(m, ece, bins)| Series {
+            name: format!("{} (ECE {:.3})", m.name(), ece),
+            points: bins.iter().filter(|b| b.count >= 5).map(|b| (b.confidence, b.accuracy)).collect(),
+            band: None,
+            dashed: false,
+        })
+        .collect();
+    rel_series.push(Series {
+        name: "perfect calibration".into(),
+        points: vec![(0.0, 0.0), (1.0, 1.0)],
+        band: None,
+        dashed: true,
+    });
+    out.chart(
+        &format!("{}-reliability", s.stem),
+        &Chart {
+            title: format!("Reliability: {title}"),
+            x_label: "stated probability of the answer (bins of 0.1, 5+ answers)".into(),
+            y_label: "observed accuracy".into(),
+            y_range: (0.0, 1.0),
+            series: rel_series,
+        },
+    )?;
+    // The plan coloured by accuracy, with the worst confusions.
+    let per_place: Vec<f64> =
+        (0..k).map(|p| results.iter().map(|x| x.per_place[p]).sum::<f64>() / results.len() as f64).collect();
+    let mut confusion = vec![vec![0usize; k]; k];
+    for x in &results {
+        for (i, row) in x.confusion.iter().enumerate() {
+            for (j, c) in row.iter().enumerate() {
+                confusion[i][j] += c;
+            }
+        }
+    }
+    let mut worst: Vec<(usize, usize, f64)> = Vec::new();
+    for (i, row) in confusion.iter().enumerate() {
+        let total = row.iter().sum::<usize>().max(1) as f64;
+        for (j, &c) in row.iter().enumerate() {
+            if i != j && c > 0 {
+                worst.push((i, j, c as f64 / total));
+            }
+        }
+    }
+    worst.sort_by(|a, b| b.2.total_cmp(&a.2).then(a.0.cmp(&b.0)).then(a.1.cmp(&b.1)));
+    let arrows: Vec<(usize, usize, f64)> = worst.iter().copied().filter(|w| w.2 >= 0.25).take(8).collect();
+    let png = crate::draw::plan::render_accuracy(&w, &per_place, &arrows, 1100)?.to_png()?;
+    out.files.push((format!("{}-plan.png", s.stem), png));
+    // Numbers.
+    let loo1: Vec<f64> = results.iter().map(|x| x.loo_top1).collect();
+    let loo5: Vec<f64> = results.iter().map(|x| x.loo_top5).collect();
+    let loc: Vec<f64> = results.iter().filter_map(|x| x.localisation_error_m).collect();
+    let grids = k * spec.cfg.cases * sets as usize;
+    let at5 = 5.min(len) - 1;
+    let steps: Vec<(Method, Vec<f64>, Vec<f64>, Vec<f64>)> = methods
+        .iter()
+        .map(|&m| {
+            let all: Vec<f64> =
+                results.iter().filter_map(|x| x.tours.method(m)).map(|r| r.accuracy).collect();
+            (m, step_of(m, 0), step_of(m, at5), all)
+        })
+        .collect();
+    let comps = &results[0].tours.components;
+    let isolated: Vec<String> = results[0].tours.isolated.iter().map(|&p| w.places[p].name.clone()).collect();
+    let mut sec = format!("### {number} {title}\n\n");
+    writeln!(
+        sec,
+        "{} rooms, {} cases per room ({} stored, {} tested), {} grid set(s), {} tours of {} rooms per set; {} sensing, {}, error {:.2}. \
+Leave-one-out over all cases: **top-1 {}**, top-5 {}; localisation error of the right answers {}. \
+Cost: {} grids; simulating and building them {:.1} s, the score matrices {:.1} s, the replays {:.2} s.\n",
+        k,
+        spec.cfg.cases,
+        spec.cfg.stored,
+        spec.cfg.cases - spec.cfg.stored,
+        sets,
+        spec.cfg.tours.tours,
+        len,
+        sensor_name(&s.sim),
+        s.sim.strategy.name(),
+        match s.sim.noise { sonar_sim::NoiseModel::UniformRelative { error } => error, sonar_sim::NoiseModel::GaussianRelative { sigma } => sigma },
+        pm(&loo1),
+        pm(&loo5),
+        if loc.is_empty() { "-".into() } else { format!("{:.2} m", loc.iter().sum::<f64>() / loc.len() as f64) },
+        grids,
+        seconds.0,
+        seconds.1,
+        seconds.2
+    )
+    .ok();
+    if comps.len() > 1 {
+        writeln!(
+            sec,
+            "The doorway graph has {} parts (largest {} rooms); tours stay in the part they start in. Rooms without a door, never toured: {}.\n",
+            comps.len(),
+            comps[0].len(),
+            if isolated.is_empty() { "none".into() } else { isolated.join(", ") }
+        )
+        .ok();
+    }
+    writeln!(sec, "![learning]({0}-curve.png) ![tours]({0}-tours.png)\n\n![plan]({0}-plan.png) ![reliability]({0}-reliability.png)\n", s.stem).ok();
+    sec.push_str("| method | step 1 | step 5 | every step | ECE |\n| --- | --- | --- | --- | --- |\n");
+    for (m, s1, s5, all) in &steps {
+        let ece = pooled.iter().find(|p| p.0 == *m).map_or(f64::NAN, |p| p.1);
+        writeln!(sec, "| {} | {} | {} | {} | {:.3} |", m.name(), pm(s1), pm(s5), pm(all), ece).ok();
+    }
+    sec.push_str("\nMost confused (leave-one-out, all grid sets):\n\n| room | taken for | rate |\n| --- | --- | --- |\n");
+    for (i, j, rate) in worst.iter().take(6) {
+        writeln!(sec, "| {} | {} | {} |", w.places[*i].name, w.places[*j].name, pct(*rate)).ok();
+    }
+    sec.push('\n');
+    out.sections.push(sec);
+    out.json.insert(
+        s.stem.clone(),
+        json!({
+            "world": w.name, "plan": s.world, "sensor": sensor_name(&s.sim), "simulator": s.sim,
+            "protocol": spec.cfg, "sets": sets, "rooms": k, "places": w.places.iter().map(|p| &p.name).collect::<Vec<_>>(),
+            "adjacency": w.adjacency,
+            "seconds": {"simulate_and_build": seconds.0, "score": seconds.1, "replay": seconds.2},
+            "results": results,
+        }),
+    );
+    Ok(Summary {
+        title,
+        rooms: k,
+        loo_top1: loo1,
+        steps,
+        ece: pooled.iter().map(|p| (p.0, p.1)).collect(),
+        per_step: methods
+            .iter()
+            .map(|&m| (m, (0..len).map(|t| over_sets(&step_of(m, t)).0).collect()))
+            .collect(),
+        seconds: seconds.0 + seconds.1 + seconds.2,
+        grids,
+    })
+}
+
+/// `experiment building`: one world.
+pub fn building(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let list = studies(crate::args::ExperimentKind::Building, &r.spec)?;
+    out.sections.push("## 7. A building\n\n".into());
+    for s in &list {
+        study(r, out, s, "7.1")?;
+    }
+    Ok(())
+}
+
+/// `experiment buildings`: the four shared plans, sonar and laser, and a summary against the goals.
+pub fn buildings(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let list = studies(crate::args::ExperimentKind::Buildings, &r.spec)?;
+    let at = out.sections.len();
+    let mut summaries = Vec::new();
+    for (i, s) in list.iter().enumerate() {
+        summaries.push(study(r, out, s, &format!("7.{}", i + 1))?);
+    }
+    let mut head =
+        String::from("## 7. Real buildings: the shared floor plans, sensing alone and along tours\n\n");
+    head.push_str("The IPA room-segmentation plans (../shared/data/floorplans; rooms from their ground-truth images, doors from where two rooms meet). \
+Every case is sensed at a random free pose of its room; the first cases of every room are stored, the others are tested. \
+A tour walks through doors at random and senses one test case in each room it enters; the odometry between successive cases has 5 cm + 5% drift and 2 degrees of heading drift. \
+The HMM's likelihood is calibrated per room from leave-one-out matches among the stored grids only (each room's score divided by its typical true-match score, one temperature fitted by maximum likelihood). \
+Intervals are 95% over grid sets (independent draws of every case).\n\n");
+    head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | ECE HMM | ECE odometry | seconds |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    for s in &summaries {
+        let ece = |m: Method| s.ece.iter().find(|e| e.0 == m).map_or("-".into(), |e| format!("{:.3}", e.1));
+        writeln!(
+            head,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            s.title,
+            s.rooms,
+            s.grids,
+            pm(&s.loo_top1),
+            pct(s.at5(Method::Sensing)),
+            pct(s.at5(Method::PaperMarkov)),
+            pct(s.at5(Method::Hmm)),
+            pct(s.at5(Method::Odometry)),
+            ece(Method::Hmm),
+            ece(Method::Odometry),
+            s.seconds
+        )
+        .ok();
+    }
+    head.push('\n');
+    head.push_str(&goals(&summaries));
+    out.sections.insert(at, head);
+    Ok(())
+}
+
+/// The issue's goals, checked against the numbers.
+fn goals(summaries: &[Summary]) -> String {
+    let mut s =
+        String::from("Against the goals (sonar rows; each sentence computed from the numbers above):\n\n");
+    for x in summaries.iter().filter(|x| x.title.ends_with("sonar)")) {
+        let (sense, hmm, odo) = (x.at5(Method::Sensing), x.at5(Method::Hmm), x.at5(Method::Odometry));
+        let curve = |m: Method| x.per_step.iter().find(|p| p.0 == m).map(|p| p.1.clone()).unwrap_or_default();
+        let (hs, ss) = (curve(Method::Hmm), curve(Method::Sensing));
+        let below: Vec<String> = hs
+            .iter()
+            .zip(&ss)
+            .enumerate()
+            .filter(|(_, (h, s))| h < s)
+            .map(|(t, _)| (t + 1).to_string())
+            .collect();
+        writeln!(
+            s,
+            "- {}: odometry-aided {} at step 5 ({} the 95% goal); HMM {} against sensing {} ({:+.1} points, goal +10); the HMM {}.",
+            x.title,
+            pct(odo),
+            if odo >= 0.95 { "meets" } else { "misses" },
+            pct(hmm),
+            pct(sense),
+            100.0 * (hmm - sense),
+            if below.is_empty() { "is at no step below sensing alone".to_string() } else { format!("falls below sensing alone at step(s) {}", below.join(", ")) }
+        )
+        .ok();
+    }
+    s.push('\n');
+    s
+}
+
+/// One condition of the compass study.
+pub struct CompassCase {
+    pub world: String,
+    pub heading: &'static str,
+    pub search: &'static str,
+    pub condition: Condition,
+}
+
+/// Heading errors of the compass study: (name, standard deviation in degrees, `None` for unknown).
+const HEADINGS: [(&str, Option<f64>); 5] =
+    [("0", Some(0.0)), ("5", Some(5.0)), ("15", Some(15.0)), ("45", Some(45.0)), ("unknown", None)];
+
+/// The compass study's conditions: the office and the smallest shared plan, every heading error, with
+/// and without a rotation search wide enough for it.
+pub fn compass_cases(spec: &BuildingSpec, quick: bool) -> Result<Vec<CompassCase>> {
+    let mut worlds: Vec<(String, Option<String>)> = vec![("office".to_string(), None)];
+    if !quick {
+        let plans = spec.shared_plans()?;
+        worlds.push((plans[0].0.clone(), None));
+    }
+    let cases = spec.cfg.cases;
+    let mut out = Vec::new();
+    for (world, labels) in &worlds {
+        for (name, sd) in HEADINGS {
+            let sim = SimConfig {
+                start_heading_rad: sd.map(|_| 0.0),
+                heading_error_sd_rad: sd.unwrap_or(0.0).to_radians(),
+                laser: None,
+                ..spec.sim.clone()
+            };
+            let searches: Vec<(&'static str, Option<RotationSearch>)> = match sd {
+                Some(0.0) => vec![("none", None)],
+                Some(d) => vec![("none", None), ("search", Some(rotation_for(d)))],
+                None => {
+                    vec![("none", None), ("search", Some(RotationSearch { max_deg: 180.0, step_deg: 6.0 }))]
+                }
+            };
+            for (search, rot) in searches {
+                out.push(CompassCase {
+                    world: world.clone(),
+                    heading: name,
+                    search,
+                    condition: condition(world, labels.as_deref(), &sim, cases, 0, rot),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A rotation search for a compass error of standard deviation `sd_deg`: the relative rotation of
+/// two grids has `sqrt(2) sd`; search two and a half of those, at steps of a third of `sd` (at least 2
+/// degrees).
+fn rotation_for(sd_deg: f64) -> RotationSearch {
+    let max_deg = (2.5 * std::f64::consts::SQRT_2 * sd_deg).min(180.0);
+    let step_deg = (sd_deg / 3.0).max(2.0);
+    RotationSearch { max_deg, step_deg }
+}
+
+/// `experiment compass`: accuracy and cost against the heading error.
+pub fn compass(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let cases = compass_cases(&r.spec, r.quick)?;
+    let mut rows = Vec::new();
+    let mut js = Vec::new();
+    for c in &cases {
+        let m = r.matrix(&c.condition)?;
+        let conf = placelib::experiment::confusion_leave_one_out(&m, placelib::Rule::BestMatch);
+        let secs = r.seconds.get(&c.condition.key()).map(|s| s.1);
+        let name = world_with(&c.world, None).map(|w| w.name).unwrap_or_else(|_| c.world.clone());
+        js.push(json!({"world": name, "heading_error_deg": c.heading, "rotation_search": c.condition.overrides.rotation,
+            "loo_top1": conf.accuracy, "score_seconds": secs, "grids": m.n}));
+        rows.push((name, c.heading, c.search, c.condition.overrides.rotation, conf.accuracy, secs, m.n));
+    }
+    let mut s = String::from("## 8. Inexact compass\n\nThe paper's robot knows its heading. Here every case starts with a compass error drawn from a normal distribution of the given standard deviation (\"unknown\": uniform), in training and in recognition alike, and the grid is built as if the compass were right; the relative rotation of two grids then has sqrt(2) times that deviation. Leave-one-out top-1 with the registration as it is, and with a rotation search (the query rotated by nearest-neighbour resampling at each angle, every angle registered in full).\n\n| world | heading error (sd, deg) | rotation search | leave-one-out top-1 | score time | time against exact compass |\n| --- | --- | --- | --- | --- | --- |\n");
+    for (world, heading, _, rot, acc, secs, _) in &rows {
+        let base = rows.iter().find(|x| x.0 == *world && x.1 == "0").and_then(|x| x.5);
+        writeln!(
+            s,
+            "| {world} | {heading} | {} | {} | {} | {} |",
+            rot.map_or("none".into(), |r| format!("+-{:.0} deg, step {:.1}", r.max_deg, r.step_deg)),
+            pct(*acc),
+            secs.map_or("-".into(), |t| format!("{t:.1} s")),
+            match (secs, base) {
+                (Some(t), Some(b)) if b > 0.0 => format!("{:.1}x", t / b),
+                _ => "-".into(),
+            }
+        )
+        .ok();
+    }
+    s.push('\n');
+    out.sections.push(s);
+    out.json.insert("compass".into(), json!({"rows": js}));
+    Ok(())
+}

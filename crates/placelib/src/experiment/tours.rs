@@ -1,0 +1,594 @@
+//! Tours through a building's doorway graph and recognition along them, replayed from a score matrix.
+//!
+//! A tour is a random walk over the doorway graph: it starts in a room that has a door, and at each
+//! step the robot either stays (probability `stay`, sensing again) or goes through one of the room's
+//! doors, each alike. At every step it senses one case: a test grid of the room it is in, drawn at
+//! random among the room's test grids. Between steps it measures its displacement by odometry, the
+//! true displacement between the two cases' start positions turned by a heading drift and blurred by
+//! noise that grows with the distance ([`OdometryModel`] is both the truth's noise and the filter's
+//! model). The library holds the stored grids; the calibration is fitted on leave-one-out matches
+//! among them only. Methods compared side by side on the same tours: sensing alone (the library's
+//! stated probabilities, and the calibrated likelihood), the paper's Markov scheme (`P(C|B)` counted
+//! on training tours), the HMM filter and its smoothing, and the odometry-aided filter and its smoothing.
+
+use super::{mean_se, run_rng, ScoreMatrix};
+use crate::decision::{Match, Rule, Tally};
+use crate::error::Result;
+use crate::filter::{
+    paper_markov_step, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
+};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+/// The tour protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TourConfig {
+    /// Tours replayed.
+    pub tours: usize,
+    /// Steps (cases sensed) per tour.
+    pub length: usize,
+    /// Probability that the robot stays in its room and senses again instead of leaving.
+    pub stay: f64,
+    /// The filters' stay probability (at least a little even when tours never stay).
+    pub filter_stay: f64,
+    /// The filters' probability of a jump to any place.
+    pub leak: f64,
+    /// Training tours from which the paper's scheme counts `P(C|B)`.
+    pub training_tours: usize,
+    /// Odometry drift of the simulated robot, and the odometry-aided filter's model of it.
+    pub odometry: OdometryModel,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for TourConfig {
+    fn default() -> Self {
+        Self {
+            tours: 200,
+            length: 10,
+            stay: 0.0,
+            filter_stay: 0.05,
+            leak: 0.01,
+            training_tours: 50,
+            odometry: OdometryModel::default(),
+            seed: 1,
+        }
+    }
+}
+
+/// A recognition method along a tour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Sensing alone, best match, the library's stated probabilities.
+    Sensing,
+    /// Sensing alone through the calibrated likelihood.
+    SensingCalibrated,
+    /// The paper's Markov scheme (probabilistic previous place).
+    PaperMarkov,
+    /// The HMM forward filter.
+    Hmm,
+    /// Forward-backward smoothing of the finished tour.
+    HmmSmoothed,
+    /// The odometry-aided forward filter.
+    Odometry,
+    /// Forward-backward smoothing with odometry.
+    OdometrySmoothed,
+}
+
+impl Method {
+    /// Every method, in the order tables list them.
+    pub const ALL: [Method; 7] = [
+        Method::Sensing,
+        Method::SensingCalibrated,
+        Method::PaperMarkov,
+        Method::Hmm,
+        Method::HmmSmoothed,
+        Method::Odometry,
+        Method::OdometrySmoothed,
+    ];
+
+    /// A name for tables and legends.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Sensing => "sensing only",
+            Method::SensingCalibrated => "sensing only, calibrated",
+            Method::PaperMarkov => "paper's Markov scheme",
+            Method::Hmm => "HMM filter",
+            Method::HmmSmoothed => "HMM smoothed",
+            Method::Odometry => "odometry-aided filter",
+            Method::OdometrySmoothed => "odometry-aided smoothed",
+        }
+    }
+
+    /// Whether the method needs ground-truth start poses (odometry).
+    pub fn needs_poses(self) -> bool {
+        matches!(self, Method::Odometry | Method::OdometrySmoothed)
+    }
+}
+
+/// Accuracy at one step of the tours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepAccuracy {
+    /// Step, from 1.
+    pub step: usize,
+    /// Fraction of tours right at this step.
+    pub accuracy: f64,
+    /// Standard error over tours.
+    pub se: f64,
+}
+
+/// One bin of a reliability diagram.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReliabilityBin {
+    /// Lower edge of the stated probability.
+    pub low: f64,
+    /// Upper edge.
+    pub high: f64,
+    /// Predictions in the bin.
+    pub count: usize,
+    /// Mean stated probability of the predicted place.
+    pub confidence: f64,
+    /// Fraction of them right.
+    pub accuracy: f64,
+}
+
+/// Expected calibration error over `bins` equal-width bins of the stated probability of the
+/// predicted place: `sum_b n_b / n |accuracy_b - confidence_b|`, and the bins.
+pub fn calibration_error(predictions: &[(f64, bool)], bins: usize) -> (f64, Vec<ReliabilityBin>) {
+    let bins = bins.max(1);
+    let mut sum_conf = vec![0.0; bins];
+    let mut right = vec![0usize; bins];
+    let mut count = vec![0usize; bins];
+    for &(p, ok) in predictions {
+        let b = ((p.clamp(0.0, 1.0) * bins as f64) as usize).min(bins - 1);
+        sum_conf[b] += p;
+        count[b] += 1;
+        right[b] += usize::from(ok);
+    }
+    let n = predictions.len().max(1) as f64;
+    let mut ece = 0.0;
+    let out = (0..bins)
+        .map(|b| {
+            let c = count[b].max(1) as f64;
+            let (confidence, accuracy) = (sum_conf[b] / c, right[b] as f64 / c);
+            ece += count[b] as f64 / n * (accuracy - confidence).abs();
+            ReliabilityBin {
+                low: b as f64 / bins as f64,
+                high: (b + 1) as f64 / bins as f64,
+                count: count[b],
+                confidence,
+                accuracy,
+            }
+        })
+        .collect();
+    (ece, out)
+}
+
+/// One method's results over the tours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MethodResult {
+    /// The method.
+    pub method: Method,
+    /// Accuracy at each step.
+    pub per_step: Vec<StepAccuracy>,
+    /// Accuracy over every step of every tour.
+    pub accuracy: f64,
+    /// Expected calibration error of the stated probabilities (10 bins).
+    pub ece: f64,
+    /// The reliability diagram's bins.
+    pub reliability: Vec<ReliabilityBin>,
+}
+
+/// The results of a tour study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TourResult {
+    /// Every method (those needing poses only when the matrix has them).
+    pub methods: Vec<MethodResult>,
+    /// Tours replayed.
+    pub tours: usize,
+    /// Connected parts of the doorway graph, each sorted, largest first.
+    pub components: Vec<Vec<usize>>,
+    /// Places without a door: no tour starts or passes there.
+    pub isolated: Vec<usize>,
+    /// The calibration fitted on the stored grids.
+    pub calibration: Calibration,
+}
+
+impl TourResult {
+    /// The result of `method`, if it ran.
+    pub fn method(&self, method: Method) -> Option<&MethodResult> {
+        self.methods.iter().find(|m| m.method == method)
+    }
+}
+
+/// The doorway graph's neighbour lists.
+pub fn neighbour_lists(places: usize, adjacency: &[(usize, usize)]) -> Vec<Vec<usize>> {
+    let mut n = vec![Vec::new(); places];
+    for &(a, b) in adjacency {
+        if a < places && b < places && a != b {
+            n[a].push(b);
+            n[b].push(a);
+        }
+    }
+    n.iter_mut().for_each(|v| {
+        v.sort_unstable();
+        v.dedup();
+    });
+    n
+}
+
+/// The connected parts of the doorway graph, each sorted, largest first (ties: lowest place first).
+pub fn components(places: usize, adjacency: &[(usize, usize)]) -> Vec<Vec<usize>> {
+    let n = neighbour_lists(places, adjacency);
+    let mut seen = vec![false; places];
+    let mut out = Vec::new();
+    for s in 0..places {
+        if seen[s] {
+            continue;
+        }
+        seen[s] = true;
+        let mut comp = vec![s];
+        let mut i = 0;
+        while i < comp.len() {
+            for &x in &n[comp[i]] {
+                if !seen[x] {
+                    seen[x] = true;
+                    comp.push(x);
+                }
+            }
+            i += 1;
+        }
+        comp.sort_unstable();
+        out.push(comp);
+    }
+    out.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    out
+}
+
+/// A random tour of `length` steps over the doorway graph `neighbours`: it starts in a place with a
+/// door, stays with probability `stay`, else walks through a door chosen uniformly. `None` when no
+/// place has a door.
+pub fn random_tour<R: Rng>(
+    neighbours: &[Vec<usize>],
+    length: usize,
+    stay: f64,
+    rng: &mut R,
+) -> Option<Vec<usize>> {
+    let starts: Vec<usize> = (0..neighbours.len()).filter(|&p| !neighbours[p].is_empty()).collect();
+    if starts.is_empty() || length == 0 {
+        return None;
+    }
+    let mut tour = vec![starts[rng.random_range(0..starts.len())]];
+    while tour.len() < length {
+        let here = tour[tour.len() - 1];
+        let n = &neighbours[here];
+        let next = if rng.random::<f64>() < stay { here } else { n[rng.random_range(0..n.len())] };
+        tour.push(next);
+    }
+    Some(tour)
+}
+
+/// The random stream of the tour study.
+pub const TOUR_STREAM: u64 = 0x544F_5552;
+
+/// How many of a place's grids give candidate positions to the odometry-aided filter.
+pub const POSITION_CANDIDATES: usize = 3;
+
+/// Per-place scores of query `q` against the grids `stored` under `rule` (best match: each place's
+/// best score; averaging: the mean), each place's best grids (up to [`POSITION_CANDIDATES`], best
+/// first), and the rule's stated probabilities.
+fn place_scores(
+    m: &ScoreMatrix,
+    q: usize,
+    stored: &[usize],
+    rule: Rule,
+) -> (Vec<f64>, Vec<Vec<usize>>, Vec<f64>) {
+    let k = m.places.len();
+    let mut t = Tally::new(k, Rule::BestMatch);
+    let mut stated = Tally::new(k, rule);
+    let mut sum = vec![0.0; k];
+    let mut count = vec![0usize; k];
+    let mut by_place: Vec<Vec<usize>> = vec![Vec::new(); k];
+    for &j in stored {
+        let mt = Match { place: m.labels[j], score: m.score(q, j), overlap: m.overlaps[q * m.n + j] };
+        t.add(mt);
+        stated.add(mt);
+        by_place[mt.place].push(j);
+        if mt.score.is_finite() {
+            sum[mt.place] += mt.score;
+            count[mt.place] += 1;
+        }
+    }
+    for v in by_place.iter_mut() {
+        // Best first; equal scores keep storage order (a stable sort).
+        v.sort_by(|&a, &b| m.score(q, b).total_cmp(&m.score(q, a)));
+        v.truncate(POSITION_CANDIDATES);
+    }
+    let scores: Vec<f64> = match rule {
+        Rule::BestMatch => {
+            t.best().iter().map(|b| b.map_or(f64::NEG_INFINITY, |b| b.matched.score)).collect()
+        }
+        Rule::Averaging => {
+            (0..k).map(|p| if count[p] > 0 { sum[p] / count[p] as f64 } else { f64::NEG_INFINITY }).collect()
+        }
+    };
+    (scores, by_place, stated.probabilities())
+}
+
+/// The calibration fitted on leave-one-out matches among `stored` (each stored grid against the
+/// others).
+pub fn calibrate(m: &ScoreMatrix, stored: &[usize], rule: Rule) -> Result<Calibration> {
+    let held: Vec<HeldOut> = stored
+        .iter()
+        .map(|&q| {
+            let others: Vec<usize> = stored.iter().copied().filter(|&j| j != q).collect();
+            HeldOut { truth: m.labels[q], scores: place_scores(m, q, &others, rule).0 }
+        })
+        .collect();
+    Calibration::fit(m.places.len(), &held)
+}
+
+/// What each step of a tour gives every method: the observation, and the library's stated
+/// probabilities.
+#[derive(Debug, Clone)]
+pub struct StepInput {
+    /// The calibrated observation (with positions and odometry when the matrix has poses).
+    pub observation: Observation,
+    /// The library's stated probabilities (sensing alone).
+    pub stated: Vec<f64>,
+}
+
+/// The observation of query `q` against `stored`: calibrated likelihood, each place's registered
+/// position in the world (from the matrix's poses), and the given odometry position.
+pub fn observe(
+    m: &ScoreMatrix,
+    q: usize,
+    stored: &[usize],
+    rule: Rule,
+    cal: &Calibration,
+    odometry_m: Option<[f64; 2]>,
+) -> StepInput {
+    let (scores, best, stated) = place_scores(m, q, stored, rule);
+    let position_by_place = m.start_in_world.as_ref().map(|poses| {
+        best.iter()
+            .map(|grids| {
+                grids
+                    .iter()
+                    .map(|&j| {
+                        let o = m.offsets_m[q * m.n + j];
+                        let p = poses[j].transform_point(sensorlog::Vec2::new(o[0], o[1]));
+                        [p.x, p.y]
+                    })
+                    .collect()
+            })
+            .collect()
+    });
+    StepInput {
+        observation: Observation { likelihood: cal.likelihood(&scores), position_by_place, odometry_m },
+        stated,
+    }
+}
+
+fn argmax(v: &[f64]) -> usize {
+    let mut b = 0;
+    for i in 1..v.len() {
+        if v[i] > v[b] {
+            b = i;
+        }
+    }
+    b
+}
+
+/// The paper's `P(C|B)` counted on random tours (a place never left: uniform).
+pub fn counted_transitions<R: Rng>(
+    neighbours: &[Vec<usize>],
+    tours: usize,
+    length: usize,
+    stay: f64,
+    rng: &mut R,
+) -> Vec<Vec<f64>> {
+    let k = neighbours.len();
+    let mut counts = vec![vec![0.0; k]; k];
+    for _ in 0..tours {
+        if let Some(t) = random_tour(neighbours, length, stay, rng) {
+            for w in t.windows(2) {
+                counts[w[0]][w[1]] += 1.0;
+            }
+        }
+    }
+    counts
+        .iter()
+        .map(|r| {
+            let s: f64 = r.iter().sum();
+            r.iter().map(|v| if s > 0.0 { v / s } else { 1.0 / k as f64 }).collect()
+        })
+        .collect()
+}
+
+/// Every method's posterior at each step of one tour, in [`Method::ALL`] order (methods needing poses
+/// are `None` without them).
+pub fn run_methods(
+    steps: &[StepInput],
+    transitions: &Transitions,
+    paper_trans: &[Vec<f64>],
+    odometry: &OdometryModel,
+) -> Vec<Option<Vec<Vec<f64>>>> {
+    let k = transitions.places();
+    let obs: Vec<Observation> = steps.iter().map(|s| s.observation.clone()).collect();
+    let sensor_only: Vec<Observation> = obs.iter().map(|o| Observation::new(o.likelihood.clone())).collect();
+    let has_poses = obs.iter().all(|o| o.position_by_place.is_some() && o.odometry_m.is_some());
+    let forward = |obs: &[Observation], odo: Option<OdometryModel>| -> Vec<Vec<f64>> {
+        let mut f = PlaceFilter::new(transitions.clone(), odo);
+        obs.iter().map(|o| f.update(o).to_vec()).collect()
+    };
+    // As in Table 2's protocol: the first step has no previous place (sensing decides), and the
+    // prior of the second is the update of the first from a uniform prior.
+    let mut prior = vec![1.0 / k as f64; k];
+    let paper: Vec<Vec<f64>> = steps
+        .iter()
+        .enumerate()
+        .map(|(t, s)| {
+            let r = paper_markov_step(&s.stated, &prior, paper_trans);
+            prior = r.clone();
+            if t == 0 {
+                s.stated.clone()
+            } else {
+                r
+            }
+        })
+        .collect();
+    Method::ALL
+        .iter()
+        .map(|m| match m {
+            Method::Sensing => Some(steps.iter().map(|s| s.stated.clone()).collect()),
+            Method::SensingCalibrated => Some(obs.iter().map(|o| o.likelihood.clone()).collect()),
+            Method::PaperMarkov => Some(paper.clone()),
+            Method::Hmm => Some(forward(&sensor_only, None)),
+            Method::HmmSmoothed => Some(smooth(transitions, None, &sensor_only)),
+            Method::Odometry => has_poses.then(|| forward(&obs, Some(*odometry))),
+            Method::OdometrySmoothed => has_poses.then(|| smooth(transitions, Some(odometry), &obs)),
+        })
+        .collect()
+}
+
+/// Replays `cfg.tours` tours over the doorway graph `adjacency` of the matrix's places: the library
+/// holds `stored`, each step senses one of the room's `tests` (drawn at random).
+pub fn tour_experiment(
+    m: &ScoreMatrix,
+    stored: &[usize],
+    tests: &[usize],
+    adjacency: &[(usize, usize)],
+    cfg: &TourConfig,
+) -> Result<TourResult> {
+    let k = m.places.len();
+    cfg.odometry.validate()?;
+    let neighbours = neighbour_lists(k, adjacency);
+    let transitions = Transitions::new(k, adjacency, cfg.filter_stay, cfg.leak)?;
+    let cal = calibrate(m, stored, Rule::BestMatch)?;
+    let tests_of: Vec<Vec<usize>> =
+        (0..k).map(|p| tests.iter().copied().filter(|&q| m.labels[q] == p).collect()).collect();
+    // Tours only walk through rooms with test grids.
+    let usable: Vec<Vec<usize>> = neighbours
+        .iter()
+        .enumerate()
+        .map(|(p, n)| {
+            if tests_of[p].is_empty() {
+                Vec::new()
+            } else {
+                n.iter().copied().filter(|&x| !tests_of[x].is_empty()).collect()
+            }
+        })
+        .collect();
+    let mut rng = run_rng(cfg.seed, TOUR_STREAM, 0);
+    let paper_trans = counted_transitions(&usable, cfg.training_tours, cfg.length, cfg.stay, &mut rng);
+    let drift = |sigma: f64| Normal::new(0.0, sigma.max(0.0)).ok();
+    let mut correct: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); cfg.length]; Method::ALL.len()];
+    let mut stated: Vec<Vec<(f64, bool)>> = vec![Vec::new(); Method::ALL.len()];
+    let mut ran = vec![false; Method::ALL.len()];
+    let mut tours = 0;
+    for run in 0..cfg.tours {
+        let mut rng = run_rng(cfg.seed, TOUR_STREAM, run as u64 + 1);
+        let Some(tour) = random_tour(&usable, cfg.length, cfg.stay, &mut rng) else {
+            break;
+        };
+        tours += 1;
+        let mut odo: Option<[f64; 2]> = None;
+        let mut prev_truth: Option<[f64; 2]> = None;
+        let steps: Vec<StepInput> = tour
+            .iter()
+            .map(|&room| {
+                let q = tests_of[room][rng.random_range(0..tests_of[room].len())];
+                let truth = m.start_in_world.as_ref().map(|p| [p[q].x_m, p[q].y_m]);
+                odo = match (truth, prev_truth, odo) {
+                    (Some(t), Some(pt), Some(o)) => {
+                        let d = [t[0] - pt[0], t[1] - pt[1]];
+                        let dist = d[0].hypot(d[1]);
+                        let turn = drift(cfg.odometry.sigma_heading_rad).map_or(0.0, |n| n.sample(&mut rng));
+                        let s = cfg.odometry.sigma_fixed_m + cfg.odometry.sigma_per_m * dist;
+                        let noise = drift(s).map_or([0.0, 0.0], |n| [n.sample(&mut rng), n.sample(&mut rng)]);
+                        let (c, sn) = (turn.cos(), turn.sin());
+                        Some([o[0] + c * d[0] - sn * d[1] + noise[0], o[1] + sn * d[0] + c * d[1] + noise[1]])
+                    }
+                    // The odometry frame starts wherever the robot is at the first step.
+                    (Some(_), None, _) => Some([0.0, 0.0]),
+                    _ => None,
+                };
+                prev_truth = truth;
+                observe(m, q, stored, Rule::BestMatch, &cal, odo)
+            })
+            .collect();
+        for (mi, post) in
+            run_methods(&steps, &transitions, &paper_trans, &cfg.odometry).into_iter().enumerate()
+        {
+            let Some(post) = post else { continue };
+            ran[mi] = true;
+            for (t, p) in post.iter().enumerate() {
+                let guess = argmax(p);
+                let ok = guess == tour[t];
+                correct[mi][t].push(f64::from(u8::from(ok)));
+                stated[mi].push((p[guess], ok));
+            }
+        }
+    }
+    let methods = Method::ALL
+        .iter()
+        .enumerate()
+        .filter(|(mi, _)| ran[*mi])
+        .map(|(mi, &method)| {
+            let per_step = correct[mi]
+                .iter()
+                .enumerate()
+                .map(|(t, v)| {
+                    let (accuracy, se, _) = mean_se(v);
+                    StepAccuracy { step: t + 1, accuracy, se }
+                })
+                .collect();
+            let all: Vec<f64> = correct[mi].iter().flatten().copied().collect();
+            let (ece, reliability) = calibration_error(&stated[mi], 10);
+            MethodResult { method, per_step, accuracy: mean_se(&all).0, ece, reliability }
+        })
+        .collect();
+    let comps = components(k, adjacency);
+    let isolated = (0..k).filter(|&p| neighbours[p].is_empty()).collect();
+    Ok(TourResult { methods, tours, components: comps, isolated, calibration: cal })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tours_only_walk_through_doorways() {
+        // 0 - 1 - 2 - 3 and 4 - 5, with 6 alone.
+        let adj = [(0, 1), (1, 2), (2, 3), (4, 5)];
+        let n = neighbour_lists(7, &adj);
+        let mut rng = run_rng(3, 1, 2);
+        let mut visited = [false; 7];
+        for _ in 0..500 {
+            let t = random_tour(&n, 12, 0.2, &mut rng).unwrap_or_default();
+            assert_eq!(t.len(), 12);
+            for w in t.windows(2) {
+                assert!(w[0] == w[1] || adj.contains(&(w[0].min(w[1]), w[0].max(w[1]))), "{w:?} is no door");
+            }
+            t.iter().for_each(|&p| visited[p] = true);
+        }
+        assert!(!visited[6], "a room without a door was visited");
+        assert!(visited[..6].iter().all(|&v| v));
+        assert_eq!(components(7, &adj), vec![vec![0, 1, 2, 3], vec![4, 5], vec![6]]);
+        assert!(random_tour(&neighbour_lists(2, &[]), 5, 0.0, &mut rng).is_none());
+    }
+
+    #[test]
+    fn calibration_error_of_known_predictions() {
+        // Bin 0.8-0.9: stated 0.85 twice, one right: |0.5 - 0.85| weighted 2/4; bin 0.3-0.4: 0.35
+        // twice, both wrong: |0 - 0.35| weighted 2/4.
+        let (ece, bins) = calibration_error(&[(0.85, true), (0.85, false), (0.35, false), (0.35, false)], 10);
+        assert!((ece - (0.5 * 0.35 + 0.5 * 0.35)).abs() < 1e-12, "{ece}");
+        assert_eq!(bins[8].count, 2);
+        assert_eq!(bins[3].count, 2);
+        let (perfect, _) = calibration_error(&[(1.0, true), (1.0, true)], 10);
+        assert_eq!(perfect, 0.0);
+    }
+}

@@ -1,0 +1,667 @@
+//! Recognition along a route: Bayes filters over the places of a building.
+//!
+//! A robot that senses one case in each room it enters can use where it has been. The state is the
+//! place; the transitions come from the doorway graph (stay in the room with probability `stay`, else
+//! go through one of its doors, each alike; a small `leak` to every place keeps a wrong graph from
+//! ruling the truth out for ever); the observation is the query's registration against the library.
+//!
+//! - **Calibrated observation model** ([`Calibration`]): raw best scores grow with the size of the
+//!   grids, so a softmax of raw scores is sharp for big rooms and flat for small ones. Each place's
+//!   support is taken relative to the query's best place, and one inverse temperature `beta` is fitted
+//!   by maximum likelihood on leave-one-out matches inside the library:
+//!   `P(place = p | scores) = exp(beta x_p) / sum_q exp(beta x_q)`, `x_p = support_p / max_q support_q`. Used as
+//!   an HMM's emission (a hybrid model: with a uniform training prior the likelihood is proportional to
+//!   this posterior).
+//! - **HMM forward filter** ([`PlaceFilter`]) and **forward-backward smoothing** ([`smooth`]) for labelling
+//!   a finished tour.
+//! - **Odometry-aided filter**: the same filter with a pairwise factor. When the query is in place `p`,
+//!   its registration against `p`'s best grid says where the robot stands in the library's frame (each
+//!   stored grid keeps its pose); the displacement between two such positions must agree with the
+//!   robot's odometry between the two cases, within the odometry's drift ([`OdometryModel`]). Two
+//!   identical offices on either side of a corridor are told apart by which way the robot went.
+//! - The paper's Markov scheme ([`paper_markov_step`]) for comparison (its section 4).
+//!
+//! Frames: the library frame is the frame the stored grids' poses are given in (the world for simulated
+//! grids, a log's fixed frame for real ones), compass-aligned, as grids are; odometry is the robot's
+//! position in its own `odom` frame, also compass-aligned, so displacements compare directly.
+//!
+//! ```
+//! use placelib::filter::{Observation, PlaceFilter, Transitions};
+//!
+//! // A corridor (0) with two doors, to rooms 1 and 2.
+//! let t = Transitions::new(3, &[(0, 1), (0, 2)], 0.0, 0.0).unwrap();
+//! let mut f = PlaceFilter::new(t, None);
+//! // The sensor sees a corridor, then cannot tell the rooms apart.
+//! f.update(&Observation::new(vec![0.8, 0.1, 0.1]));
+//! let b = f.update(&Observation::new(vec![0.1, 0.45, 0.45])).to_vec();
+//! assert!(b[0] < 0.01 && (b[1] - b[2]).abs() < 1e-12);
+//! ```
+
+use crate::error::{invalid, Result};
+
+/// Transition probabilities from a doorway graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transitions {
+    places: usize,
+    neighbours: Vec<Vec<usize>>,
+    stay: f64,
+    leak: f64,
+}
+
+impl Transitions {
+    /// `places` places joined by `doors` (pairs of place indices); the robot stays with probability
+    /// `stay`, else leaves through one of its doors (each alike; a place without doors keeps it); `leak`
+    /// is the probability of a jump to any place (spread evenly over all of them), for a robot that is
+    /// carried or a graph that misses a door.
+    pub fn new(places: usize, doors: &[(usize, usize)], stay: f64, leak: f64) -> Result<Self> {
+        if places == 0 {
+            return Err(invalid("places", 0, "a filter needs at least one place"));
+        }
+        for (name, v) in [("stay probability", stay), ("leak probability", leak)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(invalid(name, v, "must be 0 to 1"));
+            }
+        }
+        let mut neighbours = vec![Vec::new(); places];
+        for &(a, b) in doors {
+            if a >= places || b >= places {
+                return Err(invalid("door", format!("{a}-{b}"), format!("places are 0 to {}", places - 1)));
+            }
+            if a != b {
+                neighbours[a].push(b);
+                neighbours[b].push(a);
+            }
+        }
+        for n in &mut neighbours {
+            n.sort_unstable();
+            n.dedup();
+        }
+        Ok(Self { places, neighbours, stay, leak })
+    }
+
+    /// Number of places.
+    pub fn places(&self) -> usize {
+        self.places
+    }
+
+    /// The places one door away from `place`.
+    pub fn neighbours(&self, place: usize) -> &[usize] {
+        &self.neighbours[place]
+    }
+
+    /// `P(next = to | now = from)`.
+    pub fn probability(&self, from: usize, to: usize) -> f64 {
+        let n = &self.neighbours[from];
+        let graph = if n.is_empty() {
+            f64::from(u8::from(from == to))
+        } else if from == to {
+            self.stay
+        } else if n.binary_search(&to).is_ok() {
+            (1.0 - self.stay) / n.len() as f64
+        } else {
+            0.0
+        };
+        (1.0 - self.leak) * graph + self.leak / self.places as f64
+    }
+
+    /// The matrix `[from][to]`.
+    pub fn matrix(&self) -> Vec<Vec<f64>> {
+        (0..self.places).map(|i| (0..self.places).map(|j| self.probability(i, j)).collect()).collect()
+    }
+}
+
+/// How far the robot's odometry between two cases may be from the truth, and how far a registration's
+/// position from where the robot stood.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OdometryModel {
+    /// Standard deviation of each axis of a displacement, metres, at any distance.
+    pub sigma_fixed_m: f64,
+    /// Growth of that standard deviation per metre travelled (drift), metres per metre.
+    pub sigma_per_m: f64,
+    /// Standard deviation of the heading drift over one displacement, radians (it turns the
+    /// displacement; contributes `distance * sigma` sideways).
+    pub sigma_heading_rad: f64,
+    /// Standard deviation of a registration's position in each axis, metres.
+    pub sigma_localisation_m: f64,
+    /// Weight of a displacement that agrees with nothing (a wrong registration inside the right
+    /// place), relative to a perfect agreement (1).
+    pub outlier: f64,
+}
+
+impl Default for OdometryModel {
+    /// Wheel odometry over a few rooms: 5 cm plus 5% of the distance, 2 degrees of heading drift;
+    /// registrations good to 0.3 m; one displacement in a hundred agrees with nothing.
+    fn default() -> Self {
+        Self {
+            sigma_fixed_m: 0.05,
+            sigma_per_m: 0.05,
+            sigma_heading_rad: 2f64.to_radians(),
+            sigma_localisation_m: 0.3,
+            outlier: 0.01,
+        }
+    }
+}
+
+impl OdometryModel {
+    /// Checks every parameter.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("odometry sigma", self.sigma_fixed_m),
+            ("odometry sigma per metre", self.sigma_per_m),
+            ("odometry heading sigma", self.sigma_heading_rad),
+            ("localisation sigma", self.sigma_localisation_m),
+        ] {
+            if !v.is_finite() || !(0.0..=100.0).contains(&v) {
+                return Err(invalid(name, v, "must be 0 to 100"));
+            }
+        }
+        if self.sigma_fixed_m + self.sigma_localisation_m <= 0.0 {
+            return Err(invalid("odometry sigma", 0, "the fixed and localisation sigmas cannot both be 0"));
+        }
+        if !(0.0..=1.0).contains(&self.outlier) {
+            return Err(invalid("outlier weight", self.outlier, "must be 0 to 1"));
+        }
+        Ok(())
+    }
+
+    /// Standard deviation of each axis of the measured displacement `d` (metres) against the
+    /// displacement between two registrations.
+    pub fn sigma_m(&self, distance_m: f64) -> f64 {
+        let odo = self.sigma_fixed_m + self.sigma_per_m * distance_m;
+        let turn = distance_m * self.sigma_heading_rad;
+        (odo * odo + turn * turn + 2.0 * self.sigma_localisation_m.powi(2)).sqrt()
+    }
+
+    /// The agreement of an odometry displacement with the displacement between two registered
+    /// positions: `exp(-r^2 / 2 sigma^2) + outlier`, with `r` the difference, metres.
+    pub fn agreement(&self, odometry_m: [f64; 2], registered_m: [f64; 2]) -> f64 {
+        let s = self.sigma_m(odometry_m[0].hypot(odometry_m[1]));
+        let r2 = (odometry_m[0] - registered_m[0]).powi(2) + (odometry_m[1] - registered_m[1]).powi(2);
+        (-r2 / (2.0 * s * s)).exp() + self.outlier
+    }
+}
+
+/// What the robot learned at one step of a route.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// `P(scores | place)` up to a constant, one value per place (a [`Calibration::likelihood`]).
+    pub likelihood: Vec<f64>,
+    /// Where the robot stood in the library's frame if it was in each place, metres: one candidate
+    /// per well-matching grid of the place (its registration, best first); empty where the place gave
+    /// no position. A displacement agrees with a pair of places by its best pair of candidates.
+    pub position_by_place: Option<Vec<Vec<[f64; 2]>>>,
+    /// The robot's position in its odometry frame at this step, metres.
+    pub odometry_m: Option<[f64; 2]>,
+}
+
+impl Observation {
+    /// An observation from the sensor alone.
+    pub fn new(likelihood: Vec<f64>) -> Self {
+        Self { likelihood, position_by_place: None, odometry_m: None }
+    }
+}
+
+/// Normalises `v` to sum 1 (uniform when it sums to 0 or is not finite).
+fn normalise(v: &mut [f64]) {
+    let s: f64 = v.iter().sum();
+    if s > 0.0 && s.is_finite() {
+        v.iter_mut().for_each(|x| *x /= s);
+    } else {
+        let u = 1.0 / v.len().max(1) as f64;
+        v.iter_mut().for_each(|x| *x = u);
+    }
+}
+
+fn checked_likelihood(obs: &Observation, places: usize) -> Vec<f64> {
+    let mut l: Vec<f64> =
+        obs.likelihood.iter().map(|&x| if x.is_finite() && x > 0.0 { x } else { 0.0 }).collect();
+    l.resize(places, 0.0);
+    l
+}
+
+/// Where the robot is believed to be under one place hypothesis: a position in the library's frame
+/// and the distance travelled by odometry alone since a registration last fixed it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Fix {
+    position_m: [f64; 2],
+    dead_reckoned_m: f64,
+}
+
+/// The forward filter, fed one step at a time: a robot embeds one of these.
+///
+/// With an odometry model, each place hypothesis carries where the robot is under it. A step's
+/// pairwise factor from place `i` to place `j` is `T(i, j)` times how well `j`'s registered positions
+/// agree with `i`'s position moved by the odometry (the spread growing with the distance dead-reckoned
+/// since `i`'s position was last fixed). Then `j` keeps its registered position where it agrees, or
+/// the dead-reckoned one where it does not (a corridor whose registration slid along its length
+/// does not lose the robot). Without positions or odometry the factor is `T(i, j)`: a plain HMM.
+#[derive(Debug, Clone)]
+pub struct PlaceFilter {
+    transitions: Transitions,
+    odometry: Option<OdometryModel>,
+    belief: Vec<f64>,
+    fixes: Vec<Option<Fix>>,
+    last_odometry_m: Option<[f64; 2]>,
+    started: bool,
+}
+
+impl PlaceFilter {
+    /// A filter that starts knowing nothing (every place alike). With `odometry`, observations that
+    /// carry positions and odometry are weighed by their agreement.
+    pub fn new(transitions: Transitions, odometry: Option<OdometryModel>) -> Self {
+        let k = transitions.places();
+        Self {
+            transitions,
+            odometry,
+            belief: vec![1.0 / k as f64; k],
+            fixes: vec![None; k],
+            last_odometry_m: None,
+            started: false,
+        }
+    }
+
+    /// Folds in one step and returns the posterior over places.
+    pub fn update(&mut self, obs: &Observation) -> &[f64] {
+        self.step(obs);
+        &self.belief
+    }
+
+    /// The pairwise factor of this step, `psi[i][j]`, and each place's new fix.
+    fn factor(&self, obs: &Observation) -> (Vec<Vec<f64>>, Vec<Option<Fix>>) {
+        let k = self.transitions.places();
+        let mut psi = self.transitions.matrix();
+        let candidates = |j: usize| -> &[[f64; 2]] {
+            obs.position_by_place.as_ref().and_then(|p| p.get(j)).map_or(&[][..], Vec::as_slice)
+        };
+        let registered =
+            |j: usize| candidates(j).first().map(|&p| Fix { position_m: p, dead_reckoned_m: 0.0 });
+        let (Some(model), Some(o1)) = (self.odometry.as_ref(), obs.odometry_m) else {
+            return (psi, (0..k).map(registered).collect());
+        };
+        let Some(o0) = self.last_odometry_m.filter(|_| self.started) else {
+            return (psi, (0..k).map(registered).collect());
+        };
+        let d = [o1[0] - o0[0], o1[1] - o0[1]];
+        let dist = d[0].hypot(d[1]);
+        let floor = model.outlier.max(f64::MIN_POSITIVE);
+        let mut fixes = vec![None; k];
+        for (j, fix) in fixes.iter_mut().enumerate() {
+            // The predecessor that carries most weight into j, and how j's fix follows from it.
+            let mut best: Option<(f64, Fix)> = None;
+            for i in 0..k {
+                let Some(f) = self.fixes[i] else {
+                    psi[i][j] *= floor;
+                    continue;
+                };
+                let predicted = [f.position_m[0] + d[0], f.position_m[1] + d[1]];
+                let travelled = f.dead_reckoned_m + dist;
+                let sigma = model.sigma_m(travelled);
+                let mut agree = floor;
+                let mut next = Fix { position_m: predicted, dead_reckoned_m: travelled };
+                for c in candidates(j) {
+                    let r2 = (c[0] - predicted[0]).powi(2) + (c[1] - predicted[1]).powi(2);
+                    let kernel = (-r2 / (2.0 * sigma * sigma)).exp();
+                    if kernel + model.outlier > agree {
+                        agree = kernel + model.outlier;
+                        // A registration within three standard deviations fixes the position.
+                        if r2 <= 9.0 * sigma * sigma {
+                            next = Fix { position_m: *c, dead_reckoned_m: 0.0 };
+                        }
+                    }
+                }
+                psi[i][j] *= agree;
+                let w = self.belief[i] * psi[i][j];
+                if best.is_none_or(|(bw, _)| w > bw) {
+                    best = Some((w, next));
+                }
+            }
+            *fix = best.map(|b| b.1).or_else(|| registered(j));
+        }
+        (psi, fixes)
+    }
+
+    /// Folds in one step; returns the pairwise factor used (`None` at the first step).
+    fn step(&mut self, obs: &Observation) -> Option<Vec<Vec<f64>>> {
+        let k = self.transitions.places();
+        let l = checked_likelihood(obs, k);
+        let (psi, fixes) = self.factor(obs);
+        let mut next: Vec<f64> = if self.started {
+            (0..k).map(|j| l[j] * (0..k).map(|i| self.belief[i] * psi[i][j]).sum::<f64>()).collect()
+        } else {
+            l.clone()
+        };
+        if next.iter().sum::<f64>() <= 0.0 {
+            // Nothing this step agrees with the past: start again from the sensor.
+            next = l;
+        }
+        normalise(&mut next);
+        let used = self.started.then_some(psi);
+        self.belief = next;
+        self.fixes = fixes;
+        self.last_odometry_m = obs.odometry_m;
+        self.started = true;
+        used
+    }
+
+    /// The current posterior over places.
+    pub fn belief(&self) -> &[f64] {
+        &self.belief
+    }
+}
+
+/// Forward-backward smoothing of a finished route: the posterior of each step given every step (the
+/// forward pass is [`PlaceFilter`]'s, and the backward pass reuses its pairwise factors).
+pub fn smooth(
+    transitions: &Transitions,
+    odometry: Option<&OdometryModel>,
+    obs: &[Observation],
+) -> Vec<Vec<f64>> {
+    let k = transitions.places();
+    let n = obs.len();
+    let mut f = PlaceFilter::new(transitions.clone(), odometry.copied());
+    let mut alpha = Vec::with_capacity(n);
+    let mut psis = Vec::with_capacity(n);
+    for o in obs {
+        psis.push(f.step(o));
+        alpha.push(f.belief().to_vec());
+    }
+    let ls: Vec<Vec<f64>> = obs.iter().map(|o| checked_likelihood(o, k)).collect();
+    let mut beta = vec![1.0 / k as f64; k];
+    let mut out = vec![Vec::new(); n];
+    for t in (0..n).rev() {
+        let mut post: Vec<f64> = (0..k).map(|i| alpha[t][i] * beta[i]).collect();
+        normalise(&mut post);
+        out[t] = post;
+        if let Some(psi) = psis[t].as_ref() {
+            let mut b: Vec<f64> =
+                (0..k).map(|i| (0..k).map(|j| psi[i][j] * ls[t][j] * beta[j]).sum::<f64>()).collect();
+            normalise(&mut b);
+            beta = b;
+        }
+    }
+    out
+}
+
+/// One step of the paper's Markov update (its section 4): `R(C) = sum_B P(C|E,B) P(B)` with
+/// `P(C|E,B) = P(C|E) P(B|C) / sum_C' P(C'|E) P(B|C')` and `P(B|C) = P(B) P(C|B) / sum_B' P(B') P(C|B')`.
+/// Where a conditional is 0/0 it is 0; where no place is reachable at all, sensing alone decides.
+pub fn paper_markov_step(p_ce: &[f64], p_b: &[f64], trans: &[Vec<f64>]) -> Vec<f64> {
+    let k = p_ce.len();
+    let p_b_given_c: Vec<Vec<f64>> = (0..k)
+        .map(|c| {
+            let z: f64 = (0..k).map(|b| p_b[b] * trans[b][c]).sum();
+            (0..k).map(|b| if z > 0.0 { p_b[b] * trans[b][c] / z } else { 0.0 }).collect()
+        })
+        .collect();
+    let mut r = vec![0.0; k];
+    for b in 0..k {
+        if p_b[b] == 0.0 {
+            continue;
+        }
+        let z: f64 = (0..k).map(|c| p_ce[c] * p_b_given_c[c][b]).sum();
+        for c in 0..k {
+            let v = if z > 0.0 { p_ce[c] * p_b_given_c[c][b] / z } else { p_ce[c] };
+            r[c] += v * p_b[b];
+        }
+    }
+    r
+}
+
+/// A per-place calibration of scores into an observation likelihood (see the module docs).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Calibration {
+    /// Each place's mean feature of its held-out grids' true place (how close to the best a true match
+    /// comes; NaN for a place without held-out grids).
+    pub reference: Vec<f64>,
+    /// The fitted inverse temperature.
+    pub beta: f64,
+    /// Held-out matches the fit used.
+    pub samples: usize,
+}
+
+/// One held-out match for fitting a calibration: the query's true place and its best score (or the
+/// rule's statistic) per place (`NEG_INFINITY` where a place had no grid to match).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeldOut {
+    /// The true place.
+    pub truth: usize,
+    /// Score per place.
+    pub scores: Vec<f64>,
+}
+
+/// The calibration's features of a query's per-place scores: each place's support (`max(score, 0)`,
+/// as the recognition rules count it) over the best place's, so 1 for the best place and 0 for a
+/// place with no support. Relative to the query because raw scores grow with the size of the grids
+/// (a big room's true match outscores a small room's); when no place has support, every feature is 0.
+pub fn features(scores: &[f64]) -> Vec<f64> {
+    let support: Vec<f64> = scores.iter().map(|&s| if s.is_finite() { s.max(0.0) } else { 0.0 }).collect();
+    let best = support.iter().copied().fold(0.0, f64::max);
+    support.iter().map(|&s| if best > 0.0 { s / best } else { 0.0 }).collect()
+}
+
+/// Largest inverse temperature a fit returns (the held-out matches are then separable).
+pub const MAX_BETA: f64 = 1.0e4;
+
+/// The softmax of `beta * x` (entries that are not finite get probability 0).
+pub fn softmax(x: &[f64], beta: f64) -> Vec<f64> {
+    let m = x.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    let mut p: Vec<f64> = x
+        .iter()
+        .map(|&v| if v.is_finite() && m.is_finite() { (beta * (v - m)).exp() } else { 0.0 })
+        .collect();
+    normalise(&mut p);
+    p
+}
+
+/// The maximum-likelihood inverse temperature of a softmax over feature vectors with known labels:
+/// the log-likelihood is concave in `beta`, so its derivative `sum (x_truth - E_beta[x])` is found 0 by
+/// bisection (on a log scale) in `[0, MAX_BETA]`.
+pub fn fit_inverse_temperature(samples: &[(usize, Vec<f64>)]) -> f64 {
+    let slope = |beta: f64| -> f64 {
+        samples
+            .iter()
+            .filter(|(t, x)| x.get(*t).is_some_and(|v| v.is_finite()))
+            .map(|(t, x)| {
+                let p = softmax(x, beta);
+                let e: f64 = x.iter().zip(&p).filter(|(v, _)| v.is_finite()).map(|(v, q)| v * q).sum();
+                x[*t] - e
+            })
+            .sum()
+    };
+    if samples.is_empty() || slope(0.0) <= 0.0 {
+        return 0.0;
+    }
+    if slope(MAX_BETA) >= 0.0 {
+        return MAX_BETA;
+    }
+    let (mut lo, mut hi) = (1e-6f64.ln(), MAX_BETA.ln());
+    if slope(lo.exp()) <= 0.0 {
+        return lo.exp();
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if slope(mid.exp()) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (0.5 * (lo + hi)).exp()
+}
+
+impl Calibration {
+    /// Fits a calibration from held-out matches of `places` places: each place's reference is the
+    /// mean support of its held-out grids against their own place, relative to their best support
+    /// (how much of the best a true match typically reaches; kept for inspection), and `beta` by
+    /// maximum likelihood on the features.
+    pub fn fit(places: usize, held_out: &[HeldOut]) -> Result<Self> {
+        if places == 0 {
+            return Err(invalid("places", 0, "a calibration needs at least one place"));
+        }
+        let mut sum = vec![0.0; places];
+        let mut count = vec![0usize; places];
+        for h in held_out {
+            if h.truth >= places || h.scores.len() != places {
+                return Err(invalid(
+                    "held-out match",
+                    h.truth,
+                    format!("needs a place below {places} and {places} scores, found {}", h.scores.len()),
+                ));
+            }
+            sum[h.truth] += features(&h.scores)[h.truth];
+            count[h.truth] += 1;
+        }
+        let reference: Vec<f64> =
+            (0..places).map(|p| if count[p] > 0 { sum[p] / count[p] as f64 } else { f64::NAN }).collect();
+        let samples: Vec<(usize, Vec<f64>)> =
+            held_out.iter().map(|h| (h.truth, features(&h.scores))).collect();
+        Ok(Self { reference, beta: fit_inverse_temperature(&samples), samples: held_out.len() })
+    }
+
+    /// The features of a query's per-place scores (see [`features`]).
+    pub fn features(&self, scores: &[f64]) -> Vec<f64> {
+        features(scores)
+    }
+
+    /// `P(place | scores)` under a uniform prior, which is the observation likelihood up to a constant.
+    pub fn likelihood(&self, scores: &[f64]) -> Vec<f64> {
+        softmax(&self.features(scores), self.beta)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn close(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9)
+    }
+
+    fn corridor() -> Transitions {
+        // Rooms 0 - 1 - 2 along a corridor: 1 is the middle.
+        match Transitions::new(3, &[(0, 1), (1, 2)], 0.2, 0.0) {
+            Ok(t) => t,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    #[test]
+    fn transitions_follow_doors_and_sum_to_one() {
+        let t = corridor();
+        assert!(close(&t.matrix()[0], &[0.2, 0.8, 0.0]));
+        assert!(close(&t.matrix()[1], &[0.4, 0.2, 0.4]));
+        let leaky = Transitions::new(3, &[(0, 1), (1, 2)], 0.2, 0.3).unwrap_or_else(|e| panic!("{e}"));
+        for row in leaky.matrix() {
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+        assert!((leaky.probability(0, 2) - 0.1).abs() < 1e-12);
+        assert!(Transitions::new(2, &[(0, 2)], 0.1, 0.0).is_err());
+        assert!(Transitions::new(2, &[(0, 1)], 1.5, 0.0).is_err());
+    }
+
+    #[test]
+    fn forward_filter_gives_the_hand_computed_posterior() {
+        // Hand computation, three-room corridor 0 - 1 - 2, stay 0.2:
+        // step 1: L = (0.5, 0.3, 0.2) -> belief (0.5, 0.3, 0.2).
+        // step 2: L = (0.2, 0.2, 0.6); predicted = belief * T
+        //   to 0: 0.5*0.2 + 0.3*0.4 = 0.22; to 1: 0.5*0.8 + 0.3*0.2 + 0.2*0.8 = 0.62;
+        //   to 2: 0.3*0.4 + 0.2*0.2 = 0.16;
+        //   times L: 0.044, 0.124, 0.096; sum 0.264 -> (1/6, 31/66, 4/11).
+        let mut f = PlaceFilter::new(corridor(), None);
+        assert!(close(f.update(&Observation::new(vec![0.5, 0.3, 0.2])), &[0.5, 0.3, 0.2]));
+        let b = f.update(&Observation::new(vec![0.2, 0.2, 0.6])).to_vec();
+        assert!(close(&b, &[1.0 / 6.0, 31.0 / 66.0, 4.0 / 11.0]), "{b:?}");
+    }
+
+    #[test]
+    fn smoothing_gives_the_hand_computed_posterior() {
+        // Same two steps. The first step smoothed: alpha_1 (0.5, 0.3, 0.2) times
+        // beta_1(i) = sum_j T(i,j) L_2(j): (0.2*0.2 + 0.8*0.2, 0.4*0.2 + 0.2*0.2 + 0.4*0.6, 0.8*0.2 + 0.2*0.6)
+        //        = (0.2, 0.36, 0.28) -> (0.1, 0.108, 0.056) / 0.264.
+        let obs = [Observation::new(vec![0.5, 0.3, 0.2]), Observation::new(vec![0.2, 0.2, 0.6])];
+        let s = smooth(&corridor(), None, &obs);
+        assert!(close(&s[0], &[0.1 / 0.264, 0.108 / 0.264, 0.056 / 0.264]), "{:?}", s[0]);
+        assert!(close(&s[1], &[1.0 / 6.0, 31.0 / 66.0, 4.0 / 11.0]), "{:?}", s[1]);
+        // The last step's smoothed posterior is the filter's.
+        let mut f = PlaceFilter::new(corridor(), None);
+        obs.iter().for_each(|o| {
+            f.update(o);
+        });
+        assert!(close(&s[1], f.belief()));
+    }
+
+    #[test]
+    fn odometry_tells_identical_rooms_apart() {
+        // Corridor 0 at x = 0; room 1 at x = -5, room 2 at x = +5, identical to the sensor.
+        let t = Transitions::new(3, &[(0, 1), (0, 2)], 0.0, 0.0).unwrap_or_else(|e| panic!("{e}"));
+        let at = |x: f64| vec![[x, 0.0]];
+        let first = Observation {
+            likelihood: vec![0.98, 0.01, 0.01],
+            position_by_place: Some(vec![at(0.0), at(-5.0), at(5.0)]),
+            odometry_m: Some([10.0, 10.0]),
+        };
+        let second = Observation {
+            likelihood: vec![0.02, 0.49, 0.49],
+            position_by_place: Some(vec![at(0.0), at(-5.0), at(5.0)]),
+            odometry_m: Some([15.0, 10.0]), // the robot went 5 m east
+        };
+        let mut plain = PlaceFilter::new(t.clone(), None);
+        plain.update(&first);
+        let b = plain.update(&second).to_vec();
+        assert!((b[1] - b[2]).abs() < 1e-12);
+        let mut odo = PlaceFilter::new(t, Some(OdometryModel::default()));
+        odo.update(&first);
+        let b = odo.update(&second).to_vec();
+        assert!(b[2] > 0.95, "{b:?}");
+    }
+
+    #[test]
+    fn calibration_recovers_a_known_temperature() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for beta in [0.5, 2.0, 8.0] {
+            let samples: Vec<(usize, Vec<f64>)> = (0..4000)
+                .map(|_| {
+                    let x: Vec<f64> = (0..5).map(|_| rng.random::<f64>()).collect();
+                    let p = softmax(&x, beta);
+                    let u: f64 = rng.random();
+                    let mut acc = 0.0;
+                    let truth = p.iter().position(|q| {
+                        acc += q;
+                        u < acc
+                    });
+                    (truth.unwrap_or(4), x)
+                })
+                .collect();
+            let fitted = fit_inverse_temperature(&samples);
+            assert!((fitted - beta).abs() < 0.15 * beta + 0.2, "beta {beta}: fitted {fitted}");
+        }
+        // Separable data: the largest temperature; uninformative data: 0.
+        assert_eq!(fit_inverse_temperature(&[(0, vec![1.0, 0.0])]), MAX_BETA);
+        assert_eq!(fit_inverse_temperature(&[(1, vec![1.0, 0.0])]), 0.0);
+    }
+
+    #[test]
+    fn calibration_features_are_relative_to_the_best_place() {
+        assert!(close(&features(&[10.0, 5.0, -3.0]), &[1.0, 0.5, 0.0]));
+        assert!(close(&features(&[-1.0, f64::NEG_INFINITY]), &[0.0, 0.0]));
+        let held = vec![
+            HeldOut { truth: 0, scores: vec![10.0, 8.0] },
+            HeldOut { truth: 1, scores: vec![6.0, 20.0] },
+            HeldOut { truth: 1, scores: vec![10.0, 5.0] },
+        ];
+        let c = Calibration::fit(2, &held).unwrap_or_else(|e| panic!("{e}"));
+        assert!(close(&c.reference, &[1.0, 0.75]));
+        assert!(c.beta > 0.0 && c.beta < MAX_BETA);
+        assert!(Calibration::fit(2, &[HeldOut { truth: 2, scores: vec![1.0, 1.0] }]).is_err());
+    }
+
+    #[test]
+    fn paper_step_with_a_known_previous_place_rules_out_unreachable_places() {
+        let trans = corridor().matrix();
+        let r = paper_markov_step(&[0.3, 0.3, 0.4], &[1.0, 0.0, 0.0], &trans);
+        assert!(r[2] < 1e-12, "{r:?}");
+        assert!((r.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    }
+}
