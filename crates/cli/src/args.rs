@@ -128,7 +128,7 @@ pub struct BuildingArgs {
     /// Cases stored per place (the first ones); the rest are test cases.
     #[arg(long, default_value_t = placelib::experiment::BuildingConfig::default().stored)]
     pub stored: usize,
-    /// Grid sets (independent draws of every case) [default: 2; 1 with --quick].
+    /// Grid sets (independent draws of every case) [default: 3; 1 with --quick].
     #[arg(long)]
     pub sets: Option<u64>,
     /// Tours replayed per grid set.

@@ -32,7 +32,7 @@ pub struct BuildingSpec {
     pub sim: SimConfig,
     /// Cases, split and tours.
     pub cfg: BuildingConfig,
-    /// Grid sets (`None`: 2, 1 in a quick run).
+    /// Grid sets (`None`: 3, 1 in a quick run).
     pub sets: Option<u64>,
     /// The folder of the shared plans.
     pub plans: String,
@@ -95,7 +95,7 @@ impl BuildingSpec {
     }
 
     fn sets(&self, quick: bool) -> u64 {
-        self.sets.unwrap_or(if quick { 1 } else { 2 })
+        self.sets.unwrap_or(if quick { 1 } else { 3 })
     }
 
     /// The plan files of the shared plans: `(yaml path, stem)`, each checked to be there.
@@ -228,10 +228,18 @@ fn pct(v: f64) -> String {
     }
 }
 
-/// Mean and 95% interval over grid sets of one number.
+/// Student's t 97.5% quantile for `df` degrees of freedom (1 to 10, then the normal's 1.96).
+fn t975(df: usize) -> f64 {
+    const T: [f64; 10] = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228];
+    T.get(df.wrapping_sub(1)).copied().unwrap_or(1.96)
+}
+
+/// Mean and 95% interval over grid sets of one number (Student's t; clamped to 0..1, as every number
+/// here is a fraction).
 fn over_sets(v: &[f64]) -> (f64, [f64; 2]) {
-    let (m, _, ci) = mean_se(v);
-    (m, ci)
+    let (m, se, _) = mean_se(v);
+    let h = t975(v.len().saturating_sub(1)) * se;
+    (m, [(m - h).max(0.0), (m + h).min(1.0)])
 }
 
 fn pm(v: &[f64]) -> String {
@@ -586,8 +594,9 @@ pub fn buildings(r: &mut Runner, out: &mut Output) -> Result<()> {
     head.push_str("The IPA room-segmentation plans (../shared/data/floorplans; rooms from their ground-truth images, doors from where two rooms meet). \
 Every case is sensed at a random free pose of its room; the first cases of every room are stored, the others are tested. \
 A tour walks through doors at random and senses one test case in each room it enters; the odometry between successive cases has 5 cm + 5% drift and 2 degrees of heading drift. \
-The HMM's likelihood is calibrated per room from leave-one-out matches among the stored grids only (each room's score divided by its typical true-match score, one temperature fitted by maximum likelihood). \
-Intervals are 95% over grid sets (independent draws of every case).\n\n");
+The HMM's likelihood is calibrated from leave-one-out matches among the stored grids only: each room's best score relative to the query's best room (raw scores grow with the size of the grids), through a softmax whose temperature is fitted by maximum likelihood. \
+The odometry-aided filter keeps, for every room hypothesis, where the robot is (fixed by a registration that agrees with the odometry, else dead-reckoned) and weighs each door by how well the next registration agrees. \
+Intervals are 95% over grid sets (independent draws of every case; Student's t, clamped to 0-100%).\n\n");
     head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | ECE HMM | ECE odometry | seconds |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for s in &summaries {
         let ece = |m: Method| s.ece.iter().find(|e| e.0 == m).map_or("-".into(), |e| format!("{:.3}", e.1));

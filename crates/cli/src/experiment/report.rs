@@ -258,7 +258,14 @@ pub fn history(tables: &[(&str, Vec<HistoryRow>)]) -> String {
         PAPER_TABLE2.iter().find(|x| x.0 == w && x.1 == k && x.2 == r).map(|x| x.3)
     };
     let mut notes = Vec::new();
-    for k in [Knowledge::None, Knowledge::Probabilistic, Knowledge::Certain, Knowledge::StartOnly] {
+    for k in [
+        Knowledge::None,
+        Knowledge::Probabilistic,
+        Knowledge::Certain,
+        Knowledge::StartOnly,
+        Knowledge::HmmFilter,
+        Knowledge::OdometryFilter,
+    ] {
         for (w, rows) in tables {
             let get = |r: Rule| rows.iter().find(|x| x.knowledge == k && x.rule == r);
             let (a, b) = (get(Rule::Averaging), get(Rule::BestMatch));
@@ -297,6 +304,7 @@ pub fn history(tables: &[(&str, Vec<HistoryRow>)]) -> String {
     for n in notes {
         writeln!(s, "- {n}.").ok();
     }
+    s.push_str("\nThe last two rows are ours, not the paper's: the HMM forward filter with a likelihood calibrated on leave-one-out matches among the fold's stored grids (transitions from the doors, no staying), and the same filter with the robot's odometry between the test cases (5 cm + 5% drift, 2 degrees of heading drift) compared with where the registrations put it (section 7 explains both).\n");
     s.push_str("\nWith B and D indistinguishable and A, C visited twice as often, sensing alone predicts about 83%; the paper's 91% in the closed world means its B and D grids still differed (it blames specular reflection).\n\n");
     s
 }

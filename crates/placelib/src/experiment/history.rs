@@ -9,9 +9,10 @@
 //! scored (step 0 has no previous place); at step 0 the probabilistic scheme starts from a uniform
 //! `P(B)`, "start place only" from the true start, "certain" is told every previous place.
 
+use super::tours::{calibrate, noisy_odometry, observe};
 use super::{mean_se, run_rng, ScoreMatrix};
 use crate::decision::{Match, Rule, Tally};
-use crate::filter::paper_markov_step;
+use crate::filter::{paper_markov_step, OdometryModel, PlaceFilter, Transitions};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -27,6 +28,10 @@ pub enum Knowledge {
     Certain,
     /// Only the start place told; inferred afterwards.
     StartOnly,
+    /// The HMM forward filter with the calibrated likelihood ([`crate::filter`]; not the paper's).
+    HmmFilter,
+    /// The odometry-aided filter (odometry between the test cases with the default drift).
+    OdometryFilter,
 }
 
 /// The protocol.
@@ -110,7 +115,14 @@ pub fn history_experiment(
 ) -> Vec<HistoryRow> {
     let k = m.places.len();
     let mut results: Vec<(Knowledge, Rule, Vec<f64>)> = Vec::new();
-    for knowledge in [Knowledge::None, Knowledge::Probabilistic, Knowledge::Certain, Knowledge::StartOnly] {
+    for knowledge in [
+        Knowledge::None,
+        Knowledge::Probabilistic,
+        Knowledge::Certain,
+        Knowledge::StartOnly,
+        Knowledge::HmmFilter,
+        Knowledge::OdometryFilter,
+    ] {
         for rule in [Rule::Averaging, Rule::BestMatch] {
             results.push((knowledge, rule, Vec::new()));
         }
@@ -150,8 +162,45 @@ pub fn history_experiment(
             t.probabilities()
         };
         let paths: Vec<Vec<usize>> = (0..cfg.paths_per_fold).filter_map(|_| draw(&mut rng)).collect();
+        // The filters: calibrated on the fold's stored grids; paths never stay, so the filters' stay
+        // probability is 0 (with the tours' small leak); odometry from its own random stream.
+        let filter_rows = |rule: Rule, odometry: bool, path: &[usize], rng: &mut rand_chacha::ChaCha8Rng| {
+            let cal = calibrate(m, &stored, rule).ok()?;
+            let trans = Transitions::new(k, adjacency, 0.0, 0.01).ok()?;
+            let model = OdometryModel::default();
+            let odo: Vec<Option<[f64; 2]>> = match (&m.start_in_world, odometry) {
+                (Some(poses), true) => {
+                    let truth: Vec<[f64; 2]> =
+                        path.iter().map(|&p| [poses[test[p]].x_m, poses[test[p]].y_m]).collect();
+                    noisy_odometry(&truth, &model, rng).into_iter().map(Some).collect()
+                }
+                _ => vec![None; path.len()],
+            };
+            let mut f = PlaceFilter::new(trans, odometry.then_some(model));
+            let post: Vec<usize> = path
+                .iter()
+                .zip(&odo)
+                .map(|(&p, &o)| {
+                    let mut obs = observe(m, test[p], &stored, rule, &cal, o).observation;
+                    if !odometry {
+                        obs.position_by_place = None;
+                    }
+                    argmax(f.update(&obs))
+                })
+                .collect();
+            Some(post)
+        };
+        let mut odo_rng = run_rng(cfg.seed, HISTORY_STREAM ^ 0x0D0, f as u64);
         for (knowledge, rule, acc) in &mut results {
             for path in &paths {
+                if matches!(knowledge, Knowledge::HmmFilter | Knowledge::OdometryFilter) {
+                    let odometry = *knowledge == Knowledge::OdometryFilter;
+                    if let Some(post) = filter_rows(*rule, odometry, path, &mut odo_rng) {
+                        let correct = (1..path.len()).filter(|&t| post[t] == path[t]).count();
+                        acc.push(correct as f64 / (path.len() - 1) as f64);
+                    }
+                    continue;
+                }
                 let mut prior = vec![1.0 / k as f64; k];
                 if *knowledge == Knowledge::StartOnly {
                     prior = one_hot(k, path[0]);
@@ -167,6 +216,7 @@ pub fn history_experiment(
                         Knowledge::Probabilistic | Knowledge::StartOnly => {
                             paper_markov_step(&e, &prior, &trans)
                         }
+                        Knowledge::HmmFilter | Knowledge::OdometryFilter => e.clone(),
                     };
                     if argmax(&r) == path[t] {
                         correct += 1;

@@ -270,6 +270,28 @@ pub fn random_tour<R: Rng>(
     Some(tour)
 }
 
+/// The robot's odometry at each of the true positions `truth_m` (metres, in the library's frame): it
+/// starts at the origin, and each displacement is the true one turned by a heading drift
+/// (`sigma_heading_rad`) and blurred by `sigma_fixed_m + sigma_per_m * distance` in each axis.
+pub fn noisy_odometry<R: Rng>(truth_m: &[[f64; 2]], model: &OdometryModel, rng: &mut R) -> Vec<[f64; 2]> {
+    let normal = |sigma: f64| Normal::new(0.0, sigma.max(0.0)).ok();
+    let mut out: Vec<[f64; 2]> = Vec::with_capacity(truth_m.len());
+    for (t, p) in truth_m.iter().enumerate() {
+        let Some(&last) = out.last() else {
+            out.push([0.0, 0.0]);
+            continue;
+        };
+        let d = [p[0] - truth_m[t - 1][0], p[1] - truth_m[t - 1][1]];
+        let dist = d[0].hypot(d[1]);
+        let turn = normal(model.sigma_heading_rad).map_or(0.0, |n| n.sample(rng));
+        let sigma = model.sigma_fixed_m + model.sigma_per_m * dist;
+        let noise = normal(sigma).map_or([0.0, 0.0], |n| [n.sample(rng), n.sample(rng)]);
+        let (c, s) = (turn.cos(), turn.sin());
+        out.push([last[0] + c * d[0] - s * d[1] + noise[0], last[1] + s * d[0] + c * d[1] + noise[1]]);
+    }
+    out
+}
+
 /// The random stream of the tour study.
 pub const TOUR_STREAM: u64 = 0x544F_5552;
 
@@ -483,7 +505,6 @@ pub fn tour_experiment(
         .collect();
     let mut rng = run_rng(cfg.seed, TOUR_STREAM, 0);
     let paper_trans = counted_transitions(&usable, cfg.training_tours, cfg.length, cfg.stay, &mut rng);
-    let drift = |sigma: f64| Normal::new(0.0, sigma.max(0.0)).ok();
     let mut correct: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); cfg.length]; Method::ALL.len()];
     let mut stated: Vec<Vec<(f64, bool)>> = vec![Vec::new(); Method::ALL.len()];
     let mut ran = vec![false; Method::ALL.len()];
@@ -494,30 +515,19 @@ pub fn tour_experiment(
             break;
         };
         tours += 1;
-        let mut odo: Option<[f64; 2]> = None;
-        let mut prev_truth: Option<[f64; 2]> = None;
-        let steps: Vec<StepInput> = tour
+        let grids: Vec<usize> =
+            tour.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
+        let odometry: Vec<Option<[f64; 2]>> = match &m.start_in_world {
+            Some(poses) => {
+                let truth: Vec<[f64; 2]> = grids.iter().map(|&q| [poses[q].x_m, poses[q].y_m]).collect();
+                noisy_odometry(&truth, &cfg.odometry, &mut rng).into_iter().map(Some).collect()
+            }
+            None => vec![None; grids.len()],
+        };
+        let steps: Vec<StepInput> = grids
             .iter()
-            .map(|&room| {
-                let q = tests_of[room][rng.random_range(0..tests_of[room].len())];
-                let truth = m.start_in_world.as_ref().map(|p| [p[q].x_m, p[q].y_m]);
-                odo = match (truth, prev_truth, odo) {
-                    (Some(t), Some(pt), Some(o)) => {
-                        let d = [t[0] - pt[0], t[1] - pt[1]];
-                        let dist = d[0].hypot(d[1]);
-                        let turn = drift(cfg.odometry.sigma_heading_rad).map_or(0.0, |n| n.sample(&mut rng));
-                        let s = cfg.odometry.sigma_fixed_m + cfg.odometry.sigma_per_m * dist;
-                        let noise = drift(s).map_or([0.0, 0.0], |n| [n.sample(&mut rng), n.sample(&mut rng)]);
-                        let (c, sn) = (turn.cos(), turn.sin());
-                        Some([o[0] + c * d[0] - sn * d[1] + noise[0], o[1] + sn * d[0] + c * d[1] + noise[1]])
-                    }
-                    // The odometry frame starts wherever the robot is at the first step.
-                    (Some(_), None, _) => Some([0.0, 0.0]),
-                    _ => None,
-                };
-                prev_truth = truth;
-                observe(m, q, stored, Rule::BestMatch, &cal, odo)
-            })
+            .zip(&odometry)
+            .map(|(&q, &odo)| observe(m, q, stored, Rule::BestMatch, &cal, odo))
             .collect();
         for (mi, post) in
             run_methods(&steps, &transitions, &paper_trans, &cfg.odometry).into_iter().enumerate()
