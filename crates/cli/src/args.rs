@@ -242,6 +242,24 @@ pub struct RecognizeArgs {
     /// Print JSON: one line per query (JSON Lines), in the order given.
     #[arg(long)]
     pub json: bool,
+    /// The grids are the successive stops of one route: print the filtered place at each stop (an HMM
+    /// over the library's places, calibrated inside the library; odometry-aided when every grid
+    /// carries a pose), then the smoothed labels of the whole route.
+    #[arg(long, conflicts_with_all = ["prune", "rule"])]
+    pub tour: bool,
+    /// With --tour: the doors between places, from a world whose place names the library uses (a
+    /// built-in name or a map_server .yaml plan); without it every place connects to every other.
+    #[arg(long, requires = "tour")]
+    pub doors_from: Option<String>,
+    /// With --doors-from a .yaml plan: its ground-truth segmentation image.
+    #[arg(long, requires = "doors_from")]
+    pub doors_labels: Option<PathBuf>,
+    /// With --tour: the probability that two successive grids were sensed in the same place.
+    #[arg(long, default_value_t = 0.05, requires = "tour")]
+    pub stay: f64,
+    /// With --tour: ignore the grids' poses (the filter without odometry).
+    #[arg(long, requires = "tour")]
+    pub no_odometry: bool,
 }
 
 /// `placelearn match`.

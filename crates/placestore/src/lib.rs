@@ -942,6 +942,23 @@ impl<'a> Snapshot<'a> {
             .collect())
     }
 
+    /// The first `limit` stored grids in storage order, each with its id and place index, read,
+    /// CRC-checked and decoded (for leave-one-out work inside the library, such as calibrating a
+    /// filter; memory is that of the grids asked for).
+    pub fn grids(&self, limit: usize) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
+        let ids: Vec<u64> = self.entries.iter().take(limit).map(|e| e.0).collect();
+        let bytes = self.load(&ids)?;
+        bytes
+            .iter()
+            .zip(&self.entries)
+            .map(|((id, b), e)| {
+                let g = evgrid::io::from_binary(b)
+                    .map_err(|x| StoreError::Damaged { id: *id, why: x.to_string() })?;
+                Ok((*id, e.1, g))
+            })
+            .collect()
+    }
+
     /// The full search, with the rule's probabilities: every stored grid is loaded and registered, in
     /// batches, so memory stays that of one batch ([`Snapshot::recognize_many`] of one query).
     pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {

@@ -33,7 +33,7 @@ fn open_options(w: Option<&WriterOptions>) -> OpenOptions {
 }
 
 /// A store error with the library's path, and the command that fixes a version-1 file.
-fn store_error(e: StoreError, lib: &Path) -> anyhow::Error {
+pub(super) fn store_error(e: StoreError, lib: &Path) -> anyhow::Error {
     match e {
         StoreError::LegacyFile => anyhow::anyhow!(
             "library {} is a version-1 library file, which only recognize and inspect read: convert it with `placelearn library import {} NEW`",
@@ -45,12 +45,12 @@ fn store_error(e: StoreError, lib: &Path) -> anyhow::Error {
 }
 
 /// A library for reading: a database, or a version-1 file read whole.
-enum Source {
+pub(super) enum Source {
     Db(Store),
     V1(PlaceLibrary),
 }
 
-fn open_read(lib: &Path) -> Result<Source> {
+pub(super) fn open_read(lib: &Path) -> Result<Source> {
     let ctx = || format!("reading library {}", lib.display());
     // Refuse a folder, a device or a FIFO before anything opens it.
     sensorlog::input::check_regular(lib, Limit::Database).with_context(ctx)?;
@@ -67,18 +67,18 @@ fn open_write(lib: &Path, w: &WriterOptions) -> Result<Store> {
     Store::open_or_create(lib, open_options(Some(w))).map_err(|e| store_error(e, lib))
 }
 
-fn search_options(a: &RegisterOptions) -> SearchOptions {
+pub(super) fn search_options(a: &RegisterOptions) -> SearchOptions {
     SearchOptions { window: a.window, rotation: a.rotate }
 }
 
-fn metric(m: MetricArg) -> Metric {
+pub(super) fn metric(m: MetricArg) -> Metric {
     match m {
         MetricArg::Lps => Metric::LPS,
         MetricArg::Mb => Metric::Mb,
     }
 }
 
-fn engine(e: EngineArg) -> Engine {
+pub(super) fn engine(e: EngineArg) -> Engine {
     match e {
         EngineArg::Fast => Engine::Fast,
         EngineArg::Naive => Engine::Naive,
@@ -115,7 +115,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
 }
 
 /// The query grids of `recognize`: those named, then those the `--queries` file lists.
-fn query_paths(a: &RecognizeArgs) -> Result<Vec<PathBuf>> {
+pub(super) fn query_paths(a: &RecognizeArgs) -> Result<Vec<PathBuf>> {
     let mut paths = a.grids.clone();
     if let Some(list) = &a.queries {
         let text = if list.as_os_str() == "-" {
@@ -226,6 +226,9 @@ impl Prepared<'_> {
 }
 
 pub fn recognize(a: RecognizeArgs) -> Result<()> {
+    if a.tour {
+        return super::tour::recognize_tour(&a);
+    }
     let paths = query_paths(&a)?;
     let source = open_read(&a.library)?;
     let rule = match a.rule {

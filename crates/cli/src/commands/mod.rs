@@ -6,6 +6,7 @@ mod import;
 mod library;
 mod render;
 mod simulate;
+mod tour;
 mod worlds;
 
 use crate::args::{
