@@ -742,7 +742,16 @@ fn concurrent_trains_lose_no_grid() {
 fn quick_experiments_write_a_report() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = dir.path().join("report");
-    ok(&["experiment", "all", "--quick", "--out", &out.to_string_lossy()]);
+    let plans = shared("data/floorplans");
+    ok(&[
+        "experiment",
+        "all",
+        "--quick",
+        "--plans",
+        &plans.to_string_lossy(),
+        "--out",
+        &out.to_string_lossy(),
+    ]);
     let files = files_in(&out);
     for f in [
         "REPORT.md",
@@ -763,6 +772,11 @@ fn quick_experiments_write_a_report() {
         "## 4. Number of places",
         "## 5. History",
         "## 6. The parameters we chose",
+        "## 7. Real buildings",
+        "### 7.4 lab_intel (26 rooms, sonar)",
+        "## 8. Inexact compass",
+        // Freiburg79 has rooms without a door: the report names them.
+        "Rooms without a door, never toured: room-09, room-18",
     ] {
         assert!(report.contains(section), "REPORT.md lacks {section}");
     }
@@ -778,7 +792,7 @@ fn quick_experiments_write_a_report() {
     let curve = &v["experiments"]["learning-curve"]["curves"][0];
     assert_eq!(curve.as_array().map(Vec::len), Some(33), "33 training sizes");
     let rows = v["experiments"]["history"]["worlds"][0]["rows"].as_array().map(Vec::len);
-    assert_eq!(rows, Some(8), "4 knowledge conditions x 2 rules");
+    assert_eq!(rows, Some(12), "6 knowledge conditions x 2 rules");
 }
 
 #[test]
@@ -809,11 +823,22 @@ fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() 
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let full = dir.path().join("full");
     let parts = dir.path().join("parts");
-    ok(&["experiment", "all", "--quick", "--out", &full.to_string_lossy()]);
+    let plans = shared("data/floorplans");
+    let plans = plans.to_string_lossy();
+    ok(&["experiment", "all", "--quick", "--plans", &plans, "--out", &full.to_string_lossy()]);
     let shards: Vec<_> = (0..3)
         .map(|i| {
             bin()
-                .args(["experiment", "all", "--quick", "--shard", &format!("{i}/3"), "--out"])
+                .args([
+                    "experiment",
+                    "all",
+                    "--quick",
+                    "--plans",
+                    &plans,
+                    "--shard",
+                    &format!("{i}/3"),
+                    "--out",
+                ])
                 .arg(&parts)
                 .stderr(std::process::Stdio::piped())
                 .spawn()
@@ -859,4 +884,145 @@ fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() 
     fails(&["experiment", "merge", &p(0), "--runs", "3", "--out", &out_s], &["from the partial results"]);
     fails(&["experiment", "all", "--shard", "3/3", "--out", &out_s], &["0 <= I < N"]);
     assert!(!out.exists(), "a refused merge wrote {}", out.display());
+}
+
+#[test]
+fn building_experiment_runs_end_to_end_on_a_generated_and_a_shared_plan() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let small = ["--cases", "3", "--stored", "2", "--sets", "1", "--tours", "20", "--tour-length", "5"];
+    let yaml = shared("data/floorplans/Freiburg52_scan.yaml");
+    for (world, sensor, stem, rooms) in [
+        ("building:6".to_string(), "sonar", "building-building-6", 6),
+        (yaml.to_string_lossy().into_owned(), "laser", "building-Freiburg52_scan", 10),
+    ] {
+        let out = dir.path().join(stem);
+        let mut args = vec!["experiment", "building", "--world", &world, "--sensor", sensor];
+        args.extend(small);
+        let out_s = out.to_string_lossy().into_owned();
+        args.extend(["--out", &out_s]);
+        ok(&args);
+        for suffix in ["-curve.png", "-curve.svg", "-tours.png", "-reliability.png", "-plan.png"] {
+            let f = out.join(format!("{stem}{suffix}"));
+            assert!(f.exists(), "{} missing", f.display());
+            if suffix.ends_with("png") {
+                let (w, h) = png_size(&f);
+                assert!(w >= 400 && h >= 300, "{suffix}: {w} x {h}");
+            }
+        }
+        let v = json(&read(&out.join("results.json")));
+        let e = &v["experiments"][stem];
+        // building:N has N rooms and the corridors between them.
+        let places = e["places"].as_array().map_or(0, Vec::len);
+        assert!(places >= rooms && e["rooms"] == places, "{} places", places);
+        assert_eq!(e["sensor"], sensor);
+        let r = &e["results"][0];
+        assert_eq!(r["curve"].as_array().map(Vec::len), Some(2), "one point per stored grid per room");
+        // Simulated grids carry their poses: every method ran, the odometry-aided filter too.
+        let methods = r["tours"]["methods"].as_array().map(Vec::len);
+        assert_eq!(methods, Some(7), "{}", r["tours"]);
+        for m in r["tours"]["methods"].as_array().into_iter().flatten() {
+            assert_eq!(m["per_step"].as_array().map(Vec::len), Some(5));
+            let ece = m["ece"].as_f64().unwrap_or(-1.0);
+            assert!((0.0..=1.0).contains(&ece), "{m}");
+        }
+        let top1 = r["loo_top1"].as_f64().unwrap_or(-1.0);
+        assert!(top1 > 1.0 / places as f64, "leave-one-out top-1 {top1} is no better than chance");
+        let report = String::from_utf8(read(&out.join("REPORT.md"))).unwrap_or_else(|e| panic!("{e}"));
+        assert!(report.contains("| odometry-aided filter |"), "{report}");
+    }
+}
+
+#[test]
+fn bad_building_inputs_fail_cleanly_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("out");
+    let out_s = out.to_string_lossy().into_owned();
+    // A plan without its ground-truth image beside it.
+    let plan = dir.path().join("plan");
+    std::fs::create_dir(&plan).unwrap_or_else(|e| panic!("{e}"));
+    for f in ["Freiburg52_scan.yaml", "Freiburg52_scan.png"] {
+        write(&plan.join(f), read(&shared(&format!("data/floorplans/{f}"))));
+    }
+    let lone = plan.join("Freiburg52_scan.yaml").to_string_lossy().into_owned();
+    fails(
+        &["experiment", "building", "--world", &lone, "--out", &out_s],
+        &["Freiburg52_scan", "no places", "--labels"],
+    );
+    // A ground-truth image of another size.
+    let wrong = shared("data/floorplans/lab_intel_gt_segmentation.png").to_string_lossy().into_owned();
+    fails(
+        &["experiment", "building", "--world", &lone, "--labels", &wrong, "--out", &out_s],
+        &["lab_intel_gt_segmentation.png", "label image is 763 x 708 but the map is 643 x 354"],
+    );
+    // A plan with one room.
+    let mut img = image::GrayImage::from_pixel(80, 80, image::Luma([255u8]));
+    for i in 0..80 {
+        for j in [0, 79] {
+            img.put_pixel(i, j, image::Luma([0]));
+            img.put_pixel(j, i, image::Luma([0]));
+        }
+    }
+    img.save(plan.join("one.png")).unwrap_or_else(|e| panic!("{e}"));
+    img.save(plan.join("one_gt_segmentation.png")).unwrap_or_else(|e| panic!("{e}"));
+    write(&plan.join("one.yaml"), "image: one.png\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n");
+    let one = plan.join("one.yaml").to_string_lossy().into_owned();
+    fails(
+        &["experiment", "building", "--world", &one, "--out", &out_s],
+        &["one place", "room-01", "at least two"],
+    );
+    // The protocol's own limits.
+    fails(&["experiment", "building", "--out", &out_s], &["--world"]);
+    fails(
+        &["experiment", "building", "--world", "office", "--cases", "4", "--stored", "4", "--out", &out_s],
+        &["stored", "1 to 3"],
+    );
+    fails(&["experiment", "noise", "--cases", "12", "--out", &out_s], &["experiment building"]);
+    assert!(!out.exists(), "a failed experiment wrote {}", out.display());
+    // A tour naming a grid that is not there: nothing printed.
+    let grids = office_grids(dir.path(), "2");
+    let lib = dir.path().join("lib.db");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let a0 = grids.join("a-000.grid.json").to_string_lossy().into_owned();
+    let b0 = grids.join("b-000.grid.json").to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &a0]);
+    ok(&["train", "--library", &lib_s, "--place", "b", &b0]);
+    let missing = grids.join("z-009.grid.json").to_string_lossy().into_owned();
+    let o = run(&["recognize", "--library", &lib_s, "--tour", &a0, &missing]);
+    assert!(!o.status.success() && o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(stderr(&o).contains("z-009.grid.json"), "{}", stderr(&o));
+    fails(
+        &["recognize", "--library", &lib_s, "--tour", "--doors-from", "four-rooms", &a0],
+        &["names none of the library's places"],
+    );
+}
+
+#[test]
+fn a_tour_is_filtered_with_the_doors_of_its_world() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let grids = office_grids(dir.path(), "4");
+    let lib = dir.path().join("lib.db");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = |p: &str, k: usize| grids.join(format!("{p}-{k:03}.grid.json")).to_string_lossy().into_owned();
+    for p in ["a", "b", "c", "d", "e", "f"] {
+        let stored: Vec<String> = (0..3).map(|k| g(p, k)).collect();
+        let mut args = vec!["train", "--library", &lib_s, "--place", p];
+        args.extend(stored.iter().map(String::as_str));
+        ok(&args);
+    }
+    let route: Vec<String> = ["a", "e", "b", "e", "c"].iter().map(|p| g(p, 3)).collect();
+    let mut args = vec!["recognize", "--library", &lib_s, "--tour", "--doors-from", "office", "--json"];
+    args.extend(route.iter().map(String::as_str));
+    let o = ok(&args);
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect();
+    assert_eq!(lines.len(), 5);
+    for (t, l) in lines.iter().enumerate() {
+        assert_eq!(l["step"], t + 1);
+        assert_eq!(l["odometry"], true, "simulated grids carry their poses");
+        let p = l["probability"].as_f64().unwrap_or(-1.0);
+        assert!((0.0..=1.0).contains(&p), "{l}");
+    }
+    let right =
+        lines.iter().zip(["a", "e", "b", "e", "c"]).filter(|(l, p)| l["smoothed"]["place"] == *p).count();
+    assert!(right >= 3, "smoothed labels {lines:?}");
 }

@@ -165,7 +165,7 @@ struct Study {
     stem: String,
 }
 
-fn studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec) -> Result<Vec<Study>> {
+fn studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec, quick: bool) -> Result<Vec<Study>> {
     use crate::args::ExperimentKind as K;
     Ok(match kind {
         K::Building => {
@@ -188,12 +188,16 @@ fn studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec) -> Result<Vec
             .into_iter()
             .flat_map(|(yaml, stem)| {
                 let sonar = SimConfig { laser: None, ..spec.sim.clone() };
-                [sonar.clone(), with_laser(&sonar)].map(|sim| Study {
-                    world: yaml.clone(),
-                    labels: None,
-                    stem: format!("building-{stem}-{}", sensor_name(&sim)),
-                    sim,
-                })
+                // A quick run leaves the laser out.
+                let sims = if quick { vec![sonar] } else { vec![sonar.clone(), with_laser(&sonar)] };
+                sims.into_iter()
+                    .map(|sim| Study {
+                        world: yaml.clone(),
+                        labels: None,
+                        stem: format!("building-{stem}-{}", sensor_name(&sim)),
+                        sim,
+                    })
+                    .collect::<Vec<_>>()
             })
             .collect(),
         _ => Vec::new(),
@@ -207,7 +211,7 @@ pub fn conditions(
     spec: &BuildingSpec,
 ) -> Result<Vec<Condition>> {
     let mut out = Vec::new();
-    for s in studies(kind, spec)? {
+    for s in studies(kind, spec, quick)? {
         for set in 0..spec.sets(quick) {
             out.push(condition(&s.world, s.labels.as_deref(), &s.sim, spec.cfg.cases, set, None));
         }
@@ -573,7 +577,7 @@ Cost: {} grids; simulating and building them {:.1} s, the score matrices {:.1} s
 
 /// `experiment building`: one world.
 pub fn building(r: &mut Runner, out: &mut Output) -> Result<()> {
-    let list = studies(crate::args::ExperimentKind::Building, &r.spec)?;
+    let list = studies(crate::args::ExperimentKind::Building, &r.spec, r.quick)?;
     out.sections.push("## 7. A building\n\n".into());
     for s in &list {
         study(r, out, s, "7.1")?;
@@ -583,7 +587,7 @@ pub fn building(r: &mut Runner, out: &mut Output) -> Result<()> {
 
 /// `experiment buildings`: the four shared plans, sonar and laser, and a summary against the goals.
 pub fn buildings(r: &mut Runner, out: &mut Output) -> Result<()> {
-    let list = studies(crate::args::ExperimentKind::Buildings, &r.spec)?;
+    let list = studies(crate::args::ExperimentKind::Buildings, &r.spec, r.quick)?;
     let at = out.sections.len();
     let mut summaries = Vec::new();
     for (i, s) in list.iter().enumerate() {
@@ -679,6 +683,10 @@ pub fn compass_cases(spec: &BuildingSpec, quick: bool) -> Result<Vec<CompassCase
     let mut out = Vec::new();
     for (world, labels) in &worlds {
         for (name, sd) in HEADINGS {
+            // A quick run: the exact compass, 15 degrees and unknown.
+            if quick && !matches!(name, "0" | "15" | "unknown") {
+                continue;
+            }
             let sim = SimConfig {
                 start_heading_rad: sd.map(|_| 0.0),
                 heading_error_sd_rad: sd.unwrap_or(0.0).to_radians(),
