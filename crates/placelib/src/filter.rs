@@ -171,14 +171,6 @@ impl OdometryModel {
         let turn = distance_m * self.sigma_heading_rad;
         (odo * odo + turn * turn + 2.0 * self.sigma_localisation_m.powi(2)).sqrt()
     }
-
-    /// The agreement of an odometry displacement with the displacement between two registered
-    /// positions: `exp(-r^2 / 2 sigma^2) + outlier`, with `r` the difference, metres.
-    pub fn agreement(&self, odometry_m: [f64; 2], registered_m: [f64; 2]) -> f64 {
-        let s = self.sigma_m(odometry_m[0].hypot(odometry_m[1]));
-        let r2 = (odometry_m[0] - registered_m[0]).powi(2) + (odometry_m[1] - registered_m[1]).powi(2);
-        (-r2 / (2.0 * s * s)).exp() + self.outlier
-    }
 }
 
 /// What the robot learned at one step of a route.
@@ -288,9 +280,9 @@ impl PlaceFilter {
         for (j, fix) in fixes.iter_mut().enumerate() {
             // The predecessor that carries most weight into j, and how j's fix follows from it.
             let mut best: Option<(f64, Fix)> = None;
-            for i in 0..k {
+            for (i, row) in psi.iter_mut().enumerate() {
                 let Some(f) = self.fixes[i] else {
-                    psi[i][j] *= floor;
+                    row[j] *= floor;
                     continue;
                 };
                 let predicted = [f.position_m[0] + d[0], f.position_m[1] + d[1]];
@@ -309,8 +301,8 @@ impl PlaceFilter {
                         }
                     }
                 }
-                psi[i][j] *= agree;
-                let w = self.belief[i] * psi[i][j];
+                row[j] *= agree;
+                let w = self.belief[i] * row[j];
                 if best.is_none_or(|(bw, _)| w > bw) {
                     best = Some((w, next));
                 }

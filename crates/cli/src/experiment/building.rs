@@ -283,13 +283,18 @@ fn pooled_bins(results: &[&[ReliabilityBin]]) -> (f64, Vec<ReliabilityBin>) {
     (ece, bins)
 }
 
+/// A method's accuracy per grid set at step 1, at step 5 (or the last) and over every step.
+type StepRow = (Method, Vec<f64>, Vec<f64>, Vec<f64>);
+/// Stored grids per room, and the top-1 and top-5 accuracy of each grid set.
+type CurveRow = (usize, Vec<f64>, Vec<f64>);
+
 /// What a study reports upwards (for the summary table of several plans).
 pub struct Summary {
     pub title: String,
     pub rooms: usize,
     pub loo_top1: Vec<f64>,
     /// Per method: accuracy at step 1, at step 5 (or the last), over all steps; per grid set.
-    pub steps: Vec<(Method, Vec<f64>, Vec<f64>, Vec<f64>)>,
+    pub steps: Vec<StepRow>,
     pub ece: Vec<(Method, f64)>,
     /// Per method, the mean accuracy at every step.
     pub per_step: Vec<(Method, Vec<f64>)>,
@@ -343,7 +348,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     let k = w.places.len();
     let title = format!("{} ({} rooms, {})", w.name, k, sensor_name(&s.sim));
     // Learning curve over stored grids per room.
-    let curve_pts: Vec<(usize, Vec<f64>, Vec<f64>)> = (0..spec.cfg.stored)
+    let curve_pts: Vec<CurveRow> = (0..spec.cfg.stored)
         .map(|i| {
             (
                 i + 1,
@@ -353,7 +358,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
         })
         .collect();
     let band = |v: &[f64]| over_sets(v).1;
-    let curve_series = |name: &str, pick: &dyn Fn(&(usize, Vec<f64>, Vec<f64>)) -> &Vec<f64>| Series {
+    let curve_series = |name: &str, pick: &dyn Fn(&CurveRow) -> &Vec<f64>| Series {
         name: name.into(),
         points: curve_pts.iter().map(|p| (p.0 as f64, over_sets(pick(p)).0)).collect(),
         band: (sets > 1).then(|| {
@@ -441,7 +446,16 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
             matches!(m, Method::Sensing | Method::SensingCalibrated | Method::Hmm | Method::Odometry)
         })
         .map(|(m, ece, bins)| Series {
-            name: format!("{} (ECE {:.3})", m.name(), ece),
+            name: format!(
+                "{}: ECE {:.3}",
+                match m {
+                    Method::Sensing => "sensing",
+                    Method::SensingCalibrated => "calibrated",
+                    Method::Hmm => "HMM",
+                    _ => "odometry-aided",
+                },
+                ece
+            ),
             points: bins.iter().filter(|b| b.count >= 5).map(|b| (b.confidence, b.accuracy)).collect(),
             band: None,
             dashed: false,
@@ -493,7 +507,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     let loc: Vec<f64> = results.iter().filter_map(|x| x.localisation_error_m).collect();
     let grids = k * spec.cfg.cases * sets as usize;
     let at5 = 5.min(len) - 1;
-    let steps: Vec<(Method, Vec<f64>, Vec<f64>, Vec<f64>)> = methods
+    let steps: Vec<StepRow> = methods
         .iter()
         .map(|&m| {
             let all: Vec<f64> =
