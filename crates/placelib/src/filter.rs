@@ -5,17 +5,19 @@
 //! go through one of its doors, each alike; a small `leak` to every place keeps a wrong graph from
 //! ruling the truth out for ever); the observation is the query's registration against the library.
 //!
-//! - **Calibrated observation model** ([`Calibration`]): raw best scores grow with the size of the
-//!   grids, so a softmax of raw scores is sharp for big rooms and flat for small ones. Each place's
-//!   support is taken relative to the query's best place, and one inverse temperature `beta` is fitted
-//!   by maximum likelihood on leave-one-out matches inside the library:
-//!   `P(place = p | scores) = exp(beta x_p) / sum_q exp(beta x_q)`, `x_p = support_p / max_q support_q`. Used as
-//!   an HMM's emission (a hybrid model: with a uniform training prior the likelihood is proportional to
-//!   this posterior).
+//! - **Calibrated observation model** ([`Calibration`]), fitted on leave-one-out matches inside the
+//!   library. Raw best scores grow with the size of the grids, so each place's support is first taken
+//!   relative to the query's best place (`x_p = support_p / max_q support_q`). Each place's `x_p` is
+//!   then modelled as normal with one mean when the place is the truth and another when it is not (a
+//!   room among alike rooms scores high even when it is wrong; a corridor low even when it is right),
+//!   giving each place a log likelihood ratio `s_p` linear in `x_p`; and each place gets an inverse
+//!   temperature of its own (fitted jointly by maximum likelihood, shrunk toward a common one):
+//!   `P(place = p | scores) = exp(beta_p s_p) / sum_q exp(beta_q s_q)`. Used as an HMM's emission (a
+//!   hybrid model: with a uniform training prior the likelihood is proportional to this posterior).
 //! - **HMM forward filter** ([`PlaceFilter`]) and **forward-backward smoothing** ([`smooth`]) for labelling
 //!   a finished tour.
 //! - **Odometry-aided filter**: the same filter with a pairwise factor. When the query is in place `p`,
-//!   its registration against `p`'s best grid says where the robot stands in the library's frame (each
+//!   its registrations against `p`'s best grids say where the robot stands in the library's frame (each
 //!   stored grid keeps its pose); the displacement between two such positions must agree with the
 //!   robot's odometry between the two cases, within the odometry's drift ([`OdometryModel`]). Two
 //!   identical offices on either side of a corridor are told apart by which way the robot went.
@@ -402,14 +404,22 @@ pub fn paper_markov_step(p_ce: &[f64], p_b: &[f64], trans: &[Vec<f64>]) -> Vec<f
 /// A per-place calibration of scores into an observation likelihood (see the module docs).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Calibration {
-    /// Each place's mean feature of its held-out grids' true place (how close to the best a true match
-    /// comes; NaN for a place without held-out grids).
-    pub reference: Vec<f64>,
-    /// The fitted inverse temperature.
+    /// Each place's mean feature when it is the true place (shrunk toward the mean over all places).
+    pub true_mean: Vec<f64>,
+    /// Each place's mean feature when it is not.
+    pub false_mean: Vec<f64>,
+    /// The pooled within-class standard deviation of the features.
+    pub sigma: f64,
+    /// The fitted inverse temperature on the log likelihood ratios, the same for every place.
     pub beta: f64,
+    /// Each place's own inverse temperature (fitted jointly, shrunk toward `beta`).
+    pub place_beta: Vec<f64>,
     /// Held-out matches the fit used.
     pub samples: usize,
 }
+
+/// Pseudo-samples a place's true-place mean is shrunk by toward the mean over all places.
+pub const SHRINK_SAMPLES: f64 = 2.0;
 
 /// One held-out match for fitting a calibration: the query's true place and its best score (or the
 /// rule's statistic) per place (`NEG_INFINITY` where a place had no grid to match).
@@ -430,6 +440,9 @@ pub fn features(scores: &[f64]) -> Vec<f64> {
     let best = support.iter().copied().fold(0.0, f64::max);
     support.iter().map(|&s| if best > 0.0 { s / best } else { 0.0 }).collect()
 }
+
+/// Smallest spread of the features a calibration assumes.
+pub const MIN_SIGMA: f64 = 0.01;
 
 /// Largest inverse temperature a fit returns (the held-out matches are then separable).
 pub const MAX_BETA: f64 = 1.0e4;
@@ -481,17 +494,80 @@ pub fn fit_inverse_temperature(samples: &[(usize, Vec<f64>)]) -> f64 {
     (0.5 * (lo + hi)).exp()
 }
 
+/// How strongly each place's temperature is held to the common one, in held-out matches: as strongly
+/// as this many matches pull it, so a place with few stays near the common value.
+pub const PLACE_BETA_SHRINK: f64 = 4.0;
+
+/// Per-place inverse temperatures of a softmax over per-place features (`P(p|x) ∝ exp(beta_p x_p)`),
+/// by penalised maximum likelihood: the log-likelihood is concave in the vector of temperatures, and
+/// a penalty `lambda / 2 sum (beta_p - beta0)^2` (lambda: [`PLACE_BETA_SHRINK`] times the curvature
+/// one held-out match gives on average at `beta0`) keeps each near the common `beta0`. Diagonal Newton steps, halved
+/// until the objective rises, 100 at most; temperatures stay in `[0, MAX_BETA]`.
+pub fn fit_place_temperatures(places: usize, samples: &[(usize, Vec<f64>)], beta0: f64) -> Vec<f64> {
+    let usable: Vec<&(usize, Vec<f64>)> = samples
+        .iter()
+        .filter(|(t, x)| *t < places && x.len() == places && x.iter().all(|v| v.is_finite()))
+        .collect();
+    let mut beta = vec![beta0; places];
+    if usable.is_empty() {
+        return beta;
+    }
+    let probs = |b: &[f64], x: &[f64]| -> Vec<f64> {
+        let f: Vec<f64> = x.iter().zip(b).map(|(v, b)| v * b).collect();
+        softmax(&f, 1.0)
+    };
+    let grad_hess = |b: &[f64]| -> (Vec<f64>, Vec<f64>) {
+        let (mut g, mut h) = (vec![0.0; places], vec![0.0; places]);
+        for (t, x) in &usable {
+            let p = probs(b, x);
+            for q in 0..places {
+                g[q] += x[q] * (f64::from(u8::from(q == *t)) - p[q]);
+                h[q] += x[q] * x[q] * p[q] * (1.0 - p[q]);
+            }
+        }
+        (g, h)
+    };
+    let lambda = PLACE_BETA_SHRINK * grad_hess(&beta).1.iter().sum::<f64>() / usable.len() as f64 + 1e-9;
+    let objective = |b: &[f64]| -> f64 {
+        let ll: f64 = usable.iter().map(|(t, x)| probs(b, x)[*t].max(f64::MIN_POSITIVE).ln()).sum();
+        ll - lambda / 2.0 * b.iter().map(|v| (v - beta0).powi(2)).sum::<f64>()
+    };
+    let mut current = objective(&beta);
+    for _ in 0..100 {
+        let (g, h) = grad_hess(&beta);
+        let step: Vec<f64> =
+            (0..places).map(|q| (g[q] - lambda * (beta[q] - beta0)) / (h[q] + lambda)).collect();
+        let mut scale = 1.0;
+        let mut improved = false;
+        for _ in 0..20 {
+            let next: Vec<f64> =
+                beta.iter().zip(&step).map(|(b, s)| (b + scale * s).clamp(0.0, MAX_BETA)).collect();
+            let value = objective(&next);
+            if value > current {
+                improved = value - current > 1e-9;
+                beta = next;
+                current = value;
+                break;
+            }
+            scale /= 2.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    beta
+}
+
 impl Calibration {
-    /// Fits a calibration from held-out matches of `places` places: each place's reference is the
-    /// mean support of its held-out grids against their own place, relative to their best support
-    /// (how much of the best a true match typically reaches; kept for inspection), and `beta` by
-    /// maximum likelihood on the features.
+    /// Fits a calibration from held-out matches of `places` places (see the module docs): each
+    /// place's feature is modelled as normal, with a mean of its own when the place is the truth
+    /// (shrunk toward the mean over all places by [`SHRINK_SAMPLES`]) and another when it is not,
+    /// and one pooled spread; a place's log likelihood ratio is linear in its feature; one inverse
+    /// temperature over those ratios is then fitted by maximum likelihood.
     pub fn fit(places: usize, held_out: &[HeldOut]) -> Result<Self> {
         if places == 0 {
             return Err(invalid("places", 0, "a calibration needs at least one place"));
         }
-        let mut sum = vec![0.0; places];
-        let mut count = vec![0usize; places];
         for h in held_out {
             if h.truth >= places || h.scores.len() != places {
                 return Err(invalid(
@@ -500,24 +576,70 @@ impl Calibration {
                     format!("needs a place below {places} and {places} scores, found {}", h.scores.len()),
                 ));
             }
-            sum[h.truth] += features(&h.scores)[h.truth];
-            count[h.truth] += 1;
         }
-        let reference: Vec<f64> =
-            (0..places).map(|p| if count[p] > 0 { sum[p] / count[p] as f64 } else { f64::NAN }).collect();
+        let xs: Vec<(usize, Vec<f64>)> = held_out.iter().map(|h| (h.truth, features(&h.scores))).collect();
+        let (mut pos, mut neg) = (vec![(0.0, 0usize); places], vec![(0.0, 0usize); places]);
+        for (t, x) in &xs {
+            for (p, &v) in x.iter().enumerate() {
+                let acc = if p == *t { &mut pos[p] } else { &mut neg[p] };
+                acc.0 += v;
+                acc.1 += 1;
+            }
+        }
+        let mean = |v: &[(f64, usize)], default: f64| {
+            let (s, n) = v.iter().fold((0.0, 0usize), |a, b| (a.0 + b.0, a.1 + b.1));
+            if n > 0 {
+                s / n as f64
+            } else {
+                default
+            }
+        };
+        let (all_pos, all_neg) = (mean(&pos, 1.0), mean(&neg, 0.0));
+        let shrunk = |acc: &(f64, usize), prior: f64| {
+            (acc.0 + SHRINK_SAMPLES * prior) / (acc.1 as f64 + SHRINK_SAMPLES)
+        };
+        let true_mean: Vec<f64> = pos.iter().map(|a| shrunk(a, all_pos)).collect();
+        let false_mean: Vec<f64> = neg.iter().map(|a| shrunk(a, all_neg)).collect();
+        let (mut ss, mut n) = (0.0, 0usize);
+        for (t, x) in &xs {
+            for (p, &v) in x.iter().enumerate() {
+                let m = if p == *t { true_mean[p] } else { false_mean[p] };
+                ss += (v - m).powi(2);
+                n += 1;
+            }
+        }
+        let sigma = (ss / n.max(1) as f64).sqrt().max(MIN_SIGMA);
+        let cal = Self {
+            true_mean,
+            false_mean,
+            sigma,
+            beta: 1.0,
+            place_beta: vec![1.0; places],
+            samples: held_out.len(),
+        };
         let samples: Vec<(usize, Vec<f64>)> =
-            held_out.iter().map(|h| (h.truth, features(&h.scores))).collect();
-        Ok(Self { reference, beta: fit_inverse_temperature(&samples), samples: held_out.len() })
+            held_out.iter().map(|h| (h.truth, cal.features(&h.scores))).collect();
+        let beta = fit_inverse_temperature(&samples);
+        let place_beta = fit_place_temperatures(places, &samples, beta);
+        Ok(Self { beta, place_beta, ..cal })
     }
 
-    /// The features of a query's per-place scores (see [`features`]).
+    /// Each place's log likelihood ratio of being the truth, from its query-relative support (see
+    /// [`features`]): `((m1 - m0) x - (m1^2 - m0^2) / 2) / sigma^2` with the place's true and false
+    /// means `m1`, `m0`.
     pub fn features(&self, scores: &[f64]) -> Vec<f64> {
+        let s2 = self.sigma * self.sigma;
         features(scores)
+            .iter()
+            .zip(self.true_mean.iter().zip(&self.false_mean))
+            .map(|(x, (m1, m0))| ((m1 - m0) * x - (m1 * m1 - m0 * m0) / 2.0) / s2)
+            .collect()
     }
 
     /// `P(place | scores)` under a uniform prior, which is the observation likelihood up to a constant.
     pub fn likelihood(&self, scores: &[f64]) -> Vec<f64> {
-        softmax(&self.features(scores), self.beta)
+        let f: Vec<f64> = self.features(scores).iter().zip(&self.place_beta).map(|(x, b)| x * b).collect();
+        softmax(&f, 1.0)
     }
 }
 
@@ -629,6 +751,23 @@ mod tests {
             let fitted = fit_inverse_temperature(&samples);
             assert!((fitted - beta).abs() < 0.15 * beta + 0.2, "beta {beta}: fitted {fitted}");
         }
+        // Two places with temperatures of their own: the joint fit finds them apart.
+        let samples: Vec<(usize, Vec<f64>)> = (0..6000)
+            .map(|_| {
+                let x: Vec<f64> = (0..4).map(|_| rng.random::<f64>()).collect();
+                let f: Vec<f64> = x.iter().zip([1.0, 1.0, 6.0, 6.0]).map(|(v, b)| v * b).collect();
+                let p = softmax(&f, 1.0);
+                let u: f64 = rng.random();
+                let mut acc = 0.0;
+                let truth = p.iter().position(|q| {
+                    acc += q;
+                    u < acc
+                });
+                (truth.unwrap_or(3), x)
+            })
+            .collect();
+        let b = fit_place_temperatures(4, &samples, fit_inverse_temperature(&samples));
+        assert!(b[0] < 2.5 && b[1] < 2.5 && b[2] > 4.0 && b[3] > 4.0, "{b:?}");
         // Separable data: the largest temperature; uninformative data: 0.
         assert_eq!(fit_inverse_temperature(&[(0, vec![1.0, 0.0])]), MAX_BETA);
         assert_eq!(fit_inverse_temperature(&[(1, vec![1.0, 0.0])]), 0.0);
@@ -638,14 +777,28 @@ mod tests {
     fn calibration_features_are_relative_to_the_best_place() {
         assert!(close(&features(&[10.0, 5.0, -3.0]), &[1.0, 0.5, 0.0]));
         assert!(close(&features(&[-1.0, f64::NEG_INFINITY]), &[0.0, 0.0]));
+        // Two places; place 1 is hard: its true matches reach only half the best.
         let held = vec![
             HeldOut { truth: 0, scores: vec![10.0, 8.0] },
-            HeldOut { truth: 1, scores: vec![6.0, 20.0] },
+            HeldOut { truth: 0, scores: vec![10.0, 6.0] },
             HeldOut { truth: 1, scores: vec![10.0, 5.0] },
+            HeldOut { truth: 1, scores: vec![10.0, 10.0] },
         ];
         let c = Calibration::fit(2, &held).unwrap_or_else(|e| panic!("{e}"));
-        assert!(close(&c.reference, &[1.0, 0.75]));
-        assert!(c.beta > 0.0 && c.beta < MAX_BETA);
+        // Means by hand: all true features (1, 1, 0.5, 1) average 0.875, all false (0.8, 0.6, 1, 1)
+        // 0.85; place 0 true (1 + 1 + 2 * 0.875) / 4, place 1 true (0.5 + 1 + 1.75) / 4; place 0
+        // false (1 + 1 + 1.7) / 4, place 1 false (0.8 + 0.6 + 1.7) / 4.
+        assert!(close(&c.true_mean, &[0.9375, 0.8125]), "{:?}", c.true_mean);
+        assert!(close(&c.false_mean, &[0.925, 0.775]), "{:?}", c.false_mean);
+        assert!(c.sigma > MIN_SIGMA && c.beta >= 0.0);
+        // A feature at a place's true mean is more likely true than one at its false mean.
+        let f = |x: f64, p: usize| {
+            let mut s = vec![0.0, 0.0];
+            s[p] = x;
+            s[1 - p] = 1.0;
+            c.features(&s)[p]
+        };
+        assert!(f(0.8125, 1) > f(0.775, 1));
         assert!(Calibration::fit(2, &[HeldOut { truth: 2, scores: vec![1.0, 1.0] }]).is_err());
     }
 

@@ -48,7 +48,7 @@ impl Default for TourConfig {
             tours: 200,
             length: 10,
             stay: 0.0,
-            filter_stay: 0.05,
+            filter_stay: 0.0,
             leak: 0.01,
             training_tours: 50,
             odometry: OdometryModel::default(),
