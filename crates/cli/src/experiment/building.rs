@@ -139,6 +139,18 @@ fn condition(
     set: u64,
     rotation: Option<RotationSearch>,
 ) -> Condition {
+    aligned_condition(world, labels, sim, cases, set, rotation, false)
+}
+
+fn aligned_condition(
+    world: &str,
+    labels: Option<&str>,
+    sim: &SimConfig,
+    cases: usize,
+    set: u64,
+    rotation: Option<RotationSearch>,
+    align_walls: bool,
+) -> Condition {
     let error = match sim.noise {
         sonar_sim::NoiseModel::UniformRelative { error } => error,
         sonar_sim::NoiseModel::GaussianRelative { sigma } => sigma,
@@ -150,7 +162,7 @@ fn condition(
         set,
         storage: Storage::Default,
         metric: Metric::LPS,
-        overrides: Overrides { rotation, ..Overrides::default() },
+        overrides: Overrides { rotation, align_walls, ..Overrides::default() },
         labels: labels.map(str::to_string),
         sim: Some(sim.clone()),
         cases: Some(cases),
@@ -707,19 +719,34 @@ pub fn compass_cases(spec: &BuildingSpec, quick: bool) -> Result<Vec<CompassCase
                 laser: None,
                 ..spec.sim.clone()
             };
-            let searches: Vec<(&'static str, Option<RotationSearch>)> = match sd {
-                Some(0.0) => vec![("none", None)],
-                Some(d) => vec![("none", None), ("search", Some(rotation_for(d)))],
-                None => {
-                    vec![("none", None), ("search", Some(RotationSearch { max_deg: 180.0, step_deg: 6.0 }))]
+            // Quarter turns: after aligning to the walls, a heading is only known up to 90 degrees.
+            let quarters = RotationSearch { max_deg: 180.0, step_deg: 90.0 };
+            let searches: Vec<(&'static str, Option<RotationSearch>, bool)> = match sd {
+                Some(0.0) => vec![("none", None, false), ("walls", None, true)],
+                Some(d) if d <= 15.0 => {
+                    vec![
+                        ("none", None, false),
+                        ("search", Some(rotation_for(d)), false),
+                        ("walls", None, true),
+                    ]
                 }
+                Some(d) => vec![
+                    ("none", None, false),
+                    ("search", Some(rotation_for(d)), false),
+                    ("walls", Some(quarters), true),
+                ],
+                None => vec![
+                    ("none", None, false),
+                    ("search", Some(RotationSearch { max_deg: 180.0, step_deg: 10.0 }), false),
+                    ("walls", Some(quarters), true),
+                ],
             };
-            for (search, rot) in searches {
+            for (search, rot, walls) in searches {
                 out.push(CompassCase {
                     world: world.clone(),
                     heading: name,
                     search,
-                    condition: condition(world, labels.as_deref(), &sim, cases, 0, rot),
+                    condition: aligned_condition(world, labels.as_deref(), &sim, cases, 0, rot, walls),
                 });
             }
         }
@@ -747,16 +774,22 @@ pub fn compass(r: &mut Runner, out: &mut Output) -> Result<()> {
         let secs = r.seconds.get(&c.condition.key()).map(|s| s.1);
         let name = world_with(&c.world, None).map(|w| w.name).unwrap_or_else(|_| c.world.clone());
         js.push(json!({"world": name, "heading_error_deg": c.heading, "rotation_search": c.condition.overrides.rotation,
+            "walls_aligned": c.condition.overrides.align_walls,
             "loo_top1": conf.accuracy, "score_seconds": secs, "grids": m.n}));
         rows.push((name, c.heading, c.search, c.condition.overrides.rotation, conf.accuracy, secs, m.n));
     }
-    let mut s = String::from("## 8. Inexact compass\n\nThe paper's robot knows its heading. Here every case starts with a compass error drawn from a normal distribution of the given standard deviation (\"unknown\": uniform), in training and in recognition alike, and the grid is built as if the compass were right; the relative rotation of two grids then has sqrt(2) times that deviation. Leave-one-out top-1 with the registration as it is, and with a rotation search (the query rotated by nearest-neighbour resampling at each angle, every angle registered in full).\n\n| world | heading error (sd, deg) | rotation search | leave-one-out top-1 | score time | time against exact compass |\n| --- | --- | --- | --- | --- | --- |\n");
-    for (world, heading, _, rot, acc, secs, _) in &rows {
-        let base = rows.iter().find(|x| x.0 == *world && x.1 == "0").and_then(|x| x.5);
+    let mut s = String::from("## 8. Inexact compass\n\nThe paper's robot knows its heading. Here every case starts with a compass error drawn from a normal distribution of the given standard deviation (\"unknown\": uniform), in training and in recognition alike, and the grid is built as if the compass were right; the relative rotation of two grids then has sqrt(2) times that deviation. Leave-one-out top-1 with the registration as it is; with a rotation search (the query rotated by nearest-neighbour resampling at each angle, every angle registered in full); and with every grid turned so that its walls lie along the axes (the angle at which the wall cells' projections pile up most sharply, modulo 90 degrees: a compass from the building, where walls meet at right angles), plus quarter turns where the error can exceed 45 degrees.\n\n| world | heading error (sd, deg) | rotation search | leave-one-out top-1 | score time | time against exact compass |\n| --- | --- | --- | --- | --- | --- |\n");
+    for (world, heading, search, rot, acc, secs, _) in &rows {
+        let base = rows.iter().find(|x| x.0 == *world && x.1 == "0" && x.2 == "none").and_then(|x| x.5);
         writeln!(
             s,
             "| {world} | {heading} | {} | {} | {} | {} |",
-            rot.map_or("none".into(), |r| format!("+-{:.0} deg, step {:.1}", r.max_deg, r.step_deg)),
+            match (*search, rot) {
+                ("walls", None) => "walls aligned".to_string(),
+                ("walls", Some(_)) => "walls aligned, quarter turns".to_string(),
+                (_, r) =>
+                    r.map_or("none".into(), |r| format!("+-{:.0} deg, step {:.1}", r.max_deg, r.step_deg)),
+            },
             pct(*acc),
             secs.map_or("-".into(), |t| format!("{t:.1} s")),
             match (secs, base) {

@@ -111,6 +111,9 @@ pub struct Overrides {
     /// The registration's rotation search.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rotation: Option<crate::RotationSearch>,
+    /// Every grid turned so that its walls lie along the axes ([`crate::rotate::align_to_walls`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub align_walls: bool,
 }
 
 /// One simulated condition of the experiments.
@@ -262,6 +265,9 @@ pub fn simulate_grid_set(world: &World, cond: &Condition, seed: u64, per_place: 
         .map(|&(p, k)| -> Result<(EvidenceGrid, usize, Pose2)> {
             let case = simulate_case(world, p, &sim, seed, k)?;
             let mut g = build_grid(&case.scans, &grid_cfg)?;
+            if cond.overrides.align_walls {
+                g = crate::rotate::align_to_walls(&g)?.0;
+            }
             if let Some(levels) = cond.storage.levels() {
                 g = quantize_grid(&g, levels)?;
             }

@@ -115,7 +115,8 @@ pub struct SearchOptions {
     pub rotation: Option<RotationSearch>,
 }
 
-/// Rotations tried: `-max_deg, -max_deg + step_deg, ..., max_deg` (always including 0).
+/// Rotations tried: `-max_deg, -max_deg + step_deg, ..., max_deg` (always including 0; +180 degrees
+/// is the same turn as -180 and tried once).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RotationSearch {
     /// Largest rotation, degrees.
@@ -130,8 +131,12 @@ impl RotationSearch {
         let n = (self.max_deg / self.step_deg).floor() as i64;
         let mut v = vec![0.0];
         for k in 1..=n {
-            v.push(-(k as f64 * self.step_deg).to_radians());
-            v.push((k as f64 * self.step_deg).to_radians());
+            let deg = k as f64 * self.step_deg;
+            v.push(-deg.to_radians());
+            // Turning by +180 degrees is turning by -180.
+            if deg < 180.0 - 1e-9 {
+                v.push(deg.to_radians());
+            }
         }
         v
     }
@@ -139,8 +144,8 @@ impl RotationSearch {
         if !(self.max_deg.is_finite() && (0.0..=180.0).contains(&self.max_deg)) {
             return Err(crate::error::invalid("rotation range", self.max_deg, "must be 0 to 180 degrees"));
         }
-        if !(self.step_deg.is_finite() && self.step_deg >= 0.1 && self.step_deg <= 45.0) {
-            return Err(crate::error::invalid("rotation step", self.step_deg, "must be 0.1 to 45 degrees"));
+        if !(self.step_deg.is_finite() && self.step_deg >= 0.1 && self.step_deg <= 90.0) {
+            return Err(crate::error::invalid("rotation step", self.step_deg, "must be 0.1 to 90 degrees"));
         }
         Ok(())
     }
