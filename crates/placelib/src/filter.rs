@@ -30,13 +30,15 @@
 //! ```
 //! use placelib::filter::{Observation, PlaceFilter, Transitions};
 //!
-//! // A corridor (0) with two doors, to rooms 1 and 2.
-//! let t = Transitions::new(3, &[(0, 1), (0, 2)], 0.0, 0.0).unwrap();
+//! // A corridor (0) with two doors, to rooms 1 and 2; the robot never stays.
+//! let t = Transitions::new(3, &[(0, 1), (0, 2)], 0.0, 0.0)?;
 //! let mut f = PlaceFilter::new(t, None);
-//! // The sensor sees a corridor, then cannot tell the rooms apart.
+//! // The sensor sees a corridor, then a room it cannot tell from the other.
 //! f.update(&Observation::new(vec![0.8, 0.1, 0.1]));
 //! let b = f.update(&Observation::new(vec![0.1, 0.45, 0.45])).to_vec();
-//! assert!(b[0] < 0.01 && (b[1] - b[2]).abs() < 1e-12);
+//! // By hand: to the corridor 0.2 x 0.1, to each room 0.8 / 2 x 0.45; normalised.
+//! assert!((b[0] - 0.02 / 0.38).abs() < 1e-12 && (b[1] - b[2]).abs() < 1e-12);
+//! # Ok::<(), placelib::PlaceError>(())
 //! ```
 
 use crate::error::{invalid, Result};
