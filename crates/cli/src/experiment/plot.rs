@@ -82,8 +82,12 @@ impl Chart {
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(draw_err)?;
         let is_whole = |v: f64| (v - v.round()).abs() < 1e-9;
+        // Whole-numbered x (counts) over a short range: one label per whole number, no halves.
+        let whole_x = self.series.iter().all(|s| s.points.iter().all(|p| is_whole(p.0)));
+        let x_labels = if whole_x && x1 - x0 <= 20.0 { (x1 - x0).round() as usize + 1 } else { 10 };
         chart
             .configure_mesh()
+            .x_labels(x_labels)
             .x_desc(&self.x_label)
             .y_desc(&self.y_label)
             .axis_desc_style((FONT, 15))
