@@ -52,6 +52,50 @@ pub fn place_colour(i: usize) -> [u8; 3] {
     C[i % C.len()]
 }
 
+/// The view of a world's whole plan (half a metre of margin) whose longer side is at most
+/// `max_side_px` pixels, and the plan's width and height in pixels.
+fn plan_view(world: &World, max_side_px: u32) -> (View, u32, u32) {
+    let (lo, hi) = world.geometry.bounds();
+    let margin = 0.5;
+    let lo = lo - Vec2::new(margin, margin);
+    let hi = hi + Vec2::new(margin, margin);
+    let span = (hi.x - lo.x).max(hi.y - lo.y).max(1e-3);
+    let px_per_m = (f64::from(max_side_px) / span).min(60.0);
+    let w = ((hi.x - lo.x) * px_per_m).ceil().max(1.0) as u32;
+    let h = ((hi.y - lo.y) * px_per_m).ceil().max(1.0) as u32;
+    (View { lo, px_per_m, height: h }, w, h)
+}
+
+/// Paints a raster plan into the `w` x `h` pixels of `view`: occupied black, unknown `unknown_rgb`,
+/// free cells of place `i` blended with `fill(i)` (colour, opacity).
+fn paint_raster(
+    img: &mut RgbImage,
+    view: &View,
+    r: &sonar_sim::world::RasterMap,
+    (w, h): (u32, u32),
+    unknown_rgb: [u8; 3],
+    fill: &dyn Fn(usize) -> ([u8; 3], f64),
+) {
+    let (res, origin) = (r.resolution_m(), r.origin());
+    for y in 0..i64::from(h) {
+        for x in 0..i64::from(w) {
+            let p = view.world_of_px(x, y);
+            let ix = ((p.x - origin.x) / res).floor() as i64;
+            let iy = ((p.y - origin.y) / res).floor() as i64;
+            match r.cell(ix, iy) {
+                Some(true) => img.blend(x, y, [0, 0, 0], 1.0),
+                Some(false) => {
+                    if let Some(l) = r.label_at(p) {
+                        let (rgb, alpha) = fill(l as usize - 1);
+                        img.blend(x, y, rgb, alpha);
+                    }
+                }
+                None => img.blend(x, y, unknown_rgb, 1.0),
+            }
+        }
+    }
+}
+
 fn draw_line(img: &mut RgbImage, view: &View, a: Vec2, b: Vec2, width_px: f64, rgb: [u8; 3]) {
     img.line(view.px_of_world(a), view.px_of_world(b), width_px, rgb);
 }
@@ -78,36 +122,12 @@ fn fill_polygon(img: &mut RgbImage, view: &View, poly: &[Vec2], rgb: [u8; 3], al
 /// brown), and `poses` (world frame) as circles with a heading tick. The longer image side is at most
 /// `max_side_px`.
 pub fn render_world(world: &World, poses: &[Pose2], max_side_px: u32) -> Result<RgbImage> {
-    let (lo, hi) = world.geometry.bounds();
-    let margin = 0.5;
-    let lo = lo - Vec2::new(margin, margin);
-    let hi = hi + Vec2::new(margin, margin);
-    let span = (hi.x - lo.x).max(hi.y - lo.y).max(1e-3);
-    let px_per_m = (f64::from(max_side_px.max(64)) / span).min(60.0);
-    let w = ((hi.x - lo.x) * px_per_m).ceil().max(1.0) as u32;
-    let h = ((hi.y - lo.y) * px_per_m).ceil().max(1.0) as u32;
-    let view = View { lo, px_per_m, height: h };
+    let (view, w, h) = plan_view(world, max_side_px.max(64));
+    let px_per_m = view.px_per_m;
     let mut img = RgbImage::new(w, h, [255, 255, 255]);
     match &world.geometry {
         Geometry::Raster(r) => {
-            let res = r.resolution_m();
-            let origin = r.origin();
-            for y in 0..i64::from(h) {
-                for x in 0..i64::from(w) {
-                    let p = view.world_of_px(x, y);
-                    let ix = ((p.x - origin.x) / res).floor() as i64;
-                    let iy = ((p.y - origin.y) / res).floor() as i64;
-                    match r.cell(ix, iy) {
-                        Some(true) => img.blend(x, y, [0, 0, 0], 1.0),
-                        Some(false) => {
-                            if let Some(l) = r.label_at(p) {
-                                img.blend(x, y, place_colour(l as usize - 1), 0.35);
-                            }
-                        }
-                        None => img.blend(x, y, [200, 200, 200], 1.0),
-                    }
-                }
-            }
+            paint_raster(&mut img, &view, r, (w, h), [200, 200, 200], &|i| (place_colour(i), 0.35))
         }
         Geometry::Vector(v) => {
             for (i, place) in world.places.iter().enumerate() {
@@ -208,38 +228,15 @@ pub fn render_accuracy(
     arrows: &[(usize, usize, f64)],
     max_side_px: u32,
 ) -> Result<RgbImage> {
-    let (lo, hi) = world.geometry.bounds();
-    let margin = 0.5;
-    let lo = lo - Vec2::new(margin, margin);
-    let hi = hi + Vec2::new(margin, margin);
-    let span = (hi.x - lo.x).max(hi.y - lo.y).max(1e-3);
-    let px_per_m = (f64::from(max_side_px.max(200)) / span).min(60.0);
-    let w = ((hi.x - lo.x) * px_per_m).ceil().max(1.0) as u32;
-    let plan_h = ((hi.y - lo.y) * px_per_m).ceil().max(1.0) as u32;
+    let (view, w, plan_h) = plan_view(world, max_side_px.max(200));
+    let px_per_m = view.px_per_m;
     let key_h = 56;
     let h = plan_h + key_h;
-    let view = View { lo, px_per_m, height: plan_h };
     let mut img = RgbImage::new(w.max(420), h, [255, 255, 255]);
     let colour_of = |i: usize| accuracy_colour(accuracy.get(i).copied().unwrap_or(f64::NAN));
     match &world.geometry {
         Geometry::Raster(r) => {
-            let (res, origin) = (r.resolution_m(), r.origin());
-            for y in 0..i64::from(plan_h) {
-                for x in 0..i64::from(w) {
-                    let p = view.world_of_px(x, y);
-                    let ix = ((p.x - origin.x) / res).floor() as i64;
-                    let iy = ((p.y - origin.y) / res).floor() as i64;
-                    match r.cell(ix, iy) {
-                        Some(true) => img.blend(x, y, [0, 0, 0], 1.0),
-                        Some(false) => {
-                            if let Some(l) = r.label_at(p) {
-                                img.blend(x, y, colour_of(l as usize - 1), 0.75);
-                            }
-                        }
-                        None => img.blend(x, y, [215, 215, 215], 1.0),
-                    }
-                }
-            }
+            paint_raster(&mut img, &view, r, (w, plan_h), [215, 215, 215], &|i| (colour_of(i), 0.75))
         }
         Geometry::Vector(v) => {
             for (i, place) in world.places.iter().enumerate() {

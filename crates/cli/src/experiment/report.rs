@@ -258,14 +258,7 @@ pub fn history(tables: &[(&str, Vec<HistoryRow>)]) -> String {
         PAPER_TABLE2.iter().find(|x| x.0 == w && x.1 == k && x.2 == r).map(|x| x.3)
     };
     let mut notes = Vec::new();
-    for k in [
-        Knowledge::None,
-        Knowledge::Probabilistic,
-        Knowledge::Certain,
-        Knowledge::StartOnly,
-        Knowledge::HmmFilter,
-        Knowledge::OdometryFilter,
-    ] {
+    for k in Knowledge::ALL {
         for (w, rows) in tables {
             let get = |r: Rule| rows.iter().find(|x| x.knowledge == k && x.rule == r);
             let (a, b) = (get(Rule::Averaging), get(Rule::BestMatch));

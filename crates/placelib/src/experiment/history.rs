@@ -34,6 +34,18 @@ pub enum Knowledge {
     OdometryFilter,
 }
 
+impl Knowledge {
+    /// Every condition, in the order tables list them (the paper's three, then ours).
+    pub const ALL: [Knowledge; 6] = [
+        Knowledge::None,
+        Knowledge::Probabilistic,
+        Knowledge::Certain,
+        Knowledge::StartOnly,
+        Knowledge::HmmFilter,
+        Knowledge::OdometryFilter,
+    ];
+}
+
 /// The protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HistoryConfig {
@@ -115,14 +127,7 @@ pub fn history_experiment(
 ) -> Vec<HistoryRow> {
     let k = m.places.len();
     let mut results: Vec<(Knowledge, Rule, Vec<f64>)> = Vec::new();
-    for knowledge in [
-        Knowledge::None,
-        Knowledge::Probabilistic,
-        Knowledge::Certain,
-        Knowledge::StartOnly,
-        Knowledge::HmmFilter,
-        Knowledge::OdometryFilter,
-    ] {
+    for knowledge in Knowledge::ALL {
         for rule in [Rule::Averaging, Rule::BestMatch] {
             results.push((knowledge, rule, Vec::new()));
         }
