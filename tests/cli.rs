@@ -761,6 +761,8 @@ fn quick_experiments_write_a_report() {
         "learning-curve.png",
         "metric.png",
         "scaling.svg",
+        "COSTS.md",
+        "timings.json",
     ] {
         assert!(files.contains(&f.to_string()), "{f} missing from {files:?}");
     }
@@ -798,13 +800,16 @@ fn quick_experiments_write_a_report() {
 #[test]
 fn experiments_repeat_byte_for_byte_on_one_or_two_threads() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    for which in ["learning-curve", "history"] {
+    for which in ["learning-curve", "history", "building"] {
         let mut results = Vec::new();
         for threads in ["1", "2"] {
             let out = dir.path().join(format!("{which}-{threads}"));
+            let building = ["--world", "building:4", "--cases", "3", "--stored", "2", "--tours", "20"];
             let o = bin()
                 .env("RAYON_NUM_THREADS", threads)
-                .args(["experiment", which, "--quick", "--seed", "7", "--out"])
+                .args(["experiment", which, "--quick", "--seed", "7"])
+                .args(if which == "building" { &building[..] } else { &[] })
+                .arg("--out")
                 .arg(&out)
                 .output()
                 .unwrap_or_else(|e| panic!("{e}"));
@@ -854,7 +859,9 @@ fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() 
     ok(&["experiment", "merge", &parts.to_string_lossy(), "--out", &merged.to_string_lossy()]);
     let names = files_in(&full);
     assert_eq!(files_in(&merged), names);
-    for n in &names {
+    // Wall-clock times are the one thing that differs run to run: they live in COSTS.md and
+    // timings.json only.
+    for n in names.iter().filter(|n| !["COSTS.md", "timings.json"].contains(&n.as_str())) {
         assert!(
             read(&full.join(n)) == read(&merged.join(n)),
             "{n} differs between the sharded and unsharded runs"

@@ -310,7 +310,6 @@ pub struct Summary {
     pub ece: Vec<(Method, f64)>,
     /// Per method, the mean accuracy at every step.
     pub per_step: Vec<(Method, Vec<f64>)>,
-    pub seconds: f64,
     pub grids: usize,
 }
 
@@ -518,6 +517,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     let loo5: Vec<f64> = results.iter().map(|x| x.loo_top5).collect();
     let loc: Vec<f64> = results.iter().filter_map(|x| x.localisation_error_m).collect();
     let grids = k * spec.cfg.cases * sets as usize;
+    let registrations = (k * spec.cfg.cases).pow(2) * sets as usize;
     let at5 = 5.min(len) - 1;
     let steps: Vec<StepRow> = methods
         .iter()
@@ -534,7 +534,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
         sec,
         "{} rooms, {} cases per room ({} stored, {} tested), {} grid set(s), {} tours of {} rooms per set; {} sensing, {}, error {:.2}. \
 Leave-one-out over all cases: **top-1 {}**, top-5 {}; localisation error of the right answers {}. \
-Cost: {} grids; simulating and building them {:.1} s, the score matrices {:.1} s, the replays {:.2} s.\n",
+Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
         k,
         spec.cfg.cases,
         spec.cfg.stored,
@@ -549,11 +549,17 @@ Cost: {} grids; simulating and building them {:.1} s, the score matrices {:.1} s
         pm(&loo5),
         if loc.is_empty() { "-".into() } else { format!("{:.2} m", loc.iter().sum::<f64>() / loc.len() as f64) },
         grids,
-        seconds.0,
-        seconds.1,
-        seconds.2
+        registrations
     )
     .ok();
+    out.costs.push(format!(
+        "| {title} | {grids} | {registrations} | {} |\n",
+        if r.cached_only {
+            "computed in shards, not timed here".to_string()
+        } else {
+            format!("{:.1} / {:.1} / {:.2}", seconds.0, seconds.1, seconds.2)
+        }
+    ));
     if comps.len() > 1 {
         writeln!(
             sec,
@@ -576,13 +582,19 @@ Cost: {} grids; simulating and building them {:.1} s, the score matrices {:.1} s
     }
     sec.push('\n');
     out.sections.push(sec);
+    if !r.cached_only {
+        out.timings.insert(
+            s.stem.clone(),
+            json!({"simulate_and_build_s": seconds.0, "score_s": seconds.1, "replay_s": seconds.2}),
+        );
+    }
     out.json.insert(
         s.stem.clone(),
         json!({
             "world": w.name, "plan": s.world, "sensor": sensor_name(&s.sim), "simulator": s.sim,
             "protocol": spec.cfg, "sets": sets, "rooms": k, "places": w.places.iter().map(|p| &p.name).collect::<Vec<_>>(),
             "adjacency": w.adjacency,
-            "seconds": {"simulate_and_build": seconds.0, "score": seconds.1, "replay": seconds.2},
+            "registrations": registrations,
             "results": results,
         }),
     );
@@ -596,7 +608,6 @@ Cost: {} grids; simulating and building them {:.1} s, the score matrices {:.1} s
             .iter()
             .map(|&m| (m, (0..len).map(|t| over_sets(&step_of(m, t)).0).collect()))
             .collect(),
-        seconds: seconds.0 + seconds.1 + seconds.2,
         grids,
     })
 }
@@ -627,12 +638,12 @@ A tour walks through doors at random and senses one test case in each room it en
 The HMM's likelihood is calibrated from leave-one-out matches among the stored grids only: each room's best score relative to the query's best room (raw scores grow with the size of the grids), through a softmax whose temperature is fitted by maximum likelihood. \
 The odometry-aided filter keeps, for every room hypothesis, where the robot is (fixed by a registration that agrees with the odometry, else dead-reckoned) and weighs each door by how well the next registration agrees. \
 Intervals are 95% over grid sets (independent draws of every case; Student's t, clamped to 0-100%).\n\n");
-    head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | ECE HMM | ECE odometry | seconds |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | ECE HMM | ECE odometry |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for s in &summaries {
         let ece = |m: Method| s.ece.iter().find(|e| e.0 == m).map_or("-".into(), |e| format!("{:.3}", e.1));
         writeln!(
             head,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.title,
             s.rooms,
             s.grids,
@@ -642,8 +653,7 @@ Intervals are 95% over grid sets (independent draws of every case; Student's t, 
             pct(s.at5(Method::Hmm)),
             pct(s.at5(Method::Odometry)),
             ece(Method::Hmm),
-            ece(Method::Odometry),
-            s.seconds
+            ece(Method::Odometry)
         )
         .ok();
     }
@@ -754,6 +764,11 @@ pub fn compass_cases(spec: &BuildingSpec, quick: bool) -> Result<Vec<CompassCase
     Ok(out)
 }
 
+/// Rotations registered per pair of grids under a condition's search (1 without one).
+fn rotations(c: &Condition) -> usize {
+    c.overrides.rotation.map_or(1, |r| r.angles_rad().len())
+}
+
 /// A rotation search for a compass error of standard deviation `sd_deg`: the relative rotation of
 /// two grids has `sqrt(2) sd`; search two and a half of those, at steps of a third of `sd` (at least 2
 /// degrees).
@@ -768,6 +783,7 @@ pub fn compass(r: &mut Runner, out: &mut Output) -> Result<()> {
     let cases = compass_cases(&r.spec, r.quick)?;
     let mut rows = Vec::new();
     let mut js = Vec::new();
+    let mut timings = Vec::new();
     for c in &cases {
         let m = r.matrix(&c.condition)?;
         let conf = placelib::experiment::confusion_leave_one_out(&m, placelib::Rule::BestMatch);
@@ -775,23 +791,36 @@ pub fn compass(r: &mut Runner, out: &mut Output) -> Result<()> {
         let name = world_with(&c.world, None).map(|w| w.name).unwrap_or_else(|_| c.world.clone());
         js.push(json!({"world": name, "heading_error_deg": c.heading, "rotation_search": c.condition.overrides.rotation,
             "walls_aligned": c.condition.overrides.align_walls,
-            "loo_top1": conf.accuracy, "score_seconds": secs, "grids": m.n}));
-        rows.push((name, c.heading, c.search, c.condition.overrides.rotation, conf.accuracy, secs, m.n));
+            "loo_top1": conf.accuracy, "rotations_per_pair": rotations(&c.condition), "grids": m.n}));
+        if let Some(t) = secs {
+            timings.push(
+                json!({"world": name, "heading_error_deg": c.heading, "search": c.search, "score_s": t}),
+            );
+        }
+        rows.push((
+            name,
+            c.heading,
+            c.search,
+            c.condition.overrides.rotation,
+            conf.accuracy,
+            secs,
+            rotations(&c.condition),
+        ));
     }
-    let mut s = String::from("## 8. Inexact compass\n\nThe paper's robot knows its heading. Here every case starts with a compass error drawn from a normal distribution of the given standard deviation (\"unknown\": uniform), in training and in recognition alike, and the grid is built as if the compass were right; the relative rotation of two grids then has sqrt(2) times that deviation. Leave-one-out top-1 with the registration as it is; with a rotation search (the query rotated by nearest-neighbour resampling at each angle, every angle registered in full); and with every grid turned so that its walls lie along the axes (the angle at which the wall cells' projections pile up most sharply, modulo 90 degrees: a compass from the building, where walls meet at right angles), plus quarter turns where the error can exceed 45 degrees.\n\n| world | heading error (sd, deg) | rotation search | leave-one-out top-1 | score time | time against exact compass |\n| --- | --- | --- | --- | --- | --- |\n");
-    for (world, heading, search, rot, acc, secs, _) in &rows {
+    let mut s = String::from("## 8. Inexact compass\n\nThe paper's robot knows its heading. Here every case starts with a compass error drawn from a normal distribution of the given standard deviation (\"unknown\": uniform), in training and in recognition alike, and the grid is built as if the compass were right; the relative rotation of two grids then has sqrt(2) times that deviation. Leave-one-out top-1 with the registration as it is; with a rotation search (the query rotated by nearest-neighbour resampling at each angle, every angle registered in full); and with every grid turned so that its walls lie along the axes (the angle at which the wall cells' projections pile up most sharply, modulo 90 degrees: a compass from the building, where walls meet at right angles), plus quarter turns where the error can exceed 45 degrees. The cost of a search is the rotations registered per pair of grids (its seconds, and their ratio to the exact compass's, are in COSTS.md).\n\n| world | heading error (sd, deg) | rotation search | leave-one-out top-1 | rotations per pair |\n| --- | --- | --- | --- | --- |\n");
+    let mut costs = String::from("| world | heading error (sd, deg) | rotation search | score time | against the exact compass |\n| --- | --- | --- | --- | --- |\n");
+    for (world, heading, search, rot, acc, secs, turns) in &rows {
         let base = rows.iter().find(|x| x.0 == *world && x.1 == "0" && x.2 == "none").and_then(|x| x.5);
+        let how = match (*search, rot) {
+            ("walls", None) => "walls aligned".to_string(),
+            ("walls", Some(_)) => "walls aligned, quarter turns".to_string(),
+            (_, r) => r.map_or("none".into(), |r| format!("+-{:.0} deg, step {:.1}", r.max_deg, r.step_deg)),
+        };
+        writeln!(s, "| {world} | {heading} | {how} | {} | {turns} |", pct(*acc)).ok();
         writeln!(
-            s,
-            "| {world} | {heading} | {} | {} | {} | {} |",
-            match (*search, rot) {
-                ("walls", None) => "walls aligned".to_string(),
-                ("walls", Some(_)) => "walls aligned, quarter turns".to_string(),
-                (_, r) =>
-                    r.map_or("none".into(), |r| format!("+-{:.0} deg, step {:.1}", r.max_deg, r.step_deg)),
-            },
-            pct(*acc),
-            secs.map_or("-".into(), |t| format!("{t:.1} s")),
+            costs,
+            "| {world} | {heading} | {how} | {} | {} |",
+            secs.map_or("not timed here".into(), |t| format!("{t:.1} s")),
             match (secs, base) {
                 (Some(t), Some(b)) if b > 0.0 => format!("{:.1}x", t / b),
                 _ => "-".into(),
@@ -799,6 +828,8 @@ pub fn compass(r: &mut Runner, out: &mut Output) -> Result<()> {
         )
         .ok();
     }
+    out.costs.push(format!("\n## Inexact compass: seconds of each score matrix\n\n{costs}"));
+    out.timings.insert("compass".into(), json!(timings));
     s.push('\n');
     out.sections.push(s);
     out.json.insert("compass".into(), json!({"rows": js}));

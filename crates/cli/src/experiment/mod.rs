@@ -143,6 +143,11 @@ struct Output {
     files: Vec<(String, Vec<u8>)>,
     sections: Vec<String>,
     json: BTreeMap<String, Value>,
+    /// Rows of COSTS.md (wall-clock times: they differ run to run, so they stay out of REPORT.md and
+    /// results.json, which repeat byte for byte).
+    costs: Vec<String>,
+    /// The same times for timings.json.
+    timings: BTreeMap<String, Value>,
 }
 
 impl Output {
@@ -576,6 +581,14 @@ fn execute(
     }
     write_atomic(&out_dir.join("results.json"), serde_json::to_string_pretty(&results)?.as_bytes())?;
     write_atomic(&out_dir.join("REPORT.md"), report::document(&out.sections, seed, runs, quick).as_bytes())?;
+    if !out.costs.is_empty() {
+        let mut costs = String::from("# Costs: wall-clock seconds of this run\n\nThese differ from run to run and machine to machine (REPORT.md and results.json do not). Building studies: simulating and building the grids / computing the score matrices / replaying the protocol, over all grid sets.\n\n| study | grids | registrations | seconds |\n| --- | --- | --- | --- |\n");
+        for c in &out.costs {
+            costs.push_str(c);
+        }
+        write_atomic(&out_dir.join("COSTS.md"), costs.as_bytes())?;
+        write_atomic(&out_dir.join("timings.json"), serde_json::to_string_pretty(&out.timings)?.as_bytes())?;
+    }
     eprintln!("wrote {} in {:.1} s", out_dir.join("REPORT.md").display(), started.elapsed().as_secs_f64());
     Ok(())
 }
