@@ -197,6 +197,18 @@ impl Observation {
     }
 }
 
+/// The index of the largest value (the first of equal ones; 0 for an empty slice): the place a
+/// posterior names.
+pub fn most_probable(v: &[f64]) -> usize {
+    let mut b = 0;
+    for i in 1..v.len() {
+        if v[i] > v[b] {
+            b = i;
+        }
+    }
+    b
+}
+
 /// Normalises `v` to sum 1 (uniform when it sums to 0 or is not finite).
 fn normalise(v: &mut [f64]) {
     let s: f64 = v.iter().sum();

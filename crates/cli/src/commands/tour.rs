@@ -10,7 +10,9 @@ use super::read_grid;
 use crate::args::RecognizeArgs;
 use anyhow::{bail, Context, Result};
 use evgrid::EvidenceGrid;
-use placelib::filter::{smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions};
+use placelib::filter::{
+    most_probable, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
+};
 use placelib::{Recognition, RecognizeConfig, Rule};
 use sensorlog::{Pose2, Provenance, Vec2};
 use serde_json::json;
@@ -111,16 +113,6 @@ fn per_place(r: &Recognition, lib: &Library, skip: Option<u64>) -> (Vec<f64>, Ve
         })
         .collect();
     (best, top)
-}
-
-fn argmax(v: &[f64]) -> usize {
-    let mut b = 0;
-    for i in 1..v.len() {
-        if v[i] > v[b] {
-            b = i;
-        }
-    }
-    b
 }
 
 /// The doors between the library's places: from a world's adjacency by place name, else all pairs.
@@ -244,7 +236,7 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     }
     for (t, path) in paths.iter().enumerate() {
         let (f, s) = (&filtered[t], &smoothed[t]);
-        let (fi, si, ei) = (argmax(f), argmax(s), argmax(&observations[t].likelihood));
+        let (fi, si, ei) = (most_probable(f), most_probable(s), most_probable(&observations[t].likelihood));
         let sense_p = observations[t].likelihood[ei];
         if a.json {
             let v = json!({

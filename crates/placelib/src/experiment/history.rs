@@ -12,7 +12,7 @@
 use super::tours::{calibrate, noisy_odometry, observe};
 use super::{mean_se, run_rng, ScoreMatrix};
 use crate::decision::{Match, Rule, Tally};
-use crate::filter::{paper_markov_step, OdometryModel, PlaceFilter, Transitions};
+use crate::filter::{most_probable, paper_markov_step, OdometryModel, PlaceFilter, Transitions};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -190,7 +190,7 @@ pub fn history_experiment(
                     if !odometry {
                         obs.position_by_place = None;
                     }
-                    argmax(f.update(&obs))
+                    most_probable(f.update(&obs))
                 })
                 .collect();
             Some(post)
@@ -223,7 +223,7 @@ pub fn history_experiment(
                         }
                         Knowledge::HmmFilter | Knowledge::OdometryFilter => e.clone(),
                     };
-                    if argmax(&r) == path[t] {
+                    if most_probable(&r) == path[t] {
                         correct += 1;
                     }
                     prior = r;
@@ -243,16 +243,6 @@ pub fn history_experiment(
 
 fn one_hot(k: usize, i: usize) -> Vec<f64> {
     (0..k).map(|j| if j == i { 1.0 } else { 0.0 }).collect()
-}
-
-fn argmax(v: &[f64]) -> usize {
-    let mut b = 0;
-    for i in 1..v.len() {
-        if v[i] > v[b] {
-            b = i;
-        }
-    }
-    b
 }
 
 #[cfg(test)]

@@ -15,7 +15,8 @@ use super::{mean_se, run_rng, ScoreMatrix};
 use crate::decision::{Match, Rule, Tally};
 use crate::error::Result;
 use crate::filter::{
-    paper_markov_step, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
+    most_probable, paper_markov_step, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter,
+    Transitions,
 };
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -393,16 +394,6 @@ pub fn observe(
     }
 }
 
-fn argmax(v: &[f64]) -> usize {
-    let mut b = 0;
-    for i in 1..v.len() {
-        if v[i] > v[b] {
-            b = i;
-        }
-    }
-    b
-}
-
 /// The paper's `P(C|B)` counted on random tours (a place never left: uniform).
 pub fn counted_transitions<R: Rng>(
     neighbours: &[Vec<usize>],
@@ -535,7 +526,7 @@ pub fn tour_experiment(
             let Some(post) = post else { continue };
             ran[mi] = true;
             for (t, p) in post.iter().enumerate() {
-                let guess = argmax(p);
+                let guess = most_probable(p);
                 let ok = guess == tour[t];
                 correct[mi][t].push(f64::from(u8::from(ok)));
                 stated[mi].push((p[guess], ok));
