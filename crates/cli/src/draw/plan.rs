@@ -194,29 +194,51 @@ pub fn accuracy_colour(a: f64) -> [u8; 3] {
     }
 }
 
-/// Each place's centre: the mean of the plan's pixels inside it (so an L-shaped room's centre lies near
-/// its mass), else its bounding box's centre.
+/// Each place's centre: the mean of the plan's pixels inside it, moved to the nearest of its pixels
+/// when the mean lies outside (a ring-shaped corridor's mean is in its hole), else its bounding box's
+/// centre.
 fn place_centres(world: &World, view: &View, w: u32, h: u32) -> Vec<Vec2> {
+    let Geometry::Raster(r) = &world.geometry else {
+        return world.places.iter().map(|pl| (pl.bbox.0 + pl.bbox.1) * 0.5).collect();
+    };
+    let label_of = |x: i64, y: i64| r.label_at(view.world_of_px(x, y)).map(|l| l as usize - 1);
     let mut sum = vec![(Vec2::default(), 0usize); world.places.len()];
-    if let Geometry::Raster(r) = &world.geometry {
-        for y in 0..i64::from(h) {
-            for x in 0..i64::from(w) {
-                let p = view.world_of_px(x, y);
-                if let Some(l) = r.label_at(p) {
-                    if let Some(s) = sum.get_mut(l as usize - 1) {
-                        s.0 = s.0 + p;
-                        s.1 += 1;
-                    }
-                }
+    for y in 0..i64::from(h) {
+        for x in 0..i64::from(w) {
+            if let Some(s) = label_of(x, y).and_then(|l| sum.get_mut(l)) {
+                s.0 = s.0 + view.world_of_px(x, y);
+                s.1 += 1;
             }
         }
     }
-    world
+    let mut centres: Vec<Vec2> = world
         .places
         .iter()
         .zip(&sum)
         .map(|(pl, (s, n))| if *n > 0 { *s * (1.0 / *n as f64) } else { (pl.bbox.0 + pl.bbox.1) * 0.5 })
-        .collect()
+        .collect();
+    let outside: Vec<usize> = (0..centres.len())
+        .filter(|&i| sum[i].1 > 0 && r.label_at(centres[i]).map(|l| l as usize - 1) != Some(i))
+        .collect();
+    if !outside.is_empty() {
+        let mut nearest: Vec<(f64, Vec2)> = vec![(f64::INFINITY, Vec2::default()); centres.len()];
+        for y in 0..i64::from(h) {
+            for x in 0..i64::from(w) {
+                let Some(l) = label_of(x, y) else { continue };
+                if outside.contains(&l) {
+                    let p = view.world_of_px(x, y);
+                    let d = (p.x - centres[l].x).hypot(p.y - centres[l].y);
+                    if d < nearest[l].0 {
+                        nearest[l] = (d, p);
+                    }
+                }
+            }
+        }
+        for &i in &outside {
+            centres[i] = nearest[i].1;
+        }
+    }
+    centres
 }
 
 /// The plan with every place coloured by its accuracy (red 0% to green 100%, a colour key at the
