@@ -31,6 +31,7 @@
 #![warn(missing_docs)]
 
 pub mod decision;
+pub mod discovery;
 mod error;
 pub mod experiment;
 mod fft2;
@@ -39,6 +40,7 @@ pub mod filter;
 mod library;
 mod localise;
 mod metric;
+pub mod openset;
 mod prepared;
 pub mod prune;
 pub mod register;

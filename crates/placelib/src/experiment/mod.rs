@@ -8,6 +8,7 @@ mod building;
 mod curves;
 mod history;
 mod matrix;
+mod openset;
 pub mod protocol;
 pub mod tours;
 
@@ -18,6 +19,9 @@ pub use curves::{
 };
 pub use history::{history_experiment, random_path, HistoryConfig, HistoryRow, Knowledge};
 pub use matrix::{quantize_grid, score_matrix, ScoreMatrix};
+pub use openset::{
+    discovery_study, library_samples, open_set_study, DiscoveryPoint, OpenSetResult, OPEN_SET_FOLDS,
+};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
