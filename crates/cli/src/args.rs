@@ -74,6 +74,11 @@ pub enum ExperimentKind {
     Compass,
     /// How the learning curve moves with the simulator and sensor-model parameters we chose.
     Sensitivity,
+    /// Rooms held out of the library: AUROC of P(unknown), accuracy-coverage, calibration (office,
+    /// four-rooms, the shared plans).
+    OpenSet,
+    /// Places formed from unlabelled tours: ARI, NMI and places found against tour length.
+    Discovery,
     /// All of them.
     All,
     /// Join the partial results of a sharded sweep (`--shard I/N`) into the files of the whole run.

@@ -11,7 +11,10 @@
 //! place. It repeats until no place merges. Places are numbered in the order they first appear.
 //!
 //! The model comes from a labelled library (of any building sensed alike): the tour itself has no
-//! labels to learn it from.
+//! labels to learn it from. It leaves out the margin to the runner-up place ([`Evidence::without_margin`];
+//! fit it on [`discovery_samples`]): a tour's first grids have one or two places to compare with, where
+//! the margin is as large as the similarity itself and says nothing of a new place (with it, every
+//! grid of the first rooms joined the first place).
 //!
 //! ```
 //! use placelib::discovery::{adjusted_rand_index, discover, DiscoveryConfig};
@@ -30,7 +33,7 @@
 //! ```
 
 use crate::error::{invalid, Result};
-use crate::openset::{similarity, Evidence, OpenSet};
+use crate::openset::{similarity, Evidence, OpenSet, OpenSetSample};
 use serde::{Deserialize, Serialize};
 
 /// How discovery decides.
@@ -70,6 +73,15 @@ fn evidence(
 ) -> Option<(usize, Evidence)> {
     let sq = score(q, q);
     Evidence::from_similarities(places, others.map(|(j, p)| (p, similarity(score(q, j), sq, score(j, j)))))
+        .map(|(p, e)| (p, e.without_margin()))
+}
+
+/// Samples for a discovery model: [`Evidence::without_margin`]'s features.
+pub fn discovery_samples(samples: &[OpenSetSample]) -> Vec<OpenSetSample> {
+    samples
+        .iter()
+        .map(|s| OpenSetSample { features: [s.features[0], 0.0, s.features[2]], unknown: s.unknown })
+        .collect()
 }
 
 /// Forms places from a tour of `n` grids; `score(i, j)` is grid `i` registered against grid `j`
@@ -211,7 +223,6 @@ pub fn normalized_mutual_information(truth: &[usize], found: &[usize]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::openset::OpenSetSample;
 
     #[test]
     fn partition_scores_by_hand() {

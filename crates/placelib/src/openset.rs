@@ -20,8 +20,12 @@
 //! stated prior probability of an unknown place ([`OpenSet::fit`], by Newton's method with a small ridge),
 //! so the fitted probability is calibrated for queries of which that fraction are of unknown places.
 //!
-//! A recogniser then answers "unknown" when `P(unknown)` exceeds the probability of its best place,
-//! `(1 - P(unknown)) * p_best` ([`answers_unknown`]).
+//! A recogniser then answers "unknown" when `P(unknown)` is above one half, that is when an unknown
+//! place is more probable than all the stored places together ([`answers_unknown`]). (Comparing it
+//! with the best place's own probability instead, `(1 - P(unknown)) p_best`, overcalls "unknown": the
+//! recognition rules' place probabilities are normalised scores, spread over every place, not
+//! calibrated; on the shared plans that cost 20 to 50 points of accuracy on known rooms.) The prior sets
+//! the trade-off: a smaller prior answers "unknown" less often.
 //!
 //! ```
 //! use placelib::openset::{Evidence, OpenSet, OpenSetSample};
@@ -110,6 +114,12 @@ impl Evidence {
                 support: top.iter().sum::<f64>() / top.len() as f64,
             },
         ))
+    }
+
+    /// The evidence with the runner-up as close as the best (no margin), for models that leave the
+    /// margin out ([`crate::discovery`]).
+    pub fn without_margin(self) -> Self {
+        Self { runner_up: self.similarity, ..self }
     }
 
     /// The model's features: the similarity, the margin to the runner-up, the support.
@@ -263,10 +273,9 @@ fn solve<const D: usize>(mut a: [[f64; D]; D], mut b: [f64; D]) -> [f64; D] {
     x
 }
 
-/// Whether a recogniser answers "unknown": when `P(unknown)` exceeds the best place's probability
-/// `(1 - P(unknown)) * p_best`, `p_best` being the best place's probability among the stored places.
-pub fn answers_unknown(p_unknown: f64, p_best: f64) -> bool {
-    p_unknown > (1.0 - p_unknown) * p_best
+/// Whether a recogniser answers "unknown": when `P(unknown)` is above one half (see the module docs).
+pub fn answers_unknown(p_unknown: f64) -> bool {
+    p_unknown > 0.5
 }
 
 /// The evidence of query `q` of a score matrix against the stored grids `stored` (`q` itself skipped),
@@ -444,10 +453,9 @@ mod tests {
 
     #[test]
     fn unknown_answer_rule() {
-        assert!(answers_unknown(0.6, 0.9));
-        assert!(!answers_unknown(0.4, 0.9));
-        // A weak best place loses to a smaller P(unknown).
-        assert!(answers_unknown(0.3, 0.3));
+        assert!(answers_unknown(0.6));
+        assert!(!answers_unknown(0.4));
+        assert!(!answers_unknown(0.5));
     }
 
     /// A matrix of two places, two grids each: the evidence and the samples by hand.

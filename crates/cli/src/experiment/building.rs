@@ -94,12 +94,12 @@ impl BuildingSpec {
         *self == d
     }
 
-    fn sets(&self, quick: bool) -> u64 {
+    pub(super) fn sets(&self, quick: bool) -> u64 {
         self.sets.unwrap_or(if quick { 1 } else { 3 })
     }
 
     /// The plan files of the shared plans: `(yaml path, stem)`, each checked to be there.
-    fn shared_plans(&self) -> Result<Vec<(String, &'static str)>> {
+    pub(super) fn shared_plans(&self) -> Result<Vec<(String, &'static str)>> {
         let dir = Path::new(&self.plans);
         if !dir.is_dir() {
             bail!(
@@ -119,11 +119,11 @@ impl BuildingSpec {
 }
 
 /// The laser variant of a simulator configuration (same strategy, poses and seed).
-fn with_laser(sim: &SimConfig) -> SimConfig {
+pub(super) fn with_laser(sim: &SimConfig) -> SimConfig {
     SimConfig { laser: Some(LaserConfig::default()), ..sim.clone() }
 }
 
-fn sensor_name(sim: &SimConfig) -> &'static str {
+pub(super) fn sensor_name(sim: &SimConfig) -> &'static str {
     if sim.laser.is_some() {
         "laser"
     } else {
@@ -131,7 +131,7 @@ fn sensor_name(sim: &SimConfig) -> &'static str {
     }
 }
 
-fn condition(
+pub(super) fn condition(
     world: &str,
     labels: Option<&str>,
     sim: &SimConfig,
@@ -236,7 +236,7 @@ pub fn conditions(
     Ok(out)
 }
 
-fn pct(v: f64) -> String {
+pub(super) fn pct(v: f64) -> String {
     if v.is_finite() {
         format!("{:.1}%", 100.0 * v)
     } else {
@@ -245,20 +245,20 @@ fn pct(v: f64) -> String {
 }
 
 /// Student's t 97.5% quantile for `df` degrees of freedom (1 to 10, then the normal's 1.96).
-fn t975(df: usize) -> f64 {
+pub(super) fn t975(df: usize) -> f64 {
     const T: [f64; 10] = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228];
     T.get(df.wrapping_sub(1)).copied().unwrap_or(1.96)
 }
 
 /// Mean and 95% interval over grid sets of one number (Student's t; clamped to 0..1, as every number
 /// here is a fraction).
-fn over_sets(v: &[f64]) -> (f64, [f64; 2]) {
+pub(super) fn over_sets(v: &[f64]) -> (f64, [f64; 2]) {
     let (m, se, _) = mean_se(v);
     let h = t975(v.len().saturating_sub(1)) * se;
     (m, [(m - h).max(0.0), (m + h).min(1.0)])
 }
 
-fn pm(v: &[f64]) -> String {
+pub(super) fn pm(v: &[f64]) -> String {
     let (m, ci) = over_sets(v);
     if v.len() > 1 {
         format!("{} ({} to {})", pct(m), pct(ci[0]), pct(ci[1]))
@@ -319,7 +319,7 @@ impl Summary {
     }
 }
 
-fn check_world(w: &World) -> Result<()> {
+pub(super) fn check_world(w: &World) -> Result<()> {
     if w.places.is_empty() {
         bail!(
             "world {} has no places: a map_server plan needs its ground-truth rooms (--labels GT.png, a segmentation image whose white regions are the rooms; by default NAME_gt_segmentation.png beside the plan's image)",
@@ -618,6 +618,7 @@ pub fn building(r: &mut Runner, out: &mut Output) -> Result<()> {
     out.sections.push("## 7. A building\n\n".into());
     for s in &list {
         study(r, out, s, "7.1")?;
+        super::openset::building_open_set(r, out, &s.world, s.labels.as_deref(), &s.sim, &s.stem, "7.2")?;
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! sets, drives the conditions, and writes the files.
 
 mod building;
+mod openset;
 mod plot;
 mod report;
 mod shard;
@@ -449,6 +450,8 @@ fn kinds(kind: ExperimentKind) -> Vec<ExperimentKind> {
             ExperimentKind::Sensitivity,
             ExperimentKind::Buildings,
             ExperimentKind::Compass,
+            ExperimentKind::OpenSet,
+            ExperimentKind::Discovery,
         ],
         ExperimentKind::Merge => vec![],
         k => vec![k],
@@ -490,6 +493,9 @@ fn conditions(kind: ExperimentKind, quick: bool, spec: &BuildingSpec) -> Result<
             ExperimentKind::Building | ExperimentKind::Buildings | ExperimentKind::Compass => {
                 all.extend(building::conditions(k, quick, spec)?)
             }
+            ExperimentKind::OpenSet | ExperimentKind::Discovery => {
+                all.extend(openset::conditions(spec, quick)?)
+            }
             ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }
@@ -516,11 +522,16 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
     let spec = BuildingSpec::from_args(&a)?;
     let building = matches!(
         a.which,
-        ExperimentKind::Building | ExperimentKind::Buildings | ExperimentKind::All | ExperimentKind::Compass
+        ExperimentKind::Building
+            | ExperimentKind::Buildings
+            | ExperimentKind::All
+            | ExperimentKind::Compass
+            | ExperimentKind::OpenSet
+            | ExperimentKind::Discovery
     );
     anyhow::ensure!(
         building || spec.is_default(a.seed),
-        "the world, simulator and tour options are for experiment building, buildings, compass and all; the paper's experiments run as the paper did"
+        "the world, simulator and tour options are for experiment building, buildings, compass, open-set, discovery and all; the paper's experiments run as the paper did"
     );
     anyhow::ensure!(
         a.building.world.is_some() == (a.which == ExperimentKind::Building),
@@ -560,6 +571,8 @@ fn execute(
             ExperimentKind::Building => building::building(r, &mut out)?,
             ExperimentKind::Buildings => building::buildings(r, &mut out)?,
             ExperimentKind::Compass => building::compass(r, &mut out)?,
+            ExperimentKind::OpenSet => openset::open_set(r, &mut out)?,
+            ExperimentKind::Discovery => openset::discovery(r, &mut out)?,
             ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }

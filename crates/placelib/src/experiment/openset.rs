@@ -94,8 +94,7 @@ pub fn open_set_study(m: &ScoreMatrix, cases: usize, stored: usize) -> Result<Op
                 t.add(Match { place: m.labels[j], score: m.score(q, j), overlap: m.overlaps[q * m.n + j] });
             }
             let answer = t.predicted();
-            let p_best = answer.map_or(0.0, |a| t.probabilities()[a]);
-            let unknown_answer = answers_unknown(p_unknown, p_best);
+            let unknown_answer = answers_unknown(p_unknown);
             predictions.push((p_unknown, held(truth)));
             if held(truth) {
                 detected += usize::from(unknown_answer);
@@ -126,12 +125,17 @@ pub fn open_set_study(m: &ScoreMatrix, cases: usize, stored: usize) -> Result<Op
     })
 }
 
-/// The open-set samples of a building's library (the first `stored` cases of every place), for a model
-/// another building uses.
+/// The open-set samples of a building's libraries of the first `s` cases of every place, for every `s`
+/// from 2 to `stored`, for a model another building uses in discovery (where a place has few grids
+/// at first).
 pub fn library_samples(m: &ScoreMatrix, cases: usize, stored: usize) -> Result<Vec<OpenSetSample>> {
     check_layout(m, cases, stored)?;
-    let library: Vec<usize> = (0..m.n).filter(|&i| i % cases < stored).collect();
-    Ok(held_out_samples(m, &library, &library))
+    let mut out = Vec::new();
+    for s in 2..=stored.max(2).min(cases) {
+        let library: Vec<usize> = (0..m.n).filter(|&i| i % cases < s).collect();
+        out.extend(held_out_samples(m, &library, &library));
+    }
+    Ok(out)
 }
 
 /// One point of the discovery study: tours that sense every place `visits` times.
