@@ -17,12 +17,13 @@
 //! grid of the first rooms joined the first place).
 //!
 //! ```
-//! use placelib::discovery::{adjusted_rand_index, discover, DiscoveryConfig};
+//! use placelib::discovery::{adjusted_rand_index, discover, discovery_samples, DiscoveryConfig};
 //! use placelib::openset::{Evidence, OpenSet, OpenSetSample};
 //!
 //! // A model: similarities near 1 are known places, near 0.3 new ones.
 //! let s = |x: f64, unknown| OpenSetSample { features: Evidence { similarity: x, runner_up: 0.0, support: x }.features(), unknown };
-//! let model = OpenSet::fit(&[s(0.9, false), s(0.8, false), s(0.3, true), s(0.2, true), s(0.85, false), s(0.35, true)], 0.5)?;
+//! let samples = [s(0.9, false), s(0.8, false), s(0.3, true), s(0.2, true), s(0.85, false), s(0.35, true)];
+//! let model = OpenSet::fit(&discovery_samples(&samples), 0.5)?;
 //! // A tour through places a, b, a, c, b: the same place scores 90 of 100.
 //! let truth = [0, 1, 0, 2, 1];
 //! let score = |i: usize, j: usize| if i == j { 100.0 } else if truth[i] == truth[j] { 90.0 } else { 25.0 };
@@ -243,7 +244,7 @@ mod tests {
         };
         let samples: Vec<OpenSetSample> =
             (0..10).flat_map(|k| [s(0.7 + 0.02 * k as f64, false), s(0.2 + 0.02 * k as f64, true)]).collect();
-        OpenSet::fit(&samples, 0.5).unwrap_or_else(|e| panic!("{e}"))
+        OpenSet::fit(&discovery_samples(&samples), 0.5).unwrap_or_else(|e| panic!("{e}"))
     }
 
     /// A synthetic tour of well-separated places (with scores that vary): found exactly.
