@@ -417,6 +417,112 @@ fn office_grids(dir: &Path, cases: &str) -> PathBuf {
     out
 }
 
+/// Open-set answers, the stored calibration and its revision, and discovery, end to end.
+#[test]
+fn unknown_places_calibration_and_discovery() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "4");
+    let other = dir.path().join("four");
+    ok(&["simulate", "--world", "four-rooms", "--cases", "1", "--out", &other.to_string_lossy()]);
+    let lib = dir.path().join("office.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = |p: &str, c: usize| sim.join(format!("{p}-{c:03}.grid.json")).to_string_lossy().into_owned();
+    for p in ["a", "b", "c", "d", "e", "f"] {
+        ok(&["train", "--library", &lib_s, "--place", p, &g(p, 0), &g(p, 1), &g(p, 2)]);
+    }
+    let recognize = |grid: &str, extra: &[&str]| -> (serde_json::Value, String) {
+        let mut args = vec!["recognize", "--library", &lib_s, "--json", grid];
+        args.extend_from_slice(extra);
+        let o = ok(&args);
+        (json(&o.stdout), stderr(&o))
+    };
+    // A stored grid is known for certain; a grid of another building is not.
+    let (known, note) = recognize(&g("c", 1), &[]);
+    assert!(note.contains("fitted now on 18 stored grids (none stored"), "{note}");
+    let p = known["p_unknown"].as_f64().unwrap_or(1.0);
+    assert!(p < 0.05, "a stored grid: P(unknown) {p}");
+    assert_eq!((known["answer"].as_str(), known["unknown"].as_bool()), (Some("c"), Some(false)));
+    let foreign = other.join("A-000.grid.json").to_string_lossy().into_owned();
+    let (new, _) = recognize(&foreign, &[]);
+    let p = new["p_unknown"].as_f64().unwrap_or(0.0);
+    assert!(p > 0.5, "another building's grid: P(unknown) {p}");
+    assert_eq!(new["answer"], "unknown");
+    assert!(new["place"].is_string(), "the best stored candidate is still named");
+    let text =
+        String::from_utf8(ok(&["recognize", "--library", &lib_s, &foreign]).stdout).unwrap_or_default();
+    assert!(text.starts_with("unknown place  (P(unknown) = "), "{text}");
+    // Off: today's answer, no P(unknown).
+    let (off, _) = recognize(&foreign, &["--unknown", "off"]);
+    assert!(off.get("p_unknown").is_none() && off.get("answer").is_none(), "{off}");
+    assert_eq!(off["place"], new["place"]);
+    // Stored, used while the library is unchanged, stale after a train.
+    let o = ok(&["calibrate", &lib_s]);
+    assert!(stderr(&o).contains("open-set calibration of 18 stored grids"), "{}", stderr(&o));
+    let (again, note) = recognize(&foreign, &[]);
+    assert!(!note.contains("fitted now"), "{note}");
+    assert_eq!(again["p_unknown"], new["p_unknown"], "the stored calibration is the one fitted now");
+    ok(&["train", "--library", &lib_s, "--place", "a", &g("a", 3)]);
+    let (_, note) = recognize(&foreign, &[]);
+    assert!(note.contains("the library changed since it was stored"), "{note}");
+    // Discovery on a tour of the office's last cases, with the library as calibration.
+    let tour: Vec<String> =
+        ["a", "b", "c", "b", "a", "c"].iter().zip([3, 3, 3, 2, 2, 2]).map(|(p, c)| g(p, c)).collect();
+    let found = dir.path().join("found.placedb");
+    let mut args = vec!["discover", "--calibration", &lib_s, "--out"];
+    let found_s = found.to_string_lossy().into_owned();
+    args.push(&found_s);
+    args.push("--json");
+    args.push("--tour");
+    args.extend(tour.iter().map(String::as_str));
+    let o = ok(&args);
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect();
+    assert_eq!(lines.len(), 7, "one line a grid and a summary");
+    assert_eq!(lines[0]["place"], "place-001");
+    assert_eq!(lines[0]["first_grid_of_place"], true);
+    let places = lines[6]["places"].as_u64().unwrap_or(0);
+    assert!((1..=6).contains(&places));
+    let inspect = json(&ok(&["inspect", &found_s, "--json"]).stdout);
+    assert_eq!(inspect["grids"], 6);
+    assert_eq!(inspect["places"].as_array().map(Vec::len), Some(places as usize));
+    // Bad tours: one grid, none, an existing output, two cell sizes.
+    let out2 = dir.path().join("again.placedb").to_string_lossy().into_owned();
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &out2, "--tour", &tour[0]],
+        &["one grid", "at least two"],
+    );
+    let empty = dir.path().join("empty.txt");
+    write(&empty, "# nothing\n");
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &out2, "--queries", &empty.to_string_lossy()],
+        &["no grids"],
+    );
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &found_s, "--tour", &tour[0], &tour[1]],
+        &["already exists"],
+    );
+    let (grid, prov) = grid_file(Path::new(&tour[1]));
+    let geometry = evgrid::GridGeometry { cell_size_m: 0.2, ..*grid.geometry() };
+    let coarse = evgrid::EvidenceGrid::from_log_odds(geometry, grid.log_odds_cells().to_vec())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let coarse_path = dir.path().join("coarse.grid.json");
+    write(&coarse_path, evgrid::io::to_json(&coarse, &prov));
+    fails(
+        &[
+            "discover",
+            "--calibration",
+            &lib_s,
+            "--out",
+            &out2,
+            "--tour",
+            &tour[0],
+            &coarse_path.to_string_lossy(),
+        ],
+        &["coarse.grid.json", "cells of 0.2 m", "one cell size"],
+    );
+    assert!(!Path::new(&out2).exists(), "a refused tour writes no library");
+}
+
 #[test]
 fn train_recognize_match_inspect_forget() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
@@ -777,6 +883,8 @@ fn quick_experiments_write_a_report() {
         "## 7. Real buildings",
         "### 7.4 lab_intel (26 rooms, sonar)",
         "## 8. Inexact compass",
+        "## 9. Places never seen",
+        "## 10. Places found without a teacher",
         // Freiburg79 has rooms without a door: the report names them.
         "Rooms without a door, never toured: room-09, room-18",
     ] {

@@ -37,8 +37,12 @@ pub enum Command {
     Export(ExportArgs),
     /// Store labelled grids in a place library (creates it, or appends).
     Train(TrainArgs),
-    /// Recognise the place of a grid against a library.
+    /// Recognise the place of a grid against a library (or answer "unknown place").
     Recognize(RecognizeArgs),
+    /// Fit the library's open-set model (P(unknown place)) and store it in the library.
+    Calibrate(CalibrateArgs),
+    /// Form places from a tour of unlabelled grids: a new library of place-001, place-002, ...
+    Discover(DiscoverArgs),
     /// Register one grid against another: the best shift and its score.
     Match(MatchArgs),
     /// Show what a library holds.
@@ -265,6 +269,81 @@ pub struct RecognizeArgs {
     /// With --tour: ignore the grids' poses (the filter without odometry).
     #[arg(long, requires = "tour")]
     pub no_odometry: bool,
+    /// Answer "unknown place" when P(unknown) is above one half (`off`: always name a stored place, as
+    /// before). Needs the full search: off with --prune and --tour.
+    #[arg(long, value_enum, default_value = "on")]
+    pub unknown: OnOff,
+    /// Open-set options.
+    #[command(flatten)]
+    pub open_set: OpenSetOptions,
+}
+
+/// On or off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OnOff {
+    On,
+    Off,
+}
+
+/// How the open-set model is fitted.
+#[derive(Debug, Args, Clone)]
+pub struct OpenSetOptions {
+    /// Prior probability that a query comes from a place the library lacks (a smaller prior answers
+    /// "unknown" less often).
+    #[arg(long, default_value_t = placelib::openset::DEFAULT_PRIOR_UNKNOWN, value_parser = values::open_probability)]
+    pub unknown_prior: f64,
+    /// Most stored grids a calibration registers against the library (spread over the places: the
+    /// first ones of each place in turn).
+    #[arg(long, default_value_t = 200, value_parser = values::at_least_two)]
+    pub calibration_grids: usize,
+}
+
+/// `placelearn calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// The library (a database).
+    pub library: PathBuf,
+    /// Registration options (as recognize will use them).
+    #[command(flatten)]
+    pub register: RegisterOptions,
+    /// Open-set options.
+    #[command(flatten)]
+    pub open_set: OpenSetOptions,
+    /// Waiting for other writers.
+    #[command(flatten)]
+    pub writer: WriterOptions,
+}
+
+/// `placelearn discover`.
+#[derive(Debug, Args)]
+pub struct DiscoverArgs {
+    /// The tour's grids, in the order sensed.
+    #[arg(long, num_args = 1.., required_unless_present = "queries")]
+    pub tour: Vec<PathBuf>,
+    /// A file naming more tour grids, one path a line ("-": standard input).
+    #[arg(long, value_name = "FILE")]
+    pub queries: Option<PathBuf>,
+    /// A labelled library sensed alike (any building): its open-set model decides new places.
+    #[arg(long)]
+    pub calibration: PathBuf,
+    /// The library to write (a new database; refused if it exists).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// P(unknown) above which a grid starts a new place.
+    #[arg(long, default_value_t = 0.5, value_parser = values::open_probability)]
+    pub threshold: f64,
+    /// Skip the merge pass.
+    #[arg(long)]
+    pub no_merge: bool,
+    /// Registration options.
+    #[command(flatten)]
+    pub register: RegisterOptions,
+    /// Open-set options of the calibration library.
+    #[command(flatten)]
+    pub open_set: OpenSetOptions,
+    /// Print JSON: one line per grid, then a summary line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `placelearn match`.

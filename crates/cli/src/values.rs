@@ -147,6 +147,26 @@ pub fn at_least_one(text: &str) -> Result<usize, String> {
     }
 }
 
+/// A probability strictly between 0 and 1.
+pub fn open_probability(text: &str) -> Result<f64, String> {
+    let v: f64 = text.parse().map_err(|_| format!("not a number: {text}"))?;
+    if v > 0.0 && v < 1.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be above 0 and below 1, found {v}"))
+    }
+}
+
+/// A count of at least two.
+pub fn at_least_two(text: &str) -> Result<usize, String> {
+    let v: usize = text.parse().map_err(|_| format!("not a whole number: {text}"))?;
+    if v >= 2 {
+        Ok(v)
+    } else {
+        Err(format!("must be at least 2, found {v}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

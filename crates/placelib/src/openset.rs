@@ -257,10 +257,11 @@ fn solve<const D: usize>(mut a: [[f64; D]; D], mut b: [f64; D]) -> [f64; D] {
         if a[c][c].abs() < 1e-300 {
             continue;
         }
+        let pivot = a[c];
         for r in c + 1..D {
-            let f = a[r][c] / a[c][c];
-            for k in c..D {
-                a[r][k] -= f * a[c][k];
+            let f = a[r][c] / pivot[c];
+            for (x, p) in a[r][c..].iter_mut().zip(&pivot[c..]) {
+                *x -= f * p;
             }
             b[r] -= f * b[c];
         }

@@ -131,6 +131,12 @@ impl GridSummary {
         std::mem::size_of::<Self>() + self.known.len() * 11
     }
 
+    /// Cells LPS counts as occupied or free at the paper's thresholds: the grid's LPS self score
+    /// ([`crate::openset::self_score`] with [`crate::Metric::LPS`]).
+    pub fn lps_decisive_cells(&self) -> u64 {
+        self.lps_occupied.iter().chain(&self.lps_free).map(|&c| u64::from(c)).sum()
+    }
+
     /// Rows and columns of the grid summarised.
     pub fn size(&self) -> (usize, usize) {
         (self.rows, self.cols)

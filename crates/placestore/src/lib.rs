@@ -28,6 +28,16 @@
 //!     summary_crc INTEGER NOT NULL, grid_crc INTEGER NOT NULL);
 //! ```
 //!
+//! Calibrations fitted on the library (the open-set model) are kept beside it, each with the
+//! library's revision it was fitted at (`"{grids}:{next_id}"`, which every train and forget changes),
+//! in a table the first save creates; a library without it (any written before it existed) reads as
+//! having no calibration, and older placelearn builds ignore the table:
+//!
+//! ```sql
+//! CREATE TABLE IF NOT EXISTS calibrations (name TEXT PRIMARY KEY, revision TEXT NOT NULL,
+//!     value TEXT NOT NULL);
+//! ```
+//!
 //! SQLite keeps no checksum of its pages, so each row carries CRC-32s of its summary and of its grid
 //! with its provenance, checked whenever they are read: a flipped bit is an error naming the entry,
 //! never a silently different grid.
@@ -645,6 +655,20 @@ impl Store {
         Provenance::from_json_text(&text).map_err(|e| StoreError::Damaged { id, why: e.to_string() })
     }
 
+    /// Stores calibration `name` (any text, JSON by convention) as fitted at library revision
+    /// `revision` ([`Snapshot::revision`] of the snapshot it was fitted on), replacing an older one.
+    pub fn save_calibration(&mut self, name: &str, revision: &str, value: &str) -> Result<()> {
+        let e = |e| classify(e, &self.options);
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        tx.execute_batch(
+            "CREATE TABLE IF NOT EXISTS calibrations (name TEXT PRIMARY KEY, revision TEXT NOT NULL, value TEXT NOT NULL);",
+        )
+        .map_err(e)?;
+        tx.execute("INSERT OR REPLACE INTO calibrations VALUES (?1, ?2, ?3)", params![name, revision, value])
+            .map_err(e)?;
+        tx.commit().map_err(e)
+    }
+
     /// Starts a read snapshot: the places and every stored grid's summary are read now, grids when they
     /// are visited; a writer's later commits are not seen by it.
     pub fn snapshot(&self) -> Result<Snapshot<'_>> {
@@ -762,6 +786,79 @@ impl<'a> Snapshot<'a> {
     /// Number of stored grids.
     pub fn len(&self) -> usize {
         self.entries.len()
+    }
+
+    /// The library's revision as of this snapshot, `"{grids}:{next_id}"`: every train (a new next id)
+    /// and every forget (fewer grids) changes it.
+    pub fn revision(&self) -> Result<String> {
+        Ok(format!("{}:{}", self.entries.len(), self.store.next_id()?))
+    }
+
+    /// Calibration `name` as stored: `(revision it was fitted at, value)`; `None` when there is none
+    /// (also for libraries written before calibrations were kept).
+    pub fn calibration(&self, name: &str) -> Result<Option<(String, String)>> {
+        let err = |e| self.store.err(e);
+        let exists: i64 = self
+            .store
+            .conn
+            .query_row(
+                "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'calibrations'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(err)?;
+        if exists == 0 {
+            return Ok(None);
+        }
+        self.store
+            .conn
+            .query_row("SELECT revision, value FROM calibrations WHERE name = ?1", params![name], |r| {
+                Ok((r.get(0)?, r.get(1)?))
+            })
+            .optional()
+            .map_err(err)
+    }
+
+    /// Every stored grid's id, place index and self score under `metric` (the grid against itself at
+    /// zero shift, [`placelib::openset::self_score`]), in storage order. For the paper's LPS it comes
+    /// from the summaries in memory; for another metric the grids are read in batches.
+    pub fn self_scores(&self, metric: &placelib::Metric) -> Result<Vec<(u64, usize, f64)>> {
+        if *metric == placelib::Metric::LPS {
+            return Ok(self
+                .entries
+                .iter()
+                .map(|(id, p, s)| (*id, *p, s.lps_decisive_cells() as f64))
+                .collect());
+        }
+        let mut out = Vec::with_capacity(self.entries.len());
+        for batch in self.entries.chunks(STREAM_BATCH) {
+            let ids: Vec<u64> = batch.iter().map(|e| e.0).collect();
+            for ((id, bytes), e) in self.load(&ids)?.into_iter().zip(batch) {
+                let g = evgrid::io::from_binary(&bytes)
+                    .map_err(|x| StoreError::Damaged { id, why: x.to_string() })?;
+                out.push((id, e.1, placelib::openset::self_score(&g, metric)));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The stored grids `ids` (each with its place index), read, CRC-checked and decoded.
+    pub fn grids_of(&self, ids: &[u64]) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
+        let place: std::collections::HashMap<u64, usize> = self.entries.iter().map(|e| (e.0, e.1)).collect();
+        let mut out = Vec::with_capacity(ids.len());
+        for &id in ids {
+            let &p = place.get(&id).ok_or(PlaceError::UnknownEntry { id })?;
+            let (_, bytes) = self.load(&[id])?.remove(0);
+            let g = evgrid::io::from_binary(&bytes)
+                .map_err(|x| StoreError::Damaged { id, why: x.to_string() })?;
+            out.push((id, p, g));
+        }
+        Ok(out)
+    }
+
+    /// Every stored grid's id and place index, in storage order.
+    pub fn ids(&self) -> Vec<(u64, usize)> {
+        self.entries.iter().map(|e| (e.0, e.1)).collect()
     }
 
     /// Where a stored grid came from (as of this snapshot).

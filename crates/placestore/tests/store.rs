@@ -239,3 +239,52 @@ fn a_flipped_bit_in_a_stored_row_is_an_error_naming_the_entry() {
             .unwrap_or_else(|e| panic!("{e}"));
     }
 }
+
+/// Calibrations are kept with the revision they were fitted at; every train and forget makes them
+/// stale, and a library without the table (any written before it) has none.
+#[test]
+fn calibrations_keep_their_revision_and_self_scores_match_the_grids() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(9);
+    let grids: Vec<(String, EvidenceGrid)> =
+        ["a", "b", "a"].iter().map(|p| (p.to_string(), random_grid(&mut x, 12))).collect();
+    let (_, mut store) = both(grids.clone(), dir.path());
+    let rev = {
+        let snap = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(snap.calibration("open-set").unwrap_or_else(|e| panic!("{e}")), None);
+        // Self scores: from the summaries for LPS, from the grids for MB; both as the grids say.
+        for metric in [Metric::LPS, Metric::Mb] {
+            let s = snap.self_scores(&metric).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(s.len(), 3);
+            for ((id, place, score), (_, g)) in s.iter().zip(&grids) {
+                let want = placelib::openset::self_score(g, &metric);
+                assert!((score - want).abs() < 1e-9, "entry {id}: {score} against {want}");
+                assert_eq!(*place, usize::from(*id == 1));
+            }
+        }
+        let got = snap.grids_of(&[2]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(got[0].2, grids[2].1);
+        assert!(snap.grids_of(&[7]).is_err());
+        snap.revision().unwrap_or_else(|e| panic!("{e}"))
+    };
+    assert_eq!(rev, "3:3");
+    store.save_calibration("open-set", &rev, "{\"x\": 1}").unwrap_or_else(|e| panic!("{e}"));
+    store.save_calibration("open-set", &rev, "{\"x\": 2}").unwrap_or_else(|e| panic!("{e}"));
+    let reader = Store::open(&dir.path().join("lib.placedb"), OpenOptions::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    {
+        let snap = reader.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            snap.calibration("open-set").unwrap_or_else(|e| panic!("{e}")),
+            Some((rev.clone(), "{\"x\": 2}".into()))
+        );
+        assert_eq!(snap.calibration("other").unwrap_or_else(|e| panic!("{e}")), None);
+    }
+    store.forget_entry(0).unwrap_or_else(|e| panic!("{e}"));
+    let after_forget = store.snapshot().and_then(|s| s.revision()).unwrap_or_else(|e| panic!("{e}"));
+    store
+        .insert(vec![("c".into(), random_grid(&mut x, 12), Provenance::new())])
+        .unwrap_or_else(|e| panic!("{e}"));
+    let after_train = store.snapshot().and_then(|s| s.revision()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((after_forget.as_str(), after_train.as_str()), ("2:3", "3:4"));
+}

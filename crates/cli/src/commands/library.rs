@@ -6,13 +6,15 @@
 //! `--busy-timeout`. Version-1 library files (`.placelib`, one file rewritten whole on every change) are
 //! still read by `recognize` and `inspect`; `library import` converts one for the commands that write.
 
+use super::openset::OpenSetContext;
 use super::read_grid;
 use crate::args::{
-    EngineArg, ForgetArgs, InspectArgs, LibraryImportArgs, MatchArgs, MetricArg, RecognizeArgs,
+    EngineArg, ForgetArgs, InspectArgs, LibraryImportArgs, MatchArgs, MetricArg, OnOff, RecognizeArgs,
     RegisterOptions, RuleArg, TrainArgs, WriterOptions,
 };
 use crate::fsio::check_parent;
 use anyhow::{bail, Context, Result};
+use placelib::openset::answers_unknown;
 use placelib::{
     Engine, Metric, PlaceLibrary, PrunedRecognition, Recognition, RecognizeConfig, Registration, Rule,
     SearchOptions,
@@ -116,8 +118,16 @@ pub fn train(a: TrainArgs) -> Result<()> {
 
 /// The query grids of `recognize`: those named, then those the `--queries` file lists.
 pub(super) fn query_paths(a: &RecognizeArgs) -> Result<Vec<PathBuf>> {
-    let mut paths = a.grids.clone();
-    if let Some(list) = &a.queries {
+    let paths = paths_from(&a.grids, a.queries.as_deref())?;
+    anyhow::ensure!(!paths.is_empty(), "no grids to recognise");
+    Ok(paths)
+}
+
+/// Grid paths: those named, then those a list file names, one a line (`-`: standard input; blank
+/// lines and `#` comments skipped).
+pub(super) fn paths_from(named: &[PathBuf], list: Option<&Path>) -> Result<Vec<PathBuf>> {
+    let mut paths = named.to_vec();
+    if let Some(list) = list {
         let text = if list.as_os_str() == "-" {
             let mut t = String::new();
             std::io::Read::read_to_string(&mut std::io::stdin(), &mut t)
@@ -133,7 +143,6 @@ pub(super) fn query_paths(a: &RecognizeArgs) -> Result<Vec<PathBuf>> {
             text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).map(PathBuf::from),
         );
     }
-    anyhow::ensure!(!paths.is_empty(), "no grids to recognise");
     Ok(paths)
 }
 
@@ -149,6 +158,8 @@ struct Answer {
     /// Grids registered, of those stored.
     visited: usize,
     stored: usize,
+    /// P(unknown place), when the open-set check ran.
+    p_unknown: Option<f64>,
 }
 
 impl From<Recognition> for Answer {
@@ -165,6 +176,7 @@ impl From<Recognition> for Answer {
                 .collect(),
             visited: r.matches.len(),
             stored: r.matches.len(),
+            p_unknown: None,
         }
     }
 }
@@ -179,6 +191,7 @@ impl From<PrunedRecognition> for Answer {
             ranked: r.ranked.into_iter().map(|p| (p.place, None, p.best_score, p.best_entry)).collect(),
             visited: r.visited,
             stored: r.stored,
+            p_unknown: None,
         }
     }
 }
@@ -198,12 +211,18 @@ impl Prepared<'_> {
         cfg: &RecognizeConfig,
         full: bool,
         top: usize,
+        open_set: Option<&OpenSetContext>,
     ) -> Result<Vec<Result<Answer>>> {
+        // A full recognition's answer, with P(unknown) when asked for.
+        let answer = |g: &evgrid::EvidenceGrid, r: Recognition| -> Answer {
+            let p = open_set.and_then(|c| c.p_unknown(g, &r));
+            Answer { p_unknown: p, ..r.into() }
+        };
         let one = |g: &evgrid::EvidenceGrid| -> Result<Answer> {
             Ok(match (self, full) {
-                (Prepared::Db(s), true) => s.recognize(g, cfg)?.into(),
+                (Prepared::Db(s), true) => answer(g, s.recognize(g, cfg)?),
                 (Prepared::Db(s), false) => s.recognize_pruned(g, cfg, top)?.into(),
-                (Prepared::V1(l), true) => l.recognize(g, cfg)?.into(),
+                (Prepared::V1(l), true) => answer(g, l.recognize(g, cfg)?),
                 (Prepared::V1(l), false) => l.recognize_pruned(g, cfg, top)?.into(),
             })
         };
@@ -211,7 +230,8 @@ impl Prepared<'_> {
             (Prepared::Db(s), true) if grids.len() > 1 => s
                 .recognize_many(grids, cfg)?
                 .into_iter()
-                .map(|r| r.map(Answer::from).map_err(anyhow::Error::new))
+                .zip(grids)
+                .map(|(r, g)| r.map(|r| answer(g, r)).map_err(anyhow::Error::new))
                 .collect(),
             _ => grids.iter().map(one).collect(),
         })
@@ -245,6 +265,20 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
     // Probabilities normalise every place's weight (and averaging sums every grid's support): they need
     // every score. Pruned best match can stop early.
     let full = !a.prune;
+    let open_set = match (a.unknown, full) {
+        (OnOff::On, true) => {
+            let c = super::openset::context(&source, &a.library, &cfg, &a.open_set)?;
+            if c.note.contains("fitted now") {
+                eprintln!("{}", c.note);
+            }
+            Some(c)
+        }
+        (OnOff::On, false) => {
+            eprintln!("--prune answers without the unknown-place check (P(unknown) needs every score)");
+            None
+        }
+        (OnOff::Off, _) => None,
+    };
     let prepared = match &source {
         Source::Db(store) => Prepared::Db(store.snapshot().map_err(|e| store_error(e, &a.library))?),
         Source::V1(lib) => Prepared::V1(lib),
@@ -255,7 +289,7 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
         let read = group.iter().map(|p| read_grid(p)).collect::<Result<Vec<_>>>()?;
         let (grids, provenances): (Vec<_>, Vec<_>) = read.into_iter().unzip();
         let answers = prepared
-            .recognize(&grids, &cfg, full, a.top)
+            .recognize(&grids, &cfg, full, a.top, open_set.as_ref())
             .with_context(|| format!("recognising against {}", a.library.display()))?;
         for ((path, query), r) in group.iter().zip(&provenances).zip(answers) {
             let r =
@@ -312,17 +346,31 @@ fn write_answer(
         if let Some(p) = r.probability {
             v["probability"] = json!(p);
         }
+        if let Some(p) = r.p_unknown {
+            v["p_unknown"] = json!(p);
+            v["unknown"] = json!(answers_unknown(p));
+            v["answer"] = json!(if answers_unknown(p) { "unknown" } else { r.place.as_str() });
+        }
         writeln!(out, "{}", serde_json::to_string(&v)?)?;
         return Ok(());
     }
     if many {
         writeln!(out, "{}:", path.display())?;
     }
+    let unknown = r.p_unknown.is_some_and(answers_unknown);
+    if let (true, Some(p)) = (unknown, r.p_unknown) {
+        writeln!(out, "unknown place  (P(unknown) = {p:.3}); best stored candidate:")?;
+    }
     writeln!(
         out,
-        "{}  ({}entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{}; {} of {} grids registered)",
+        "{}{}  ({}{}entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{}; {} of {} grids registered)",
+        if unknown { "  " } else { "" },
         r.place,
         r.probability.map(|p| format!("p = {p:.3}; ")).unwrap_or_default(),
+        match (unknown, r.p_unknown) {
+            (false, Some(p)) => format!("P(unknown) = {p:.3}; "),
+            _ => String::new(),
+        },
         r.entry,
         r.registration.score,
         r.registration.dx,

@@ -4,6 +4,7 @@ mod export;
 mod grid;
 mod import;
 mod library;
+mod openset;
 mod render;
 mod simulate;
 mod tour;
@@ -30,6 +31,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Export(a) => export::run(a),
         Command::Train(a) => library::train(a),
         Command::Recognize(a) => library::recognize(a),
+        Command::Calibrate(a) => openset::calibrate(a),
+        Command::Discover(a) => openset::discover(a),
         Command::Match(a) => library::match_grids(a),
         Command::Inspect(a) => library::inspect(a),
         Command::Forget(a) => library::forget(a),

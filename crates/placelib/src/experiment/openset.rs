@@ -170,7 +170,7 @@ pub fn discovery_study(
     cfg: &DiscoveryConfig,
     seed: u64,
 ) -> Result<Vec<DiscoveryPoint>> {
-    let k = check_layout(m, cases, 1.min(cases - 1).max(1))?;
+    let k = check_layout(m, cases, 1)?;
     if max_visits == 0 || max_visits > cases {
         return Err(invalid(
             "visits per place",
