@@ -89,6 +89,8 @@ struct WorldOpenSet {
     roc: Curve,
     coverage: Curve,
     json: serde_json::Value,
+    /// Seconds of the open-set replays (calibrations and scoring, matrices aside).
+    seconds: f64,
 }
 
 const TABLE_HEAD: &str = "| world | sensor | rooms | queries known / new | AUROC | accuracy, closed set | accuracy, unknown on | change | new rooms answered unknown | ECE |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
@@ -113,11 +115,14 @@ fn open_set_world(r: &mut Runner, w: &World) -> Result<WorldOpenSet> {
     let world = world_with(&w.world, w.labels.as_deref())?;
     check_world(&world)?;
     let mut results: Vec<OpenSetResult> = Vec::new();
+    let mut seconds = 0.0;
     for set in 0..sets {
         let m = r.matrix(&condition(&w.world, w.labels.as_deref(), &w.sim, cases, set, None))?;
+        let started = std::time::Instant::now();
         results.push(
             open_set_study(&m, cases, stored).with_context(|| format!("open-set study of {}", world.name))?,
         );
+        seconds += started.elapsed().as_secs_f64();
     }
     let pick = |f: &dyn Fn(&OpenSetResult) -> f64| results.iter().map(f).collect::<Vec<f64>>();
     let (au, closed, open) = (pick(&|x| x.auroc), pick(&|x| x.closed_accuracy), pick(&|x| x.open_accuracy));
@@ -163,6 +168,7 @@ fn open_set_world(r: &mut Runner, w: &World) -> Result<WorldOpenSet> {
         json: json!({"world": w.world, "sensor": sensor_name(&w.sim), "rooms": world.places.len(), "sets": sets,
                "cases": cases, "stored": stored, "folds": OPEN_SET_FOLDS, "results": results_json,
                "pooled": {"auroc": pooled_auroc, "ece": ece}}),
+        seconds,
     })
 }
 
@@ -222,6 +228,13 @@ fn open_set_charts(
     Ok(format!("![ROC, {what}]({stem}-roc.png) ![accuracy-coverage, {what}]({stem}-coverage.png)\n\n(ROC legend: the AUROC pooled over grid sets. Accuracy-coverage: grid set 0.)\n\n"))
 }
 
+/// A COSTS.md row of replay seconds (left out of REPORT.md, which stays byte-identical).
+fn cost(r: &Runner, out: &mut Output, what: &str, seconds: f64) {
+    if !r.cached_only {
+        out.costs.push(format!("| {what} | - | - | replay {seconds:.2} |\n"));
+    }
+}
+
 /// `experiment open-set`: section 9.
 pub fn open_set(r: &mut Runner, out: &mut Output) -> Result<()> {
     let spec = r.spec.clone();
@@ -239,6 +252,7 @@ pub fn open_set(r: &mut Runner, out: &mut Output) -> Result<()> {
             goal_rows.push((w.name.clone(), sensor_name(&w.sim), x.auroc, x.change_points));
         }
         json_out.insert(format!("{}-{}", w.name, sensor_name(&w.sim)), x.json.clone());
+        cost(r, out, &format!("open set: {} ({})", w.name, sensor_name(&w.sim)), x.seconds);
         all.push(x);
     }
     sec.push('\n');
@@ -304,14 +318,14 @@ pub fn discovery(r: &mut Runner, out: &mut Output) -> Result<()> {
     let mut sec = String::from("## 10. Places found without a teacher: discovery along a tour\n\n");
     writeln!(
         sec,
-        "A tour senses every room of a world 1 to {visits} times (a different case at each visit), in a random order, and gives the grids without labels. \
+        "A tour senses every room of a world 2 to {visits} times (a different case at each visit), in a random order, and gives the grids without labels. \
 Each grid joins the place it matches best unless P(unknown) (section 9's model) exceeds {:.2}, when it starts a new place; a merge pass then joins a place whose grids, matched against the other places, look known and mostly name one place. \
 The tour has no labels to learn P(unknown) from, so each world's model is fitted on the libraries ({stored} stored grids per room) of **the other worlds** sensed alike (prior {DEFAULT_PRIOR_UNKNOWN}). \
 Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual information (NMI); {sets} grid set(s).\n",
         cfg.threshold
     )
     .ok();
-    sec.push_str("| world | sensor | rooms | grids (5 visits) | ARI, 1 visit | ARI, 5 visits | NMI, 5 visits | places found, 5 visits |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    sec.push_str("| world | sensor | rooms | grids (5 visits) | ARI, 2 visits | ARI, 5 visits | NMI, 5 visits | places found, 5 visits |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
     let mut json_out = serde_json::Map::new();
     let mut charts: Vec<(bool, Series)> = Vec::new();
     let mut goal = Vec::new();
@@ -319,6 +333,7 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
         let world = world_with(&w.world, None)?;
         check_world(&world)?;
         let mut per_set: Vec<Vec<DiscoveryPoint>> = Vec::new();
+        let mut seconds = 0.0;
         for set in 0..sets {
             // The model: every other world's library sensed alike, same grid set.
             let mut samples = Vec::new();
@@ -332,13 +347,21 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
                 .with_context(|| format!("the discovery model for {}", world.name))?;
             let m = r.matrix(&condition(&w.world, None, &w.sim, cases, set, None))?;
             let seed = r.seed.wrapping_add(set);
+            let started = std::time::Instant::now();
             per_set.push(
                 discovery_study(&m, cases, visits, &model, &cfg, seed)
                     .with_context(|| format!("discovery on {}", world.name))?,
             );
+            seconds += started.elapsed().as_secs_f64();
         }
+        cost(
+            r,
+            out,
+            &format!("discovery: {} ({}), tours of 2 to {visits} visits", w.name, sensor_name(&w.sim)),
+            seconds,
+        );
         let at = |v: usize, f: &dyn Fn(&DiscoveryPoint) -> f64| -> Vec<f64> {
-            per_set.iter().map(|p| f(&p[v - 1])).collect()
+            per_set.iter().map(|p| f(&p[v - 2])).collect()
         };
         let ari_last = at(visits, &|p| p.ari);
         writeln!(
@@ -347,8 +370,8 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
             w.name,
             sensor_name(&w.sim),
             world.places.len(),
-            per_set[0][visits - 1].grids,
-            over_sets(&at(1, &|p| p.ari)).0,
+            per_set[0][visits - 2].grids,
+            over_sets(&at(2, &|p| p.ari)).0,
             num(&ari_last),
             over_sets(&at(visits, &|p| p.nmi)).0,
             at(visits, &|p| p.found as f64).iter().sum::<f64>() / sets as f64,
@@ -361,7 +384,7 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
             w.sim.laser.is_some(),
             Series {
                 name: w.name.clone(),
-                points: (1..=visits).map(|v| (v as f64, over_sets(&at(v, &|p| p.ari)).0)).collect(),
+                points: (2..=visits).map(|v| (v as f64, over_sets(&at(v, &|p| p.ari)).0)).collect(),
                 band: None,
                 dashed: false,
             },

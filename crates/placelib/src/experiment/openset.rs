@@ -160,8 +160,9 @@ pub struct DiscoveryPoint {
 /// Random stream of the discovery tours.
 pub const DISCOVERY_STREAM: u64 = 0x4449_5343;
 
-/// The discovery study on a matrix of `places x cases` grids: for `visits = 1..=max_visits`, a tour of
-/// case `0..visits` of every place in a random order (seeded), discovered with `model`.
+/// The discovery study on a matrix of `places x cases` grids: for `visits = 2..=max_visits`, a tour of
+/// case `0..visits` of every place in a random order (seeded), discovered with `model`. (One visit a
+/// place is left out: against a truth of singletons the adjusted Rand index is 1 or at most 0.)
 pub fn discovery_study(
     m: &ScoreMatrix,
     cases: usize,
