@@ -266,13 +266,7 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
     // every score. Pruned best match can stop early.
     let full = !a.prune;
     let open_set = match (a.unknown, full) {
-        (OnOff::On, true) => {
-            let c = super::openset::context(&source, &a.library, &cfg, &a.open_set)?;
-            if c.note.contains("fitted now") {
-                eprintln!("{}", c.note);
-            }
-            Some(c)
-        }
+        (OnOff::On, true) => super::openset::for_recognize(&source, &a.library, &cfg, &a.open_set)?,
         (OnOff::On, false) => {
             eprintln!("--prune answers without the unknown-place check (P(unknown) needs every score)");
             None

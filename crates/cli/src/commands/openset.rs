@@ -203,6 +203,36 @@ fn unfitted(source: &Source, lib: &Path, cfg: &RecognizeConfig) -> Result<(OpenS
     Ok((ctx, revision))
 }
 
+/// The open-set model for `recognize`: `None`, with a note on stderr, for a library of fewer than two
+/// places (there is no other place to hold out), else [`context`].
+pub fn for_recognize(
+    source: &Source,
+    lib: &Path,
+    cfg: &RecognizeConfig,
+    o: &OpenSetOptions,
+) -> Result<Option<OpenSetContext>> {
+    let ids: Vec<(u64, usize)> = match source {
+        Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.ids(),
+        Source::V1(l) => l.entries().iter().map(|e| (e.id, e.place)).collect(),
+    };
+    let mut per_place: HashMap<usize, usize> = HashMap::new();
+    for (_, p) in &ids {
+        *per_place.entry(*p).or_default() += 1;
+    }
+    if per_place.len() < 2 || per_place.values().all(|&n| n < 2) {
+        eprintln!(
+            "library {}: no unknown-place check (learning it needs two places, one of them with two grids)",
+            lib.display()
+        );
+        return Ok(None);
+    }
+    let c = context(source, lib, cfg, o)?;
+    if c.note.contains("fitted now") {
+        eprintln!("{}", c.note);
+    }
+    Ok(Some(c))
+}
+
 /// The library's open-set model: stored samples when the library is unchanged since `calibrate`,
 /// else a fresh calibration of up to `--calibration-grids` stored grids.
 pub fn context(
