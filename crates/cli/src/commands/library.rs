@@ -265,14 +265,10 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
     // Probabilities normalise every place's weight (and averaging sums every grid's support): they need
     // every score. Pruned best match can stop early.
     let full = !a.prune;
-    let open_set = match (a.unknown, full) {
-        (OnOff::On, true) => super::openset::for_recognize(&source, &a.library, &cfg, &a.open_set)?,
-        (OnOff::On, false) => {
-            eprintln!("--prune answers without the unknown-place check (P(unknown) needs every score)");
-            None
-        }
-        (OnOff::Off, _) => None,
-    };
+    // The open-set model is had once the first queries are read (a bad query fails first), and how it
+    // was had is said after the answers (a failing command prints its one error line only).
+    let mut open_set: Option<Option<OpenSetContext>> = None;
+    let mut notes = Vec::new();
     let prepared = match &source {
         Source::Db(store) => Prepared::Db(store.snapshot().map_err(|e| store_error(e, &a.library))?),
         Source::V1(lib) => Prepared::V1(lib),
@@ -282,14 +278,25 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
     for group in paths.chunks(QUERY_GROUP) {
         let read = group.iter().map(|p| read_grid(p)).collect::<Result<Vec<_>>>()?;
         let (grids, provenances): (Vec<_>, Vec<_>) = read.into_iter().unzip();
+        if open_set.is_none() {
+            open_set = Some(match (a.unknown, full) {
+                (OnOff::On, true) => {
+                    super::openset::for_recognize(&source, &a.library, &cfg, &a.open_set, &mut notes)?
+                }
+                _ => None,
+            });
+        }
         let answers = prepared
-            .recognize(&grids, &cfg, full, a.top, open_set.as_ref())
+            .recognize(&grids, &cfg, full, a.top, open_set.as_ref().and_then(Option::as_ref))
             .with_context(|| format!("recognising against {}", a.library.display()))?;
         for ((path, query), r) in group.iter().zip(&provenances).zip(answers) {
             let r =
                 r.with_context(|| format!("recognising {} against {}", path.display(), a.library.display()))?;
             write_answer(&mut out, &a, path, query, &r, &prepared, paths.len() > 1)?;
         }
+    }
+    for n in notes {
+        eprintln!("{n}");
     }
     Ok(())
 }

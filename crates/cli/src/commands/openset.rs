@@ -203,13 +203,14 @@ fn unfitted(source: &Source, lib: &Path, cfg: &RecognizeConfig) -> Result<(OpenS
     Ok((ctx, revision))
 }
 
-/// The open-set model for `recognize`: `None`, with a note on stderr, for a library of fewer than two
-/// places (there is no other place to hold out), else [`context`].
+/// The open-set model for `recognize`: `None`, with a note, for a library that cannot learn one (fewer
+/// than two places, or no place with two grids), else [`context`] (with a note when fitted now).
 pub fn for_recognize(
     source: &Source,
     lib: &Path,
     cfg: &RecognizeConfig,
     o: &OpenSetOptions,
+    notes: &mut Vec<String>,
 ) -> Result<Option<OpenSetContext>> {
     let ids: Vec<(u64, usize)> = match source {
         Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.ids(),
@@ -220,15 +221,15 @@ pub fn for_recognize(
         *per_place.entry(*p).or_default() += 1;
     }
     if per_place.len() < 2 || per_place.values().all(|&n| n < 2) {
-        eprintln!(
+        notes.push(format!(
             "library {}: no unknown-place check (learning it needs two places, one of them with two grids)",
             lib.display()
-        );
+        ));
         return Ok(None);
     }
     let c = context(source, lib, cfg, o)?;
     if c.note.contains("fitted now") {
-        eprintln!("{}", c.note);
+        notes.push(c.note.clone());
     }
     Ok(Some(c))
 }
