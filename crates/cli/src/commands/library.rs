@@ -265,29 +265,38 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
     // Probabilities normalise every place's weight (and averaging sums every grid's support): they need
     // every score. Pruned best match can stop early.
     let full = !a.prune;
-    // The open-set model is had once the first queries are read (a bad query fails first), and how it
-    // was had is said after the answers (a failing command prints its one error line only).
-    let mut open_set: Option<Option<OpenSetContext>> = None;
+    // The open-set model is had once the first queries are read (a bad query fails first) and before
+    // the search's snapshot opens; how it was had is said after the answers (a failing command prints
+    // its one error line only).
+    let read_group = |group: &[PathBuf]| -> Result<(Vec<evgrid::EvidenceGrid>, Vec<Provenance>)> {
+        let read = group.iter().map(|p| read_grid(p)).collect::<Result<Vec<_>>>()?;
+        Ok(read.into_iter().unzip())
+    };
+    let mut groups = paths.chunks(QUERY_GROUP);
+    let mut first = groups.next().map(|g| read_group(g).map(|r| (g, r))).transpose()?;
     let mut notes = Vec::new();
+    let open_set = match (a.unknown, full) {
+        (OnOff::On, true) => {
+            super::openset::for_recognize(&source, &a.library, &cfg, &a.open_set, &mut notes)?
+        }
+        _ => None,
+    };
     let prepared = match &source {
         Source::Db(store) => Prepared::Db(store.snapshot().map_err(|e| store_error(e, &a.library))?),
         Source::V1(lib) => Prepared::V1(lib),
     };
     let mut out = std::io::stdout().lock();
     // Queries go in groups: read (each checked first), recognised together, printed in order.
-    for group in paths.chunks(QUERY_GROUP) {
-        let read = group.iter().map(|p| read_grid(p)).collect::<Result<Vec<_>>>()?;
-        let (grids, provenances): (Vec<_>, Vec<_>) = read.into_iter().unzip();
-        if open_set.is_none() {
-            open_set = Some(match (a.unknown, full) {
-                (OnOff::On, true) => {
-                    super::openset::for_recognize(&source, &a.library, &cfg, &a.open_set, &mut notes)?
-                }
-                _ => None,
-            });
-        }
+    loop {
+        let (group, (grids, provenances)) = match first.take() {
+            Some(f) => f,
+            None => match groups.next() {
+                Some(g) => (g, read_group(g)?),
+                None => break,
+            },
+        };
         let answers = prepared
-            .recognize(&grids, &cfg, full, a.top, open_set.as_ref().and_then(Option::as_ref))
+            .recognize(&grids, &cfg, full, a.top, open_set.as_ref())
             .with_context(|| format!("recognising against {}", a.library.display()))?;
         for ((path, query), r) in group.iter().zip(&provenances).zip(answers) {
             let r =
