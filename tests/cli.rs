@@ -448,8 +448,8 @@ fn unknown_places_calibration_and_discovery() {
     assert!(p > 0.5, "another building's grid: P(unknown) {p}");
     assert_eq!(new["answer"], "unknown");
     assert!(new["place"].is_string(), "the best stored candidate is still named");
-    let text =
-        String::from_utf8(ok(&["recognize", "--library", &lib_s, &foreign]).stdout).unwrap_or_default();
+    let text = String::from_utf8(ok(&["recognize", "--library", &lib_s, &foreign]).stdout)
+        .unwrap_or_else(|e| panic!("recognize printed non-UTF-8: {e}"));
     assert!(text.starts_with("unknown place  (P(unknown) = "), "{text}");
     // Off: today's answer, no P(unknown).
     let (off, _) = recognize(&foreign, &["--unknown", "off"]);
