@@ -33,6 +33,10 @@ pub enum Command {
     /// Import a log from another format into MCAP.
     #[command(subcommand)]
     Import(ImportCommand),
+    /// Align a real log to its building's plan: the transform from the log's frame to the plan's.
+    Align(AlignArgs),
+    /// Label a log's scans with the plan's rooms (after `align`): the segments, runs of scans in one room.
+    Label(LabelArgs),
     /// Export an evidence grid for other tools: a ROS map (YAML + PGM) or MCAP OccupancyGrid.
     Export(ExportArgs),
     /// Store labelled grids in a place library (creates it, or appends).
@@ -83,6 +87,9 @@ pub enum ExperimentKind {
     OpenSet,
     /// Places formed from unlabelled tours: ARI, NMI and places found against tour length.
     Discovery,
+    /// The shared real laser logs (--logs) aligned to their plans and labelled with the rooms:
+    /// leave-one-visit-out recognition, the filters along the real route, open set, discovery.
+    RealLog,
     /// All of them.
     All,
     /// Join the partial results of a sharded sweep (`--shard I/N`) into the files of the whole run.
@@ -152,6 +159,9 @@ pub struct BuildingArgs {
     /// experiment buildings / all: the folder of the shared floor plans.
     #[arg(long, default_value = "../shared/data/floorplans")]
     pub plans: PathBuf,
+    /// experiment real-log / all: the folder of the shared CARMEN logs.
+    #[arg(long, default_value = "../shared/data/carmen")]
+    pub logs: PathBuf,
 }
 
 /// Cell metrics.
@@ -512,6 +522,79 @@ pub struct GridArgs {
     #[command(flatten)]
     pub grid: GridOptions,
     /// Output grid: .grid.json (JSON, version 1) or .grid (compact binary).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Reading a log's scans and poses (shared by `align` and `label`).
+#[derive(Debug, Args, Clone)]
+pub struct LogFrames {
+    /// The frame the log's poses are in (a SLAM-corrected log's `map`).
+    #[arg(long, default_value = "map")]
+    pub fixed_frame: String,
+    /// The robot's body frame [default: base_link if the log has it, else base_footprint].
+    #[arg(long)]
+    pub base_frame: Option<String>,
+}
+
+/// `placelearn align`.
+#[derive(Debug, Args)]
+pub struct AlignArgs {
+    /// The sensor log (MCAP; `import carmen` turns a CARMEN log into one).
+    pub log: PathBuf,
+    /// The building's plan: a map_server YAML (its `*_gt_segmentation.png` beside it names the rooms).
+    #[arg(long, value_name = "PLAN.yaml")]
+    pub world: PathBuf,
+    /// Frames.
+    #[command(flatten)]
+    pub frames: LogFrames,
+    /// Also search the plan's scale (plan metres per log metre), for a plan whose stated resolution is
+    /// not its true scale; without it the YAML's resolution is trusted.
+    #[arg(long, value_name = "MIN..MAX", value_parser = values::scale_range)]
+    pub scale_search: Option<(f64, f64)>,
+    /// Also try the log's mirror image (a plan image stored upside down).
+    #[arg(long)]
+    pub mirror: bool,
+    /// Cell of the coarse search level, plan metres.
+    #[arg(long, default_value_t = placelib::align::AlignConfig::default().coarse_cell_m, value_parser = values::metres)]
+    pub coarse_cell: f64,
+    /// Angle step of the coarse level over the full circle, degrees.
+    #[arg(long, default_value_t = placelib::align::AlignConfig::default().coarse_step_deg)]
+    pub step_deg: f64,
+    /// Least margin (1 - runner-up / best score) to trust the alignment; below it the command fails.
+    #[arg(long, default_value_t = placelib::align::MIN_MARGIN)]
+    pub min_margin: f64,
+    /// Least agreement (the score over the log's known cells) to trust the alignment: below it the plan
+    /// does not explain the log (a wrong building).
+    #[arg(long, default_value_t = placelib::align::MIN_AGREEMENT)]
+    pub min_agreement: f64,
+    /// Largest residual (median wall distance, log cells) to trust the alignment.
+    #[arg(long, default_value_t = placelib::align::MAX_RESIDUAL_CELLS)]
+    pub max_residual: f64,
+    /// Skip the search and use this transform (an alignment JSON, as `align` writes, or written by
+    /// hand): the fallback when the search fails. Its residual is still measured and reported.
+    #[arg(long, value_name = "ALIGNMENT.json")]
+    pub transform: Option<PathBuf>,
+    /// The alignment JSON to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A picture of the log's walls (red) on the plan.
+    #[arg(long, value_name = "PNG")]
+    pub picture: Option<PathBuf>,
+}
+
+/// `placelearn label`.
+#[derive(Debug, Args)]
+pub struct LabelArgs {
+    /// The sensor log (MCAP).
+    pub log: PathBuf,
+    /// The alignment JSON from `align` (it names the plan).
+    #[arg(long, value_name = "ALIGNMENT.json")]
+    pub alignment: PathBuf,
+    /// Frames (the alignment's fixed frame is used unless given).
+    #[arg(long)]
+    pub base_frame: Option<String>,
+    /// The segments JSON to write.
     #[arg(long)]
     pub out: PathBuf,
 }

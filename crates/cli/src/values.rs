@@ -97,6 +97,15 @@ pub fn time_range(text: &str) -> Result<Range<f64>, String> {
     Ok(r)
 }
 
+/// `--scale-search MIN..MAX`: plan metres per log metre, both ends given and positive.
+pub fn scale_range(text: &str) -> Result<(f64, f64), String> {
+    let r: Range<f64> = range(text, "a scale")?;
+    match (r.start, r.end) {
+        (Some(a), Some(b)) if a.is_finite() && b.is_finite() && a > 0.0 && b >= a => Ok((a, b)),
+        _ => Err(format!("'{text}': expected MIN..MAX with 0 < MIN <= MAX")),
+    }
+}
+
 /// `--pose-source tf`, `odometry` (topic `/odom`) or `odometry:TOPIC`.
 pub fn pose_source(text: &str) -> Result<sensorlog::bag::PoseSource, String> {
     use sensorlog::bag::PoseSource;

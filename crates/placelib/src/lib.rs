@@ -30,6 +30,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod align;
 pub mod decision;
 pub mod discovery;
 mod error;
@@ -37,6 +38,7 @@ pub mod experiment;
 mod fft2;
 mod file;
 pub mod filter;
+pub mod labelling;
 mod library;
 mod localise;
 mod metric;

@@ -25,6 +25,8 @@ pub enum Limit {
     SensorLog,
     /// A list of file names, one a line: 16 MiB.
     FileList,
+    /// A small JSON file of ours (an alignment): 16 MiB.
+    Json,
     /// A library database: read a page at a time as needed, so no byte limit.
     Database,
 }
@@ -44,7 +46,7 @@ impl Limit {
         match self {
             Limit::MapYaml => 1 << 20,
             Limit::Image | Limit::CarmenLog => 256 << 20,
-            Limit::FileList => 16 << 20,
+            Limit::FileList | Limit::Json => 16 << 20,
             Limit::Grid => 1 << 30,
             Limit::Library => 4 << 30,
             Limit::SensorLog | Limit::Database => u64::MAX,
@@ -62,6 +64,7 @@ impl Limit {
             Limit::Database => "a library database",
             Limit::SensorLog => "a sensor log",
             Limit::FileList => "a list of files",
+            Limit::Json => "a JSON file",
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The subcommands: argument conversion (stage two), file I/O and output.
 
+pub mod align;
 mod export;
 mod grid;
 mod import;
@@ -28,6 +29,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => render::run(a),
         Command::Grid(a) => grid::run(a),
         Command::Import(a) => import::run(a),
+        Command::Align(a) => align::run_align(a),
+        Command::Label(a) => align::run_label(a),
         Command::Export(a) => export::run(a),
         Command::Train(a) => library::train(a),
         Command::Recognize(a) => library::recognize(a),

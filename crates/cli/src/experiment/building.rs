@@ -36,6 +36,13 @@ pub struct BuildingSpec {
     pub sets: Option<u64>,
     /// The folder of the shared plans.
     pub plans: String,
+    /// The folder of the shared real logs.
+    #[serde(default = "default_logs")]
+    pub logs: String,
+}
+
+fn default_logs() -> String {
+    "../shared/data/carmen".into()
 }
 
 impl Default for BuildingSpec {
@@ -47,6 +54,7 @@ impl Default for BuildingSpec {
             cfg: BuildingConfig::default(),
             sets: None,
             plans: "../shared/data/floorplans".into(),
+            logs: default_logs(),
         }
     }
 }
@@ -84,6 +92,7 @@ impl BuildingSpec {
             cfg,
             sets: b.sets,
             plans: b.plans.display().to_string(),
+            logs: b.logs.display().to_string(),
         })
     }
 

@@ -5,6 +5,7 @@
 mod building;
 mod openset;
 mod plot;
+mod reallog;
 mod report;
 mod shard;
 
@@ -452,6 +453,7 @@ fn kinds(kind: ExperimentKind) -> Vec<ExperimentKind> {
             ExperimentKind::Compass,
             ExperimentKind::OpenSet,
             ExperimentKind::Discovery,
+            ExperimentKind::RealLog,
         ],
         ExperimentKind::Merge => vec![],
         k => vec![k],
@@ -496,6 +498,8 @@ fn conditions(kind: ExperimentKind, quick: bool, spec: &BuildingSpec) -> Result<
             ExperimentKind::OpenSet | ExperimentKind::Discovery => {
                 all.extend(openset::conditions(spec, quick)?)
             }
+            // The real logs are read, not simulated: nothing to shard (the merge runs them).
+            ExperimentKind::RealLog => {}
             ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }
@@ -528,6 +532,7 @@ pub fn run(a: ExperimentArgs) -> Result<()> {
             | ExperimentKind::Compass
             | ExperimentKind::OpenSet
             | ExperimentKind::Discovery
+            | ExperimentKind::RealLog
     );
     anyhow::ensure!(
         building || spec.is_default(a.seed),
@@ -573,6 +578,7 @@ fn execute(
             ExperimentKind::Compass => building::compass(r, &mut out)?,
             ExperimentKind::OpenSet => openset::open_set(r, &mut out)?,
             ExperimentKind::Discovery => openset::discovery(r, &mut out)?,
+            ExperimentKind::RealLog => reallog::real_log(r, &mut out)?,
             ExperimentKind::All | ExperimentKind::Merge => {}
         }
     }

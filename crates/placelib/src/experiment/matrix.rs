@@ -31,6 +31,21 @@ impl ScoreMatrix {
     pub fn score(&self, i: usize, j: usize) -> f64 {
         self.scores[i * self.n + j]
     }
+    /// The matrix with every score replaced by its similarity ([`crate::openset::similarity`]: the score
+    /// over the geometric mean of the two grids' self scores, the diagonal). Raw LPS scores grow with a
+    /// grid's known cells, so a large room's grids can outscore a small room's own; similarities do
+    /// not. The diagonal becomes 1 (or 0 for a grid without known cells).
+    pub fn similarities(&self) -> ScoreMatrix {
+        let n = self.n;
+        let scores = (0..n * n)
+            .map(|k| {
+                let (i, j) = (k / n, k % n);
+                crate::openset::similarity(self.scores[k], self.score(i, i), self.score(j, j))
+            })
+            .collect();
+        ScoreMatrix { scores, ..self.clone() }
+    }
+
     /// Localisation error (metres) of query `i` registered to stored `j`, if ground truth is known.
     pub fn position_error_m(&self, i: usize, j: usize) -> Option<f64> {
         let t = self.start_in_world.as_ref()?;

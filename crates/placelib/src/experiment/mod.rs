@@ -10,6 +10,7 @@ mod history;
 mod matrix;
 mod openset;
 pub mod protocol;
+pub mod reallog;
 pub mod tours;
 
 pub use building::{building_study, BuildingConfig, BuildingResult, Confused, StoredPoint};

@@ -302,7 +302,7 @@ pub const POSITION_CANDIDATES: usize = 3;
 /// Per-place scores of query `q` against the grids `stored` under `rule` (best match: each place's
 /// best score; averaging: the mean), each place's best grids (up to [`POSITION_CANDIDATES`], best
 /// first), and the rule's stated probabilities.
-fn place_scores(
+pub(crate) fn place_scores(
     m: &ScoreMatrix,
     q: usize,
     stored: &[usize],

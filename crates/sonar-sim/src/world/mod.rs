@@ -112,6 +112,30 @@ pub struct World {
 }
 
 impl World {
+    /// The world with every length multiplied by `factor` (raster resolution and origin, polygon
+    /// corners, bounding boxes, areas): a plan read at a corrected scale.
+    pub fn scaled(&self, factor: f64) -> Result<World> {
+        if !(factor.is_finite() && factor > 0.0) {
+            return Err(crate::error::invalid("plan scale", factor, "must be a positive number"));
+        }
+        let geometry = match &self.geometry {
+            Geometry::Raster(r) => Geometry::Raster(r.scaled(factor)),
+            Geometry::Vector(_) => {
+                return Err(crate::error::invalid("plan scale", factor, "only a raster plan can be rescaled"))
+            }
+        };
+        let places = self
+            .places
+            .iter()
+            .map(|p| Place {
+                bbox: (p.bbox.0 * factor, p.bbox.1 * factor),
+                area_m2: p.area_m2 * factor * factor,
+                ..p.clone()
+            })
+            .collect();
+        Ok(World { name: self.name.clone(), geometry, places, adjacency: self.adjacency.clone() })
+    }
+
     /// Whether position `p` lies inside place `index`.
     pub fn place_contains(&self, index: usize, p: Vec2) -> bool {
         let Some(place) = self.places.get(index) else {

@@ -56,6 +56,12 @@ impl RasterMap {
         }
     }
 
+    /// The same raster with metres multiplied by `factor` (resolution and origin): a plan whose stated
+    /// resolution was found wrong, read at its true scale.
+    pub fn scaled(&self, factor: f64) -> Self {
+        Self { resolution_m: self.resolution_m * factor, origin: self.origin * factor, ..self.clone() }
+    }
+
     /// Width and height in cells.
     pub fn size(&self) -> (usize, usize) {
         (self.width, self.height)

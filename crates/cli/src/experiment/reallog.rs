@@ -1,0 +1,405 @@
+//! `experiment real-log`: the shared real laser logs aligned to their buildings' plans, labelled with the
+//! plans' rooms, cut into cases, and recognised leave one visit out, alone and along the real route.
+//! The maths is `placelib::align`, `placelib::labelling` and `placelib::experiment::reallog`; this
+//! module reads the logs, builds the grids, draws and writes.
+
+use super::plot::{Chart, Series};
+use super::{Output, Runner};
+use crate::commands::align::{align_log, caption_bar, overlay, plan_image, LogPoses};
+use crate::progress::bar;
+use anyhow::{bail, Context, Result};
+use evgrid::{EvidenceGrid, GridConfig, LaserBeamModel};
+use placelib::align::{AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN};
+use placelib::experiment::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
+use placelib::experiment::score_matrix;
+use placelib::experiment::tours::Method;
+use placelib::labelling::{cut_cases, label_poses, segments, CaseSpan, CaseWindow, SNAP_M};
+use placelib::openset::{OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
+use placelib::RecognizeConfig;
+use sensorlog::{Pose2, Scan};
+use serde_json::json;
+use sonar_sim::{SimConfig, World};
+use std::fmt::Write;
+use std::path::Path;
+
+/// The shared logs and their plans: (log file, plan stem, short name).
+pub const REAL_LOGS: [(&str, &str, &str); 2] = [
+    ("intel-corrected.log.gz", "lab_intel", "intel"),
+    ("freiburg-079-corrected.log.gz", "Freiburg79_scan", "fr079"),
+];
+
+/// Scales searched: the shared plans' stated 0.05 m per pixel is not measured (their PROVENANCE).
+pub const SCALES: ScaleSearch = ScaleSearch { min: 0.6, max: 1.5, step: 0.03 };
+
+/// A case's laser range: a short local look (beams beyond it end there, as no-return beams, free).
+pub const CASE_LASER_RANGE_M: f64 = 5.0;
+
+/// How visits are cut.
+pub const WINDOW: CaseWindow = CaseWindow { max_scans: 20, max_travel_m: 1.5, min_scans: 3 };
+
+/// One log's prepared cases.
+struct Prepared {
+    name: &'static str,
+    plan_stem: &'static str,
+    world: World,
+    transform: PlanTransform,
+    align_json: serde_json::Value,
+    overlay: Vec<u8>,
+    cases: Vec<CaseSpan>,
+    poses_in_fixed: Vec<Pose2>,
+    labelled: (usize, usize, usize),
+    grids: [Vec<EvidenceGrid>; 2],
+    starts: [Vec<Pose2>; 2],
+    seconds: f64,
+}
+
+/// The laser scans of a case with ranges cut at [`CASE_LASER_RANGE_M`].
+fn capped(scans: &[Scan]) -> Vec<Scan> {
+    scans
+        .iter()
+        .map(|s| {
+            let max = s.max_range_m.min(CASE_LASER_RANGE_M);
+            let mut s = s.clone();
+            for r in &mut s.readings {
+                r.range_m = r.range_m.min(max);
+            }
+            s.max_range_m = max;
+            s
+        })
+        .collect()
+}
+
+fn prepare(
+    dir: &Path,
+    plans: &Path,
+    (file, stem, name): (&str, &'static str, &'static str),
+    seed: u64,
+) -> Result<Prepared> {
+    let started = std::time::Instant::now();
+    let path = dir.join(file);
+    let shown = path.display().to_string();
+    let bytes =
+        sensorlog::input::read_file(&path, sensorlog::input::Limit::CarmenLog).with_context(|| {
+            format!("reading {shown} (experiment real-log reads the shared logs from --logs)")
+        })?;
+    let log = sensorlog::carmen::parse_carmen(&bytes, None)
+        .with_context(|| format!("reading CARMEN log {shown}"))?;
+    let plan_path = plans.join(format!("{stem}.yaml"));
+    let world = crate::commands::align::load_plan(&plan_path)?;
+    let poses: Vec<Pose2> = log.scans.iter().map(|s| s.robot_in_fixed).collect();
+    let lp = LogPoses { scans: log.scans, fixed_frame: "map".into() };
+    let cfg = AlignConfig { scales: SCALES, mirror: true, ..AlignConfig::default() };
+    let a = align_log(&lp, &shown, &world, &plan_path, &cfg, None)?;
+    let search = a.file.search.context("the alignment searched")?;
+    if search.margin < MIN_MARGIN || search.agreement < MIN_AGREEMENT {
+        bail!(
+            "{shown} does not align to {}: margin {:.3} (least {MIN_MARGIN}), agreement {:.3} (least {MIN_AGREEMENT})",
+            plan_path.display(),
+            search.margin,
+            search.agreement
+        );
+    }
+    let t = a.plan_from_fixed;
+    let caption = format!(
+        "{name}: log walls (red) on {stem}; turn {:.1} deg{}, scale {:.3}",
+        t.rotation_rad.to_degrees(),
+        if t.mirrored { " mirrored" } else { "" },
+        t.scale
+    );
+    let overlay = overlay(&world, &a.grid, &t.after_translation(a.grid_origin), &caption)?.to_png()?;
+    let labels = label_poses(&world, &poses, &t, SNAP_M);
+    let segs = segments(&labels);
+    let cases = cut_cases(&segs, &poses, &WINDOW);
+    let in_rooms = labels.iter().filter(|l| l.is_some()).count();
+    // Laser: the real scans, ranges capped. Sonar: the ring simulated on the plan, read at its true
+    // scale, at the same poses.
+    let true_world = world.scaled(1.0 / t.scale).context("the plan at its true scale")?;
+    let sim = SimConfig::default();
+    let grid_cfg = GridConfig {
+        laser: LaserBeamModel { free_on_max_range: true, ..LaserBeamModel::default() },
+        ..GridConfig::default()
+    };
+    let pb = bar(cases.len() as u64, &format!("{name} cases"));
+    let mut laser = Vec::new();
+    let mut sonar = Vec::new();
+    let (mut laser_starts, mut sonar_starts) = (Vec::new(), Vec::new());
+    for (ci, c) in cases.iter().enumerate() {
+        let scans = &lp.scans[c.first..c.end];
+        laser.push(
+            evgrid::build_grid(&capped(scans), &grid_cfg).with_context(|| format!("{shown}: case {ci}"))?,
+        );
+        let first = scans[0].robot_in_fixed;
+        laser_starts.push(Pose2::new(first.x_m, first.y_m, 0.0));
+        let mut rng = sonar_sim::strategy::case_rng(seed, c.room, ci as u64);
+        let ring: Vec<Scan> = scans
+            .iter()
+            .map(|s| {
+                let p = t.apply_pose(&s.robot_in_fixed);
+                sonar_sim::sonar::fire_ring(
+                    &true_world.geometry,
+                    &sim.sonar,
+                    &sim.noise,
+                    p,
+                    p,
+                    s.stamp_ns,
+                    &mut rng,
+                )
+            })
+            .collect();
+        let p0 = ring[0].robot_in_fixed;
+        sonar_starts.push(Pose2::new(p0.x_m, p0.y_m, 0.0));
+        sonar.push(
+            evgrid::build_grid(&ring, &GridConfig::default())
+                .with_context(|| format!("{shown}: sonar case {ci}"))?,
+        );
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok(Prepared {
+        name,
+        plan_stem: stem,
+        world,
+        transform: t,
+        align_json: json!(a.file),
+        overlay,
+        cases,
+        poses_in_fixed: poses,
+        labelled: (lp.scans.len(), in_rooms, segs.len()),
+        grids: [laser, sonar],
+        starts: [laser_starts, sonar_starts],
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The route picture: the plan, the route in thin grey, every case's stretch coloured by the
+/// odometry-aided filter's answer (green right, red wrong; blue: a room seen in one visit only, which
+/// no library holds).
+fn route_picture(p: &Prepared, r: &RealLogResult, caption: &str) -> Result<Vec<u8>> {
+    let (mut img, px) = plan_image(&p.world)?;
+    let pts: Vec<(f64, f64)> =
+        p.poses_in_fixed.iter().map(|q| px.of(p.transform.apply(q.position()))).collect();
+    for w in pts.windows(2) {
+        img.line(w[0], w[1], 1.0, [150, 150, 150]);
+    }
+    for (c, &(known, _, right)) in p.cases.iter().zip(&r.per_case) {
+        let colour = match (known, right) {
+            (false, _) => [40, 90, 220],
+            (true, true) => [20, 160, 60],
+            (true, false) => [220, 30, 30],
+        };
+        for i in c.first..c.end.saturating_sub(1) {
+            img.line(pts[i], pts[i + 1], 4.0, colour);
+        }
+        img.disc(pts[c.first].0, pts[c.first].1, 3.0, colour);
+    }
+    caption_bar(img, caption)?.to_png()
+}
+
+fn method_accuracy(r: &RealLogResult, m: Method) -> f64 {
+    r.route.iter().find(|x| x.method == m).map_or(f64::NAN, |x| x.accuracy)
+}
+
+/// `experiment real-log`: section 11.
+pub fn real_log(r: &mut Runner, out: &mut Output) -> Result<()> {
+    let spec = r.spec.clone();
+    let dir = Path::new(&spec.logs);
+    if !dir.is_dir() {
+        bail!("logs folder {} not found: experiment real-log reads the shared CARMEN logs from it (give --logs DIR)", dir.display());
+    }
+    let started = std::time::Instant::now();
+    let prepared: Vec<Prepared> =
+        REAL_LOGS.iter().map(|&l| prepare(dir, Path::new(&spec.plans), l, r.seed)).collect::<Result<_>>()?;
+    let rcfg = RealLogConfig { seed: r.seed, ..RealLogConfig::default() };
+    // Score matrices, laser and sonar.
+    let mut matrices = Vec::new();
+    for p in &prepared {
+        let places: Vec<String> = p.world.places.iter().map(|pl| pl.name.clone()).collect();
+        let labels: Vec<usize> = p.cases.iter().map(|c| c.room).collect();
+        let mut pair = Vec::new();
+        for (s, sensor) in ["laser", "sonar"].iter().enumerate() {
+            let t0 = std::time::Instant::now();
+            let pb = bar(p.cases.len() as u64, &format!("{} {sensor}", p.name));
+            let m = score_matrix(
+                &p.grids[s],
+                &labels,
+                &places,
+                Some(p.starts[s].clone()),
+                &RecognizeConfig::default(),
+                &|| pb.inc(1),
+            )
+            .with_context(|| format!("scoring the {} cases of {}", sensor, p.name))?;
+            pb.finish_and_clear();
+            out.costs.push(format!(
+                "| real log {} ({sensor}) | {} | {} | {:.1} |\n",
+                p.name,
+                m.n,
+                m.n * m.n,
+                t0.elapsed().as_secs_f64()
+            ));
+            pair.push(m);
+        }
+        matrices.push(pair);
+    }
+    let visits_of = |p: &Prepared| -> Vec<usize> { p.cases.iter().map(|c| c.visit).collect() };
+    // Discovery's model for a log is fitted on the other log's route (the tour itself has no labels).
+    let samples: Vec<[Vec<OpenSetSample>; 2]> = prepared
+        .iter()
+        .zip(&matrices)
+        .map(|(p, ms)| {
+            let all: Vec<usize> = (0..p.cases.len()).collect();
+            [route_samples(&ms[0], &visits_of(p), &all), route_samples(&ms[1], &visits_of(p), &all)]
+        })
+        .collect();
+    let mut sec =
+        String::from("## 11. Real logs as ground truth: the shared laser logs on their buildings' plans\n\n");
+    writeln!(
+        sec,
+        "Each log's whole laser grid (every scan, corrected poses, 0.1 m cells) is aligned to its plan with the project's registration: the log's grid turned over the full circle in {}-degree steps, mirrored or not, scaled {:.2} to {:.2} (the shared plans' 0.05 m per pixel is not measured, PROVENANCE.md), registered over every translation with LPS against the plan as an evidence grid (walls and outside occupied, floor free) at 0.4 m cells, then the best {} distinct poses again at 0.2 and 0.1 m. \
+*Agreement*: the score over the log's known cells (the share of the log the plan explains). *Margin*: one minus the best clearly different pose's score over the best's (turned by over 10 degrees, other handedness, or over 2 m away). *Residual*: the median distance from the log's wall cells to the plan's walls, over the wall cells within 1 m of one (the others are furniture and clutter no plan draws; their share is given). \
+Each scan takes the room of its pose (a pose on a wall or door line: the nearest room within {SNAP_M} m; else none). A visit (a maximal run of scans in one room) is cut into cases of at most {} scans and {} m of travel (at least {}); each case's grid is built in its own start frame from its laser scans with the range cut at {CASE_LASER_RANGE_M} m, and from the Nomad ring ({}) simulated on the plan, at its true scale, at the same poses. \
+Recognition is **leave one visit out**: a case against every case of the other visits. Rooms seen in one visit only are the open-set study's unknown places and are left out of the accuracies. The filters run along the real route (cases in log order) with the plan's doorway graph, a stay probability of one minus visits over cases, a jump probability of {}, and, for the odometry-aided filter, drift simulated on the corrected poses.\n",
+        AlignConfig::default().coarse_step_deg,
+        SCALES.min,
+        SCALES.max,
+        AlignConfig::default().candidates,
+        WINDOW.max_scans,
+        WINDOW.max_travel_m,
+        WINDOW.min_scans,
+        sonar_sim::sonar::SonarConfig::default().count,
+        rcfg.leak,
+    )
+    .ok();
+    sec.push_str("| log | plan | turn (deg) | mirrored | scale (true m per pixel) | agreement | margin | residual (cells) | walls within 1 m |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    for p in &prepared {
+        let a = &p.align_json;
+        writeln!(
+            sec,
+            "| {} | {} | {:.1} | {} | {:.3} ({:.4}) | {:.3} | {:.3} | {:.2} | {:.0}% |",
+            p.name,
+            p.plan_stem,
+            p.transform.rotation_rad.to_degrees(),
+            if p.transform.mirrored { "yes" } else { "no" },
+            p.transform.scale,
+            a["corrected_resolution_m"].as_f64().unwrap_or(f64::NAN),
+            a["search"]["agreement"].as_f64().unwrap_or(f64::NAN),
+            a["search"]["margin"].as_f64().unwrap_or(f64::NAN),
+            a["residual_cells"].as_f64().unwrap_or(f64::NAN),
+            100.0 * a["inlier_share"].as_f64().unwrap_or(f64::NAN),
+        )
+        .ok();
+    }
+    sec.push('\n');
+    for p in &prepared {
+        let f = format!("reallog-{}-overlay.png", p.name);
+        out.files.push((f.clone(), p.overlay.clone()));
+        writeln!(sec, "![{} overlay]({f})", p.name).ok();
+    }
+    sec.push_str("\nRecognition ranks the rooms by their best grid's *similarity* (section 9: the LPS score over the geometric mean of the two grids' self scores); the paper's raw LPS score is given beside it for the full library: on real grids a large room's grids outscore a small room's own. Top-1 and top-5 count the queries of revisited rooms (known queries); the filters run on the similarities (the smoothed column is offline: forward-backward over the finished route). Open set: P(unknown) leave one room out (the model fitted on the other rooms' cases, section 9's features), the single-visit rooms' cases positive. Discovery: the whole route in log order without labels, with the open-set model of the other log (no labels of this building) and, for comparison, with this log's own (it has seen this building's labels); the rooms of the plan are the truth.\n\n| log | sensor | scans (in rooms) | segments | cases | visits | rooms (revisited) | known queries | top-1 raw LPS, all other visits | top-1, 1 stored a room | top-1, 4 stored | top-1 / top-5, all other visits | HMM filter | odometry-aided filter | odometry-aided, smoothed | localisation, median (m) | open-set AUROC | discovery ARI (places found), other log's model | discovery ARI, this log's model |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    let mut json_out = serde_json::Map::new();
+    let mut chart_series = Vec::new();
+    let mut goal = Vec::new();
+    for (li, p) in prepared.iter().enumerate() {
+        let visits = visits_of(p);
+        for (s, sensor) in ["laser", "sonar"].iter().enumerate() {
+            let other = OpenSet::fit(&samples[1 - li][s], DEFAULT_PRIOR_UNKNOWN)
+                .with_context(|| format!("the open-set model of the other log ({sensor})"))?;
+            let own = OpenSet::fit(&samples[li][s], DEFAULT_PRIOR_UNKNOWN)
+                .with_context(|| format!("the open-set model of {} ({sensor})", p.name))?;
+            let models = [("other log", &other), ("this log's labels", &own)];
+            let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &rcfg)
+                .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
+            let res =
+                real_log_study(&matrices[li][s].similarities(), &visits, &p.world.adjacency, &models, &rcfg)
+                    .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
+            let disc = |i: usize| {
+                res.discovery.get(i).map_or("-".to_string(), |d| format!("{:.2} ({})", d.ari, d.found))
+            };
+            let raw_top1 = raw.curve.last().map_or(f64::NAN, |c| c.top1);
+            let at =
+                |k: Option<usize>| res.curve.iter().find(|c| c.per_room == k).map_or(f64::NAN, |c| c.top1);
+            let full = res.curve.last().map_or((f64::NAN, f64::NAN), |c| (c.top1, c.top5));
+            let odo = method_accuracy(&res, Method::Odometry);
+            writeln!(
+                sec,
+                "| {} | {sensor} | {} ({}) | {} | {} | {} | {} ({}) | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% / {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.2} | {:.2} | {} | {} |",
+                p.name,
+                p.labelled.0,
+                p.labelled.1,
+                p.labelled.2,
+                res.cases,
+                res.visits,
+                res.rooms,
+                res.revisited,
+                res.known_queries,
+                100.0 * raw_top1,
+                100.0 * at(Some(1)),
+                100.0 * at(Some(4)),
+                100.0 * full.0,
+                100.0 * full.1,
+                100.0 * method_accuracy(&res, Method::Hmm),
+                100.0 * odo,
+                100.0 * method_accuracy(&res, Method::OdometrySmoothed),
+                res.localisation_median_m,
+                res.open_set_auroc,
+                disc(0),
+                disc(1),
+            )
+            .ok();
+            if s == 0 {
+                goal.push((p.name, full.0, odo.max(method_accuracy(&res, Method::Hmm))));
+            }
+            chart_series.push(Series {
+                name: format!("{} {sensor}", p.name),
+                points: res.curve.iter().map(|c| (c.mean_stored, c.top1)).collect(),
+                band: None,
+                dashed: s == 1,
+            });
+            let caption = format!(
+                "{} {sensor}: odometry-aided filter {:.0}% along the real route (green right, red wrong, blue: room seen once)",
+                p.name,
+                100.0 * odo
+            );
+            let f = format!("reallog-{}-{sensor}-route.png", p.name);
+            out.files.push((f.clone(), route_picture(p, &res, &caption)?));
+            json_out.insert(
+                format!("{}-{sensor}", p.name),
+                json!({"similarity": res, "raw_lps": raw, "route_picture": f}),
+            );
+        }
+        json_out.insert(format!("{}-alignment", p.name), p.align_json.clone());
+        out.costs.push(format!(
+            "| real log {}: read, align, label, build grids | {} | - | {:.1} |\n",
+            p.name,
+            p.cases.len() * 2,
+            p.seconds
+        ));
+    }
+    sec.push('\n');
+    out.chart(
+        "reallog-stored",
+        &Chart {
+            title: "Real logs, leave one visit out: top-1 against stored grids per room".into(),
+            x_label: "stored grids of the true room (mean)".into(),
+            y_label: "top-1 accuracy".into(),
+            y_range: (0.0, 1.0),
+            series: chart_series,
+        },
+    )?;
+    sec.push_str("![stored](reallog-stored.png)\n\n");
+    for p in &prepared {
+        for sensor in ["laser", "sonar"] {
+            writeln!(sec, "![{} {sensor} route](reallog-{}-{sensor}-route.png)", p.name, p.name).ok();
+        }
+    }
+    writeln!(
+        sec,
+        "\nAgainst the goal (laser, at least 90% top-1 with the filter along the real route on both logs): {}. Sensing alone (all other visits stored) beside it: {}.\n",
+        goal.iter().map(|g| format!("{} {:.0}%", g.0, 100.0 * g.2)).collect::<Vec<_>>().join(", "),
+        goal.iter().map(|g| format!("{} {:.0}%", g.0, 100.0 * g.1)).collect::<Vec<_>>().join(", "),
+    )
+    .ok();
+    out.sections.push(sec);
+    out.json.insert("real_log".into(), serde_json::Value::Object(json_out));
+    eprintln!("real-log: {:.1} s", started.elapsed().as_secs_f64());
+    Ok(())
+}

@@ -1,0 +1,331 @@
+//! Place recognition on a real log labelled with its plan's rooms (`experiment real-log`): replayed
+//! from a score matrix of the log's cases, every case a short local look cut from one room visit
+//! ([`crate::labelling`]).
+//!
+//! - *Leave one visit out*: a case is recognised against the cases of every other visit (of its room
+//!   and of all the others), never its own visit's, which would be near-duplicates. A room seen in one
+//!   visit only cannot be recognised: its cases are the open-set study's unknown places.
+//! - Against the number of stored grids per room: `k` cases of each room (of the other visits, spread
+//!   evenly over them in log order).
+//! - Along the real route: the cases in log order, each step recognised as above, through the filters
+//!   of the tours module (the plan's doorway graph, a stay probability from the route's mean visit
+//!   length, the odometry-aided filter with simulated drift on the corrected poses).
+//! - Open set: P(unknown) of each case, leave one room out (the model fitted on the other rooms'
+//!   cases), AUROC with the single-visit rooms' cases positive. Discovery: the whole route in log
+//!   order, unlabelled, with each of the caller's models (fitted on another log, or on this one's
+//!   labels).
+
+use super::tours::{noisy_odometry, observe, place_scores, run_methods, Method, StepInput};
+use super::{mean_se, run_rng, ScoreMatrix};
+use crate::decision::Rule;
+use crate::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
+use crate::error::{invalid, Result};
+use crate::filter::{most_probable, Calibration, HeldOut, OdometryModel, Transitions};
+use crate::openset::{auroc, matrix_evidence, OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
+use serde::{Deserialize, Serialize};
+
+/// Random stream of the route's simulated odometry drift.
+pub const ROUTE_STREAM: u64 = 0x524f_5554;
+
+/// The protocol's knobs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealLogConfig {
+    /// Stored cases per room for the curve (each capped at what the other visits hold); the full
+    /// library is always added.
+    pub stored_per_room: Vec<usize>,
+    /// The filters' probability of a jump to any place (a short visit between two cases gives none).
+    pub leak: f64,
+    /// Odometry drift simulated on the corrected poses, and the filter's model of it.
+    pub odometry: OdometryModel,
+    /// Seed of the drift.
+    pub seed: u64,
+}
+
+impl Default for RealLogConfig {
+    fn default() -> Self {
+        Self { stored_per_room: vec![1, 2, 4, 8], leak: 0.02, odometry: OdometryModel::default(), seed: 1 }
+    }
+}
+
+/// One point of the curve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredAccuracy {
+    /// Stored cases per room (`None`: all the other visits hold).
+    pub per_room: Option<usize>,
+    /// Mean stored cases per room over the queries' libraries.
+    pub mean_stored: f64,
+    /// Top-1 and top-5 accuracy of the queries of revisited rooms.
+    pub top1: f64,
+    /// Top-5.
+    pub top5: f64,
+    /// Standard error of top-1.
+    pub top1_se: f64,
+}
+
+/// One method along the real route.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RouteAccuracy {
+    /// The method.
+    pub method: Method,
+    /// Accuracy over the route's steps in revisited rooms.
+    pub accuracy: f64,
+}
+
+/// What the study measured on one log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealLogResult {
+    /// Cases.
+    pub cases: usize,
+    /// Visits with at least one case.
+    pub visits: usize,
+    /// Rooms with cases, and of them those with cases in two visits or more.
+    pub rooms: usize,
+    /// Rooms revisited.
+    pub revisited: usize,
+    /// Queries of revisited rooms (the closed-set queries).
+    pub known_queries: usize,
+    /// The curve, the full library last.
+    pub curve: Vec<StoredAccuracy>,
+    /// Every method along the route.
+    pub route: Vec<RouteAccuracy>,
+    /// The filter's stay probability (from the mean visit length in cases).
+    pub filter_stay: f64,
+    /// Per case in route order: (truth known, sensing right, odometry-aided filter right).
+    pub per_case: Vec<(bool, bool, bool)>,
+    /// Localisation error of right answers (the best grid of the right room), metres: median, mean.
+    pub localisation_median_m: f64,
+    /// Mean.
+    pub localisation_mean_m: f64,
+    /// Open set: AUROC of P(unknown), single-visit rooms' cases positive (`NaN` without both kinds).
+    pub open_set_auroc: f64,
+    /// Unknown and known queries of the open-set study.
+    pub open_set_queries: [usize; 2],
+    /// Discovery on the route, one entry per model given.
+    pub discovery: Vec<RouteDiscovery>,
+}
+
+/// Discovery along the route with one model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RouteDiscovery {
+    /// Which model (the caller's name).
+    pub model: String,
+    /// Adjusted Rand index against the rooms.
+    pub ari: f64,
+    /// Normalised mutual information.
+    pub nmi: f64,
+    /// Places found.
+    pub found: usize,
+}
+
+/// Checks the layout: `visits[i]` is case `i`'s visit, cases in route order, every visit of one room.
+fn check(m: &ScoreMatrix, visits: &[usize]) -> Result<()> {
+    if visits.len() != m.n || m.n < 2 {
+        return Err(invalid("cases", m.n, "need a visit per case and at least two cases"));
+    }
+    if visits.windows(2).any(|w| w[1] < w[0]) {
+        return Err(invalid("visits", "out of order", "cases must come in route order"));
+    }
+    for i in 1..m.n {
+        if visits[i] == visits[i - 1] && m.labels[i] != m.labels[i - 1] {
+            return Err(invalid("visit", visits[i], "spans two rooms"));
+        }
+    }
+    Ok(())
+}
+
+/// The library of query `q`: every case outside its visit.
+fn library_of(visits: &[usize], q: usize) -> Vec<usize> {
+    (0..visits.len()).filter(|&j| visits[j] != visits[q]).collect()
+}
+
+/// Up to `k` cases of every room from `library`, spread evenly over each room's list.
+fn capped(m: &ScoreMatrix, library: &[usize], k: usize) -> Vec<usize> {
+    let mut out = Vec::new();
+    for p in 0..m.places.len() {
+        let own: Vec<usize> = library.iter().copied().filter(|&j| m.labels[j] == p).collect();
+        if own.len() <= k {
+            out.extend(own);
+        } else {
+            out.extend((0..k).map(|i| own[i * own.len() / k]));
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+/// Open-set samples of `queries` with libraries outside each query's visit: known against the library
+/// (when its room has cases there), unknown against the library without its room.
+pub fn route_samples(m: &ScoreMatrix, visits: &[usize], queries: &[usize]) -> Vec<OpenSetSample> {
+    let mut out = Vec::new();
+    for &q in queries {
+        let lib = library_of(visits, q);
+        let own = m.labels[q];
+        if lib.iter().any(|&j| m.labels[j] == own) {
+            if let Some((_, e)) = matrix_evidence(m, q, lib.iter().copied()) {
+                out.push(OpenSetSample { features: e.features(), unknown: false });
+            }
+        }
+        if let Some((_, e)) = matrix_evidence(m, q, lib.iter().copied().filter(|&j| m.labels[j] != own)) {
+            out.push(OpenSetSample { features: e.features(), unknown: true });
+        }
+    }
+    out
+}
+
+/// Runs the study. `m`: the cases' score matrix (labels = rooms, `start_in_world` = each case's start
+/// in the log's frame, for localisation and odometry); `visits`: each case's visit; `adjacency`: the
+/// plan's doorway graph; `discovery_models`: the open-set models discovery runs with, named.
+pub fn real_log_study(
+    m: &ScoreMatrix,
+    visits: &[usize],
+    adjacency: &[(usize, usize)],
+    discovery_models: &[(&str, &OpenSet)],
+    cfg: &RealLogConfig,
+) -> Result<RealLogResult> {
+    check(m, visits)?;
+    cfg.odometry.validate()?;
+    let n = m.n;
+    let k = m.places.len();
+    let known: Vec<bool> =
+        (0..n).map(|q| library_of(visits, q).iter().any(|&j| m.labels[j] == m.labels[q])).collect();
+    let rooms: std::collections::BTreeSet<usize> = m.labels.iter().copied().collect();
+    let revisited = rooms.iter().filter(|&&p| (0..n).any(|q| m.labels[q] == p && known[q])).count();
+    let visit_count = {
+        let mut v: Vec<usize> = visits.to_vec();
+        v.dedup();
+        v.len()
+    };
+    // The curve.
+    let mut curve = Vec::new();
+    let mut caps: Vec<Option<usize>> = cfg.stored_per_room.iter().map(|&c| Some(c)).collect();
+    caps.push(None);
+    let mut loc = Vec::new();
+    for cap in caps {
+        let (mut top1, mut top5, mut stored) = (Vec::new(), Vec::new(), Vec::new());
+        for q in (0..n).filter(|&q| known[q]) {
+            let lib = library_of(visits, q);
+            let lib = match cap {
+                Some(c) => capped(m, &lib, c),
+                None => lib,
+            };
+            let (scores, best, _) = place_scores(m, q, &lib, Rule::BestMatch);
+            let truth = m.labels[q];
+            let mut order: Vec<usize> = (0..k).filter(|&p| scores[p].is_finite()).collect();
+            order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+            let rank = order.iter().position(|&p| p == truth);
+            top1.push(f64::from(u8::from(rank == Some(0))));
+            top5.push(f64::from(u8::from(rank.is_some_and(|r| r < 5))));
+            stored.push(lib.iter().filter(|&&j| m.labels[j] == truth).count() as f64);
+            if cap.is_none() && rank == Some(0) {
+                if let Some(e) = best[truth].first().and_then(|&j| m.position_error_m(q, j)) {
+                    loc.push(e);
+                }
+            }
+        }
+        let (t1, se, _) = mean_se(&top1);
+        curve.push(StoredAccuracy {
+            per_room: cap,
+            mean_stored: mean_se(&stored).0,
+            top1: t1,
+            top5: mean_se(&top5).0,
+            top1_se: se,
+        });
+    }
+    loc.sort_by(f64::total_cmp);
+    let localisation_median_m = if loc.is_empty() { f64::NAN } else { loc[loc.len() / 2] };
+    let localisation_mean_m =
+        if loc.is_empty() { f64::NAN } else { loc.iter().sum::<f64>() / loc.len() as f64 };
+
+    // Along the route.
+    let held: Vec<HeldOut> = (0..n)
+        .filter(|&q| known[q])
+        .map(|q| HeldOut {
+            truth: m.labels[q],
+            scores: place_scores(m, q, &library_of(visits, q), Rule::BestMatch).0,
+        })
+        .collect();
+    let cal = Calibration::fit(k, &held)?;
+    let filter_stay = 1.0 - visit_count as f64 / n as f64;
+    let transitions = Transitions::new(k, adjacency, filter_stay.clamp(0.0, 0.99), cfg.leak)?;
+    let odometry: Vec<Option<[f64; 2]>> = match &m.start_in_world {
+        Some(poses) => {
+            let truth: Vec<[f64; 2]> = poses.iter().map(|p| [p.x_m, p.y_m]).collect();
+            let mut rng = run_rng(cfg.seed, ROUTE_STREAM, 0);
+            noisy_odometry(&truth, &cfg.odometry, &mut rng).into_iter().map(Some).collect()
+        }
+        None => vec![None; n],
+    };
+    let steps: Vec<StepInput> =
+        (0..n).map(|q| observe(m, q, &library_of(visits, q), Rule::BestMatch, &cal, odometry[q])).collect();
+    // The paper's scheme needs counted transitions; along one real route there are none to count
+    // apart from the route itself, so it takes the filter's.
+    let paper = transitions.matrix();
+    let posts = run_methods(&steps, &transitions, &paper, &cfg.odometry);
+    let mut route = Vec::new();
+    let mut right_of = vec![vec![false; n]; Method::ALL.len()];
+    for (mi, post) in posts.iter().enumerate() {
+        let Some(post) = post else { continue };
+        let mut v = Vec::new();
+        for (q, p) in post.iter().enumerate() {
+            let ok = most_probable(p) == m.labels[q];
+            right_of[mi][q] = ok;
+            if known[q] {
+                v.push(f64::from(u8::from(ok)));
+            }
+        }
+        route.push(RouteAccuracy { method: Method::ALL[mi], accuracy: mean_se(&v).0 });
+    }
+    let idx = |meth: Method| Method::ALL.iter().position(|&x| x == meth).unwrap_or(0);
+    let best_filter =
+        if posts[idx(Method::Odometry)].is_some() { idx(Method::Odometry) } else { idx(Method::Hmm) };
+    let per_case =
+        (0..n).map(|q| (known[q], right_of[idx(Method::Sensing)][q], right_of[best_filter][q])).collect();
+
+    // Open set, leave one room out.
+    let (mut pos, mut neg) = (Vec::new(), Vec::new());
+    for &room in &rooms {
+        let train: Vec<usize> = (0..n).filter(|&q| m.labels[q] != room).collect();
+        let samples = route_samples(m, visits, &train);
+        if !samples.iter().any(|s| s.unknown) || !samples.iter().any(|s| !s.unknown) {
+            continue;
+        }
+        let model = OpenSet::fit(&samples, DEFAULT_PRIOR_UNKNOWN)?;
+        for q in (0..n).filter(|&q| m.labels[q] == room) {
+            let Some((_, e)) = matrix_evidence(m, q, library_of(visits, q).into_iter()) else { continue };
+            let p = model.probability_unknown(&e);
+            if known[q] {
+                neg.push(p);
+            } else {
+                pos.push(p);
+            }
+        }
+    }
+    let discovery = discovery_models
+        .iter()
+        .map(|(name, model)| {
+            let d = discover(n, |i, j| m.score(i, j), model, &DiscoveryConfig::default())?;
+            Ok(RouteDiscovery {
+                model: name.to_string(),
+                ari: adjusted_rand_index(&m.labels, &d.assignment),
+                nmi: normalized_mutual_information(&m.labels, &d.assignment),
+                found: d.places,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(RealLogResult {
+        cases: n,
+        visits: visit_count,
+        rooms: rooms.len(),
+        revisited,
+        known_queries: known.iter().filter(|&&b| b).count(),
+        curve,
+        route,
+        filter_stay,
+        per_case,
+        localisation_median_m,
+        localisation_mean_m,
+        open_set_auroc: auroc(&pos, &neg),
+        open_set_queries: [pos.len(), neg.len()],
+        discovery,
+    })
+}
