@@ -849,12 +849,15 @@ fn quick_experiments_write_a_report() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = dir.path().join("report");
     let plans = shared("data/floorplans");
+    let logs = shared("data/carmen");
     ok(&[
         "experiment",
         "all",
         "--quick",
         "--plans",
         &plans.to_string_lossy(),
+        "--logs",
+        &logs.to_string_lossy(),
         "--out",
         &out.to_string_lossy(),
     ]);
@@ -867,6 +870,9 @@ fn quick_experiments_write_a_report() {
         "learning-curve.png",
         "metric.png",
         "scaling.svg",
+        "reallog-intel-overlay.png",
+        "reallog-intel-laser-route.png",
+        "reallog-stored.png",
         "COSTS.md",
         "timings.json",
     ] {
@@ -885,6 +891,7 @@ fn quick_experiments_write_a_report() {
         "## 8. Inexact compass",
         "## 9. Places never seen",
         "## 10. Places found without a teacher",
+        "## 11. Real logs as ground truth",
         // Freiburg79 has rooms without a door: the report names them.
         "Rooms without a door, never toured: room-09, room-18",
     ] {
@@ -938,7 +945,19 @@ fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() 
     let parts = dir.path().join("parts");
     let plans = shared("data/floorplans");
     let plans = plans.to_string_lossy();
-    ok(&["experiment", "all", "--quick", "--plans", &plans, "--out", &full.to_string_lossy()]);
+    let logs = shared("data/carmen");
+    let logs = logs.to_string_lossy();
+    ok(&[
+        "experiment",
+        "all",
+        "--quick",
+        "--plans",
+        &plans,
+        "--logs",
+        &logs,
+        "--out",
+        &full.to_string_lossy(),
+    ]);
     let shards: Vec<_> = (0..3)
         .map(|i| {
             bin()
@@ -948,6 +967,8 @@ fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() 
                     "--quick",
                     "--plans",
                     &plans,
+                    "--logs",
+                    &logs,
                     "--shard",
                     &format!("{i}/3"),
                     "--out",
@@ -1140,4 +1161,80 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
     let right =
         lines.iter().zip(["a", "e", "b", "e", "c"]).filter(|(l, p)| l["smoothed"]["place"] == *p).count();
     assert!(right >= 3, "smoothed labels {lines:?}");
+}
+
+#[test]
+fn a_real_log_aligns_to_its_plan_labels_by_room_and_refuses_the_wrong_building() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let p = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    let log = shared("data/carmen/intel-corrected.log.gz");
+    let plan = shared("data/floorplans/lab_intel.yaml").to_string_lossy().into_owned();
+    let wrong = shared("data/floorplans/Freiburg79_scan.yaml").to_string_lossy().into_owned();
+    ok(&["import", "carmen", &log.to_string_lossy(), "--out", &p("intel.mcap")]);
+    // The shared plans' stated 0.05 m per pixel is not their scale, and lab_intel's image is the
+    // log's mirror image: both are searched (a narrow scale range keeps the test short).
+    let search = ["--scale-search", "1.1..1.25", "--mirror"];
+    let o = ok(&[
+        &["align", &p("intel.mcap"), "--world", &plan][..],
+        &search,
+        &["--out", &p("a.json"), "--picture", &p("a.png")],
+    ]
+    .concat());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("mirrored") && out.contains("margin"), "{out}");
+    let a = json(&read(&dir.path().join("a.json")));
+    let t = &a["plan_from_fixed"];
+    assert_eq!(t["mirrored"], true, "{a}");
+    let scale = t["scale"].as_f64().unwrap_or(0.0);
+    assert!((1.14..1.20).contains(&scale), "scale {scale}");
+    let turn = t["rotation_deg"].as_f64().unwrap_or(0.0);
+    assert!((turn + 88.0).abs() < 3.0, "rotation {turn}");
+    assert!(a["search"]["agreement"].as_f64().unwrap_or(0.0) > 0.6, "{a}");
+    assert_eq!(png_size(&dir.path().join("a.png")).0 % 2, 0);
+    // Every scan in exactly one segment, in order, each segment one room of the plan.
+    ok(&["label", &p("intel.mcap"), "--alignment", &p("a.json"), "--out", &p("seg.json")]);
+    let s = json(&read(&dir.path().join("seg.json")));
+    let segs = s["segments"].as_array().cloned().unwrap_or_default();
+    assert!(segs.len() > 25, "{} segments", segs.len());
+    let mut next = 0;
+    let mut rooms = std::collections::BTreeSet::new();
+    for g in &segs {
+        assert_eq!(g["first_scan"].as_u64(), Some(next), "{g}");
+        next = g["end_scan"].as_u64().unwrap_or(0);
+        rooms.insert(g["room"].as_str().unwrap_or("").to_string());
+    }
+    assert_eq!(next, 910);
+    assert!(rooms.len() >= 20 && rooms.iter().all(|r| r.starts_with("room-") || r == "none"), "{rooms:?}");
+    // The wrong building: refused with the reason, nothing written.
+    fails(
+        &[&["align", &p("intel.mcap"), "--world", &wrong][..], &search, &["--out", &p("w.json")]].concat(),
+        &["not trusted", "agreement"],
+    );
+    assert!(!dir.path().join("w.json").exists());
+    // The fallback: a transform given by hand is used as it is, and said so.
+    let o = ok(&[
+        "align",
+        &p("intel.mcap"),
+        "--world",
+        &plan,
+        "--transform",
+        &p("a.json"),
+        "--out",
+        &p("g.json"),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("given by hand"));
+    let g = json(&read(&dir.path().join("g.json")));
+    assert_eq!(g["source"], "given");
+    for k in ["scale", "rotation_deg", "mirrored", "translation_m"] {
+        assert_eq!(g["plan_from_fixed"][k], t[k], "{k}");
+    }
+    write(&dir.path().join("bad.json"), br#"{"version": 1, "plan": "x.yaml", "fixed_frame": "map", "plan_from_fixed": {"scale": -1, "rotation_deg": 0, "translation_m": [0, 0]}}"#);
+    fails(
+        &["align", &p("intel.mcap"), "--world", &plan, "--transform", &p("bad.json"), "--out", &p("b.json")],
+        &["bad.json", "scale"],
+    );
+    fails(
+        &["label", &p("intel.mcap"), "--alignment", &p("missing.json"), "--out", &p("s2.json")],
+        &["missing.json"],
+    );
 }

@@ -578,7 +578,7 @@ pub struct AlignArgs {
     /// The alignment JSON to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// A picture of the log's walls (red) on the plan.
+    /// A picture of the log's walls (red) on the plan (drawn also when the alignment is refused).
     #[arg(long, value_name = "PNG")]
     pub picture: Option<PathBuf>,
 }

@@ -260,8 +260,14 @@ impl Pose {
 /// evidence grid, plan frame).
 pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Result<Alignment> {
     cfg.scales.validate()?;
-    if !(cfg.coarse_cell_m.is_finite() && cfg.coarse_cell_m > 0.0) {
-        return Err(invalid("coarse cell", cfg.coarse_cell_m, "must be above 0 m"));
+    // The finest level is a quarter of the coarse cell; finer than the grids' own cells buys nothing.
+    let finest = 4.0 * log.cell_size_m().max(plan.cell_size_m());
+    if !(cfg.coarse_cell_m.is_finite() && (finest..=5.0).contains(&cfg.coarse_cell_m)) {
+        return Err(invalid(
+            "coarse cell",
+            cfg.coarse_cell_m,
+            format!("must be {finest} to 5 m (four times the grids' cells)"),
+        ));
     }
     if !(cfg.coarse_step_deg.is_finite() && (0.1..=45.0).contains(&cfg.coarse_step_deg)) {
         return Err(invalid("coarse angle step", cfg.coarse_step_deg, "must be 0.1 to 45 degrees"));
@@ -458,7 +464,7 @@ pub fn transformed(grid: &EvidenceGrid, t: &PlanTransform, cell_m: f64) -> Resul
 /// residual.
 pub const INLIER_M: f64 = 1.0;
 /// Occupancy above which a cell is a wall for the residual.
-const WALL_P: f64 = 2.0 / 3.0;
+pub const WALL_P: f64 = 2.0 / 3.0;
 
 /// Median distance (log cells) from the log's wall cells to the nearest plan wall under `t` (from the
 /// log grid's frame), over the *inliers*: wall cells that land on known plan cells within

@@ -338,7 +338,7 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         }
         if !why.is_empty() {
             bail!(
-                "the alignment of {shown} to {} is not trusted: {}; nothing written (try --scale-search, --mirror, \
+                "the alignment of {shown} to {} is not trusted: {}; no alignment written (try --scale-search, --mirror, \
                  or give the transform with --transform FILE)",
                 a.world.display(),
                 why.join("; ")

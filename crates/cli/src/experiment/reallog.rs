@@ -199,6 +199,37 @@ fn method_accuracy(r: &RealLogResult, m: Method) -> f64 {
     r.route.iter().find(|x| x.method == m).map_or(f64::NAN, |x| x.accuracy)
 }
 
+/// Section 7's simulated figures for the same plans (leave-one-out top-1 and the odometry-aided filter,
+/// means over grid sets), when this run computed them.
+fn beside_simulated(out: &Output, prepared: &[Prepared]) -> String {
+    let mut rows = String::new();
+    for p in prepared {
+        for sensor in ["sonar", "laser"] {
+            let Some(v) = out.json.get(&format!("building-{}-{sensor}", p.plan_stem)) else { continue };
+            let sets = v["results"].as_array().cloned().unwrap_or_default();
+            let mean = |f: &dyn Fn(&serde_json::Value) -> Option<f64>| {
+                let x: Vec<f64> = sets.iter().filter_map(f).collect();
+                x.iter().sum::<f64>() / x.len().max(1) as f64
+            };
+            let loo = mean(&|r| r["loo_top1"].as_f64());
+            let odo = mean(&|r| {
+                r["tours"]["methods"]
+                    .as_array()?
+                    .iter()
+                    .find(|m| m["method"] == "odometry")
+                    .and_then(|m| m["accuracy"].as_f64())
+            });
+            writeln!(rows, "| {} | {sensor} | {:.0}% | {:.0}% |", p.plan_stem, 100.0 * loo, 100.0 * odo).ok();
+        }
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    format!(
+        "Beside the simulated cases of section 7 on the same plans (random free poses, a rotation in place, leave-one-out over stored cases, random tours through the doors):\n\n| plan | sensor | simulated leave-one-out top-1 | simulated odometry-aided filter, every step |\n| --- | --- | --- | --- |\n{rows}\n"
+    )
+}
+
 /// `experiment real-log`: section 11.
 pub fn real_log(r: &mut Runner, out: &mut Output) -> Result<()> {
     let spec = r.spec.clone();
@@ -207,8 +238,10 @@ pub fn real_log(r: &mut Runner, out: &mut Output) -> Result<()> {
         bail!("logs folder {} not found: experiment real-log reads the shared CARMEN logs from it (give --logs DIR)", dir.display());
     }
     let started = std::time::Instant::now();
+    // A quick run (CI) reads the Intel log only.
+    let logs = if r.quick { &REAL_LOGS[..1] } else { &REAL_LOGS[..] };
     let prepared: Vec<Prepared> =
-        REAL_LOGS.iter().map(|&l| prepare(dir, Path::new(&spec.plans), l, r.seed)).collect::<Result<_>>()?;
+        logs.iter().map(|&l| prepare(dir, Path::new(&spec.plans), l, r.seed)).collect::<Result<_>>()?;
     let rcfg = RealLogConfig { seed: r.seed, ..RealLogConfig::default() };
     // Score matrices, laser and sonar.
     let mut matrices = Vec::new();
@@ -294,25 +327,36 @@ Recognition is **leave one visit out**: a case against every case of the other v
         out.files.push((f.clone(), p.overlay.clone()));
         writeln!(sec, "![{} overlay]({f})", p.name).ok();
     }
-    sec.push_str("\nRecognition ranks the rooms by their best grid's *similarity* (section 9: the LPS score over the geometric mean of the two grids' self scores); the paper's raw LPS score is given beside it for the full library: on real grids a large room's grids outscore a small room's own. Top-1 and top-5 count the queries of revisited rooms (known queries); the filters run on the similarities (the smoothed column is offline: forward-backward over the finished route). Open set: P(unknown) leave one room out (the model fitted on the other rooms' cases, section 9's features), the single-visit rooms' cases positive. Discovery: the whole route in log order without labels, with the open-set model of the other log (no labels of this building) and, for comparison, with this log's own (it has seen this building's labels); the rooms of the plan are the truth.\n\n| log | sensor | scans (in rooms) | segments | cases | visits | rooms (revisited) | known queries | top-1 raw LPS, all other visits | top-1, 1 stored a room | top-1, 4 stored | top-1 / top-5, all other visits | HMM filter | odometry-aided filter | odometry-aided, smoothed | localisation, median (m) | open-set AUROC | discovery ARI (places found), other log's model | discovery ARI, this log's model |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    sec.push_str("\nRecognition ranks the rooms by their best grid's *similarity* (section 9: the LPS score over the geometric mean of the two grids' self scores); the paper's raw LPS score is given beside it for the full library: on real grids a large room's grids outscore a small room's own. Top-1 and top-5 count the queries of revisited rooms (known queries); the filters run on the similarities (the smoothed column is offline: forward-backward over the finished route). Open set: P(unknown) leave one room out (the model fitted on the other rooms' cases, section 9's features), the single-visit rooms' cases positive. Discovery: the whole route in log order without labels, with the open-set model of the other log (no labels of this building) and, for comparison, with this log's own (it has seen this building's labels); the rooms of the plan are the truth.\n\n| log | sensor | scans (in rooms) | segments | cases | visits | rooms (revisited) | known queries | top-1 raw LPS, all other visits | top-1, 1 stored a room | top-1, 4 stored | top-1 / top-5, all other visits | HMM filter | odometry-aided filter | odometry-aided, smoothed | localisation, median (m) | open-set AUROC | discovery ARI (places found), other log's model | discovery ARI (places found), this log's model |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     let mut json_out = serde_json::Map::new();
     let mut chart_series = Vec::new();
     let mut goal = Vec::new();
     for (li, p) in prepared.iter().enumerate() {
         let visits = visits_of(p);
         for (s, sensor) in ["laser", "sonar"].iter().enumerate() {
-            let other = OpenSet::fit(&samples[1 - li][s], DEFAULT_PRIOR_UNKNOWN)
-                .with_context(|| format!("the open-set model of the other log ({sensor})"))?;
+            let other = match samples.get(1 - li) {
+                Some(x) if prepared.len() > 1 => Some(
+                    OpenSet::fit(&x[s], DEFAULT_PRIOR_UNKNOWN)
+                        .with_context(|| format!("the open-set model of the other log ({sensor})"))?,
+                ),
+                _ => None,
+            };
             let own = OpenSet::fit(&samples[li][s], DEFAULT_PRIOR_UNKNOWN)
                 .with_context(|| format!("the open-set model of {} ({sensor})", p.name))?;
-            let models = [("other log", &other), ("this log's labels", &own)];
+            let mut models = vec![("this log's labels", &own)];
+            if let Some(o) = &other {
+                models.insert(0, ("other log", o));
+            }
             let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &rcfg)
                 .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
             let res =
                 real_log_study(&matrices[li][s].similarities(), &visits, &p.world.adjacency, &models, &rcfg)
                     .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
-            let disc = |i: usize| {
-                res.discovery.get(i).map_or("-".to_string(), |d| format!("{:.2} ({})", d.ari, d.found))
+            let disc = |name: &str| {
+                res.discovery
+                    .iter()
+                    .find(|d| d.model == name)
+                    .map_or("-".to_string(), |d| format!("{:.2} ({})", d.ari, d.found))
             };
             let raw_top1 = raw.curve.last().map_or(f64::NAN, |c| c.top1);
             let at =
@@ -341,12 +385,14 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 100.0 * method_accuracy(&res, Method::OdometrySmoothed),
                 res.localisation_median_m,
                 res.open_set_auroc,
-                disc(0),
-                disc(1),
+                disc("other log"),
+                disc("this log's labels"),
             )
             .ok();
             if s == 0 {
-                goal.push((p.name, full.0, odo.max(method_accuracy(&res, Method::Hmm))));
+                let hmm = method_accuracy(&res, Method::Hmm);
+                let best = if hmm > odo { (hmm, "HMM") } else { (odo, "odometry-aided") };
+                goal.push((p.name, full.0, best));
             }
             chart_series.push(Series {
                 name: format!("{} {sensor}", p.name),
@@ -393,11 +439,12 @@ Recognition is **leave one visit out**: a case against every case of the other v
     }
     writeln!(
         sec,
-        "\nAgainst the goal (laser, at least 90% top-1 with the filter along the real route on both logs): {}. Sensing alone (all other visits stored) beside it: {}.\n",
-        goal.iter().map(|g| format!("{} {:.0}%", g.0, 100.0 * g.2)).collect::<Vec<_>>().join(", "),
+        "\nAgainst the goal (laser, at least 90% top-1 with the filter along the real route on both logs), the better forward filter: {}. Sensing alone (all other visits stored) beside it: {}.\n",
+        goal.iter().map(|g| format!("{} {:.0}% ({})", g.0, 100.0 * g.2 .0, g.2 .1)).collect::<Vec<_>>().join(", "),
         goal.iter().map(|g| format!("{} {:.0}%", g.0, 100.0 * g.1)).collect::<Vec<_>>().join(", "),
     )
     .ok();
+    sec.push_str(&beside_simulated(out, &prepared));
     out.sections.push(sec);
     out.json.insert("real_log".into(), serde_json::Value::Object(json_out));
     eprintln!("real-log: {:.1} s", started.elapsed().as_secs_f64());

@@ -329,3 +329,68 @@ pub fn real_log_study(
         discovery,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::ScoreMatrix;
+
+    /// Rooms 0 and 1 in two visits of two cases each, room 2 in one visit. Cases of one visit score
+    /// 100 together (near-duplicates), of one room's other visit 50, of other rooms 10; case 0 meets
+    /// room 1's cases at 60.
+    fn matrix() -> (ScoreMatrix, Vec<usize>) {
+        let labels = vec![0, 0, 0, 0, 1, 1, 1, 1, 2, 2];
+        let visits = vec![0, 0, 1, 1, 2, 2, 3, 3, 4, 4];
+        let n = labels.len();
+        let mut scores = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                scores[i * n + j] = if i == j || visits[i] == visits[j] {
+                    100.0
+                } else if labels[i] == labels[j] {
+                    50.0
+                } else if i == 0 && labels[j] == 1 {
+                    60.0
+                } else {
+                    10.0
+                };
+            }
+        }
+        let m = ScoreMatrix {
+            n,
+            labels,
+            places: (0..3).map(|p| format!("room-{p}")).collect(),
+            scores,
+            overlaps: vec![1; n * n],
+            offsets_m: vec![[0.0; 2]; n * n],
+            start_in_world: None,
+        };
+        (m, visits)
+    }
+
+    #[test]
+    fn a_case_is_never_matched_within_its_own_visit() {
+        let (m, visits) = matrix();
+        let r = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &RealLogConfig::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((r.cases, r.visits, r.rooms, r.revisited, r.known_queries), (10, 5, 3, 2, 8));
+        // Case 0 goes to room 1 (60 over its room's other visit, 50); its own visit's 100 is never seen.
+        let full = r.curve.last().unwrap_or_else(|| panic!("no curve"));
+        assert_eq!(full.per_room, None);
+        assert!((full.top1 - 7.0 / 8.0).abs() < 1e-12, "{full:?}");
+        assert_eq!(full.top5, 1.0);
+        assert_eq!(
+            r.per_case.iter().map(|c| c.0).collect::<Vec<_>>(),
+            [true; 8].iter().copied().chain([false, false]).collect::<Vec<_>>()
+        );
+        assert!(!r.per_case[0].1 && r.per_case[1..8].iter().all(|c| c.1), "{:?}", r.per_case);
+        // One stored case a room: the library still never holds the query's own visit.
+        assert_eq!(r.curve[0].per_room, Some(1));
+        assert_eq!(r.curve[0].mean_stored, 1.0);
+        assert!(check(&m, &[0, 0, 1, 1, 2, 2, 3, 3, 4, 3]).is_err(), "a visit out of order");
+        assert!(check(&m, &[0, 0, 0, 1, 2, 2, 3, 3, 4, 4]).is_ok());
+        let mut two = visits.clone();
+        two[4] = 1;
+        assert!(check(&m, &two).is_err(), "visit 1 spans rooms 0 and 1");
+    }
+}
