@@ -947,32 +947,13 @@ fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() 
     let plans = plans.to_string_lossy();
     let logs = shared("data/carmen");
     let logs = logs.to_string_lossy();
-    ok(&[
-        "experiment",
-        "all",
-        "--quick",
-        "--plans",
-        &plans,
-        "--logs",
-        &logs,
-        "--out",
-        &full.to_string_lossy(),
-    ]);
+    let sweep = ["experiment", "all", "--quick", "--plans", &plans, "--logs", &logs];
+    ok(&[&sweep[..], &["--out", &full.to_string_lossy()]].concat());
     let shards: Vec<_> = (0..3)
         .map(|i| {
             bin()
-                .args([
-                    "experiment",
-                    "all",
-                    "--quick",
-                    "--plans",
-                    &plans,
-                    "--logs",
-                    &logs,
-                    "--shard",
-                    &format!("{i}/3"),
-                    "--out",
-                ])
+                .args(sweep)
+                .args(["--shard", &format!("{i}/3"), "--out"])
                 .arg(&parts)
                 .stderr(std::process::Stdio::piped())
                 .spawn()
@@ -1237,4 +1218,8 @@ fn a_real_log_aligns_to_its_plan_labels_by_room_and_refuses_the_wrong_building()
         &["label", &p("intel.mcap"), "--alignment", &p("missing.json"), "--out", &p("s2.json")],
         &["missing.json"],
     );
+    let o = p("o.json");
+    let args =
+        ["align", &p("intel.mcap"), "--world", &plan, "--transform", &p("a.json"), "--fixed-frame", "odom"];
+    fails(&[&args[..], &["--out", &o]].concat(), &["a.json", "frame map", "odom"]);
 }

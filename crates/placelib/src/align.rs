@@ -47,7 +47,8 @@
 
 use crate::error::{invalid, Result};
 use crate::metric::Metric;
-use crate::register::{register, Engine, SearchOptions};
+use crate::prepared::PreparedGrid;
+use crate::register::{register_pair, Engine, Query, SearchOptions};
 use evgrid::{EvidenceGrid, GridGeometry};
 use rayon::prelude::*;
 use sensorlog::{wrap_angle, Pose2, Vec2};
@@ -288,7 +289,8 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
             combos.extend(angles.iter().map(|&a| (s, a, m)));
         }
     }
-    let level = Level::new(log, plan, cfg.coarse_cell_m)?;
+    let range = (cfg.scales.min, cfg.scales.max);
+    let level = Level::new(log, plan, cfg.coarse_cell_m, range)?;
     let mut coarse: Vec<Pose> =
         combos.par_iter().map(|&(s, a, m)| level.score(s, a, m)).collect::<Result<Vec<_>>>()?;
     registrations += coarse.len();
@@ -312,7 +314,7 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
     let mut cell = cfg.coarse_cell_m;
     for _ in 0..2 {
         cell /= 2.0;
-        let level = Level::new(log, plan, cell)?;
+        let level = Level::new(log, plan, cell, range)?;
         let (a_half, s_half) = (angle_step, scale_step);
         angle_step /= 4.0;
         scale_step /= 4.0;
@@ -367,29 +369,45 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
     })
 }
 
-/// One level of the search: the plan pooled to `cell` and the log pooled to match.
-struct Level<'a> {
-    log: &'a EvidenceGrid,
-    plan: EvidenceGrid,
+/// One level of the search: the plan pooled to `cell` and prepared once (its spectra cached per FFT
+/// shape), and the log pooled to about the cell in log metres, once for each pooling factor the scales
+/// need.
+struct Level {
+    plan: PreparedGrid,
     cell: f64,
+    /// `(factor, the log pooled by it)`.
+    logs: Vec<(usize, EvidenceGrid)>,
+    /// The log's own cell, metres.
+    log_cell: f64,
 }
 
-impl<'a> Level<'a> {
-    fn new(log: &'a EvidenceGrid, plan: &EvidenceGrid, cell: f64) -> Result<Self> {
-        Ok(Self { log, plan: pooled(plan, cell)?, cell })
+impl Level {
+    fn new(log: &EvidenceGrid, plan: &EvidenceGrid, cell: f64, scales: (f64, f64)) -> Result<Self> {
+        let plan = pooled(plan, cell)?;
+        let factor = |scale: f64| ((cell / scale / log.cell_size_m()).round() as usize).max(1);
+        let logs = (factor(scales.1)..=factor(scales.0))
+            .map(|k| Ok((k, pool_by(log, k)?)))
+            .collect::<Result<_>>()?;
+        Ok(Self { plan: PreparedGrid::new(plan), cell, logs, log_cell: log.cell_size_m() })
     }
 
     fn score(&self, scale: f64, angle: f64, mirrored: bool) -> Result<Pose> {
         let t = PlanTransform { scale, rotation_rad: angle, mirrored, translation_m: [0.0, 0.0] };
-        // The log pooled to about the plan cell in log metres, then resampled on the plan's cell size.
-        let src = pooled(self.log, self.cell / scale)?;
-        let q = transformed(&src, &t, self.cell)?;
-        let r = register(&q, &self.plan, &Metric::LPS, Engine::Fast, &SearchOptions::default())?;
+        let k = ((self.cell / scale / self.log_cell).round() as usize).max(1);
+        let src = self
+            .logs
+            .iter()
+            .find(|(f, _)| *f == k)
+            .map(|(_, g)| g)
+            .ok_or_else(|| invalid("scale", scale, "outside the searched range"))?;
+        let q = transformed(src, &t, self.cell)?;
         let (lo, hi) = crate::metric::LPS_THRESHOLDS;
         let known = (0..q.rows())
             .flat_map(|r| (0..q.cols()).map(move |c| (r, c)))
             .filter(|&(r, c)| q.ternary(r, c, lo, hi) != 0)
             .count() as f64;
+        let r =
+            register_pair(&Query::new(q), &self.plan, &Metric::LPS, Engine::Fast, &SearchOptions::default())?;
         Ok(Pose { scale, angle, mirrored, score: r.score, known, offset: r.offset_m })
     }
 }
@@ -397,9 +415,13 @@ impl<'a> Level<'a> {
 /// `grid` on cells of about `cell_m` (a whole number of its cells, at least one): a pooled cell takes
 /// the largest log-odds of its cells when any is positive (a wall survives), else the smallest.
 pub fn pooled(grid: &EvidenceGrid, cell_m: f64) -> Result<EvidenceGrid> {
+    pool_by(grid, ((cell_m / grid.cell_size_m()).round() as usize).max(1))
+}
+
+/// `grid` pooled by `k` cells a side (see [`pooled`]).
+fn pool_by(grid: &EvidenceGrid, k: usize) -> Result<EvidenceGrid> {
     let g = *grid.geometry();
-    let k = ((cell_m / g.cell_size_m).round() as usize).max(1);
-    if k == 1 {
+    if k <= 1 {
         return Ok(grid.clone());
     }
     let (rows, cols) = (g.rows.div_ceil(k), g.cols.div_ceil(k));

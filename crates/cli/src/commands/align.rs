@@ -264,7 +264,18 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         check_parent(p)?;
     }
     let given = match &a.transform {
-        Some(p) => Some(PlanTransform::from(read_alignment(p)?.plan_from_fixed)),
+        Some(p) => {
+            let f = read_alignment(p)?;
+            if f.fixed_frame != a.frames.fixed_frame {
+                bail!(
+                    "alignment {}: its transform starts from frame {}, not --fixed-frame {}",
+                    p.display(),
+                    f.fixed_frame,
+                    a.frames.fixed_frame
+                );
+            }
+            Some(PlanTransform::from(f.plan_from_fixed))
+        }
         None => None,
     };
     let world = load_plan(&a.world)?;
