@@ -1175,7 +1175,7 @@ fn a_real_log_aligns_to_its_plan_labels_by_room_and_refuses_the_wrong_building()
     // Every scan in exactly one segment, in order, each segment one room of the plan.
     ok(&["label", &p("intel.mcap"), "--alignment", &p("a.json"), "--out", &p("seg.json")]);
     let s = json(&read(&dir.path().join("seg.json")));
-    let segs = s["segments"].as_array().cloned().unwrap_or_default();
+    let segs = s["segments"].as_array().cloned().unwrap_or_else(|| panic!("no segments: {s}"));
     assert!(segs.len() > 25, "{} segments", segs.len());
     let mut next = 0;
     let mut rooms = std::collections::BTreeSet::new();
