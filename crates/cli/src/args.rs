@@ -568,7 +568,7 @@ pub struct AlignArgs {
     /// does not explain the log (a wrong building).
     #[arg(long, default_value_t = placelib::align::MIN_AGREEMENT)]
     pub min_agreement: f64,
-    /// Largest residual (median wall distance, log cells) to trust the alignment.
+    /// Largest residual (median distance of the log's walls to the plan's, log cells) to trust the alignment.
     #[arg(long, default_value_t = placelib::align::MAX_RESIDUAL_CELLS)]
     pub max_residual: f64,
     /// Skip the search and use this transform (an alignment JSON, as `align` writes, or written by

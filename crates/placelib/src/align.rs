@@ -1,7 +1,8 @@
 //! Aligning a whole log's evidence grid to a building plan: the transform that puts the robot's map
 //! frame on the plan, found with the project's own registration.
 //!
-//! Method. The plan is an evidence grid too (walls occupied, free floor free, outside unknown). The log's
+//! Method. The plan is an evidence grid too ([`plan_grid`]: walls occupied, free floor free, outside
+//! unknown; the search takes its unknown cells as occupied, and the residual leaves them out). The log's
 //! grid is turned (over the full circle), optionally mirrored (a plan image stored with its rows
 //! upside down, as image libraries do, is the log's mirror image) and optionally scaled (a plan whose
 //! stated metres per pixel is not its true scale), resampled on the plan's lattice, and registered
@@ -13,10 +14,11 @@
 //!
 //! Confidence is the *margin*: one minus the ratio of the best score of a clearly different pose (turned
 //! by more than [`DISTINCT_ANGLE_DEG`], or the other handedness, or more than [`DISTINCT_SHIFT_M`] away)
-//! to the best score, both refined alike from the best distinct coarse poses. A log aligned to the wrong
-//! building finds many poses about as good as its best and a small margin. The *residual* is the median
-//! distance, in log cells, from the log's wall cells to the nearest plan wall, over the wall cells that
-//! land on the plan's known floor or walls.
+//! to the best score, both refined alike from the best distinct coarse poses; on a nearly symmetric
+//! building it is small even when the pose is right. The *agreement* (the score over the log's known
+//! cells) says whether the plan explains the log at all: small on a wrong building. The *residual* is the
+//! median distance, in log cells, from the log's wall cells to the plan's boundary (every cell that is
+//! not floor), over the wall cells near it ([`residual`]).
 //!
 //! ```
 //! use evgrid::{EvidenceGrid, GridGeometry};
@@ -290,7 +292,8 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
         }
     }
     let range = (cfg.scales.min, cfg.scales.max);
-    let level = Level::new(log, plan, cfg.coarse_cell_m, range)?;
+    let walled = walled(plan)?;
+    let level = Level::new(log, &walled, cfg.coarse_cell_m, range)?;
     let mut coarse: Vec<Pose> =
         combos.par_iter().map(|&(s, a, m)| level.score(s, a, m)).collect::<Result<Vec<_>>>()?;
     registrations += coarse.len();
@@ -314,7 +317,7 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
     let mut cell = cfg.coarse_cell_m;
     for _ in 0..2 {
         cell /= 2.0;
-        let level = Level::new(log, plan, cell, range)?;
+        let level = Level::new(log, &walled, cell, range)?;
         let (a_half, s_half) = (angle_step, scale_step);
         angle_step /= 4.0;
         scale_step /= 4.0;
@@ -367,6 +370,14 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
         inlier_share,
         registrations,
     })
+}
+
+/// The plan as the search scores against it: its unknown cells (outside the building) occupied. A robot
+/// sees no floor beyond the building's walls, and an unknown outside would let a log scaled too large
+/// spread its floor there at no cost.
+fn walled(plan: &EvidenceGrid) -> Result<EvidenceGrid> {
+    let cells = plan.log_odds_cells().iter().map(|&v| if v == 0.0 { PLAN_LOG_ODDS } else { v }).collect();
+    Ok(EvidenceGrid::from_log_odds(*plan.geometry(), cells)?)
 }
 
 /// One level of the search: the plan pooled to `cell` and prepared once (its spectra cached per FFT
@@ -485,21 +496,28 @@ pub fn transformed(grid: &EvidenceGrid, t: &PlanTransform, cell_m: f64) -> Resul
 /// A log wall cell farther than this from every plan wall (true metres) is not an inlier of the
 /// residual.
 pub const INLIER_M: f64 = 1.0;
-/// Occupancy above which a cell is a wall for the residual.
+/// Occupancy above which a log cell is a wall for the residual.
 pub const WALL_P: f64 = 2.0 / 3.0;
 
-/// Median distance (log cells) from the log's wall cells to the nearest plan wall under `t` (from the
-/// log grid's frame), over the *inliers*: wall cells that land on known plan cells within
-/// [`INLIER_M`] (true metres) of a plan wall (furniture and clutter, which no plan draws, are farther);
-/// and the share of the log's wall cells on known plan cells that are inliers.
+/// Median distance (log cells) from the log's wall cells to the nearest plan boundary under `t` (from
+/// the log grid's frame), over the *inliers*; and the share of the log's wall cells near the plan's floor
+/// that are inliers. A plan's boundary is every cell that is not floor (walls drawn black, grey or
+/// antialiased, and the outside alike); a log wall cell counts when it lands within [`INLIER_M`] of the
+/// plan's floor (farther is outside the plan's extent), and is an inlier within [`INLIER_M`] of the
+/// boundary (furniture and clutter, which no plan draws, lie farther inside).
 pub fn residual(log: &EvidenceGrid, plan: &EvidenceGrid, t: &PlanTransform) -> (f64, f64) {
     let pg = *plan.geometry();
     let pp = plan.probabilities();
-    let dist = distance_to_walls(&pp, pg.rows, pg.cols);
+    let (lo, _) = crate::metric::LPS_THRESHOLDS;
+    let floor: Vec<bool> = pp.iter().map(|&v| v < lo).collect();
+    let to_boundary = distance_to(&floor.iter().map(|f| !f).collect::<Vec<_>>(), pg.rows, pg.cols);
+    let to_floor = distance_to(&floor, pg.rows, pg.cols);
     let lg = *log.geometry();
     let lp = log.probabilities();
+    // Plan cells to true metres: plan metres over the scale are log metres.
+    let metres = pg.cell_size_m / t.scale;
     let mut d = Vec::new();
-    let mut known = 0usize;
+    let mut near = 0usize;
     for r in 0..lg.rows {
         for c in 0..lg.cols {
             if lp[r * lg.cols + c] <= WALL_P {
@@ -507,12 +525,10 @@ pub fn residual(log: &EvidenceGrid, plan: &EvidenceGrid, t: &PlanTransform) -> (
             }
             if let Some((pr, pc)) = pg.cell_at(t.apply(lg.cell_center(r, c))) {
                 let i = pr * pg.cols + pc;
-                if pp[i] != 0.5 {
-                    // Plan cells to log cells: plan metres over the scale are log metres.
-                    known += 1;
-                    let cells = dist[i] * pg.cell_size_m / t.scale / lg.cell_size_m;
-                    if cells * lg.cell_size_m <= INLIER_M {
-                        d.push(cells);
+                if to_floor[i] * metres <= INLIER_M {
+                    near += 1;
+                    if to_boundary[i] * metres <= INLIER_M {
+                        d.push(to_boundary[i] * metres / lg.cell_size_m);
                     }
                 }
             }
@@ -524,13 +540,13 @@ pub fn residual(log: &EvidenceGrid, plan: &EvidenceGrid, t: &PlanTransform) -> (
     let n = d.len();
     d.sort_by(f64::total_cmp);
     let median = if n % 2 == 1 { d[n / 2] } else { 0.5 * (d[n / 2 - 1] + d[n / 2]) };
-    (median, n as f64 / known as f64)
+    (median, n as f64 / near as f64)
 }
 
-/// Distance in cells from every cell to the nearest cell with probability above [`WALL_P`] (two-pass
-/// chamfer with weights 1 and sqrt 2; infinite without walls).
-pub fn distance_to_walls(p: &[f64], rows: usize, cols: usize) -> Vec<f64> {
-    let mut d: Vec<f64> = p.iter().map(|&v| if v > WALL_P { 0.0 } else { f64::INFINITY }).collect();
+/// Distance in cells from every cell to the nearest cell of `mask` (two-pass chamfer with weights 1 and
+/// sqrt 2; infinite when the mask is empty).
+pub fn distance_to(mask: &[bool], rows: usize, cols: usize) -> Vec<f64> {
+    let mut d: Vec<f64> = mask.iter().map(|&m| if m { 0.0 } else { f64::INFINITY }).collect();
     let s2 = std::f64::consts::SQRT_2;
     for r in 0..rows {
         for c in 0..cols {
@@ -572,11 +588,8 @@ pub fn distance_to_walls(p: &[f64], rows: usize, cols: usize) -> Vec<f64> {
 }
 
 /// A raster plan as an evidence grid on its own lattice: walls occupied, free floor free, unknown and
-/// outside cells unknown, or occupied with `outside_occupied` (log-odds +-[`PLAN_LOG_ODDS`]).
-///
-/// For [`align`], outside is occupied: a robot sees no floor beyond the building's walls, and an
-/// unknown outside would let a log scaled too large spread its floor there at no cost.
-pub fn plan_grid(map: &sonar_sim::world::RasterMap, outside_occupied: bool) -> Result<EvidenceGrid> {
+/// outside cells unknown (log-odds +-[`PLAN_LOG_ODDS`]).
+pub fn plan_grid(map: &sonar_sim::world::RasterMap) -> Result<EvidenceGrid> {
     let (w, h) = map.size();
     evgrid::check_dims(h as u64, w as u64)?;
     let o = map.origin();
@@ -587,7 +600,6 @@ pub fn plan_grid(map: &sonar_sim::world::RasterMap, outside_occupied: bool) -> R
             *v = match map.cell(ix as i64, iy as i64) {
                 Some(true) => PLAN_LOG_ODDS,
                 Some(false) => -PLAN_LOG_ODDS,
-                None if outside_occupied => PLAN_LOG_ODDS,
                 None => 0.0,
             };
         }

@@ -71,8 +71,8 @@ fn aligned(world: &World, log: &[Scan], cfg: &AlignConfig) -> (PlanTransform, pl
         sonar_sim::world::Geometry::Raster(r) => r,
         _ => panic!("raster plan"),
     };
-    let walled = plan_grid(map, true).unwrap_or_else(|e| panic!("{e}"));
-    let a = align(&grid, &walled, cfg).unwrap_or_else(|e| panic!("{e}"));
+    let plan = plan_grid(map).unwrap_or_else(|e| panic!("{e}"));
+    let a = align(&grid, &plan, cfg).unwrap_or_else(|e| panic!("{e}"));
     let origin = log[0].robot_in_fixed.position();
     (a.plan_from_log.after_translation(-origin), a)
 }

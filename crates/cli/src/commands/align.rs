@@ -189,21 +189,24 @@ pub fn align_log(
 ) -> Result<Aligned> {
     let (grid, origin) = whole_grid(log, log_name)?;
     let map = raster(world)?;
-    let plan = plan_grid(map, false).with_context(|| format!("plan {}", plan_path.display()))?;
-    let walled = plan_grid(map, true).with_context(|| format!("plan {}", plan_path.display()))?;
+    let plan = plan_grid(map).with_context(|| format!("plan {}", plan_path.display()))?;
     let (plan_from_grid, alignment) = match given {
         Some(t) => {
             t.validate().context("the given transform")?;
             (t.after_translation(origin), None)
         }
         None => {
-            let a = align(&grid, &walled, cfg)
+            let a = align(&grid, &plan, cfg)
                 .with_context(|| format!("aligning {log_name} to {}", plan_path.display()))?;
             (a.plan_from_log, Some(a))
         }
     };
     let plan_from_fixed = plan_from_grid.after_translation(-origin);
-    let (residual_cells, inlier_share) = placelib::align::residual(&grid, &plan, &plan_from_grid);
+    // The search measured the residual; a given transform is measured here.
+    let (residual_cells, inlier_share) = match &alignment {
+        Some(a) => (a.residual_cells, a.inlier_share),
+        None => placelib::align::residual(&grid, &plan, &plan_from_grid),
+    };
     let file = AlignmentFile {
         version: ALIGNMENT_VERSION,
         log: log_name.to_string(),
@@ -312,7 +315,7 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
     match &f.search {
         Some(s) => writeln!(
             out,
-            "score {:.0} (agreement {:.3}), runner-up {:.0} at rotation {:.1} deg{} scale {:.3}, margin {:.3}; residual {:.2} cells ({:.0}% of the log's walls within 1 m of the plan's)",
+            "score {:.0} (agreement {:.3}), runner-up {:.0} at rotation {:.1} deg{} scale {:.3}, margin {:.3}; residual {:.2} cells ({:.0}% of the log's walls by the plan within 1 m of its walls)",
             s.score,
             s.agreement,
             s.runner_up_score,
@@ -325,7 +328,7 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         )?,
         None => writeln!(
             out,
-            "transform given by hand (not searched); residual {:.2} cells ({:.0}% of the log's walls within 1 m of the plan's)",
+            "transform given by hand (not searched); residual {:.2} cells ({:.0}% of the log's walls by the plan within 1 m of its walls)",
             f.residual_cells,
             100.0 * f.inlier_share
         )?,
