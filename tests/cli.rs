@@ -844,23 +844,29 @@ fn concurrent_trains_lose_no_grid() {
     assert_eq!(ids, (0..40).collect(), "ids are unique and dense");
 }
 
+/// The one quick sweep of the suite (`experiment all --quick`, every section, the Intel real log too),
+/// shared by three checks: the report has every section, file and picture it shows; the same sweep in
+/// three parallel shards, merged, gives every file byte for byte; and since the full sweep runs on one
+/// thread and the shards on two, that equality is also the thread-count determinism of every section.
 #[test]
-fn quick_experiments_write_a_report() {
+fn one_quick_sweep_reports_shards_and_repeats_on_one_or_two_threads() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let out = dir.path().join("report");
+    let full = dir.path().join("full");
+    let parts = dir.path().join("parts");
     let plans = shared("data/floorplans");
+    let plans = plans.to_string_lossy();
     let logs = shared("data/carmen");
-    ok(&[
-        "experiment",
-        "all",
-        "--quick",
-        "--plans",
-        &plans.to_string_lossy(),
-        "--logs",
-        &logs.to_string_lossy(),
-        "--out",
-        &out.to_string_lossy(),
-    ]);
+    let logs = logs.to_string_lossy();
+    let sweep = ["experiment", "all", "--quick", "--plans", &plans, "--logs", &logs];
+    let o = bin()
+        .env("RAYON_NUM_THREADS", "1")
+        .args(sweep)
+        .arg("--out")
+        .arg(&full)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = full.clone();
     let files = files_in(&out);
     for f in [
         "REPORT.md",
@@ -910,48 +916,12 @@ fn quick_experiments_write_a_report() {
     assert_eq!(curve.as_array().map(Vec::len), Some(33), "33 training sizes");
     let rows = v["experiments"]["history"]["worlds"][0]["rows"].as_array().map(Vec::len);
     assert_eq!(rows, Some(12), "6 knowledge conditions x 2 rules");
-}
 
-#[test]
-fn experiments_repeat_byte_for_byte_on_one_or_two_threads() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    for which in ["learning-curve", "history", "building"] {
-        let mut results = Vec::new();
-        for threads in ["1", "2"] {
-            let out = dir.path().join(format!("{which}-{threads}"));
-            let building = ["--world", "building:4", "--cases", "3", "--stored", "2", "--tours", "20"];
-            let o = bin()
-                .env("RAYON_NUM_THREADS", threads)
-                .args(["experiment", which, "--quick", "--seed", "7"])
-                .args(if which == "building" { &building[..] } else { &[] })
-                .arg("--out")
-                .arg(&out)
-                .output()
-                .unwrap_or_else(|e| panic!("{e}"));
-            assert!(o.status.success(), "{}", stderr(&o));
-            results.push(read(&out.join("results.json")));
-        }
-        assert!(
-            !results[0].is_empty() && results[0] == results[1],
-            "{which}: results.json differs between 1 and 2 threads"
-        );
-    }
-}
-
-#[test]
-fn a_sweep_in_three_parallel_shards_merges_to_the_unsharded_run_byte_for_byte() {
-    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
-    let full = dir.path().join("full");
-    let parts = dir.path().join("parts");
-    let plans = shared("data/floorplans");
-    let plans = plans.to_string_lossy();
-    let logs = shared("data/carmen");
-    let logs = logs.to_string_lossy();
-    let sweep = ["experiment", "all", "--quick", "--plans", &plans, "--logs", &logs];
-    ok(&[&sweep[..], &["--out", &full.to_string_lossy()]].concat());
+    // The same sweep in three shards on two threads each, merged.
     let shards: Vec<_> = (0..3)
         .map(|i| {
             bin()
+                .env("RAYON_NUM_THREADS", "2")
                 .args(sweep)
                 .args(["--shard", &format!("{i}/3"), "--out"])
                 .arg(&parts)

@@ -228,7 +228,7 @@ fn outputs_respect_what_is_there() {
     );
     let meta = std::fs::symlink_metadata(&fifo).unwrap_or_else(|e| panic!("{e}"));
     assert!(meta.file_type().is_fifo(), "the FIFO was replaced");
-    refused(&["export", &g, "--format", "mcap", "--out", &s(d)], &[]);
+    refused(&["export", &g, "--format", "mcap", "--out", &s(d)], &["refusing to replace", "it is a folder"]);
     // A device node as the output (our own, in the temporary folder: as root, `--out /dev/full` once
     // replaced the real one). Making a node needs root; without it this part cannot run and says so.
     let node = d.join("null-device");

@@ -139,19 +139,19 @@ pub struct BuildingArgs {
     #[arg(long)]
     pub labels: Option<PathBuf>,
     /// Cases simulated per place.
-    #[arg(long, default_value_t = placelib::experiment::BuildingConfig::default().cases)]
+    #[arg(long, default_value_t = placestudy::BuildingConfig::default().cases)]
     pub cases: usize,
     /// Cases stored per place (the first ones); the rest are test cases.
-    #[arg(long, default_value_t = placelib::experiment::BuildingConfig::default().stored)]
+    #[arg(long, default_value_t = placestudy::BuildingConfig::default().stored)]
     pub stored: usize,
     /// Grid sets (independent draws of every case) [default: 3; 1 with --quick].
     #[arg(long)]
     pub sets: Option<u64>,
     /// Tours replayed per grid set.
-    #[arg(long, default_value_t = placelib::experiment::tours::TourConfig::default().tours)]
+    #[arg(long, default_value_t = placestudy::tours::TourConfig::default().tours)]
     pub tours: usize,
     /// Rooms sensed per tour.
-    #[arg(long, default_value_t = placelib::experiment::tours::TourConfig::default().length)]
+    #[arg(long, default_value_t = placestudy::tours::TourConfig::default().length)]
     pub tour_length: usize,
     /// Probability that the robot senses again in the same room instead of leaving it.
     #[arg(long, default_value_t = 0.0)]
@@ -556,20 +556,20 @@ pub struct AlignArgs {
     #[arg(long)]
     pub mirror: bool,
     /// Cell of the coarse search level, plan metres.
-    #[arg(long, default_value_t = placelib::align::AlignConfig::default().coarse_cell_m, value_parser = values::metres)]
+    #[arg(long, default_value_t = plantruth::align::AlignConfig::default().coarse_cell_m, value_parser = values::metres)]
     pub coarse_cell: f64,
     /// Angle step of the coarse level over the full circle, degrees.
-    #[arg(long, default_value_t = placelib::align::AlignConfig::default().coarse_step_deg)]
+    #[arg(long, default_value_t = plantruth::align::AlignConfig::default().coarse_step_deg)]
     pub step_deg: f64,
     /// Least margin (1 - runner-up / best score) to trust the alignment; below it the command fails.
-    #[arg(long, default_value_t = placelib::align::MIN_MARGIN)]
+    #[arg(long, default_value_t = plantruth::align::MIN_MARGIN)]
     pub min_margin: f64,
     /// Least agreement (the score over the log's known cells) to trust the alignment: below it the plan
     /// does not explain the log (a wrong building).
-    #[arg(long, default_value_t = placelib::align::MIN_AGREEMENT)]
+    #[arg(long, default_value_t = plantruth::align::MIN_AGREEMENT)]
     pub min_agreement: f64,
     /// Largest residual (median distance of the log's walls to the plan's, log cells) to trust the alignment.
-    #[arg(long, default_value_t = placelib::align::MAX_RESIDUAL_CELLS)]
+    #[arg(long, default_value_t = plantruth::align::MAX_RESIDUAL_CELLS)]
     pub max_residual: f64,
     /// Skip the search and use this transform (an alignment JSON, as `align` writes, or written by
     /// hand): the fallback when the search fails. Its residual is still measured and reported.
@@ -763,7 +763,7 @@ pub struct SimulateArgs {
     #[arg(long, value_delimiter = ',')]
     pub places: Vec<String>,
     /// Cases per place (the paper's number by default).
-    #[arg(long, default_value_t = placelib::experiment::protocol::GRIDS_PER_PLACE as u64)]
+    #[arg(long, default_value_t = placestudy::protocol::GRIDS_PER_PLACE as u64)]
     pub cases: u64,
     /// Master seed.
     #[arg(long, default_value_t = 1)]
@@ -795,7 +795,7 @@ pub struct PlanArgs {
     #[command(flatten)]
     pub world: WorldArgs,
     /// Sampled cases to mark per place (their poses, as `simulate` with the same seed draws them).
-    #[arg(long, default_value_t = placelib::experiment::protocol::GRIDS_PER_PLACE as u64)]
+    #[arg(long, default_value_t = placestudy::protocol::GRIDS_PER_PLACE as u64)]
     pub poses: u64,
     /// Seed for the sampled poses.
     #[arg(long, default_value_t = 1)]

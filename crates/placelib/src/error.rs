@@ -79,17 +79,22 @@ pub enum PlaceError {
     /// A grid problem.
     #[error(transparent)]
     Grid(#[from] evgrid::GridError),
-    /// A simulation of the experiments' protocol failed.
-    #[error(transparent)]
-    Simulation(#[from] sonar_sim::SimError),
+}
+
+impl PlaceError {
+    /// [`PlaceError::InvalidParameter`] with the value shown as [`sensorlog::shown_value`] shows it (for
+    /// the crates above this one too, whose parameters are checked alike).
+    pub fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> PlaceError {
+        PlaceError::InvalidParameter {
+            name,
+            value: sensorlog::shown_value(value.to_string()),
+            reason: reason.into(),
+        }
+    }
 }
 
 pub(crate) fn invalid(name: &'static str, value: impl ToString, reason: impl Into<String>) -> PlaceError {
-    PlaceError::InvalidParameter {
-        name,
-        value: sensorlog::shown_value(value.to_string()),
-        reason: reason.into(),
-    }
+    PlaceError::invalid(name, value, reason)
 }
 
 /// Shorthand for results of this crate.

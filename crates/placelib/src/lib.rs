@@ -30,17 +30,15 @@
 //! ```
 #![warn(missing_docs)]
 
-pub mod align;
 pub mod decision;
 pub mod discovery;
 mod error;
-pub mod experiment;
 mod fft2;
 mod file;
 pub mod filter;
-pub mod labelling;
 mod library;
 mod localise;
+pub mod matrix;
 mod metric;
 pub mod openset;
 mod prepared;
@@ -56,6 +54,7 @@ pub use library::{
     check_place_name, decide, shown_name, Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig,
 };
 pub use localise::{localisation_error_m, true_offset_m};
+pub use matrix::{score_matrix, ScoreMatrix};
 pub use metric::{ternary, CellMetric, Metric, LPS_THRESHOLDS};
 pub use prepared::PreparedGrid;
 pub use prune::{recognize_pruned, GridSummary, PlaceMatch, PrunedRecognition};

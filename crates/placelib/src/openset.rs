@@ -49,7 +49,7 @@
 //! ```
 
 use crate::error::{invalid, Result};
-use crate::experiment::ScoreMatrix;
+use crate::matrix::ScoreMatrix;
 use serde::{Deserialize, Serialize};
 
 /// Number of features of the model.

@@ -376,7 +376,7 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
     let n = grids.len();
     let pb = crate::progress::bar(n as u64, "registering");
     let labels = vec![0; n];
-    let m = placelib::experiment::score_matrix(&grids, &labels, &["tour".into()], None, &cfg, &|| pb.inc(1))
+    let m = placelib::score_matrix(&grids, &labels, &["tour".into()], None, &cfg, &|| pb.inc(1))
         .context("registering the tour's grids against each other")?;
     pb.finish_and_clear();
     let selfs: Vec<f64> = grids.iter().map(|g| self_score(g, &cfg.metric)).collect();

@@ -109,7 +109,7 @@ fn per_place(r: &Recognition, lib: &Library, skip: Option<u64>) -> (Vec<f64>, Ve
         .into_iter()
         .map(|mut v| {
             v.sort_by(|a, b| b.0.total_cmp(&a.0));
-            v.into_iter().take(placelib::experiment::tours::POSITION_CANDIDATES).map(|x| x.1).collect()
+            v.into_iter().take(placestudy::tours::POSITION_CANDIDATES).map(|x| x.1).collect()
         })
         .collect();
     (best, top)

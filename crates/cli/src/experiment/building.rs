@@ -1,16 +1,16 @@
 //! The building experiments: any world with places (`experiment building --world`), the four shared
 //! floor plans with sonar and laser (`experiment buildings`), and the inexact compass (`experiment
-//! compass`). The maths is `placelib::experiment::building_study` and `tours`; this module picks the
+//! compass`). The maths is `placestudy::building_study` and `tours`; this module picks the
 //! conditions, aggregates grid sets, draws and writes.
 
 use super::plot::{Chart, Series};
 use super::{world_with, Output, Runner};
 use crate::args::ExperimentArgs;
 use anyhow::{bail, Context, Result};
-use placelib::experiment::protocol::{Condition, Overrides, Storage};
-use placelib::experiment::tours::{Method, ReliabilityBin};
-use placelib::experiment::{building_study, mean_se, BuildingConfig, BuildingResult};
 use placelib::{Metric, RotationSearch};
+use placestudy::protocol::{Condition, Overrides, Storage};
+use placestudy::tours::{Method, ReliabilityBin};
+use placestudy::{building_study, BuildingConfig, BuildingResult};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use sonar_sim::{LaserConfig, SimConfig, World};
@@ -253,18 +253,9 @@ pub(super) fn pct(v: f64) -> String {
     }
 }
 
-/// Student's t 97.5% quantile for `df` degrees of freedom (1 to 10, then the normal's 1.96).
-pub(super) fn t975(df: usize) -> f64 {
-    const T: [f64; 10] = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228];
-    T.get(df.wrapping_sub(1)).copied().unwrap_or(1.96)
-}
-
-/// Mean and 95% interval over grid sets of one number (Student's t; clamped to 0..1, as every number
-/// here is a fraction).
+/// Mean and 95% interval over grid sets of one number (a fraction: clamped to 0..1).
 pub(super) fn over_sets(v: &[f64]) -> (f64, [f64; 2]) {
-    let (m, se, _) = mean_se(v);
-    let h = t975(v.len().saturating_sub(1)) * se;
-    (m, [(m - h).max(0.0), (m + h).min(1.0)])
+    placestudy::stats::fraction_ci95(v)
 }
 
 pub(super) fn pm(v: &[f64]) -> String {
@@ -274,34 +265,6 @@ pub(super) fn pm(v: &[f64]) -> String {
     } else {
         pct(m)
     }
-}
-
-/// The reliability bins of several grid sets pooled (the same bins, counts added).
-fn pooled_bins(results: &[&[ReliabilityBin]]) -> (f64, Vec<ReliabilityBin>) {
-    let Some(first) = results.first() else { return (f64::NAN, Vec::new()) };
-    let mut bins: Vec<ReliabilityBin> = first.to_vec();
-    for b in bins.iter_mut() {
-        b.count = 0;
-        b.confidence = 0.0;
-        b.accuracy = 0.0;
-    }
-    for r in results {
-        for (b, x) in bins.iter_mut().zip(r.iter()) {
-            b.count += x.count;
-            b.confidence += x.confidence * x.count as f64;
-            b.accuracy += x.accuracy * x.count as f64;
-        }
-    }
-    let n: usize = bins.iter().map(|b| b.count).sum();
-    let mut ece = 0.0;
-    for b in bins.iter_mut() {
-        if b.count > 0 {
-            b.confidence /= b.count as f64;
-            b.accuracy /= b.count as f64;
-            ece += b.count as f64 / n.max(1) as f64 * (b.accuracy - b.confidence).abs();
-        }
-    }
-    (ece, bins)
 }
 
 /// A method's accuracy per grid set at step 1, at step 5 (or the last) and over every step.
@@ -456,7 +419,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
         .map(|&m| {
             let bins: Vec<&[ReliabilityBin]> =
                 results.iter().filter_map(|x| x.tours.method(m)).map(|r| r.reliability.as_slice()).collect();
-            let (ece, b) = pooled_bins(&bins);
+            let (ece, b) = placestudy::stats::pool_bins(&bins);
             (m, ece, b)
         })
         .collect();
@@ -796,7 +759,7 @@ pub fn compass(r: &mut Runner, out: &mut Output) -> Result<()> {
     let mut timings = Vec::new();
     for c in &cases {
         let m = r.matrix(&c.condition)?;
-        let conf = placelib::experiment::confusion_leave_one_out(&m, placelib::Rule::BestMatch);
+        let conf = placestudy::confusion_leave_one_out(&m, placelib::Rule::BestMatch);
         let secs = r.seconds.get(&c.condition.key()).map(|s| s.1);
         let name = world_with(&c.world, None).map(|w| w.name).unwrap_or_else(|_| c.world.clone());
         js.push(json!({"world": name, "heading_error_deg": c.heading, "rotation_search": c.condition.overrides.rotation,

@@ -1,5 +1,5 @@
 //! `placelearn experiment`: the paper's experiments on simulated data, written as JSON, CSV, SVG/PNG
-//! plots and one REPORT.md. The maths lives in `placelib::experiment`; this module simulates the grid
+//! plots and one REPORT.md. The maths lives in `placestudy`; this module simulates the grid
 //! sets, drives the conditions, and writes the files.
 
 mod building;
@@ -23,15 +23,15 @@ use crate::fsio::{create_dir, write_atomic};
 use crate::progress::bar;
 use anyhow::{Context, Result};
 use evgrid::GridConfig;
-use placelib::experiment::protocol::{
+use placelib::{Metric, RecognizeConfig, Rule};
+use placestudy::protocol::{
     self, metric_storages, noise_levels, place_folds, sensitivity_variants, simulate_grid_set, streams,
     Condition, GridSet, STRATEGIES,
 };
-use placelib::experiment::{
+use placestudy::{
     confusion_leave_one_out, history_experiment, learning_curve, score_matrix, subset_curves, CurveConfig,
     CurvePoint, ScoreMatrix,
 };
-use placelib::{Metric, RecognizeConfig, Rule};
 use plot::{Chart, Series};
 use serde_json::{json, Value};
 use sonar_sim::{SimConfig, World};
@@ -344,10 +344,10 @@ fn places(r: &mut Runner, out: &mut Output) -> Result<()> {
             if s == "one-position" {
                 one_pos_chart.push(series(&format!("{k} places"), &sc.curve, false));
             }
-            pts.push((k, sc.crossing_90, placelib::experiment::crossing(&sc.curve, 0.7)));
+            pts.push((k, sc.crossing_90, placestudy::crossing(&sc.curve, 0.7)));
             csv_rows.push((format!("{s} {k} places"), sc.curve.clone()));
             js.push(json!({"strategy": s, "places": k, "subsets": sc.subsets, "crossing_90": sc.crossing_90,
-                "crossing_70": placelib::experiment::crossing(&sc.curve, 0.7), "curve": curve_json(&sc.curve)}));
+                "crossing_70": placestudy::crossing(&sc.curve, 0.7), "curve": curve_json(&sc.curve)}));
         }
         scaling.push((s, pts));
     }

@@ -1,6 +1,6 @@
 //! `experiment open-set` and `experiment discovery`: places the library has never seen, and places
 //! formed without a teacher, on the office, the four-room world and the shared plans. The maths is
-//! `placelib::experiment::{open_set_study, discovery_study}`; the score matrices are the building
+//! `placestudy::{open_set_study, discovery_study}`; the score matrices are the building
 //! studies' (the same conditions, so `experiment all` computes each once).
 
 use super::building::{check_world, condition, over_sets, pct, sensor_name, with_laser, BuildingSpec};
@@ -8,11 +8,11 @@ use super::plot::{Chart, Series};
 use super::{world_with, Output, Runner};
 use anyhow::{Context, Result};
 use placelib::discovery::{discovery_samples, DiscoveryConfig};
-use placelib::experiment::protocol::Condition;
-use placelib::experiment::{
-    discovery_study, library_samples, mean_se, open_set_study, DiscoveryPoint, OpenSetResult, OPEN_SET_FOLDS,
-};
 use placelib::openset::{auroc, OpenSet, DEFAULT_PRIOR_UNKNOWN};
+use placestudy::protocol::Condition;
+use placestudy::{
+    discovery_study, library_samples, open_set_study, DiscoveryPoint, OpenSetResult, OPEN_SET_FOLDS,
+};
 use serde_json::json;
 use sonar_sim::SimConfig;
 use std::fmt::Write;
@@ -69,10 +69,9 @@ pub fn conditions(spec: &BuildingSpec, quick: bool) -> Result<Vec<Condition>> {
 
 /// A number with its 95% interval over grid sets.
 fn num(v: &[f64]) -> String {
-    let (m, se, _) = mean_se(v);
-    let h = super::building::t975(v.len().saturating_sub(1)) * se;
+    let (m, [lo, hi]) = over_sets(v);
     if v.len() > 1 {
-        format!("{m:.3} ({:.3} to {:.3})", (m - h).max(0.0), (m + h).min(1.0))
+        format!("{m:.3} ({lo:.3} to {hi:.3})")
     } else {
         format!("{m:.3}")
     }
@@ -131,7 +130,7 @@ fn open_set_world(r: &mut Runner, w: &World) -> Result<WorldOpenSet> {
     let pooled: Vec<(f64, bool)> = results.iter().flat_map(|x| x.predictions.clone()).collect();
     let pos: Vec<f64> = pooled.iter().filter(|p| p.1).map(|p| p.0).collect();
     let neg: Vec<f64> = pooled.iter().filter(|p| !p.1).map(|p| p.0).collect();
-    let (ece, _) = placelib::experiment::tours::calibration_error(&pooled, 10);
+    let (ece, _) = placestudy::tours::calibration_error(&pooled, 10);
     let laser = w.sim.laser.is_some();
     let pooled_auroc = auroc(&pos, &neg);
     let row = format!(

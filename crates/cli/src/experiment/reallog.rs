@@ -1,21 +1,22 @@
 //! `experiment real-log`: the shared real laser logs aligned to their buildings' plans, labelled with the
 //! plans' rooms, cut into cases, and recognised leave one visit out, alone and along the real route.
-//! The maths is `placelib::align`, `placelib::labelling` and `placelib::experiment::reallog`; this
+//! The maths is `plantruth::align`, `plantruth::labelling` and `placestudy::reallog`; this
 //! module reads the logs, builds the grids, draws and writes.
 
 use super::plot::{Chart, Series};
 use super::{Output, Runner};
-use crate::commands::align::{align_log, caption_bar, overlay, plan_image, LogPoses};
+use crate::commands::align::{align_log, LogPoses};
+use crate::draw::overlay::{caption_bar, overlay, plan_image};
 use crate::progress::bar;
 use anyhow::{bail, Context, Result};
 use evgrid::{EvidenceGrid, GridConfig, LaserBeamModel};
-use placelib::align::{AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN};
-use placelib::experiment::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
-use placelib::experiment::score_matrix;
-use placelib::experiment::tours::Method;
-use placelib::labelling::{cut_cases, label_poses, segments, CaseSpan, CaseWindow, SNAP_M};
 use placelib::openset::{OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
 use placelib::RecognizeConfig;
+use placestudy::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
+use placestudy::score_matrix;
+use placestudy::tours::Method;
+use plantruth::align::{AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN};
+use plantruth::labelling::{cut_cases, label_poses, segments, CaseSpan, CaseWindow, SNAP_M};
 use sensorlog::{Pose2, Scan};
 use serde_json::json;
 use sonar_sim::{SimConfig, World};
@@ -177,7 +178,7 @@ fn prepare(
 fn route_picture(p: &Prepared, r: &RealLogResult, caption: &str) -> Result<Vec<u8>> {
     let (mut img, px) = plan_image(&p.world)?;
     let pts: Vec<(f64, f64)> =
-        p.poses_in_fixed.iter().map(|q| px.of(p.transform.apply(q.position()))).collect();
+        p.poses_in_fixed.iter().map(|q| px.px_of_world(p.transform.apply(q.position()))).collect();
     for w in pts.windows(2) {
         img.line(w[0], w[1], 1.0, [150, 150, 150]);
     }

@@ -3,8 +3,8 @@
 //! chosen per result); the explanations around them are fixed text. Writes into a String cannot fail,
 //! so their `fmt::Result`s are dropped with `.ok()`.
 
-use placelib::experiment::{CurvePoint, HistoryRow, Knowledge};
 use placelib::Rule;
+use placestudy::{CurvePoint, HistoryRow, Knowledge};
 use std::fmt::Write;
 
 /// The paper's Table 2 (accuracy, standard error).

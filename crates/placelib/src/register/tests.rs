@@ -157,7 +157,13 @@ fn grids_too_different_in_shape_are_refused_before_anything_is_allocated() {
         let text = e.map(|e| e.to_string()).unwrap_or_default();
         assert!(text.contains("1 x 100000 and 100000 x 1 cells are too different in shape"), "{text}");
     }
-    // Thin grids of matching shape still register.
-    let r = register(&wide, &line(1, 90_000), &Metric::Mb, Engine::Fast, &SearchOptions::default());
-    assert!(r.is_ok(), "{r:?}");
+    // Thin grids of matching shape still register, and right: the two lines repeat with period 3, so
+    // every shift by a multiple of 3 that keeps the shorter line inside the longer (overlap 90,000)
+    // matches cell for cell, and the tie goes to the smallest shift.
+    let short = line(1, 90_000);
+    let r = register(&wide, &short, &Metric::Mb, Engine::Fast, &SearchOptions::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let own: f64 = short.probabilities().iter().map(|&p| Metric::Mb.cell(p, p)).sum();
+    assert_eq!((r.dx, r.dy, r.overlap), (0, 0, 90_000), "{r:?}");
+    assert!((r.score - own).abs() < 1e-6 * own, "score {} against {own}", r.score);
 }

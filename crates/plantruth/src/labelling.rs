@@ -7,7 +7,7 @@
 //! is in no room (`None`, written `none`): outside the plan, or in a region smaller than a place.
 //!
 //! ```
-//! use placelib::labelling::{cut_cases, segments, CaseWindow, Segment};
+//! use plantruth::labelling::{cut_cases, segments, CaseWindow, Segment};
 //! use sensorlog::Pose2;
 //!
 //! // Two scans in room 0, three in room 1, one back in room 0.

@@ -11,8 +11,8 @@
 
 use super::tours::{calibrate, noisy_odometry, observe};
 use super::{mean_se, run_rng, ScoreMatrix};
-use crate::decision::{Match, Rule, Tally};
-use crate::filter::{most_probable, paper_markov_step, OdometryModel, PlaceFilter, Transitions};
+use placelib::decision::{Match, Rule, Tally};
+use placelib::filter::{most_probable, paper_markov_step, OdometryModel, PlaceFilter, Transitions};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -28,7 +28,7 @@ pub enum Knowledge {
     Certain,
     /// Only the start place told; inferred afterwards.
     StartOnly,
-    /// The HMM forward filter with the calibrated likelihood ([`crate::filter`]; not the paper's).
+    /// The HMM forward filter with the calibrated likelihood ([`placelib::filter`]; not the paper's).
     HmmFilter,
     /// The odometry-aided filter (odometry between the test cases with the default drift).
     OdometryFilter,

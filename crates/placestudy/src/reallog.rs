@@ -1,6 +1,6 @@
 //! Place recognition on a real log labelled with its plan's rooms (`experiment real-log`): replayed
 //! from a score matrix of the log's cases, every case a short local look cut from one room visit
-//! ([`crate::labelling`]).
+//! (`plantruth::labelling`).
 //!
 //! - *Leave one visit out*: a case is recognised against the cases of every other visit (of its room
 //!   and of all the others), never its own visit's, which would be near-duplicates. A room seen in one
@@ -17,11 +17,11 @@
 
 use super::tours::{noisy_odometry, observe, place_scores, run_methods, Method, StepInput};
 use super::{mean_se, run_rng, ScoreMatrix};
-use crate::decision::Rule;
-use crate::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
 use crate::error::{invalid, Result};
-use crate::filter::{most_probable, Calibration, HeldOut, OdometryModel, Transitions};
-use crate::openset::{auroc, matrix_evidence, OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
+use placelib::decision::Rule;
+use placelib::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
+use placelib::filter::{most_probable, Calibration, HeldOut, OdometryModel, Transitions};
+use placelib::openset::{auroc, matrix_evidence, OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
 use serde::{Deserialize, Serialize};
 
 /// Random stream of the route's simulated odometry drift.
@@ -333,7 +333,7 @@ pub fn real_log_study(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::ScoreMatrix;
+    use crate::ScoreMatrix;
 
     /// Rooms 0 and 1 in two visits of two cases each, room 2 in one visit. Cases of one visit score
     /// 100 together (near-duplicates), of one room's other visit 50, of other rooms 10; case 0 meets

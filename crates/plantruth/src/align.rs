@@ -22,7 +22,7 @@
 //!
 //! ```
 //! use evgrid::{EvidenceGrid, GridGeometry};
-//! use placelib::align::{align, AlignConfig, PlanTransform};
+//! use plantruth::align::{align, AlignConfig, PlanTransform};
 //! use sensorlog::Vec2;
 //!
 //! // An L-shaped room as the plan (0.1 m cells), and the same room turned by 90 degrees and shifted as
@@ -48,10 +48,10 @@
 //! ```
 
 use crate::error::{invalid, Result};
-use crate::metric::Metric;
-use crate::prepared::PreparedGrid;
-use crate::register::{register_pair, Engine, Query, SearchOptions};
 use evgrid::{EvidenceGrid, GridGeometry};
+use placelib::Metric;
+use placelib::PreparedGrid;
+use placelib::{register_pair, Engine, Query, SearchOptions};
 use rayon::prelude::*;
 use sensorlog::{wrap_angle, Pose2, Vec2};
 use serde::{Deserialize, Serialize};
@@ -412,7 +412,7 @@ impl Level {
             .map(|(_, g)| g)
             .ok_or_else(|| invalid("scale", scale, "outside the searched range"))?;
         let q = transformed(src, &t, self.cell)?;
-        let (lo, hi) = crate::metric::LPS_THRESHOLDS;
+        let (lo, hi) = placelib::LPS_THRESHOLDS;
         let known = (0..q.rows())
             .flat_map(|r| (0..q.cols()).map(move |c| (r, c)))
             .filter(|&(r, c)| q.ternary(r, c, lo, hi) != 0)
@@ -508,7 +508,7 @@ pub const WALL_P: f64 = 2.0 / 3.0;
 pub fn residual(log: &EvidenceGrid, plan: &EvidenceGrid, t: &PlanTransform) -> (f64, f64) {
     let pg = *plan.geometry();
     let pp = plan.probabilities();
-    let (lo, _) = crate::metric::LPS_THRESHOLDS;
+    let (lo, _) = placelib::LPS_THRESHOLDS;
     let floor: Vec<bool> = pp.iter().map(|&v| v < lo).collect();
     let to_boundary = distance_to(&floor.iter().map(|f| !f).collect::<Vec<_>>(), pg.rows, pg.cols);
     let to_floor = distance_to(&floor, pg.rows, pg.cols);

@@ -1,7 +1,7 @@
 //! Labelling a log with a plan's rooms, and cutting visits into cases.
 
-use placelib::align::PlanTransform;
-use placelib::labelling::{cut_cases, label_poses, segments, CaseWindow, Segment, SNAP_M};
+use plantruth::align::PlanTransform;
+use plantruth::labelling::{cut_cases, label_poses, segments, CaseWindow, Segment, SNAP_M};
 use proptest::prelude::*;
 use sensorlog::{Pose2, Vec2};
 use std::path::PathBuf;
@@ -9,7 +9,7 @@ use std::path::PathBuf;
 /// A 6 m x 3 m plan of two rooms (0.1 m pixels) split by a wall at x = 3.0 to 3.1 m with a door in
 /// it; the ground truth closes the door. Written as map_server files in a fresh folder.
 fn two_rooms() -> sonar_sim::World {
-    let dir = std::env::temp_dir().join(format!("placelib-two-rooms-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("plantruth-two-rooms-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let (w, h) = (60usize, 30usize);
     let image = |door_open: bool| {

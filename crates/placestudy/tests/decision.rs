@@ -3,8 +3,8 @@
 //! stored subsets in random orders, both rules.
 
 use evgrid::{EvidenceGrid, GridGeometry};
-use placelib::experiment::{predict, score_matrix};
 use placelib::{PlaceLibrary, RecognizeConfig, Rule};
+use placestudy::{predict, score_matrix};
 use proptest::prelude::*;
 
 fn grid(rows: usize, cols: usize, cells: &[u8]) -> EvidenceGrid {

@@ -2,7 +2,9 @@
 //! ../shared/data; the tests fail when they are missing).
 
 use evgrid::{build_grid, GridConfig};
-use placelib::align::{align, plan_grid, AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN};
+use plantruth::align::{
+    align, plan_grid, AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN,
+};
 use sensorlog::{Pose2, Scan, Vec2};
 use sonar_sim::{fire_laser, LaserConfig, World};
 use std::path::PathBuf;
@@ -65,7 +67,7 @@ fn simulated_log(world: &World, truth: &PlanTransform) -> Vec<Scan> {
 }
 
 /// The log's grid, and the alignment found, as a transform from the log frame.
-fn aligned(world: &World, log: &[Scan], cfg: &AlignConfig) -> (PlanTransform, placelib::align::Alignment) {
+fn aligned(world: &World, log: &[Scan], cfg: &AlignConfig) -> (PlanTransform, plantruth::align::Alignment) {
     let grid = build_grid(log, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
     let map = match &world.geometry {
         sonar_sim::world::Geometry::Raster(r) => r,

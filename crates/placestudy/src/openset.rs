@@ -3,22 +3,22 @@
 //!
 //! **Open set.** The places are split into `folds` folds by index (`p % folds`); in turn each fold's
 //! places are held out of the library. The model is fitted on the library alone
-//! ([`crate::openset::held_out_samples`] over its stored grids, with the held-out fraction as the prior);
+//! ([`placelib::openset::held_out_samples`] over its stored grids, with the held-out fraction as the prior);
 //! every test case of every place is then a query: of a known place, or of a held-out one. Pooled over
 //! the folds: the AUROC of `P(unknown)` for held-out against known queries, the ROC curve, the
 //! accuracy-coverage curve on known queries, the accuracy on known queries with and without "unknown"
 //! answers, the fraction of held-out queries answered "unknown", and the reliability of `P(unknown)`.
 //!
 //! **Discovery.** A tour senses each place `visits` times (case `v` at visit `v`), in a random order;
-//! [`crate::discovery::discover`] forms places from the unlabelled grids with a model fitted on other
+//! [`placelib::discovery::discover`] forms places from the unlabelled grids with a model fitted on other
 //! buildings' libraries, and the partition is scored against the true places.
 
-use super::tours::{calibration_error, ReliabilityBin};
 use super::{run_rng, ScoreMatrix};
-use crate::decision::{Match, Rule, Tally};
-use crate::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
 use crate::error::{invalid, Result};
-use crate::openset::{
+use crate::stats::{calibration_error, ReliabilityBin};
+use placelib::decision::{Match, Rule, Tally};
+use placelib::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
+use placelib::openset::{
     accuracy_coverage, answers_unknown, auroc, held_out_samples, matrix_evidence, roc_curve, OpenSet,
     OpenSetSample,
 };

@@ -1,16 +1,19 @@
-//! Experiment logic as pure functions (the paper's sections 3 and 4): every run of a condition only needs
+//! # placestudy
+//!
+//! The experiments: the paper's protocols and our studies, as pure functions (the paper's sections 3 and 4): every run of a condition only needs
 //! the match scores between pairs of grids, so a condition's N x N [`ScoreMatrix`] is computed once and
 //! the runs (random partitions, random training orders) are replayed from it.
 //!
-//! Replays decide through the same [`crate::decision::Tally`] as [`crate::PlaceLibrary`] recognition.
+//! Replays decide through the same [`placelib::decision::Tally`] as [`placelib::PlaceLibrary`] recognition.
 
 mod building;
 mod curves;
+mod error;
 mod history;
-mod matrix;
 mod openset;
 pub mod protocol;
 pub mod reallog;
+pub mod stats;
 pub mod tours;
 
 pub use building::{building_study, BuildingConfig, BuildingResult, Confused, StoredPoint};
@@ -18,11 +21,14 @@ pub use curves::{
     confusion_leave_one_out, crossing, learning_curve, predict, subset_curves, Confusion, CurveConfig,
     CurvePoint, SubsetCurves,
 };
+pub use error::{Result, StudyError};
 pub use history::{history_experiment, random_path, HistoryConfig, HistoryRow, Knowledge};
-pub use matrix::{quantize_grid, score_matrix, ScoreMatrix};
 pub use openset::{
     discovery_study, library_samples, open_set_study, DiscoveryPoint, OpenSetResult, OPEN_SET_FOLDS,
 };
+pub use placelib::{score_matrix, ScoreMatrix};
+pub use protocol::quantize_grid;
+pub use stats::mean_se;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -32,16 +38,4 @@ pub fn run_rng(seed: u64, stream: u64, run: u64) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     r.set_stream(run);
     r
-}
-
-/// Mean, standard error of the mean and the 95% normal interval of `v`.
-pub fn mean_se(v: &[f64]) -> (f64, f64, [f64; 2]) {
-    let n = v.len() as f64;
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN, [f64::NAN, f64::NAN]);
-    }
-    let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 { v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
-    let se = (var / n).sqrt();
-    (m, se, [m - 1.96 * se, m + 1.96 * se])
 }

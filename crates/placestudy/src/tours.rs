@@ -12,9 +12,10 @@
 //! on training tours), the HMM filter and its smoothing, and the odometry-aided filter and its smoothing.
 
 use super::{mean_se, run_rng, ScoreMatrix};
-use crate::decision::{Match, Rule, Tally};
 use crate::error::Result;
-use crate::filter::{
+pub use crate::stats::{calibration_error, ReliabilityBin};
+use placelib::decision::{Match, Rule, Tally};
+use placelib::filter::{
     most_probable, paper_markov_step, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter,
     Transitions,
 };
@@ -118,53 +119,6 @@ pub struct StepAccuracy {
     pub accuracy: f64,
     /// Standard error over tours.
     pub se: f64,
-}
-
-/// One bin of a reliability diagram.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ReliabilityBin {
-    /// Lower edge of the stated probability.
-    pub low: f64,
-    /// Upper edge.
-    pub high: f64,
-    /// Predictions in the bin.
-    pub count: usize,
-    /// Mean stated probability of the predicted place.
-    pub confidence: f64,
-    /// Fraction of them right.
-    pub accuracy: f64,
-}
-
-/// Expected calibration error over `bins` equal-width bins of the stated probability of the
-/// predicted place: `sum_b n_b / n |accuracy_b - confidence_b|`, and the bins.
-pub fn calibration_error(predictions: &[(f64, bool)], bins: usize) -> (f64, Vec<ReliabilityBin>) {
-    let bins = bins.max(1);
-    let mut sum_conf = vec![0.0; bins];
-    let mut right = vec![0usize; bins];
-    let mut count = vec![0usize; bins];
-    for &(p, ok) in predictions {
-        let b = ((p.clamp(0.0, 1.0) * bins as f64) as usize).min(bins - 1);
-        sum_conf[b] += p;
-        count[b] += 1;
-        right[b] += usize::from(ok);
-    }
-    let n = predictions.len().max(1) as f64;
-    let mut ece = 0.0;
-    let out = (0..bins)
-        .map(|b| {
-            let c = count[b].max(1) as f64;
-            let (confidence, accuracy) = (sum_conf[b] / c, right[b] as f64 / c);
-            ece += count[b] as f64 / n * (accuracy - confidence).abs();
-            ReliabilityBin {
-                low: b as f64 / bins as f64,
-                high: (b + 1) as f64 / bins as f64,
-                count: count[b],
-                confidence,
-                accuracy,
-            }
-        })
-        .collect();
-    (ece, out)
 }
 
 /// One method's results over the tours.
@@ -350,7 +304,7 @@ pub fn calibrate(m: &ScoreMatrix, stored: &[usize], rule: Rule) -> Result<Calibr
             HeldOut { truth: m.labels[q], scores: place_scores(m, q, &others, rule).0 }
         })
         .collect();
-    Calibration::fit(m.places.len(), &held)
+    Ok(Calibration::fit(m.places.len(), &held)?)
 }
 
 /// What each step of a tour gives every method: the observation, and the library's stated
@@ -579,17 +533,5 @@ mod tests {
         assert!(visited[..6].iter().all(|&v| v));
         assert_eq!(components(7, &adj), vec![vec![0, 1, 2, 3], vec![4, 5], vec![6]]);
         assert!(random_tour(&neighbour_lists(2, &[]), 5, 0.0, &mut rng).is_none());
-    }
-
-    #[test]
-    fn calibration_error_of_known_predictions() {
-        // Bin 0.8-0.9: stated 0.85 twice, one right: |0.5 - 0.85| weighted 2/4; bin 0.3-0.4: 0.35
-        // twice, both wrong: |0 - 0.35| weighted 2/4.
-        let (ece, bins) = calibration_error(&[(0.85, true), (0.85, false), (0.35, false), (0.35, false)], 10);
-        assert!((ece - (0.5 * 0.35 + 0.5 * 0.35)).abs() < 1e-12, "{ece}");
-        assert_eq!(bins[8].count, 2);
-        assert_eq!(bins[3].count, 2);
-        let (perfect, _) = calibration_error(&[(1.0, true), (1.0, true)], 10);
-        assert_eq!(perfect, 0.0);
     }
 }

@@ -90,13 +90,3 @@ pub fn score_matrix(
         start_in_world,
     })
 }
-
-/// The grid stored with `levels` probability levels (for example 256 for 8-bit storage): each probability
-/// rounded to the nearest `k / (levels - 1)`, so that 0 and 1 become reachable. Unknown cells stay
-/// exactly 0.5 (a reserved code), so that they still score nothing.
-pub fn quantize_grid(grid: &EvidenceGrid, levels: u32) -> Result<EvidenceGrid> {
-    let q = f64::from(levels.max(2) - 1);
-    let p: Vec<f64> =
-        grid.probabilities().iter().map(|&p| if p == 0.5 { 0.5 } else { (p * q).round() / q }).collect();
-    Ok(EvidenceGrid::from_probabilities(*grid.geometry(), &p)?)
-}

@@ -1,7 +1,7 @@
 //! Learning curves, confusion matrices and training sizes to reach an accuracy.
 
 use super::{mean_se, run_rng, ScoreMatrix};
-use crate::decision::{Match, Rule, Tally};
+use placelib::decision::{Match, Rule, Tally};
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +39,7 @@ fn matched(m: &ScoreMatrix, q: usize, j: usize) -> Match {
 }
 
 /// The place the library would predict for query `q` with the grids `stored` (in storage order), under
-/// `rule`: the same decision as [`crate::PlaceLibrary::recognize`].
+/// `rule`: the same decision as [`placelib::PlaceLibrary::recognize`].
 pub fn predict(m: &ScoreMatrix, q: usize, stored: &[usize], rule: Rule) -> Option<usize> {
     let mut t = Tally::new(m.places.len(), rule);
     for &j in stored {

@@ -12,8 +12,8 @@
 
 use super::tours::{tour_experiment, TourConfig, TourResult};
 use super::ScoreMatrix;
-use crate::decision::{Match, Rule, Tally};
 use crate::error::{invalid, Result};
+use placelib::decision::{Match, Rule, Tally};
 use serde::{Deserialize, Serialize};
 
 /// The study's protocol.

@@ -7,7 +7,7 @@
 //! case draws from its own ChaCha stream chosen by (place, case index) (see `sonar_sim::simulate_case`).
 //! The runs of a study replay from [`super::run_rng`]`(seed, stream, run)` with the stream named here.
 
-use super::{quantize_grid, HistoryConfig};
+use super::HistoryConfig;
 use crate::error::Result;
 use evgrid::{build_grid, Clamp, EvidenceGrid, GridConfig, SonarConeModel};
 use rayon::prelude::*;
@@ -110,8 +110,8 @@ pub struct Overrides {
     pub critical_deg: Option<f64>,
     /// The registration's rotation search.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rotation: Option<crate::RotationSearch>,
-    /// Every grid turned so that its walls lie along the axes ([`crate::rotate::align_to_walls`]).
+    pub rotation: Option<placelib::RotationSearch>,
+    /// Every grid turned so that its walls lie along the axes ([`placelib::rotate::align_to_walls`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub align_walls: bool,
 }
@@ -130,7 +130,7 @@ pub struct Condition {
     /// How grids are stored.
     pub storage: Storage,
     /// Cell metric of the score matrix.
-    pub metric: crate::Metric,
+    pub metric: placelib::Metric,
     /// Parameters moved from their defaults.
     pub overrides: Overrides,
     /// A map_server plan's ground-truth image (`world` is then the plan's YAML path).
@@ -155,7 +155,7 @@ impl Condition {
             error,
             set,
             storage: Storage::Default,
-            metric: crate::Metric::LPS,
+            metric: placelib::Metric::LPS,
             overrides: Overrides::default(),
             labels: None,
             sim: None,
@@ -266,7 +266,7 @@ pub fn simulate_grid_set(world: &World, cond: &Condition, seed: u64, per_place: 
             let case = simulate_case(world, p, &sim, seed, k)?;
             let mut g = build_grid(&case.scans, &grid_cfg)?;
             if cond.overrides.align_walls {
-                g = crate::rotate::align_to_walls(&g)?.0;
+                g = placelib::rotate::align_to_walls(&g)?.0;
             }
             if let Some(levels) = cond.storage.levels() {
                 g = quantize_grid(&g, levels)?;
@@ -345,6 +345,16 @@ pub fn sensitivity_variants(quick: bool) -> Vec<(String, Overrides)> {
         v.push((format!("critical {c} deg"), Overrides { critical_deg: Some(c), ..d }));
     }
     v
+}
+
+/// The grid stored with `levels` probability levels (for example 256 for 8-bit storage): each probability
+/// rounded to the nearest `k / (levels - 1)`, so that 0 and 1 become reachable. Unknown cells stay
+/// exactly 0.5 (a reserved code), so that they still score nothing.
+pub fn quantize_grid(grid: &EvidenceGrid, levels: u32) -> Result<EvidenceGrid> {
+    let q = f64::from(levels.max(2) - 1);
+    let p: Vec<f64> =
+        grid.probabilities().iter().map(|&p| if p == 0.5 { 0.5 } else { (p * q).round() / q }).collect();
+    Ok(EvidenceGrid::from_probabilities(*grid.geometry(), &p)?)
 }
 
 #[cfg(test)]

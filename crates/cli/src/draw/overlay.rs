@@ -1,0 +1,114 @@
+//! Plans drawn for alignments: the plan cropped to its known cells with the rooms tinted, an aligned
+//! log's walls over it, and a caption band.
+
+use super::canvas::RgbImage;
+use super::plan::{place_colour, View};
+use anyhow::{bail, Result};
+use evgrid::EvidenceGrid;
+use plantruth::align::PlanTransform;
+use sensorlog::Vec2;
+use sonar_sim::world::{Geometry, RasterMap, World};
+
+/// The plan's raster.
+pub fn raster(world: &World) -> Result<&RasterMap> {
+    match &world.geometry {
+        Geometry::Raster(r) => Ok(r),
+        Geometry::Vector(_) => bail!("world '{}' is not a map_server plan", world.name),
+    }
+}
+
+/// Pixels a plan cell becomes in [`plan_image`].
+pub const PLAN_PX: u32 = 2;
+/// Cells of margin around the plan's known cells in [`plan_image`].
+const MARGIN_CELLS: usize = 40;
+
+/// The plan cropped to its known cells (walls and floor) and a margin: walls dark grey, rooms tinted
+/// lightly in their colours, other floor white, outside grey; [`PLAN_PX`] pixels a cell.
+pub fn plan_image(world: &World) -> Result<(RgbImage, View)> {
+    let map = raster(world)?;
+    let (w, h) = map.size();
+    let res = map.resolution_m();
+    let o = map.origin();
+    let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+    for iy in 0..h {
+        for ix in 0..w {
+            if map.cell(ix as i64, iy as i64).is_some() {
+                (x0, y0, x1, y1) = (x0.min(ix), y0.min(iy), x1.max(ix + 1), y1.max(iy + 1));
+            }
+        }
+    }
+    if x1 <= x0 || y1 <= y0 {
+        bail!("plan '{}' has no known cells to draw", world.name);
+    }
+    let (x0, y0) = (x0.saturating_sub(MARGIN_CELLS), y0.saturating_sub(MARGIN_CELLS));
+    let (x1, y1) = ((x1 + MARGIN_CELLS).min(w), (y1 + MARGIN_CELLS).min(h));
+    let scale = PLAN_PX;
+    let (cw, ch) = (x1 - x0, y1 - y0);
+    let mut img = RgbImage::new(cw as u32 * scale, ch as u32 * scale, [255, 255, 255]);
+    for iy in y0..y1 {
+        for ix in x0..x1 {
+            let c = match map.cell(ix as i64, iy as i64) {
+                Some(true) => [60, 60, 60],
+                Some(false) => {
+                    let p = o + Vec2::new(ix as f64 + 0.5, iy as f64 + 0.5) * res;
+                    match map.label_at(p) {
+                        Some(l) => tint(place_colour(l as usize - 1)),
+                        None => [255, 255, 255],
+                    }
+                }
+                None => [205, 205, 205],
+            };
+            for dy in 0..scale {
+                for dx in 0..scale {
+                    let y = (y1 - 1 - iy) as u32 * scale + dy;
+                    img.blend(i64::from((ix - x0) as u32 * scale + dx), i64::from(y), c, 1.0);
+                }
+            }
+        }
+    }
+    let lo = o + Vec2::new(x0 as f64, y0 as f64) * res;
+    Ok((img, View { lo, px_per_m: f64::from(scale) / res, height: ch as u32 * scale }))
+}
+
+/// The plan ([`plan_image`]) with the log's wall cells in red, transformed by `plan_from_grid`, and a
+/// caption.
+pub fn overlay(
+    world: &World,
+    grid: &EvidenceGrid,
+    plan_from_grid: &PlanTransform,
+    caption: &str,
+) -> Result<RgbImage> {
+    let (mut img, px) = plan_image(world)?;
+    let g = *grid.geometry();
+    let p = grid.probabilities();
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            if p[r * g.cols + c] > 2.0 / 3.0 {
+                let (x, y) = px.px_of_world(plan_from_grid.apply(g.cell_center(r, c)));
+                img.disc(x, y, 1.2, [220, 20, 20]);
+            }
+        }
+    }
+    caption_bar(img, caption)
+}
+
+/// The image with a white band below holding `text` (one line, centred).
+pub fn caption_bar(img: RgbImage, text: &str) -> Result<RgbImage> {
+    let band = 34u32;
+    let mut out = RgbImage::new(img.width, img.height + band, [255, 255, 255]);
+    let row = img.width as usize * 3;
+    out.pixels[..img.pixels.len()].copy_from_slice(&img.pixels);
+    debug_assert_eq!(img.pixels.len(), row * img.height as usize);
+    out.text_centred(
+        f64::from(img.width) / 2.0,
+        f64::from(img.height) + f64::from(band) / 2.0,
+        text,
+        18.0,
+        [0, 0, 0],
+    )?;
+    Ok(out)
+}
+
+fn tint(c: [u8; 3]) -> [u8; 3] {
+    c.map(|v| (255.0 - (255.0 - f64::from(v)) * 0.25).round() as u8)
+}
