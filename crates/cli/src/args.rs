@@ -1,3 +1,5 @@
+// One file: clap's derive types of every subcommand side by side, so that option groups shared between
+// commands are defined once and seen together.
 //! Command-line arguments, stage one: values typed as they are parsed (`values`), defaults taken from
 //! the libraries' own (`SonarConfig::default()` and friends), so `--help` shows the one true default.
 //! `commands` turns them into the libraries' configurations, one function per configuration.

@@ -1,3 +1,5 @@
+// One file: the forward filter, its calibration, the odometry model and smoothing share the filter's
+// factors; a fifth of it is tests.
 //! Recognition along a route: Bayes filters over the places of a building.
 //!
 //! A robot that senses one case in each room it enters can use where it has been. The state is the
@@ -195,6 +197,32 @@ impl Observation {
     pub fn new(likelihood: Vec<f64>) -> Self {
         Self { likelihood, position_by_place: None, odometry_m: None }
     }
+}
+
+/// How many of a place's grids give candidate positions to the odometry-aided filter.
+pub const POSITION_CANDIDATES: usize = 3;
+
+/// Each place's best grids, up to [`POSITION_CANDIDATES`], best first (equal scores keep the order
+/// given), from `(place index, score, grid)` triples; a place index out of range is skipped. The
+/// odometry-aided filter's candidate positions come from these grids' registrations.
+pub fn best_grids_per_place<K>(
+    places: usize,
+    matches: impl IntoIterator<Item = (usize, f64, K)>,
+) -> Vec<Vec<K>> {
+    let mut by_place: Vec<Vec<(f64, K)>> = (0..places).map(|_| Vec::new()).collect();
+    for (place, score, key) in matches {
+        if let Some(v) = by_place.get_mut(place) {
+            v.push((score, key));
+        }
+    }
+    by_place
+        .into_iter()
+        .map(|mut v| {
+            // A stable sort: equal scores keep the order given.
+            v.sort_by(|a, b| b.0.total_cmp(&a.0));
+            v.into_iter().take(POSITION_CANDIDATES).map(|x| x.1).collect()
+        })
+        .collect()
 }
 
 /// The index of the largest value (the first of equal ones; 0 for an empty slice): the place a

@@ -45,6 +45,7 @@ mod prepared;
 pub mod prune;
 pub mod register;
 pub mod rotate;
+pub mod runtime;
 pub mod testgrids;
 
 pub use decision::{Match, Rule, Tally};

@@ -1,3 +1,5 @@
+// One file: the summaries, the bounds computed from them and the best-first search that uses the bounds are
+// one mechanism.
 //! Exact library-level pruning: best-match recognition that registers only the stored grids that could
 //! still win.
 //!

@@ -1,3 +1,5 @@
+// One file: `Store`'s transactions (open, create, append, forget, import) share the connection, its error
+// mapping and the schema; the snapshot and the errors have files of their own.
 //! # placestore
 //!
 //! The place library as an embedded SQLite database (rusqlite with SQLite compiled in, so nothing is
@@ -64,14 +66,17 @@
 //! ```
 #![warn(missing_docs)]
 
+mod error;
+mod snapshot;
+
+pub use error::{Result, StoreError};
+pub use snapshot::Snapshot;
+
+use error::classify;
 use evgrid::EvidenceGrid;
-use placelib::prune::{Candidate, Visit};
-use placelib::{
-    GridSummary, PlaceError, PlaceLibrary, PreparedGrid, PrunedRecognition, Recognition, RecognizeConfig,
-    Registration,
-};
+use placelib::{GridSummary, PlaceError, PlaceLibrary};
 use rayon::prelude::*;
-use rusqlite::{params, Connection, ErrorCode, OpenFlags, OptionalExtension, TransactionBehavior};
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension, TransactionBehavior};
 use sensorlog::Provenance;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -85,63 +90,6 @@ const STREAM_BATCH: usize = 64;
 /// Largest FFT shared by every pair of a many-query search (1 Mi cells, 4 MB a spectrum): grids larger
 /// than 512 x 512 cells go in their pairs' own shapes.
 const SHARED_SHAPE_CELLS: usize = 1 << 20;
-
-/// Everything that can go wrong with a stored library.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum StoreError {
-    /// No library at the path.
-    #[error("no library there (train one first)")]
-    Missing,
-    /// A file that is not a placelearn library database.
-    #[error("not a placelearn library: {0}")]
-    NotOurs(String),
-    /// A version-1 library file (`.placelib`, written before the database).
-    #[error("a version-1 library file (written before libraries became databases): convert it with `placelearn library import OLD NEW`")]
-    LegacyFile,
-    /// A library of a newer schema.
-    #[error(
-        "library schema version {found} is newer than this build reads ({supported}); upgrade placelearn"
-    )]
-    NewerSchema {
-        /// Version in the database.
-        found: i32,
-        /// Version this build reads.
-        supported: i32,
-    },
-    /// Another writer held the library longer than the busy timeout.
-    #[error("the library is locked by another process (waited {waited_ms} ms); nothing was changed")]
-    Busy {
-        /// How long we waited, milliseconds.
-        waited_ms: u128,
-    },
-    /// The file or its directory cannot be written.
-    #[error("the library is read-only; nothing was changed")]
-    ReadOnly,
-    /// A new library's path is taken.
-    #[error("the path exists: a new library needs a path that does not")]
-    Exists,
-    /// The disk filled up during a change, which was rolled back.
-    #[error("the disk is full; nothing of this change was stored")]
-    DiskFull,
-    /// A stored row that does not decode.
-    #[error("stored entry {id} is damaged: {why}")]
-    Damaged {
-        /// Entry id.
-        id: u64,
-        /// What is wrong.
-        why: String,
-    },
-    /// A library problem (names, cell sizes, recognition).
-    #[error(transparent)]
-    Place(#[from] PlaceError),
-    /// Any other database error.
-    #[error("database error: {0}")]
-    Sqlite(String),
-}
-
-/// Shorthand for results of this crate.
-pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
 /// How to open a library.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -175,22 +123,6 @@ pub struct EntryInfo {
     pub size: (usize, usize),
     /// Where the grid came from.
     pub provenance: Provenance,
-}
-
-fn classify(e: rusqlite::Error, options: &OpenOptions) -> StoreError {
-    if let rusqlite::Error::SqliteFailure(f, ref msg) = e {
-        return match f.code {
-            ErrorCode::DatabaseBusy | ErrorCode::DatabaseLocked => {
-                StoreError::Busy { waited_ms: options.busy_timeout.as_millis() }
-            }
-            ErrorCode::ReadOnly => StoreError::ReadOnly,
-            ErrorCode::DiskFull => StoreError::DiskFull,
-            ErrorCode::NotADatabase => StoreError::NotOurs("not an SQLite database".into()),
-            ErrorCode::DatabaseCorrupt => StoreError::NotOurs("the database is corrupt".into()),
-            _ => StoreError::Sqlite(msg.clone().unwrap_or_else(|| f.to_string())),
-        };
-    }
-    StoreError::Sqlite(e.to_string())
 }
 
 /// A fault to inject, for the crash tests (built only with the `fault-injection` feature): the process
@@ -313,7 +245,7 @@ impl Store {
                 StoreError::ReadOnly
             }
             std::io::ErrorKind::StorageFull => StoreError::DiskFull,
-            _ => StoreError::Sqlite(format!("creating the library: {e}")),
+            _ => StoreError::Io { what: "creating the library", source: e },
         };
         let tmp = tempfile::Builder::new().prefix(".placelearn-new-library.").tempdir_in(dir).map_err(io)?;
         let staged = tmp.path().join("library.placedb");
@@ -594,7 +526,7 @@ impl Store {
     /// counter, in one transaction.
     fn import(&mut self, lib: &PlaceLibrary) -> Result<usize> {
         if !self.is_empty()? || !self.counts()?.is_empty() {
-            return Err(StoreError::Sqlite("importing needs an empty library".into()));
+            return Err(StoreError::NotEmpty);
         }
         let options = self.options;
         let e = move |e: rusqlite::Error| classify(e, &options);
@@ -612,11 +544,8 @@ impl Store {
                 .map_err(e)?;
             let mut last: Option<u64> = None;
             for en in lib.entries() {
-                if last.is_some_and(|l| en.id <= l) {
-                    return Err(StoreError::Sqlite(format!(
-                        "entry ids are not in storage order ({} after {:?}): the database keeps entries in id order",
-                        en.id, last
-                    )));
+                if let Some(previous) = last.filter(|&l| en.id <= l) {
+                    return Err(StoreError::OutOfOrder { id: en.id, previous });
                 }
                 last = Some(en.id);
                 let g = en.grid();
@@ -673,24 +602,12 @@ impl Store {
     /// are visited; a writer's later commits are not seen by it.
     pub fn snapshot(&self) -> Result<Snapshot<'_>> {
         self.conn.execute_batch("BEGIN DEFERRED").map_err(|e| self.err(e))?;
-        let snap = Snapshot { store: self, places: Vec::new(), entries: Vec::new() };
-        snap.fill()
+        Snapshot::take(self)
     }
 }
 
-/// Stored grids as read: `(id, grid bytes)`.
-type StoredBytes = Vec<(u64, Vec<u8>)>;
-/// Registrations of `(stored index in its batch, query index)` pairs.
-type PairResults = Vec<((usize, usize), placelib::Result<Registration>)>;
-
-/// A stored grid's bytes as a grid ready to register.
-fn decode(id: u64, bytes: &[u8]) -> Result<PreparedGrid> {
-    let g = evgrid::io::from_binary(bytes).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
-    Ok(PreparedGrid::new(g))
-}
-
 /// The CRC-32 of a row's grid bytes and provenance text.
-fn grid_crc(grid: &[u8], provenance: &str) -> u32 {
+pub(crate) fn grid_crc(grid: &[u8], provenance: &str) -> u32 {
     let mut h = crc32fast::Hasher::new();
     h.update(grid);
     h.update(provenance.as_bytes());
@@ -698,7 +615,7 @@ fn grid_crc(grid: &[u8], provenance: &str) -> u32 {
 }
 
 /// Checks a stored CRC.
-fn check_crc(id: u64, what: &str, stored: i64, computed: u32) -> Result<()> {
+pub(crate) fn check_crc(id: u64, what: &str, stored: i64, computed: u32) -> Result<()> {
     if stored != i64::from(computed) {
         return Err(StoreError::Damaged {
             id,
@@ -709,7 +626,7 @@ fn check_crc(id: u64, what: &str, stored: i64, computed: u32) -> Result<()> {
 }
 
 /// `path` as the path part of an SQLite URI.
-fn uri_path(path: &Path) -> String {
+pub(crate) fn uri_path(path: &Path) -> String {
     let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     let mut out = String::new();
     for b in abs.to_string_lossy().bytes() {
@@ -720,346 +637,4 @@ fn uri_path(path: &Path) -> String {
         }
     }
     out
-}
-
-/// A consistent view of a library for recognising one query or many: places and summaries in memory,
-/// grids read when visited. Ends its read transaction when dropped.
-#[derive(Debug)]
-pub struct Snapshot<'a> {
-    store: &'a Store,
-    places: Vec<String>,
-    /// `(id, place index, summary)` in storage order.
-    entries: Vec<(u64, usize, GridSummary)>,
-}
-
-impl Drop for Snapshot<'_> {
-    fn drop(&mut self) {
-        // Ending a read transaction cannot lose anything; a failure leaves it to the connection's close.
-        self.store.conn.execute_batch("ROLLBACK").ok();
-    }
-}
-
-impl<'a> Snapshot<'a> {
-    fn fill(mut self) -> Result<Self> {
-        let conn = &self.store.conn;
-        let err = |e| self.store.err(e);
-        let mut st = conn.prepare("SELECT id, name FROM places ORDER BY id").map_err(err)?;
-        let places: Vec<(i64, String)> = st
-            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
-            .map_err(err)?
-            .collect::<rusqlite::Result<_>>()
-            .map_err(err)?;
-        let index: std::collections::HashMap<i64, usize> =
-            places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
-        let mut st =
-            conn.prepare("SELECT id, place, summary, summary_crc FROM entries ORDER BY id").map_err(err)?;
-        let mut rows = st.query([]).map_err(err)?;
-        let mut entries = Vec::new();
-        while let Some(r) = rows.next().map_err(err)? {
-            let id = r.get::<_, i64>(0).map_err(err)? as u64;
-            let pid: i64 = r.get(1).map_err(err)?;
-            let place = *index
-                .get(&pid)
-                .ok_or_else(|| StoreError::Damaged { id, why: format!("names no place ({pid})") })?;
-            let blob = r
-                .get_ref(2)
-                .map_err(err)?
-                .as_blob()
-                .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
-            check_crc(id, "summary", r.get(3).map_err(err)?, crc32fast::hash(blob))?;
-            let summary =
-                GridSummary::from_bytes(blob).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
-            entries.push((id, place, summary));
-        }
-        drop(rows);
-        drop(st);
-        self.places = places.into_iter().map(|(_, n)| n).collect();
-        self.entries = entries;
-        Ok(self)
-    }
-
-    /// Place names, in the order first stored.
-    pub fn places(&self) -> &[String] {
-        &self.places
-    }
-
-    /// Number of stored grids.
-    pub fn len(&self) -> usize {
-        self.entries.len()
-    }
-
-    /// The library's revision as of this snapshot, `"{grids}:{next_id}"`: every train (a new next id)
-    /// and every forget (fewer grids) changes it.
-    pub fn revision(&self) -> Result<String> {
-        Ok(format!("{}:{}", self.entries.len(), self.store.next_id()?))
-    }
-
-    /// Calibration `name` as stored: `(revision it was fitted at, value)`; `None` when there is none
-    /// (also for libraries written before calibrations were kept).
-    pub fn calibration(&self, name: &str) -> Result<Option<(String, String)>> {
-        let err = |e| self.store.err(e);
-        let exists: i64 = self
-            .store
-            .conn
-            .query_row(
-                "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'calibrations'",
-                [],
-                |r| r.get(0),
-            )
-            .map_err(err)?;
-        if exists == 0 {
-            return Ok(None);
-        }
-        self.store
-            .conn
-            .query_row("SELECT revision, value FROM calibrations WHERE name = ?1", params![name], |r| {
-                Ok((r.get(0)?, r.get(1)?))
-            })
-            .optional()
-            .map_err(err)
-    }
-
-    /// Every stored grid's id, place index and self score under `metric` (the grid against itself at
-    /// zero shift, [`placelib::openset::self_score`]), in storage order. For the paper's LPS it comes
-    /// from the summaries in memory; for another metric the grids are read in batches.
-    pub fn self_scores(&self, metric: &placelib::Metric) -> Result<Vec<(u64, usize, f64)>> {
-        if *metric == placelib::Metric::LPS {
-            return Ok(self
-                .entries
-                .iter()
-                .map(|(id, p, s)| (*id, *p, s.lps_decisive_cells() as f64))
-                .collect());
-        }
-        let mut out = Vec::with_capacity(self.entries.len());
-        for batch in self.entries.chunks(STREAM_BATCH) {
-            let ids: Vec<u64> = batch.iter().map(|e| e.0).collect();
-            for ((id, bytes), e) in self.load(&ids)?.into_iter().zip(batch) {
-                let g = evgrid::io::from_binary(&bytes)
-                    .map_err(|x| StoreError::Damaged { id, why: x.to_string() })?;
-                out.push((id, e.1, placelib::openset::self_score(&g, metric)));
-            }
-        }
-        Ok(out)
-    }
-
-    /// The stored grids `ids` (each with its place index), read, CRC-checked and decoded.
-    pub fn grids_of(&self, ids: &[u64]) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
-        let place: std::collections::HashMap<u64, usize> = self.entries.iter().map(|e| (e.0, e.1)).collect();
-        let mut out = Vec::with_capacity(ids.len());
-        for &id in ids {
-            let &p = place.get(&id).ok_or(PlaceError::UnknownEntry { id })?;
-            let (_, bytes) = self.load(&[id])?.remove(0);
-            let g = evgrid::io::from_binary(&bytes)
-                .map_err(|x| StoreError::Damaged { id, why: x.to_string() })?;
-            out.push((id, p, g));
-        }
-        Ok(out)
-    }
-
-    /// Every stored grid's id and place index, in storage order.
-    pub fn ids(&self) -> Vec<(u64, usize)> {
-        self.entries.iter().map(|e| (e.0, e.1)).collect()
-    }
-
-    /// Where a stored grid came from (as of this snapshot).
-    pub fn provenance(&self, id: u64) -> Result<Provenance> {
-        self.store.provenance(id)
-    }
-
-    /// Whether no grid is stored.
-    pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
-    }
-
-    /// Reads stored grids' bytes and checks their CRCs (in the calling thread: the connection is
-    /// not shared); decoding is left to [`decode`], which can run on any thread.
-    fn load(&self, ids: &[u64]) -> Result<StoredBytes> {
-        let err = |e| self.store.err(e);
-        let mut st = self
-            .store
-            .conn
-            .prepare_cached("SELECT grid, provenance, grid_crc FROM entries WHERE id = ?1")
-            .map_err(err)?;
-        ids.iter()
-            .map(|&id| {
-                let (bytes, prov, crc): (Vec<u8>, String, i64) = st
-                    .query_row(params![id as i64], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
-                    .map_err(err)?;
-                check_crc(id, "grid", crc, grid_crc(&bytes, &prov))?;
-                Ok((id, bytes))
-            })
-            .collect()
-    }
-
-    fn check_cell_size(&self, query: &EvidenceGrid) -> Result<()> {
-        if let Some(cs) = self.store.cell_size_m()? {
-            if (cs - query.cell_size_m()).abs() > 1e-9 * cs {
-                return Err(
-                    PlaceError::CellSizeMismatch { query_m: query.cell_size_m(), stored_m: cs }.into()
-                );
-            }
-        }
-        Ok(())
-    }
-
-    /// Best-match recognition that loads and registers only the grids that can still be among the best
-    /// `top` places: exactly the full search's place, grid, registration and first `top` places
-    /// ([`placelib::prune`]).
-    pub fn recognize_pruned(
-        &self,
-        query: &EvidenceGrid,
-        cfg: &RecognizeConfig,
-        top: usize,
-    ) -> Result<PrunedRecognition> {
-        self.check_cell_size(query)?;
-        let candidates: Vec<Candidate<'_>> = self
-            .entries
-            .iter()
-            .map(|(id, place, summary)| Candidate { id: *id, place: *place, summary })
-            .collect();
-        let mut failure: Option<StoreError> = None;
-        let mut load = |ix: &[usize]| -> placelib::Result<Vec<Visit<'static>>> {
-            let ids: Vec<u64> = ix.iter().map(|&i| self.entries[i].0).collect();
-            match self.load(&ids) {
-                Ok(v) => Ok(v
-                    .into_iter()
-                    .map(|(id, bytes)| {
-                        Visit::Decode(Box::new(move || {
-                            decode(id, &bytes).map_err(|e| PlaceError::Malformed(e.to_string()))
-                        }))
-                    })
-                    .collect()),
-                Err(e) => {
-                    let msg = e.to_string();
-                    failure = Some(e);
-                    Err(PlaceError::Malformed(msg))
-                }
-            }
-        };
-        let r = placelib::recognize_pruned(query, &self.places, &candidates, &mut load, cfg, top);
-        match (r, failure) {
-            (_, Some(e)) => Err(e),
-            (r, None) => Ok(r?),
-        }
-    }
-
-    /// The full search for many queries at once: every stored grid is read, decoded and transformed
-    /// once for all of them (in batches, so memory stays that of one batch and the queries), and each
-    /// query gets exactly what [`Snapshot::recognize`] gives it. A query's own failure (another cell size,
-    /// a pair too different in shape) is its result; a failure to read the library fails the call.
-    pub fn recognize_many(
-        &self,
-        queries: &[EvidenceGrid],
-        cfg: &RecognizeConfig,
-    ) -> Result<Vec<Result<Recognition>>> {
-        cfg.metric.validate()?;
-        if self.entries.is_empty() {
-            return Err(PlaceError::EmptyLibrary.into());
-        }
-        let mut failed: Vec<Option<StoreError>> =
-            queries.iter().map(|q| self.check_cell_size(q).err()).collect();
-        let prepared: Vec<placelib::Query> =
-            queries.iter().map(|q| placelib::Query::new(q.clone())).collect();
-        // One FFT shape for every pair (when it stays small), so each grid is transformed once.
-        let (mut rows, mut cols) = (0, 0);
-        for (r, c) in
-            self.entries.iter().map(|e| e.2.size()).chain(queries.iter().map(|q| (q.rows(), q.cols())))
-        {
-            rows = rows.max(r);
-            cols = cols.max(c);
-        }
-        // (One query transforms each stored grid once anyway: its pairs' own, smaller shapes are cheaper.)
-        let shape = (queries.len() > 1)
-            .then(|| placelib::register::shared_shape(rows, cols, SHARED_SHAPE_CELLS))
-            .flatten();
-        let nq = queries.len();
-        let mut regs: Vec<Vec<Registration>> = vec![Vec::with_capacity(self.entries.len()); nq];
-        let chunks: Vec<Vec<u64>> =
-            self.entries.chunks(STREAM_BATCH).map(|c| c.iter().map(|e| e.0).collect()).collect();
-        // The connection reads in this thread while the workers register the chunk read before.
-        let mut next = Some(self.load(&chunks[0])?);
-        for k in 0..chunks.len() {
-            let bytes = next.take().unwrap_or_default();
-            let live: Vec<usize> = (0..nq).filter(|&q| failed[q].is_none()).collect();
-            let mut out: Result<PairResults> = Ok(Vec::new());
-            let mut read: Option<Result<StoredBytes>> = None;
-            rayon::in_place_scope(|scope| {
-                scope.spawn(|_| {
-                    out = (|| {
-                        let grids: Vec<Result<PreparedGrid>> =
-                            bytes.par_iter().map(|(id, b)| decode(*id, b)).collect();
-                        let grids = grids.into_iter().collect::<Result<Vec<_>>>()?;
-                        let pairs: Vec<(usize, usize)> =
-                            (0..grids.len()).flat_map(|s| live.iter().map(move |&q| (s, q))).collect();
-                        let one = |&(s, q): &(usize, usize)| {
-                            let r = placelib::register::register_pair_shaped(
-                                &prepared[q],
-                                &grids[s],
-                                &cfg.metric,
-                                cfg.engine,
-                                &cfg.search,
-                                shape,
-                            );
-                            ((s, q), r)
-                        };
-                        Ok(if cfg.parallel {
-                            pairs.par_iter().map(one).collect()
-                        } else {
-                            pairs.iter().map(one).collect()
-                        })
-                    })();
-                });
-                if k + 1 < chunks.len() {
-                    read = Some(self.load(&chunks[k + 1]));
-                }
-            });
-            if let Some(r) = read {
-                next = Some(r?);
-            }
-            for ((_, q), r) in out? {
-                match r {
-                    Ok(r) if failed[q].is_none() => regs[q].push(r),
-                    Ok(_) => {}
-                    Err(e) => {
-                        if failed[q].is_none() {
-                            failed[q] = Some(e.into());
-                        }
-                    }
-                }
-            }
-        }
-        let stored: Vec<(u64, usize)> = self.entries.iter().map(|e| (e.0, e.1)).collect();
-        Ok(regs
-            .into_iter()
-            .zip(failed)
-            .map(|(r, f)| match f {
-                Some(e) => Err(e),
-                None => Ok(placelib::decide(&self.places, &stored, r, cfg.rule)?),
-            })
-            .collect())
-    }
-
-    /// The first `limit` stored grids in storage order, each with its id and place index, read,
-    /// CRC-checked and decoded (for leave-one-out work inside the library, such as calibrating a
-    /// filter; memory is that of the grids asked for).
-    pub fn grids(&self, limit: usize) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
-        let ids: Vec<u64> = self.entries.iter().take(limit).map(|e| e.0).collect();
-        let bytes = self.load(&ids)?;
-        bytes
-            .iter()
-            .zip(&self.entries)
-            .map(|((id, b), e)| {
-                let g = evgrid::io::from_binary(b)
-                    .map_err(|x| StoreError::Damaged { id: *id, why: x.to_string() })?;
-                Ok((*id, e.1, g))
-            })
-            .collect()
-    }
-
-    /// The full search, with the rule's probabilities: every stored grid is loaded and registered, in
-    /// batches, so memory stays that of one batch ([`Snapshot::recognize_many`] of one query).
-    pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {
-        let mut all = self.recognize_many(std::slice::from_ref(query), cfg)?;
-        all.pop().unwrap_or(Err(PlaceError::EmptyLibrary.into()))
-    }
 }

@@ -1,3 +1,4 @@
+// One file: tours, noisy odometry and every method replayed along them share the replay's per-step state.
 //! Tours through a building's doorway graph and recognition along them, replayed from a score matrix.
 //!
 //! A tour is a random walk over the doorway graph: it starts in a room that has a door, and at each
@@ -16,8 +17,8 @@ use crate::error::Result;
 pub use crate::stats::{calibration_error, ReliabilityBin};
 use placelib::decision::{Match, Rule, Tally};
 use placelib::filter::{
-    most_probable, paper_markov_step, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter,
-    Transitions,
+    best_grids_per_place, most_probable, paper_markov_step, smooth, Calibration, HeldOut, Observation,
+    OdometryModel, PlaceFilter, Transitions,
 };
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -250,8 +251,7 @@ pub fn noisy_odometry<R: Rng>(truth_m: &[[f64; 2]], model: &OdometryModel, rng: 
 /// The random stream of the tour study.
 pub const TOUR_STREAM: u64 = 0x544F_5552;
 
-/// How many of a place's grids give candidate positions to the odometry-aided filter.
-pub const POSITION_CANDIDATES: usize = 3;
+pub use placelib::filter::POSITION_CANDIDATES;
 
 /// Per-place scores of query `q` against the grids `stored` under `rule` (best match: each place's
 /// best score; averaging: the mean), each place's best grids (up to [`POSITION_CANDIDATES`], best
@@ -267,22 +267,17 @@ pub(crate) fn place_scores(
     let mut stated = Tally::new(k, rule);
     let mut sum = vec![0.0; k];
     let mut count = vec![0usize; k];
-    let mut by_place: Vec<Vec<usize>> = vec![Vec::new(); k];
     for &j in stored {
         let mt = Match { place: m.labels[j], score: m.score(q, j), overlap: m.overlaps[q * m.n + j] };
         t.add(mt);
         stated.add(mt);
-        by_place[mt.place].push(j);
         if mt.score.is_finite() {
             sum[mt.place] += mt.score;
             count[mt.place] += 1;
         }
     }
-    for v in by_place.iter_mut() {
-        // Best first; equal scores keep storage order (a stable sort).
-        v.sort_by(|&a, &b| m.score(q, b).total_cmp(&m.score(q, a)));
-        v.truncate(POSITION_CANDIDATES);
-    }
+    // Best first; equal scores keep storage order.
+    let by_place = best_grids_per_place(k, stored.iter().map(|&j| (m.labels[j], m.score(q, j), j)));
     let scores: Vec<f64> = match rule {
         Rule::BestMatch => {
             t.best().iter().map(|b| b.map_or(f64::NEG_INFINITY, |b| b.matched.score)).collect()

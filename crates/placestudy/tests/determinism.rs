@@ -17,7 +17,6 @@ fn run_on(threads: usize) -> String {
             cases: 3,
             stored: 2,
             tours: TourConfig { tours: 8, length: 5, ..TourConfig::default() },
-            ..BuildingConfig::default()
         };
         let set = simulate_grid_set(&world, &cond, 7, cfg.cases).unwrap_or_else(|e| panic!("{e}"));
         let m = score_matrix(

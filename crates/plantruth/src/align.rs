@@ -1,3 +1,5 @@
+// One file: the coarse-to-fine search, its scores (agreement, margin, residual) and the transform are one
+// method; a fifth of it is its documentation.
 //! Aligning a whole log's evidence grid to a building plan: the transform that puts the robot's map
 //! frame on the plan, found with the project's own registration.
 //!

@@ -1,3 +1,5 @@
+// One file: the library commands share opening, reading grids, the search configuration and the answers'
+// JSON.
 //! `placelearn train`, `recognize`, `match`, `inspect`, `forget` and `library import`: the place library
 //! on disk.
 //!
@@ -6,7 +8,6 @@
 //! `--busy-timeout`. Version-1 library files (`.placelib`, one file rewritten whole on every change) are
 //! still read by `recognize` and `inspect`; `library import` converts one for the commands that write.
 
-use super::openset::OpenSetContext;
 use super::read_grid;
 use crate::args::{
     EngineArg, ForgetArgs, InspectArgs, LibraryImportArgs, MatchArgs, MetricArg, OnOff, RecognizeArgs,
@@ -15,6 +16,7 @@ use crate::args::{
 use crate::fsio::check_parent;
 use anyhow::{bail, Context, Result};
 use placelib::openset::answers_unknown;
+use placelib::runtime::Recognizer;
 use placelib::{
     Engine, Metric, PlaceLibrary, PrunedRecognition, Recognition, RecognizeConfig, Registration, Rule,
     SearchOptions,
@@ -51,6 +53,25 @@ pub(super) enum Source {
     Db(Store),
     V1(PlaceLibrary),
 }
+
+/// Runs `$body` with `$l` bound to the library behind `$source` (a database's snapshot, or the
+/// version-1 file in memory), each library's errors turned into the command's.
+macro_rules! on_library {
+    ($source:expr, $path:expr, |$l:ident| $body:expr) => {
+        match $source {
+            Source::Db(store) => {
+                let snap = store.snapshot().map_err(|e| store_error(e, $path))?;
+                let $l = &snap;
+                $body.map_err(|e| store_error(e, $path))
+            }
+            Source::V1(lib) => {
+                let $l = lib;
+                $body.map_err(anyhow::Error::from)
+            }
+        }
+    };
+}
+pub(super) use on_library;
 
 pub(super) fn open_read(lib: &Path) -> Result<Source> {
     let ctx = || format!("reading library {}", lib.display());
@@ -211,7 +232,7 @@ impl Prepared<'_> {
         cfg: &RecognizeConfig,
         full: bool,
         top: usize,
-        open_set: Option<&OpenSetContext>,
+        open_set: Option<&Recognizer>,
     ) -> Result<Vec<Result<Answer>>> {
         // A full recognition's answer, with P(unknown) when asked for.
         let answer = |g: &evgrid::EvidenceGrid, r: Recognition| -> Answer {

@@ -1,206 +1,46 @@
 //! `placelearn calibrate`, the "unknown place" answer of `recognize`, and `placelearn discover`.
 //!
-//! The open-set model is placelib's ([`placelib::openset`]): calibration samples from stored grids
-//! registered against the library (each against the rest, known, and against the other places,
-//! unknown), then a logistic fit to the prior. `calibrate` stores the samples in the library database
-//! with the library's revision; `recognize` uses them while the library is unchanged and otherwise
-//! fits from a fresh sample (saying so on stderr). A version-1 file is always calibrated afresh.
+//! The open-set answer is placelib's ([`placelib::runtime::Recognizer`]): calibration samples from
+//! stored grids registered against the library (each against the rest, known, and against the other
+//! places, unknown), then a logistic fit to the prior. `calibrate` stores the samples in the library
+//! database with the library's revision; `recognize` uses them while the library is unchanged and
+//! otherwise fits from a fresh sample (saying so on stderr). A version-1 file is always calibrated
+//! afresh.
 
-use super::library::{engine, metric, open_read, paths_from, search_options, store_error, Source};
+use super::library::{
+    engine, metric, on_library, open_read, paths_from, search_options, store_error, Source,
+};
 use super::read_grid;
 use crate::args::{CalibrateArgs, DiscoverArgs, OpenSetOptions};
 use anyhow::{bail, Context, Result};
 use evgrid::EvidenceGrid;
 use placelib::discovery::{discover as discover_places, discovery_samples, DiscoveryConfig};
-use placelib::openset::{self_score, similarity, Evidence, OpenSet, OpenSetSample};
-use placelib::{Metric, Recognition, RecognizeConfig, Registration, Rule};
+use placelib::openset::{self_score, OpenSet};
+use placelib::runtime::{self, CalibrationRecord, FitNote, Recognizer, CALIBRATION_NAME};
+use placelib::{RecognizeConfig, Rule};
 use placestore::{OpenOptions, Store};
-use serde::{Deserialize, Serialize};
 use serde_json::json;
-use std::collections::HashMap;
 use std::io::Write;
 use std::path::Path;
 
-/// The name of the open-set calibration in a library database.
-pub const CALIBRATION_NAME: &str = "open-set";
-const FORMAT: &str = "placelearn-open-set";
-const VERSION: u32 = 1;
-
-/// The stored calibration: the samples (so any prior can be fitted from them) and what they came from.
-#[derive(Debug, Serialize, Deserialize)]
-struct StoredCalibration {
-    format: String,
-    version: u32,
-    /// The metric the scores were registered with.
-    metric: String,
-    /// Stored grids registered.
-    grids: usize,
-    samples: Vec<OpenSetSample>,
+fn options(o: &OpenSetOptions) -> runtime::OpenSetOptions {
+    runtime::OpenSetOptions { unknown_prior: o.unknown_prior, calibration_grids: o.calibration_grids }
 }
 
-/// What recognition needs of the library to give P(unknown).
-pub struct OpenSetContext {
-    pub model: OpenSet,
-    entries: SelfScores,
-    places: usize,
-    metric: Metric,
-    /// The calibration samples the model was fitted on.
-    pub samples: Vec<OpenSetSample>,
-    /// How the model was had, for stderr.
-    pub note: String,
-}
-
-impl OpenSetContext {
-    /// The evidence of a query from its registrations against the library, skipping the entries
-    /// `skip` says to.
-    fn evidence(
-        &self,
-        query: &EvidenceGrid,
-        matches: &[(u64, Registration)],
-        skip: impl Fn(u64, usize) -> bool,
-    ) -> Option<Evidence> {
-        let sq = self_score(query, &self.metric);
-        let sims = matches.iter().filter_map(|(id, reg)| {
-            let &(place, ss) = self.entries.get(id)?;
-            (!skip(*id, place)).then(|| (place, similarity(reg.score, sq, ss)))
-        });
-        Evidence::from_similarities(self.places, sims).map(|(_, e)| e)
-    }
-
-    /// P(unknown) of a recognised query.
-    pub fn p_unknown(&self, query: &EvidenceGrid, r: &Recognition) -> Option<f64> {
-        self.evidence(query, &r.matches, |_, _| false).map(|e| self.model.probability_unknown(&e))
-    }
-}
-
-/// Stored grids for a calibration: the first of every place, then the second of every place, ...,
-/// up to `limit`.
-fn spread(ids: &[(u64, usize)], places: usize, limit: usize) -> Vec<u64> {
-    let mut by_place: Vec<Vec<u64>> = vec![Vec::new(); places];
-    for &(id, p) in ids {
-        if let Some(v) = by_place.get_mut(p) {
-            v.push(id);
+/// What `recognize` and `discover` say of how the model was had.
+fn note(source: &Source, lib: &Path, how: &FitNote) -> String {
+    match how.why_fitted {
+        None => format!("open-set model: stored calibration of {} grids", how.grids),
+        Some(why) => {
+            let why =
+                if matches!(source, Source::V1(_)) { "a version-1 file keeps no calibration" } else { why };
+            format!(
+                "open-set model: fitted now on {} stored grids ({why}; `placelearn calibrate {}` stores one)",
+                how.grids,
+                lib.display()
+            )
         }
     }
-    let mut out = Vec::new();
-    let longest = by_place.iter().map(Vec::len).max().unwrap_or(0);
-    'outer: for k in 0..longest {
-        for v in &by_place {
-            if let Some(&id) = v.get(k) {
-                if out.len() == limit {
-                    break 'outer;
-                }
-                out.push(id);
-            }
-        }
-    }
-    out.sort_unstable();
-    out
-}
-
-/// Entry id -> (place index, self score).
-type SelfScores = HashMap<u64, (usize, f64)>;
-
-/// The library's entries with their self scores, its places and revision (`None` for a version-1 file).
-fn entries(source: &Source, lib: &Path, m: &Metric) -> Result<(SelfScores, usize, Option<String>)> {
-    Ok(match source {
-        Source::Db(store) => {
-            let snap = store.snapshot().map_err(|e| store_error(e, lib))?;
-            let scores = snap.self_scores(m).map_err(|e| store_error(e, lib))?;
-            let rev = snap.revision().map_err(|e| store_error(e, lib))?;
-            (scores.into_iter().map(|(id, p, s)| (id, (p, s))).collect(), snap.places().len(), Some(rev))
-        }
-        Source::V1(l) => (
-            l.entries().iter().map(|e| (e.id, (e.place, self_score(e.grid(), m)))).collect(),
-            l.places().len(),
-            None,
-        ),
-    })
-}
-
-/// Registers a spread of stored grids against the library and makes the calibration samples.
-fn fresh_samples(
-    source: &Source,
-    lib: &Path,
-    cfg: &RecognizeConfig,
-    ctx: &OpenSetContext,
-    limit: usize,
-) -> Result<(Vec<OpenSetSample>, usize)> {
-    let ids: Vec<(u64, usize)> = match source {
-        Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.ids(),
-        Source::V1(l) => l.entries().iter().map(|e| (e.id, e.place)).collect(),
-    };
-    let chosen = spread(&ids, ctx.places, limit);
-    let grids: Vec<(u64, usize, EvidenceGrid)> = match source {
-        Source::Db(store) => {
-            store.snapshot().and_then(|s| s.grids_of(&chosen)).map_err(|e| store_error(e, lib))?
-        }
-        Source::V1(l) => l
-            .entries()
-            .iter()
-            .filter(|e| chosen.binary_search(&e.id).is_ok())
-            .map(|e| (e.id, e.place, e.grid().clone()))
-            .collect(),
-    };
-    let queries: Vec<EvidenceGrid> = grids.iter().map(|g| g.2.clone()).collect();
-    let pb = crate::progress::bar(queries.len() as u64, "calibrating");
-    let recognitions: Vec<Recognition> = match source {
-        Source::Db(store) => {
-            let snap = store.snapshot().map_err(|e| store_error(e, lib))?;
-            let mut out = Vec::with_capacity(queries.len());
-            for chunk in queries.chunks(64) {
-                for r in snap.recognize_many(chunk, cfg).map_err(|e| store_error(e, lib))? {
-                    out.push(r.map_err(|e| store_error(e, lib))?);
-                    pb.inc(1);
-                }
-            }
-            out
-        }
-        Source::V1(l) => queries
-            .iter()
-            .map(|g| {
-                pb.inc(1);
-                l.recognize(g, cfg)
-            })
-            .collect::<placelib::Result<_>>()?,
-    };
-    pb.finish_and_clear();
-    let mut samples = Vec::with_capacity(2 * grids.len());
-    for ((id, place, g), r) in grids.iter().zip(&recognitions) {
-        let own_others = ctx.entries.iter().any(|(j, e)| j != id && e.0 == *place);
-        if own_others {
-            if let Some(e) = ctx.evidence(g, &r.matches, |j, _| j == *id) {
-                samples.push(OpenSetSample { features: e.features(), unknown: false });
-            }
-        }
-        if let Some(e) = ctx.evidence(g, &r.matches, |_, p| p == *place) {
-            samples.push(OpenSetSample { features: e.features(), unknown: true });
-        }
-    }
-    Ok((samples, grids.len()))
-}
-
-fn metric_name(m: &Metric) -> String {
-    format!("{m:?}")
-}
-
-/// The library's entries and places, without a model yet; and its revision.
-fn unfitted(source: &Source, lib: &Path, cfg: &RecognizeConfig) -> Result<(OpenSetContext, Option<String>)> {
-    let (entries, places, revision) = entries(source, lib, &cfg.metric)?;
-    anyhow::ensure!(
-        places >= 2,
-        "library {} has {places} place(s): telling an unknown place needs at least two (or --unknown off)",
-        lib.display()
-    );
-    let ctx = OpenSetContext {
-        model: OpenSet { weights: [0.0; 3], bias: 0.0, prior_unknown: 0.5, samples: [0, 0] },
-        entries,
-        places,
-        metric: cfg.metric,
-        samples: Vec::new(),
-        note: String::new(),
-    };
-    Ok((ctx, revision))
 }
 
 /// The open-set model for `recognize`: `None`, with a note, for a library that cannot learn one (fewer
@@ -211,76 +51,53 @@ pub fn for_recognize(
     cfg: &RecognizeConfig,
     o: &OpenSetOptions,
     notes: &mut Vec<String>,
-) -> Result<Option<OpenSetContext>> {
-    let ids: Vec<(u64, usize)> = match source {
+) -> Result<Option<Recognizer>> {
+    let ids = match source {
         Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.ids(),
-        Source::V1(l) => l.entries().iter().map(|e| (e.id, e.place)).collect(),
+        Source::V1(l) => runtime::Library::ids(l),
     };
-    let mut per_place: HashMap<usize, usize> = HashMap::new();
-    for (_, p) in &ids {
-        *per_place.entry(*p).or_default() += 1;
-    }
-    if per_place.len() < 2 || per_place.values().all(|&n| n < 2) {
+    if !runtime::can_learn(&ids) {
         notes.push(format!(
             "library {}: no unknown-place check (learning it needs two places, one of them with two grids)",
             lib.display()
         ));
         return Ok(None);
     }
-    let c = context(source, lib, cfg, o)?;
-    if c.note.contains("fitted now") {
-        notes.push(c.note.clone());
+    let (r, how) = context(source, lib, cfg, o)?;
+    if how.why_fitted.is_some() {
+        notes.push(note(source, lib, &how));
     }
-    Ok(Some(c))
+    Ok(Some(r))
 }
 
 /// The library's open-set model: stored samples when the library is unchanged since `calibrate`,
-/// else a fresh calibration of up to `--calibration-grids` stored grids.
+/// else a fresh calibration of up to `--calibration-grids` stored grids (with a progress bar).
 pub fn context(
     source: &Source,
     lib: &Path,
     cfg: &RecognizeConfig,
     o: &OpenSetOptions,
-) -> Result<OpenSetContext> {
-    let (mut ctx, revision) = unfitted(source, lib, cfg)?;
-    let mut stored = None;
-    let mut why = "a version-1 file keeps no calibration";
-    if let (Source::Db(store), Some(rev)) = (source, &revision) {
-        let snap = store.snapshot().map_err(|e| store_error(e, lib))?;
-        why = "none stored";
-        if let Some((at, text)) = snap.calibration(CALIBRATION_NAME).map_err(|e| store_error(e, lib))? {
-            let c: StoredCalibration = serde_json::from_str(&text)
-                .with_context(|| format!("library {}: its open-set calibration is damaged", lib.display()))?;
-            if c.format != FORMAT || c.version != VERSION {
-                why = "the stored one is of another version";
-            } else if &at != rev {
-                why = "the library changed since it was stored";
-            } else if c.metric != metric_name(&cfg.metric) {
-                why = "the stored one is for another metric";
-            } else {
-                stored = Some(c);
-            }
-        }
-    }
-    let (samples, note) = match stored {
-        Some(c) => {
-            let note = format!("open-set model: stored calibration of {} grids", c.grids);
-            (c.samples, note)
-        }
-        None => {
-            let (s, n) = fresh_samples(source, lib, cfg, &ctx, o.calibration_grids)?;
-            let note = format!(
-                "open-set model: fitted now on {n} stored grids ({why}; `placelearn calibrate {}` stores one)",
-                lib.display()
-            );
-            (s, note)
-        }
+) -> Result<(Recognizer, FitNote)> {
+    check_places(source, lib)?;
+    let pb = crate::progress::bar(o.calibration_grids as u64, "calibrating the unknown-place model");
+    let r = on_library!(source, lib, |l| Recognizer::for_library(l, cfg, &options(o), &|n| pb
+        .set_position(n as u64)))
+    .with_context(|| format!("fitting the open-set model of library {}", lib.display()));
+    pb.finish_and_clear();
+    r
+}
+
+fn check_places(source: &Source, lib: &Path) -> Result<()> {
+    let places = match source {
+        Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.places().len(),
+        Source::V1(l) => l.places().len(),
     };
-    ctx.model = OpenSet::fit(&samples, o.unknown_prior)
-        .with_context(|| format!("fitting the open-set model of library {}", lib.display()))?;
-    ctx.samples = samples;
-    ctx.note = note;
-    Ok(ctx)
+    anyhow::ensure!(
+        places >= 2,
+        "library {} has {places} place(s): telling an unknown place needs at least two (or --unknown off)",
+        lib.display()
+    );
+    Ok(())
 }
 
 fn recognize_config(r: &crate::args::RegisterOptions) -> RecognizeConfig {
@@ -304,17 +121,17 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         );
     };
     let cfg = recognize_config(&a.register);
-    let (ctx, revision) = unfitted(&source, &a.library, &cfg)?;
-    let (samples, grids) = fresh_samples(&source, &a.library, &cfg, &ctx, a.open_set.calibration_grids)?;
+    check_places(&source, &a.library)?;
+    let limit = a.open_set.calibration_grids;
+    let pb = crate::progress::bar(limit as u64, "calibrating");
+    let (samples, grids, revision) = on_library!(&source, &a.library, |l| {
+        Recognizer::calibration_samples(l, &cfg, limit, &|n| pb.set_position(n as u64))
+            .and_then(|(s, g)| Ok((s, g, runtime::Library::revision(l)?)))
+    })?;
+    pb.finish_and_clear();
     let model = OpenSet::fit(&samples, a.open_set.unknown_prior)
         .with_context(|| format!("fitting the open-set model of library {}", a.library.display()))?;
-    let value = serde_json::to_string(&StoredCalibration {
-        format: FORMAT.into(),
-        version: VERSION,
-        metric: metric_name(&cfg.metric),
-        grids,
-        samples,
-    })?;
+    let value = CalibrationRecord::new(&cfg.metric, grids, samples).to_json();
     let rev = revision.context("a database has a revision")?;
     drop(source);
     let mut store = Store::open(
@@ -367,9 +184,10 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
     }
     let cfg = recognize_config(&a.register);
     let source = open_read(&a.calibration)?;
-    let ctx = context(&source, &a.calibration, &cfg, &a.open_set)?;
+    let (recognizer, how) = context(&source, &a.calibration, &cfg, &a.open_set)?;
+    let how = note(&source, &a.calibration, &how);
     // The discovery model: the calibration's samples without the margin.
-    let model = OpenSet::fit(&discovery_samples(&ctx.samples), a.open_set.unknown_prior)
+    let model = OpenSet::fit(&discovery_samples(recognizer.samples()), a.open_set.unknown_prior)
         .with_context(|| format!("fitting the discovery model from library {}", a.calibration.display()))?;
     drop(source);
     let grids: Vec<EvidenceGrid> = route.iter().map(|(g, _)| g.clone()).collect();
@@ -430,7 +248,7 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
         d.places,
         d.merges,
         a.out.display(),
-        ctx.note.replace("open-set model", "calibration")
+        how.replace("open-set model", "calibration")
     );
     Ok(())
 }

@@ -1,3 +1,5 @@
+// One file: the three building experiments share their conditions, the aggregation over grid sets, their
+// pictures' data and their report sections.
 //! The building experiments: any world with places (`experiment building --world`), the four shared
 //! floor plans with sonar and laser (`experiment buildings`), and the inexact compass (`experiment
 //! compass`). The maths is `placestudy::building_study` and `tours`; this module picks the

@@ -1,3 +1,5 @@
+// One file: the sweep's driver (conditions, one cached matrix per condition, progress) and the writers of
+// the paper's experiments share the run's state.
 //! `placelearn experiment`: the paper's experiments on simulated data, written as JSON, CSV, SVG/PNG
 //! plots and one REPORT.md. The maths lives in `placestudy`; this module simulates the grid
 //! sets, drives the conditions, and writes the files.

@@ -1,3 +1,5 @@
+// One file: the stream reader is one loop over records (chunks, transforms, scans placed at their stamps)
+// whose parts share its state; decoding messages is `cdr.rs`'s.
 //! Reading sensor logs: any ROS 2 MCAP (ours, or a robot's bag) with `sensor_msgs/msg/LaserScan` or
 //! `sensor_msgs/msg/Range` messages and poses from `/tf` + `/tf_static` or from `nav_msgs/msg/Odometry`.
 //!

@@ -1,0 +1,285 @@
+//! [`Recognizer`]: recognition's "unknown place" answer, from the library's stored calibration when it
+//! is current, else from a calibration fitted now on a spread of stored grids.
+//!
+//! A calibration's samples (the [`crate::openset`] features of stored grids registered against the
+//! rest of the library: against their own place's other grids, known; with their own place left out,
+//! unknown) are kept as a [`CalibrationRecord`] with the library's revision, so any prior can be
+//! fitted from them later.
+
+use super::Library;
+use crate::error::{invalid, PlaceError};
+use crate::library::{Recognition, RecognizeConfig};
+use crate::metric::Metric;
+use crate::openset::{self_score, similarity, Evidence, OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
+use evgrid::EvidenceGrid;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// The name of the open-set calibration among a library's stored calibrations.
+pub const CALIBRATION_NAME: &str = "open-set";
+const FORMAT: &str = "placelearn-open-set";
+const VERSION: u32 = 1;
+
+/// How the open-set model is fitted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OpenSetOptions {
+    /// Prior probability that a query comes from a place the library lacks.
+    pub unknown_prior: f64,
+    /// Most stored grids a calibration registers against the library (spread over the places: the
+    /// first ones of each place in turn).
+    pub calibration_grids: usize,
+}
+
+impl Default for OpenSetOptions {
+    fn default() -> Self {
+        Self { unknown_prior: DEFAULT_PRIOR_UNKNOWN, calibration_grids: 200 }
+    }
+}
+
+/// A stored calibration: the samples and what they came from (docs/formats.md, "open-set calibration").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationRecord {
+    format: String,
+    version: u32,
+    /// The metric the scores were registered with.
+    pub metric: String,
+    /// Stored grids registered.
+    pub grids: usize,
+    /// The samples.
+    pub samples: Vec<OpenSetSample>,
+}
+
+impl CalibrationRecord {
+    /// A record of `samples` from `grids` stored grids registered with `metric`.
+    pub fn new(metric: &Metric, grids: usize, samples: Vec<OpenSetSample>) -> Self {
+        Self { format: FORMAT.into(), version: VERSION, metric: metric_name(metric), grids, samples }
+    }
+
+    /// The record as JSON text (floats exact).
+    pub fn to_json(&self) -> String {
+        // A struct of strings, numbers and arrays of finite floats always serialises.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// A record from its JSON text; `None` when it is of another format or version (a newer
+    /// placelearn's), an error when it does not parse.
+    pub fn from_json(text: &str) -> Result<Option<Self>, PlaceError> {
+        let r: Self = serde_json::from_str(text)
+            .map_err(|e| PlaceError::Malformed(format!("open-set calibration: {e}")))?;
+        Ok((r.format == FORMAT && r.version == VERSION).then_some(r))
+    }
+}
+
+fn metric_name(m: &Metric) -> String {
+    format!("{m:?}")
+}
+
+/// How [`Recognizer::for_library`] had its model.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FitNote {
+    /// From the library's stored calibration (else fitted now).
+    pub stored: bool,
+    /// Stored grids the samples came from.
+    pub grids: usize,
+    /// Why no stored calibration was used (`None` when one was).
+    pub why_fitted: Option<&'static str>,
+}
+
+/// The open-set answer for one library: P(unknown) of a recognised query.
+#[derive(Debug, Clone)]
+pub struct Recognizer {
+    model: OpenSet,
+    /// Entry id -> (place index, self score).
+    entries: HashMap<u64, (usize, f64)>,
+    places: usize,
+    metric: Metric,
+    samples: Vec<OpenSetSample>,
+}
+
+/// Whether a library of these entries can learn an unknown-place model: two places, one of them with
+/// two grids (a known sample needs a place's other grid).
+pub fn can_learn(ids: &[(u64, usize)]) -> bool {
+    let mut per_place: HashMap<usize, usize> = HashMap::new();
+    for (_, p) in ids {
+        *per_place.entry(*p).or_default() += 1;
+    }
+    per_place.len() >= 2 && per_place.values().any(|&n| n >= 2)
+}
+
+/// Stored grids for a calibration: the first of every place, then the second of every place, ...,
+/// up to `limit`, sorted by id.
+fn spread(ids: &[(u64, usize)], places: usize, limit: usize) -> Vec<u64> {
+    let mut by_place: Vec<Vec<u64>> = vec![Vec::new(); places];
+    for &(id, p) in ids {
+        if let Some(v) = by_place.get_mut(p) {
+            v.push(id);
+        }
+    }
+    let mut out = Vec::new();
+    let longest = by_place.iter().map(Vec::len).max().unwrap_or(0);
+    'outer: for k in 0..longest {
+        for v in &by_place {
+            if let Some(&id) = v.get(k) {
+                if out.len() == limit {
+                    break 'outer;
+                }
+                out.push(id);
+            }
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+impl Recognizer {
+    /// A recognizer with `samples` fitted to `prior_unknown`, for `lib` under `metric`.
+    pub fn new<L: Library>(
+        lib: &L,
+        metric: &Metric,
+        samples: Vec<OpenSetSample>,
+        prior_unknown: f64,
+    ) -> Result<Self, L::Error> {
+        let places = lib.places().len();
+        if places < 2 {
+            return Err(invalid("places", places, "telling an unknown place needs at least two").into());
+        }
+        let entries = lib.self_scores(metric)?.into_iter().map(|(id, p, s)| (id, (p, s))).collect();
+        let model = OpenSet::fit(&samples, prior_unknown)?;
+        Ok(Self { model, entries, places, metric: *metric, samples })
+    }
+
+    /// The library's recognizer: its stored calibration when that is current (same revision, format
+    /// and metric), else a calibration of up to `o.calibration_grids` stored grids fitted now
+    /// ([`Recognizer::calibration_samples`]; `progress` is told the grids registered so far).
+    pub fn for_library<L: Library>(
+        lib: &L,
+        cfg: &RecognizeConfig,
+        o: &OpenSetOptions,
+        progress: &dyn Fn(usize),
+    ) -> Result<(Self, FitNote), L::Error> {
+        let mut why = "the library keeps no calibration";
+        let mut stored = None;
+        if let Some(rev) = lib.revision()? {
+            why = "none stored";
+            if let Some((at, text)) = lib.stored_calibration(CALIBRATION_NAME)? {
+                match CalibrationRecord::from_json(&text)? {
+                    None => why = "the stored one is of another version",
+                    Some(_) if at != rev => why = "the library changed since it was stored",
+                    Some(c) if c.metric != metric_name(&cfg.metric) => {
+                        why = "the stored one is for another metric"
+                    }
+                    Some(c) => stored = Some(c),
+                }
+            }
+        }
+        let (samples, note) = match stored {
+            Some(c) => {
+                let note = FitNote { stored: true, grids: c.grids, why_fitted: None };
+                (c.samples, note)
+            }
+            None => {
+                let (samples, grids) = Self::calibration_samples(lib, cfg, o.calibration_grids, progress)?;
+                (samples, FitNote { stored: false, grids, why_fitted: Some(why) })
+            }
+        };
+        Ok((Self::new(lib, &cfg.metric, samples, o.unknown_prior)?, note))
+    }
+
+    /// Calibration samples: up to `limit` stored grids, spread over the places, each registered
+    /// against the whole library (a full search each); a grid whose place has another grid gives a
+    /// known sample (itself left out), every grid an unknown one (its place left out). Returns the
+    /// samples and the grids registered.
+    pub fn calibration_samples<L: Library>(
+        lib: &L,
+        cfg: &RecognizeConfig,
+        limit: usize,
+        progress: &dyn Fn(usize),
+    ) -> Result<(Vec<OpenSetSample>, usize), L::Error> {
+        let places = lib.places().len();
+        let ids = lib.ids();
+        let chosen = spread(&ids, places, limit);
+        let grids = lib.grids_of(&chosen)?;
+        let entries: HashMap<u64, (usize, f64)> =
+            lib.self_scores(&cfg.metric)?.into_iter().map(|(id, p, s)| (id, (p, s))).collect();
+        let mut count_by_place = vec![0usize; places];
+        for (_, p) in &ids {
+            if let Some(c) = count_by_place.get_mut(*p) {
+                *c += 1;
+            }
+        }
+        let mut samples = Vec::with_capacity(2 * grids.len());
+        let mut done = 0;
+        for chunk in grids.chunks(64) {
+            let queries: Vec<EvidenceGrid> = chunk.iter().map(|g| g.2.clone()).collect();
+            for ((id, place, g), r) in chunk.iter().zip(lib.recognize_all(&queries, cfg)?) {
+                let sq = self_score(g, &cfg.metric);
+                if count_by_place.get(*place).is_some_and(|&n| n > 1) {
+                    if let Some(e) = evidence(&entries, places, sq, &r, |j, _| j == *id) {
+                        samples.push(OpenSetSample { features: e.features(), unknown: false });
+                    }
+                }
+                if let Some(e) = evidence(&entries, places, sq, &r, |_, p| p == *place) {
+                    samples.push(OpenSetSample { features: e.features(), unknown: true });
+                }
+            }
+            done += chunk.len();
+            progress(done);
+        }
+        Ok((samples, grids.len()))
+    }
+
+    /// P(unknown) of a query recognised against the library (`r` from [`Library::recognize_all`]);
+    /// `None` when no match names a known entry.
+    pub fn p_unknown(&self, query: &EvidenceGrid, r: &Recognition) -> Option<f64> {
+        let sq = self_score(query, &self.metric);
+        evidence(&self.entries, self.places, sq, r, |_, _| false).map(|e| self.model.probability_unknown(&e))
+    }
+
+    /// The fitted model.
+    pub fn model(&self) -> &OpenSet {
+        &self.model
+    }
+
+    /// The samples it was fitted on.
+    pub fn samples(&self) -> &[OpenSetSample] {
+        &self.samples
+    }
+}
+
+/// A query's evidence from its registrations, skipping the entries `skip` says to.
+fn evidence(
+    entries: &HashMap<u64, (usize, f64)>,
+    places: usize,
+    query_self_score: f64,
+    r: &Recognition,
+    skip: impl Fn(u64, usize) -> bool,
+) -> Option<Evidence> {
+    let sims = r.matches.iter().filter_map(|(id, reg)| {
+        let &(place, ss) = entries.get(id)?;
+        (!skip(*id, place)).then(|| (place, similarity(reg.score, query_self_score, ss)))
+    });
+    Evidence::from_similarities(places, sims).map(|(_, e)| e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_takes_each_place_in_turn() {
+        let ids = [(0, 0), (1, 0), (2, 0), (3, 1), (4, 2), (5, 2)];
+        assert_eq!(spread(&ids, 3, 4), vec![0, 1, 3, 4]);
+        assert_eq!(spread(&ids, 3, 10), vec![0, 1, 2, 3, 4, 5]);
+        assert!(can_learn(&ids) && !can_learn(&[(0, 0), (1, 1)]) && !can_learn(&[(0, 0), (1, 0)]));
+    }
+
+    #[test]
+    fn a_record_reads_back_and_another_version_is_not_used() {
+        let s = vec![OpenSetSample { features: [0.25, 0.1, 0.3], unknown: true }];
+        let r = CalibrationRecord::new(&Metric::LPS, 7, s);
+        assert_eq!(CalibrationRecord::from_json(&r.to_json()).ok().flatten(), Some(r.clone()));
+        let newer = r.to_json().replace("\"version\":1", "\"version\":2");
+        assert_eq!(CalibrationRecord::from_json(&newer).ok().flatten(), None);
+        assert!(CalibrationRecord::from_json("{").is_err());
+    }
+}

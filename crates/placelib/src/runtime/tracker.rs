@@ -1,0 +1,163 @@
+//! [`RouteTracker`]: recognitions along a route, one at a time, filtered over the library's places
+//! (the calibrated HMM forward filter of [`crate::filter`], odometry-aided when the stored grids and
+//! the route carry poses), with forward-backward smoothing of the steps seen so far.
+
+use super::Library;
+use crate::filter::{
+    best_grids_per_place, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
+};
+use crate::library::{Recognition, RecognizeConfig};
+use sensorlog::{Pose2, Provenance, Vec2};
+use std::collections::HashMap;
+
+/// Most stored grids registered against the library to calibrate the filter (the first ones stored).
+pub const CALIBRATION_GRIDS: usize = 400;
+
+/// How a route is tracked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerConfig {
+    /// Probability of staying in a place between steps.
+    pub stay: f64,
+    /// Probability mass leaked to every place, for steps the doors do not explain.
+    pub leak: f64,
+    /// Use odometry when every stored grid has a pose (the route's poses come with each step).
+    pub odometry: bool,
+    /// Most stored grids the calibration registers ([`CALIBRATION_GRIDS`]).
+    pub calibration_grids: usize,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self { stay: 0.05, leak: 0.01, odometry: true, calibration_grids: CALIBRATION_GRIDS }
+    }
+}
+
+/// The pose a grid's frame has in its fixed frame, from its provenance (a log's `start_in_fixed`, else
+/// the simulated `start_in_world`).
+pub fn pose_of(p: &Provenance) -> Option<Pose2> {
+    p.start_in_fixed.or(p.start_in_world)
+}
+
+/// One step of a route as the tracker answers it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RouteStep {
+    /// The filtered posterior over the library's places.
+    pub filtered: Vec<f64>,
+    /// The calibrated likelihood of this step's recognition alone (sensing alone), normalised.
+    pub sensing: Vec<f64>,
+}
+
+/// The place filter of one route against one library.
+#[derive(Debug, Clone)]
+pub struct RouteTracker {
+    places: usize,
+    /// Entry id -> (place index, pose of its frame in the fixed frame).
+    entries: HashMap<u64, (usize, Option<Pose2>)>,
+    calibration: Calibration,
+    transitions: Transitions,
+    odometry: Option<OdometryModel>,
+    filter: PlaceFilter,
+    observations: Vec<Observation>,
+}
+
+impl RouteTracker {
+    /// A tracker for `lib` with these doors (pairs of place indices): the observation model is
+    /// calibrated on the first `tc.calibration_grids` stored grids, each registered against the others.
+    pub fn new<L: Library>(
+        lib: &L,
+        cfg: &RecognizeConfig,
+        doors: &[(usize, usize)],
+        tc: &TrackerConfig,
+    ) -> Result<Self, L::Error> {
+        let places = lib.places().len();
+        let entries: HashMap<u64, (usize, Option<Pose2>)> = lib
+            .ids()
+            .into_iter()
+            .zip(lib.provenances()?)
+            .map(|((id, place), (_, prov))| (id, (place, pose_of(&prov))))
+            .collect();
+        let first: Vec<u64> = lib.ids().into_iter().take(tc.calibration_grids).map(|e| e.0).collect();
+        let grids = lib.grids_of(&first)?;
+        let queries: Vec<evgrid::EvidenceGrid> = grids.iter().map(|g| g.2.clone()).collect();
+        let held: Vec<HeldOut> = lib
+            .recognize_all(&queries, cfg)?
+            .iter()
+            .zip(&grids)
+            .map(|(r, (id, place, _))| HeldOut {
+                truth: *place,
+                scores: best_per_place(places, &entries, r, Some(*id)),
+            })
+            .collect();
+        let calibration = Calibration::fit(places, &held)?;
+        let transitions = Transitions::new(places, doors, tc.stay, tc.leak)?;
+        let poses_known = entries.values().all(|e| e.1.is_some());
+        let odometry = (tc.odometry && poses_known).then(OdometryModel::default);
+        let filter = PlaceFilter::new(transitions.clone(), odometry);
+        Ok(Self { places, entries, calibration, transitions, odometry, filter, observations: Vec::new() })
+    }
+
+    /// The fitted observation model.
+    pub fn calibration(&self) -> &Calibration {
+        &self.calibration
+    }
+
+    /// Whether the filter uses odometry (asked for, and every stored grid has a pose).
+    pub fn uses_odometry(&self) -> bool {
+        self.odometry.is_some()
+    }
+
+    /// The next step: the query's full-search recognition and, with odometry, the query frame's pose in
+    /// the route's fixed frame (`None` drops odometry at this step).
+    pub fn step(&mut self, r: &Recognition, query_in_fixed: Option<Pose2>) -> RouteStep {
+        let scores = best_per_place(self.places, &self.entries, r, None);
+        let position_by_place = self.odometry.map(|_| {
+            let matched = r.matches.iter().map(|(id, reg)| {
+                let place = self.entries.get(id).map_or(usize::MAX, |e| e.0);
+                (place, reg.score, (*id, reg.offset_m))
+            });
+            best_grids_per_place(self.places, matched)
+                .into_iter()
+                .map(|grids| {
+                    grids
+                        .into_iter()
+                        .filter_map(|(id, offset_m)| {
+                            let pose = self.entries.get(&id)?.1?;
+                            let p = pose.transform_point(Vec2::new(offset_m[0], offset_m[1]));
+                            Some([p.x, p.y])
+                        })
+                        .collect()
+                })
+                .collect()
+        });
+        let odometry_m = self.odometry.and(query_in_fixed).map(|p| [p.x_m, p.y_m]);
+        let obs =
+            Observation { likelihood: self.calibration.likelihood(&scores), position_by_place, odometry_m };
+        let filtered = self.filter.update(&obs).to_vec();
+        let sensing = obs.likelihood.clone();
+        self.observations.push(obs);
+        RouteStep { filtered, sensing }
+    }
+
+    /// The forward-backward smoothed posterior of every step so far.
+    pub fn smoothed(&self) -> Vec<Vec<f64>> {
+        smooth(&self.transitions, self.odometry.as_ref(), &self.observations)
+    }
+}
+
+/// Each place's best score in a full search (−∞ for a place without a grid), leaving entry `skip` out.
+fn best_per_place(
+    places: usize,
+    entries: &HashMap<u64, (usize, Option<Pose2>)>,
+    r: &Recognition,
+    skip: Option<u64>,
+) -> Vec<f64> {
+    let mut best = vec![f64::NEG_INFINITY; places];
+    for (id, reg) in r.matches.iter().filter(|m| Some(m.0) != skip) {
+        if let Some(b) = entries.get(id).and_then(|e| best.get_mut(e.0)) {
+            if reg.score > *b {
+                *b = reg.score;
+            }
+        }
+    }
+    best
+}

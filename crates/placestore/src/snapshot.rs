@@ -1,0 +1,406 @@
+//! [`Snapshot`]: one read transaction over a library, the places and every grid's summary in memory,
+//! the grids read (CRC-checked) when a search visits them and decoded on the worker threads.
+
+use crate::{check_crc, grid_crc, Result, Store, StoreError, SHARED_SHAPE_CELLS, STREAM_BATCH};
+use evgrid::EvidenceGrid;
+use placelib::prune::{Candidate, Visit};
+use placelib::{
+    GridSummary, PlaceError, PreparedGrid, PrunedRecognition, Recognition, RecognizeConfig, Registration,
+};
+use rayon::prelude::*;
+use rusqlite::{params, OptionalExtension};
+use sensorlog::Provenance;
+
+/// Stored grids as read: `(id, grid bytes)`.
+type StoredBytes = Vec<(u64, Vec<u8>)>;
+/// Registrations of `(stored index in its batch, query index)` pairs.
+type PairResults = Vec<((usize, usize), placelib::Result<Registration>)>;
+
+/// A stored grid's bytes as a grid ready to register.
+fn decode(id: u64, bytes: &[u8]) -> Result<PreparedGrid> {
+    let g = evgrid::io::from_binary(bytes).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+    Ok(PreparedGrid::new(g))
+}
+
+/// A consistent view of a library for recognising one query or many: places and summaries in memory,
+/// grids read when visited. Ends its read transaction when dropped.
+#[derive(Debug)]
+pub struct Snapshot<'a> {
+    store: &'a Store,
+    places: Vec<String>,
+    /// `(id, place index, summary)` in storage order.
+    entries: Vec<(u64, usize, GridSummary)>,
+}
+
+impl Drop for Snapshot<'_> {
+    fn drop(&mut self) {
+        // Ending a read transaction cannot lose anything; a failure leaves it to the connection's close.
+        self.store.conn.execute_batch("ROLLBACK").ok();
+    }
+}
+
+impl<'a> Snapshot<'a> {
+    /// Begins the read transaction and reads the places and summaries.
+    pub(crate) fn take(store: &'a Store) -> Result<Self> {
+        Snapshot { store, places: Vec::new(), entries: Vec::new() }.fill()
+    }
+
+    fn fill(mut self) -> Result<Self> {
+        let conn = &self.store.conn;
+        let err = |e| self.store.err(e);
+        let mut st = conn.prepare("SELECT id, name FROM places ORDER BY id").map_err(err)?;
+        let places: Vec<(i64, String)> = st
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(err)?
+            .collect::<rusqlite::Result<_>>()
+            .map_err(err)?;
+        let index: std::collections::HashMap<i64, usize> =
+            places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
+        let mut st =
+            conn.prepare("SELECT id, place, summary, summary_crc FROM entries ORDER BY id").map_err(err)?;
+        let mut rows = st.query([]).map_err(err)?;
+        let mut entries = Vec::new();
+        while let Some(r) = rows.next().map_err(err)? {
+            let id = r.get::<_, i64>(0).map_err(err)? as u64;
+            let pid: i64 = r.get(1).map_err(err)?;
+            let place = *index
+                .get(&pid)
+                .ok_or_else(|| StoreError::Damaged { id, why: format!("names no place ({pid})") })?;
+            let blob = r
+                .get_ref(2)
+                .map_err(err)?
+                .as_blob()
+                .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+            check_crc(id, "summary", r.get(3).map_err(err)?, crc32fast::hash(blob))?;
+            let summary =
+                GridSummary::from_bytes(blob).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
+            entries.push((id, place, summary));
+        }
+        drop(rows);
+        drop(st);
+        self.places = places.into_iter().map(|(_, n)| n).collect();
+        self.entries = entries;
+        Ok(self)
+    }
+
+    /// Place names, in the order first stored.
+    pub fn places(&self) -> &[String] {
+        &self.places
+    }
+
+    /// Number of stored grids.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// The library's revision as of this snapshot, `"{grids}:{next_id}"`: every train (a new next id)
+    /// and every forget (fewer grids) changes it.
+    pub fn revision(&self) -> Result<String> {
+        Ok(format!("{}:{}", self.entries.len(), self.store.next_id()?))
+    }
+
+    /// Calibration `name` as stored: `(revision it was fitted at, value)`; `None` when there is none
+    /// (also for libraries written before calibrations were kept).
+    pub fn calibration(&self, name: &str) -> Result<Option<(String, String)>> {
+        let err = |e| self.store.err(e);
+        let exists: i64 = self
+            .store
+            .conn
+            .query_row(
+                "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'calibrations'",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(err)?;
+        if exists == 0 {
+            return Ok(None);
+        }
+        self.store
+            .conn
+            .query_row("SELECT revision, value FROM calibrations WHERE name = ?1", params![name], |r| {
+                Ok((r.get(0)?, r.get(1)?))
+            })
+            .optional()
+            .map_err(err)
+    }
+
+    /// Every stored grid's id, place index and self score under `metric` (the grid against itself at
+    /// zero shift, [`placelib::openset::self_score`]), in storage order. For the paper's LPS it comes
+    /// from the summaries in memory; for another metric the grids are read in batches.
+    pub fn self_scores(&self, metric: &placelib::Metric) -> Result<Vec<(u64, usize, f64)>> {
+        if *metric == placelib::Metric::LPS {
+            return Ok(self
+                .entries
+                .iter()
+                .map(|(id, p, s)| (*id, *p, s.lps_decisive_cells() as f64))
+                .collect());
+        }
+        let mut out = Vec::with_capacity(self.entries.len());
+        for batch in self.entries.chunks(STREAM_BATCH) {
+            let ids: Vec<u64> = batch.iter().map(|e| e.0).collect();
+            for ((id, bytes), e) in self.load(&ids)?.into_iter().zip(batch) {
+                let g = evgrid::io::from_binary(&bytes)
+                    .map_err(|x| StoreError::Damaged { id, why: x.to_string() })?;
+                out.push((id, e.1, placelib::openset::self_score(&g, metric)));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The stored grids `ids` (each with its place index), read, CRC-checked and decoded.
+    pub fn grids_of(&self, ids: &[u64]) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
+        let place: std::collections::HashMap<u64, usize> = self.entries.iter().map(|e| (e.0, e.1)).collect();
+        let mut out = Vec::with_capacity(ids.len());
+        for &id in ids {
+            let &p = place.get(&id).ok_or(PlaceError::UnknownEntry { id })?;
+            let (_, bytes) = self.load(&[id])?.remove(0);
+            let g = evgrid::io::from_binary(&bytes)
+                .map_err(|x| StoreError::Damaged { id, why: x.to_string() })?;
+            out.push((id, p, g));
+        }
+        Ok(out)
+    }
+
+    /// Every stored grid's id and place index, in storage order.
+    pub fn ids(&self) -> Vec<(u64, usize)> {
+        self.entries.iter().map(|e| (e.0, e.1)).collect()
+    }
+
+    /// Where a stored grid came from (as of this snapshot).
+    pub fn provenance(&self, id: u64) -> Result<Provenance> {
+        self.store.provenance(id)
+    }
+
+    /// Whether no grid is stored.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Reads stored grids' bytes and checks their CRCs (in the calling thread: the connection is
+    /// not shared); decoding is left to [`decode`], which can run on any thread.
+    fn load(&self, ids: &[u64]) -> Result<StoredBytes> {
+        let err = |e| self.store.err(e);
+        let mut st = self
+            .store
+            .conn
+            .prepare_cached("SELECT grid, provenance, grid_crc FROM entries WHERE id = ?1")
+            .map_err(err)?;
+        ids.iter()
+            .map(|&id| {
+                let (bytes, prov, crc): (Vec<u8>, String, i64) = st
+                    .query_row(params![id as i64], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+                    .map_err(err)?;
+                check_crc(id, "grid", crc, grid_crc(&bytes, &prov))?;
+                Ok((id, bytes))
+            })
+            .collect()
+    }
+
+    fn check_cell_size(&self, query: &EvidenceGrid) -> Result<()> {
+        if let Some(cs) = self.store.cell_size_m()? {
+            if (cs - query.cell_size_m()).abs() > 1e-9 * cs {
+                return Err(
+                    PlaceError::CellSizeMismatch { query_m: query.cell_size_m(), stored_m: cs }.into()
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Best-match recognition that loads and registers only the grids that can still be among the best
+    /// `top` places: exactly the full search's place, grid, registration and first `top` places
+    /// ([`placelib::prune`]).
+    pub fn recognize_pruned(
+        &self,
+        query: &EvidenceGrid,
+        cfg: &RecognizeConfig,
+        top: usize,
+    ) -> Result<PrunedRecognition> {
+        self.check_cell_size(query)?;
+        let candidates: Vec<Candidate<'_>> = self
+            .entries
+            .iter()
+            .map(|(id, place, summary)| Candidate { id: *id, place: *place, summary })
+            .collect();
+        let mut failure: Option<StoreError> = None;
+        let mut load = |ix: &[usize]| -> placelib::Result<Vec<Visit<'static>>> {
+            let ids: Vec<u64> = ix.iter().map(|&i| self.entries[i].0).collect();
+            match self.load(&ids) {
+                Ok(v) => Ok(v
+                    .into_iter()
+                    .map(|(id, bytes)| {
+                        Visit::Decode(Box::new(move || {
+                            decode(id, &bytes).map_err(|e| PlaceError::Malformed(e.to_string()))
+                        }))
+                    })
+                    .collect()),
+                Err(e) => {
+                    let msg = e.to_string();
+                    failure = Some(e);
+                    Err(PlaceError::Malformed(msg))
+                }
+            }
+        };
+        let r = placelib::recognize_pruned(query, &self.places, &candidates, &mut load, cfg, top);
+        match (r, failure) {
+            (_, Some(e)) => Err(e),
+            (r, None) => Ok(r?),
+        }
+    }
+
+    /// The full search for many queries at once: every stored grid is read, decoded and transformed
+    /// once for all of them (in batches, so memory stays that of one batch and the queries), and each
+    /// query gets exactly what [`Snapshot::recognize`] gives it. A query's own failure (another cell size,
+    /// a pair too different in shape) is its result; a failure to read the library fails the call.
+    pub fn recognize_many(
+        &self,
+        queries: &[EvidenceGrid],
+        cfg: &RecognizeConfig,
+    ) -> Result<Vec<Result<Recognition>>> {
+        cfg.metric.validate()?;
+        if self.entries.is_empty() {
+            return Err(PlaceError::EmptyLibrary.into());
+        }
+        let mut failed: Vec<Option<StoreError>> =
+            queries.iter().map(|q| self.check_cell_size(q).err()).collect();
+        let prepared: Vec<placelib::Query> =
+            queries.iter().map(|q| placelib::Query::new(q.clone())).collect();
+        // One FFT shape for every pair (when it stays small), so each grid is transformed once.
+        let (mut rows, mut cols) = (0, 0);
+        for (r, c) in
+            self.entries.iter().map(|e| e.2.size()).chain(queries.iter().map(|q| (q.rows(), q.cols())))
+        {
+            rows = rows.max(r);
+            cols = cols.max(c);
+        }
+        // (One query transforms each stored grid once anyway: its pairs' own, smaller shapes are cheaper.)
+        let shape = (queries.len() > 1)
+            .then(|| placelib::register::shared_shape(rows, cols, SHARED_SHAPE_CELLS))
+            .flatten();
+        let nq = queries.len();
+        let mut regs: Vec<Vec<Registration>> = vec![Vec::with_capacity(self.entries.len()); nq];
+        let chunks: Vec<Vec<u64>> =
+            self.entries.chunks(STREAM_BATCH).map(|c| c.iter().map(|e| e.0).collect()).collect();
+        // The connection reads in this thread while the workers register the chunk read before.
+        let mut next = Some(self.load(&chunks[0])?);
+        for k in 0..chunks.len() {
+            let bytes = next.take().unwrap_or_default();
+            let live: Vec<usize> = (0..nq).filter(|&q| failed[q].is_none()).collect();
+            let mut out: Result<PairResults> = Ok(Vec::new());
+            let mut read: Option<Result<StoredBytes>> = None;
+            rayon::in_place_scope(|scope| {
+                scope.spawn(|_| {
+                    out = (|| {
+                        let grids: Vec<Result<PreparedGrid>> =
+                            bytes.par_iter().map(|(id, b)| decode(*id, b)).collect();
+                        let grids = grids.into_iter().collect::<Result<Vec<_>>>()?;
+                        let pairs: Vec<(usize, usize)> =
+                            (0..grids.len()).flat_map(|s| live.iter().map(move |&q| (s, q))).collect();
+                        let one = |&(s, q): &(usize, usize)| {
+                            let r = placelib::register::register_pair_shaped(
+                                &prepared[q],
+                                &grids[s],
+                                &cfg.metric,
+                                cfg.engine,
+                                &cfg.search,
+                                shape,
+                            );
+                            ((s, q), r)
+                        };
+                        Ok(if cfg.parallel {
+                            pairs.par_iter().map(one).collect()
+                        } else {
+                            pairs.iter().map(one).collect()
+                        })
+                    })();
+                });
+                if k + 1 < chunks.len() {
+                    read = Some(self.load(&chunks[k + 1]));
+                }
+            });
+            if let Some(r) = read {
+                next = Some(r?);
+            }
+            for ((_, q), r) in out? {
+                match r {
+                    Ok(r) if failed[q].is_none() => regs[q].push(r),
+                    Ok(_) => {}
+                    Err(e) => {
+                        if failed[q].is_none() {
+                            failed[q] = Some(e.into());
+                        }
+                    }
+                }
+            }
+        }
+        let stored: Vec<(u64, usize)> = self.entries.iter().map(|e| (e.0, e.1)).collect();
+        Ok(regs
+            .into_iter()
+            .zip(failed)
+            .map(|(r, f)| match f {
+                Some(e) => Err(e),
+                None => Ok(placelib::decide(&self.places, &stored, r, cfg.rule)?),
+            })
+            .collect())
+    }
+
+    /// The first `limit` stored grids in storage order, each with its id and place index, read,
+    /// CRC-checked and decoded (for leave-one-out work inside the library, such as calibrating a
+    /// filter; memory is that of the grids asked for).
+    pub fn grids(&self, limit: usize) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
+        let ids: Vec<u64> = self.entries.iter().take(limit).map(|e| e.0).collect();
+        let bytes = self.load(&ids)?;
+        bytes
+            .iter()
+            .zip(&self.entries)
+            .map(|((id, b), e)| {
+                let g = evgrid::io::from_binary(b)
+                    .map_err(|x| StoreError::Damaged { id: *id, why: x.to_string() })?;
+                Ok((*id, e.1, g))
+            })
+            .collect()
+    }
+
+    /// The full search, with the rule's probabilities: every stored grid is loaded and registered, in
+    /// batches, so memory stays that of one batch ([`Snapshot::recognize_many`] of one query).
+    pub fn recognize(&self, query: &EvidenceGrid, cfg: &RecognizeConfig) -> Result<Recognition> {
+        let mut all = self.recognize_many(std::slice::from_ref(query), cfg)?;
+        all.pop().unwrap_or(Err(PlaceError::EmptyLibrary.into()))
+    }
+}
+
+impl placelib::runtime::Library for Snapshot<'_> {
+    type Error = StoreError;
+
+    fn places(&self) -> &[String] {
+        Snapshot::places(self)
+    }
+
+    fn ids(&self) -> Vec<(u64, usize)> {
+        Snapshot::ids(self)
+    }
+
+    fn self_scores(&self, metric: &placelib::Metric) -> Result<Vec<(u64, usize, f64)>> {
+        Snapshot::self_scores(self, metric)
+    }
+
+    fn grids_of(&self, ids: &[u64]) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
+        Snapshot::grids_of(self, ids)
+    }
+
+    fn provenances(&self) -> Result<Vec<(u64, Provenance)>> {
+        self.entries.iter().map(|e| Ok((e.0, self.provenance(e.0)?))).collect()
+    }
+
+    fn recognize_all(&self, queries: &[EvidenceGrid], cfg: &RecognizeConfig) -> Result<Vec<Recognition>> {
+        self.recognize_many(queries, cfg)?.into_iter().collect()
+    }
+
+    fn revision(&self) -> Result<Option<String>> {
+        Snapshot::revision(self).map(Some)
+    }
+
+    fn stored_calibration(&self, name: &str) -> Result<Option<(String, String)>> {
+        self.calibration(name)
+    }
+}

@@ -1,0 +1,464 @@
+//! End-to-end runs of the binary on temporary folders: libraries (train, recognize, inspect, forget,
+//! calibrate, discover, tours), damaged and concurrent.
+
+use crate::common::*;
+use std::path::Path;
+use std::process::Output;
+
+/// Open-set answers, the stored calibration and its revision, and discovery, end to end.
+#[test]
+fn unknown_places_calibration_and_discovery() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "4");
+    let other = dir.path().join("four");
+    ok(&["simulate", "--world", "four-rooms", "--cases", "1", "--out", &other.to_string_lossy()]);
+    let lib = dir.path().join("office.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = |p: &str, c: usize| sim.join(format!("{p}-{c:03}.grid.json")).to_string_lossy().into_owned();
+    for p in ["a", "b", "c", "d", "e", "f"] {
+        ok(&["train", "--library", &lib_s, "--place", p, &g(p, 0), &g(p, 1), &g(p, 2)]);
+    }
+    let recognize = |grid: &str, extra: &[&str]| -> (serde_json::Value, String) {
+        let mut args = vec!["recognize", "--library", &lib_s, "--json", grid];
+        args.extend_from_slice(extra);
+        let o = ok(&args);
+        (json(&o.stdout), stderr(&o))
+    };
+    // A stored grid is known for certain; a grid of another building is not.
+    let (known, note) = recognize(&g("c", 1), &[]);
+    assert!(note.contains("fitted now on 18 stored grids (none stored"), "{note}");
+    let p = known["p_unknown"].as_f64().unwrap_or(1.0);
+    assert!(p < 0.05, "a stored grid: P(unknown) {p}");
+    assert_eq!((known["answer"].as_str(), known["unknown"].as_bool()), (Some("c"), Some(false)));
+    let foreign = other.join("A-000.grid.json").to_string_lossy().into_owned();
+    let (new, _) = recognize(&foreign, &[]);
+    let p = new["p_unknown"].as_f64().unwrap_or(0.0);
+    assert!(p > 0.5, "another building's grid: P(unknown) {p}");
+    assert_eq!(new["answer"], "unknown");
+    assert!(new["place"].is_string(), "the best stored candidate is still named");
+    let text = String::from_utf8(ok(&["recognize", "--library", &lib_s, &foreign]).stdout)
+        .unwrap_or_else(|e| panic!("recognize printed non-UTF-8: {e}"));
+    assert!(text.starts_with("unknown place  (P(unknown) = "), "{text}");
+    // Off: today's answer, no P(unknown).
+    let (off, _) = recognize(&foreign, &["--unknown", "off"]);
+    assert!(off.get("p_unknown").is_none() && off.get("answer").is_none(), "{off}");
+    assert_eq!(off["place"], new["place"]);
+    // Stored, used while the library is unchanged, stale after a train.
+    let o = ok(&["calibrate", &lib_s]);
+    assert!(stderr(&o).contains("open-set calibration of 18 stored grids"), "{}", stderr(&o));
+    let (again, note) = recognize(&foreign, &[]);
+    assert!(!note.contains("fitted now"), "{note}");
+    assert_eq!(again["p_unknown"], new["p_unknown"], "the stored calibration is the one fitted now");
+    ok(&["train", "--library", &lib_s, "--place", "a", &g("a", 3)]);
+    let (_, note) = recognize(&foreign, &[]);
+    assert!(note.contains("the library changed since it was stored"), "{note}");
+    // Discovery on a tour of the office's last cases, with the library as calibration.
+    let tour: Vec<String> =
+        ["a", "b", "c", "b", "a", "c"].iter().zip([3, 3, 3, 2, 2, 2]).map(|(p, c)| g(p, c)).collect();
+    let found = dir.path().join("found.placedb");
+    let mut args = vec!["discover", "--calibration", &lib_s, "--out"];
+    let found_s = found.to_string_lossy().into_owned();
+    args.push(&found_s);
+    args.push("--json");
+    args.push("--tour");
+    args.extend(tour.iter().map(String::as_str));
+    let o = ok(&args);
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect();
+    assert_eq!(lines.len(), 7, "one line a grid and a summary");
+    assert_eq!(lines[0]["place"], "place-001");
+    assert_eq!(lines[0]["first_grid_of_place"], true);
+    let places = lines[6]["places"].as_u64().unwrap_or(0);
+    assert!((1..=6).contains(&places));
+    let inspect = json(&ok(&["inspect", &found_s, "--json"]).stdout);
+    assert_eq!(inspect["grids"], 6);
+    assert_eq!(inspect["places"].as_array().map(Vec::len), Some(places as usize));
+    // Bad tours: one grid, none, an existing output, two cell sizes.
+    let out2 = dir.path().join("again.placedb").to_string_lossy().into_owned();
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &out2, "--tour", &tour[0]],
+        &["one grid", "at least two"],
+    );
+    let empty = dir.path().join("empty.txt");
+    write(&empty, "# nothing\n");
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &out2, "--queries", &empty.to_string_lossy()],
+        &["no grids"],
+    );
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &found_s, "--tour", &tour[0], &tour[1]],
+        &["already exists"],
+    );
+    let (grid, prov) = grid_file(Path::new(&tour[1]));
+    let geometry = evgrid::GridGeometry { cell_size_m: 0.2, ..*grid.geometry() };
+    let coarse = evgrid::EvidenceGrid::from_log_odds(geometry, grid.log_odds_cells().to_vec())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let coarse_path = dir.path().join("coarse.grid.json");
+    write(&coarse_path, evgrid::io::to_json(&coarse, &prov));
+    fails(
+        &[
+            "discover",
+            "--calibration",
+            &lib_s,
+            "--out",
+            &out2,
+            "--tour",
+            &tour[0],
+            &coarse_path.to_string_lossy(),
+        ],
+        &["coarse.grid.json", "cells of 0.2 m", "one cell size"],
+    );
+    assert!(!Path::new(&out2).exists(), "a refused tour writes no library");
+}
+
+#[test]
+fn train_recognize_match_inspect_forget() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "3");
+    let lib = dir.path().join("office.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    for p in ["a", "b", "c", "d", "e", "f"] {
+        let g0 = sim.join(format!("{p}-000.grid.json"));
+        let g1 = sim.join(format!("{p}-001.grid.json"));
+        ok(&["train", "--library", &lib_s, "--place", p, &g0.to_string_lossy(), &g1.to_string_lossy()]);
+    }
+    let o = ok(&["inspect", &lib_s, "--json"]);
+    let v = json(&o.stdout);
+    assert_eq!(v["grids"], 12);
+    assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
+    // A query that is in no library: a stored grid of (d) cut down (rows 9.., columns 5..) in the same
+    // frame, so it must register at shift (5, 9) with its origin where the stored one's is.
+    let own = sim.join("d-001.grid.json");
+    let (stored, provenance) = grid_file(&own);
+    let (r0, c0) = (9usize, 5usize);
+    let (rows, cols) = (stored.rows() - r0 - 4, stored.cols() - c0 - 3);
+    let cells: Vec<f32> = (r0..r0 + rows)
+        .flat_map(|r| stored.log_odds_cells()[r * stored.cols() + c0..r * stored.cols() + c0 + cols].to_vec())
+        .collect();
+    let g = stored.geometry();
+    let origin_m = [g.origin_m[0] + c0 as f64 * g.cell_size_m, g.origin_m[1] + r0 as f64 * g.cell_size_m];
+    let geometry = evgrid::GridGeometry { rows, cols, cell_size_m: g.cell_size_m, origin_m };
+    let cut = evgrid::EvidenceGrid::from_log_odds(geometry, cells).unwrap_or_else(|e| panic!("{e}"));
+    let query = dir.path().join("d-cut.grid.json");
+    write(&query, evgrid::io::to_json(&cut, &provenance));
+    let query_s = query.to_string_lossy().into_owned();
+    for extra in [&[][..], &["--metric", "mb"][..], &["--rule", "averaging"][..]] {
+        let mut args = vec!["recognize", "--library", &lib_s, "--json", "--top", "6", &query_s];
+        args.extend_from_slice(extra);
+        let r = json(&ok(&args).stdout);
+        assert_eq!(r["registered"], 12, "{extra:?}: the full search registers every grid");
+        // Best match without probabilities prunes: the same answer and ranking, no probabilities.
+        if !extra.contains(&"averaging") {
+            let mut pruned_args = args.clone();
+            pruned_args.push("--prune");
+            let p = json(&ok(&pruned_args).stdout);
+            for k in ["place", "entry", "score", "dx", "dy", "overlap", "position_m"] {
+                assert_eq!(p[k], r[k], "{extra:?} {k}: pruned {p}, full {r}");
+            }
+            let scores = |v: &serde_json::Value| -> Vec<(String, String)> {
+                v["ranked"].as_array().map_or(vec![], |a| {
+                    a.iter().map(|x| (x["place"].to_string(), x["best_score"].to_string())).collect()
+                })
+            };
+            assert_eq!(scores(&p), scores(&r), "{extra:?}");
+            assert!(
+                p.get("probability").is_none() && p["registered"].as_u64().is_some_and(|n| n <= 12),
+                "{p}"
+            );
+        }
+        assert_eq!(r["place"], "d", "{extra:?}: {r}");
+        assert_eq!((r["dx"].as_i64(), r["dy"].as_i64()), (Some(c0 as i64), Some(r0 as i64)), "{extra:?}");
+        assert!(r["position_error_m"].as_f64().is_some_and(|e| e < 1e-9), "{r}");
+        let ranked = r["ranked"].as_array().unwrap_or_else(|| panic!("no ranked list: {r}"));
+        assert_eq!(ranked.len(), 6, "every place ranked");
+        let probs: Vec<f64> = ranked.iter().filter_map(|p| p["probability"].as_f64()).collect();
+        assert!((probs.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{probs:?}");
+        assert!(probs.windows(2).all(|w| w[0] >= w[1]), "most probable first: {probs:?}");
+        assert_eq!(r["probability"].as_f64(), probs.first().copied());
+    }
+    // Several queries at once, named and listed (a file, standard input): one JSON line each, in order.
+    let other_query = sim.join("e-002.grid.json").to_string_lossy().into_owned();
+    let lines = |o: &Output| -> Vec<serde_json::Value> {
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect()
+    };
+    let both = lines(&ok(&["recognize", "--library", &lib_s, "--json", &query_s, &other_query]));
+    assert_eq!(both.len(), 2);
+    assert_eq!((both[0]["grid"].as_str(), both[0]["place"].as_str()), (Some(query_s.as_str()), Some("d")));
+    assert_eq!(both[1]["grid"].as_str(), Some(other_query.as_str()));
+    let list = dir.path().join("queries.txt");
+    write(&list, format!("# two grids\n{query_s}\n\n{other_query}\n"));
+    let listed =
+        lines(&ok(&["recognize", "--library", &lib_s, "--json", "--queries", &list.to_string_lossy()]));
+    assert_eq!(listed, both);
+    let mut child = bin()
+        .args(["recognize", "--library", &lib_s, "--json", &query_s, "--queries", "-"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    use std::io::Write as _;
+    if let Some(mut stdin) = child.stdin.take() {
+        writeln!(stdin, "{other_query}").unwrap_or_else(|e| panic!("{e}"));
+    }
+    let piped = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(lines(&piped), both);
+    fails(&["recognize", "--library", &lib_s, &query_s, "nowhere.grid.json"], &["nowhere.grid.json"]);
+    // match: JSON with DESIGN's convention.
+    let m = json(&ok(&["match", &query_s, &own.to_string_lossy(), "--json"]).stdout);
+    assert_eq!((m["dx"].as_i64(), m["dy"].as_i64()), (Some(c0 as i64), Some(r0 as i64)));
+    let offset: Vec<f64> = m["offset_m"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no offset_m: {m}"))
+        .iter()
+        .filter_map(|v| v.as_f64())
+        .collect();
+    assert!(offset.len() == 2 && offset.iter().all(|v| v.abs() < 1e-9), "{m}");
+    assert!(m["score"].as_f64().is_some_and(|s| s > 100.0) && m["overlap"].as_u64().is_some());
+    // naive and fast agree through the CLI too (with a window, to keep the naive quick).
+    let other = sim.join("e-002.grid.json");
+    let f = ok(&["match", &other.to_string_lossy(), &own.to_string_lossy(), "--json", "--window", "6"]);
+    let n = ok(&[
+        "match",
+        &other.to_string_lossy(),
+        &own.to_string_lossy(),
+        "--json",
+        "--window",
+        "6",
+        "--engine",
+        "naive",
+    ]);
+    assert_eq!(f.stdout, n.stdout);
+    // forget
+    ok(&["forget", "--library", &lib_s, "--place", "f"]);
+    let v = json(&ok(&["inspect", &lib_s, "--json"]).stdout);
+    assert_eq!(v["grids"], 10);
+    fails(&["forget", "--library", &lib_s, "--place", "nowhere"], &["no place \"nowhere\""]);
+    fails(&["inspect", &lib_s, "--place", "nowhere"], &["no place \"nowhere\""]);
+    fails(&["forget", "--library", &lib_s, "--entry", "999"], &["no entry 999"]);
+}
+
+#[test]
+fn bad_libraries_fail_cleanly_and_stay_unchanged() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "1");
+    let lib = dir.path().join("l.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &g]);
+    let good = read(&lib);
+    // A grid with another cell size: both sizes named, library unchanged.
+    let coarse = dir.path().join("coarse.grid.json");
+    ok(&[
+        "grid",
+        &sim.join("b-000.mcap").to_string_lossy(),
+        "--cell-size",
+        "0.2",
+        "--out",
+        &coarse.to_string_lossy(),
+    ]);
+    fails(&["train", "--library", &lib_s, "--place", "b", &coarse.to_string_lossy()], &["0.2", "0.1"]);
+    fails(&["recognize", "--library", &lib_s, &coarse.to_string_lossy()], &["0.2", "0.1"]);
+    assert_eq!(read(&lib), good, "library changed");
+    fails(&["train", "--library", &lib_s, "--place", "", &g], &["place name"]);
+    // Version-1 files (written by placelib as before the database): corrupt, truncated, future and
+    // foreign ones are refused; a good one is read by recognize and inspect, and writers point to
+    // `library import`.
+    let (grid, _) = grid_file(Path::new(&g));
+    let mut v1 = placelib::PlaceLibrary::new();
+    v1.insert("a", grid, sensorlog::Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    let v1_bytes = v1.to_bytes();
+    let mut flipped = v1_bytes.clone();
+    flipped[v1_bytes.len() / 2] ^= 0x20;
+    let mut future = v1_bytes.clone();
+    future[8] = 9;
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("flip.placelib", flipped, "checksum"),
+        ("cut.placelib", v1_bytes[..v1_bytes.len() - 10].to_vec(), "checksum"),
+        ("tiny.placelib", v1_bytes[..12].to_vec(), "too short"),
+        ("future.placelib", future, "version 9"),
+    ];
+    for (name, bytes, word) in &cases {
+        let p = dir.path().join(name);
+        write(&p, bytes);
+        let ps = p.to_string_lossy().into_owned();
+        fails(&["inspect", &ps], &[name, word]);
+        fails(&["recognize", "--library", &ps, &g], &[name, word]);
+        fails(&["train", "--library", &ps, "--place", "x", &g], &[name, "library import"]);
+        assert_eq!(&read(&p), bytes, "{name} changed");
+    }
+    let old = dir.path().join("old.placelib");
+    write(&old, &v1_bytes);
+    let old_s = old.to_string_lossy().into_owned();
+    assert_eq!(json(&ok(&["inspect", &old_s, "--json"]).stdout)["format"], "version-1 file");
+    assert_eq!(json(&ok(&["recognize", "--library", &old_s, "--json", &g]).stdout)["place"], "a");
+    fails(&["forget", "--library", &old_s, "--place", "a"], &["old.placelib", "library import"]);
+    // Imported: the same answer from the database, the old file untouched; an existing target refused.
+    let new = dir.path().join("new.placedb");
+    let new_s = new.to_string_lossy().into_owned();
+    ok(&["library", "import", &old_s, &new_s]);
+    assert_eq!(read(&old), v1_bytes);
+    assert_eq!(
+        json(&ok(&["recognize", "--library", &new_s, "--json", &g]).stdout),
+        json(&ok(&["recognize", "--library", &old_s, "--json", &g]).stdout)
+    );
+    fails(&["library", "import", &old_s, &new_s], &["new.placedb", "path exists"]);
+    fails(
+        &["library", "import", &lib_s, &dir.path().join("x.placedb").to_string_lossy()],
+        &["not a version-1"],
+    );
+    // Files that are not our databases: a grid, text, another program's SQLite database, a newer
+    // schema; none is changed.
+    let foreign = dir.path().join("foreign.db");
+    let c = rusqlite::Connection::open(&foreign).unwrap_or_else(|e| panic!("{e}"));
+    c.execute_batch("CREATE TABLE notes (t TEXT); INSERT INTO notes VALUES ('mine');")
+        .unwrap_or_else(|e| panic!("{e}"));
+    drop(c);
+    let newer = dir.path().join("newer.placedb");
+    write(&newer, &good);
+    let c = rusqlite::Connection::open(&newer).unwrap_or_else(|e| panic!("{e}"));
+    c.pragma_update(None, "user_version", 3).unwrap_or_else(|e| panic!("{e}"));
+    drop(c);
+    let others: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("grid.placedb", read(Path::new(&g)), "not an SQLite database"),
+        (
+            "text.placedb",
+            b"just some text, long enough to look like a file header of something".repeat(20),
+            "not an SQLite database",
+        ),
+        ("foreign.db", read(&foreign), "another application"),
+        ("newer.placedb", read(&newer), "schema version 3 is newer"),
+    ];
+    for (name, bytes, word) in &others {
+        let p = dir.path().join(name);
+        write(&p, bytes);
+        let ps = p.to_string_lossy().into_owned();
+        fails(&["inspect", &ps], &[name, word]);
+        fails(&["recognize", "--library", &ps, &g], &[name, word]);
+        fails(&["train", "--library", &ps, "--place", "x", &g], &[name, word]);
+        fails(&["forget", "--library", &ps, "--place", "x"], &[name, word]);
+        assert_eq!(&read(&p), bytes, "{name} changed");
+    }
+    // An empty library.
+    ok(&["forget", "--library", &lib_s, "--place", "a"]);
+    fails(&["recognize", "--library", &lib_s, &g], &["library is empty"]);
+    fails(
+        &["recognize", "--library", &dir.path().join("none.placedb").to_string_lossy(), &g],
+        &["none.placedb", "No such file"],
+    );
+}
+
+#[cfg(feature = "fault-injection")]
+#[test]
+fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "1");
+    let lib = dir.path().join("l.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
+    let grids = |lib: &str| json(&ok(&["inspect", lib, "--json"]).stdout)["grids"].as_u64();
+    // (crash point, grids after the crash): the process aborts with its transaction open, or just
+    // after it committed.
+    for (point, want) in [("before-commit", 1), ("after-commit", 2)] {
+        let o = bin()
+            .env("PLACELEARN_FAULT", point)
+            .args([
+                "train",
+                "--library",
+                &lib_s,
+                "--place",
+                "b",
+                &sim.join("b-000.grid.json").to_string_lossy(),
+            ])
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(!o.status.success(), "{point}: the fault hook should have killed the writer");
+        assert_eq!(grids(&lib_s), Some(want), "{point}");
+        // The next writer succeeds.
+        ok(&["train", "--library", &lib_s, "--place", "c", &sim.join("c-000.grid.json").to_string_lossy()]);
+        assert_eq!(grids(&lib_s), Some(want + 1), "{point}");
+        ok(&["forget", "--library", &lib_s, "--place", "c"]);
+        if want == 2 {
+            ok(&["forget", "--library", &lib_s, "--place", "b"]);
+        }
+    }
+}
+
+#[cfg(not(feature = "fault-injection"))]
+#[test]
+#[ignore = "needs the crash points: cargo test --workspace --all-features (the README's test command)"]
+fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {}
+
+#[test]
+fn concurrent_trains_lose_no_grid() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "2");
+    // 20 writers at once into a library that does not exist yet (so they also race to create it),
+    // and readers beside them.
+    let lib = dir.path().join("l.placedb");
+    let places = ["a", "b", "c", "d", "e", "f"];
+    let children: Vec<_> = (0..20)
+        .map(|i| {
+            let p = places[i % 6];
+            bin()
+                .args(["train", "--library", &lib.to_string_lossy(), "--place", p])
+                .arg(sim.join(format!("{p}-000.grid.json")))
+                .arg(sim.join(format!("{p}-001.grid.json")))
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    for _ in 0..5 {
+        // A reader sees some whole number of trains (or no library yet), never half of one.
+        let o = bin()
+            .args(["inspect", &lib.to_string_lossy(), "--json"])
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        if o.status.success() {
+            let n = json(&o.stdout)["grids"].as_u64().unwrap_or(1);
+            assert_eq!(n % 2, 0, "a reader saw {n} grids");
+        }
+    }
+    for c in children {
+        let o = c.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let v = json(&ok(&["inspect", &lib.to_string_lossy(), "--json"]).stdout);
+    assert_eq!(v["grids"], 40, "{v}");
+    assert_eq!(v["places"].as_array().map(Vec::len), Some(6));
+    let ids: std::collections::BTreeSet<u64> = v["entries"]
+        .as_array()
+        .map_or(Default::default(), |a| a.iter().filter_map(|e| e["id"].as_u64()).collect());
+    assert_eq!(ids, (0..40).collect(), "ids are unique and dense");
+}
+
+#[test]
+fn a_tour_is_filtered_with_the_doors_of_its_world() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let grids = office_grids(dir.path(), "4");
+    let lib = dir.path().join("lib.db");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = |p: &str, k: usize| grids.join(format!("{p}-{k:03}.grid.json")).to_string_lossy().into_owned();
+    for p in ["a", "b", "c", "d", "e", "f"] {
+        let stored: Vec<String> = (0..3).map(|k| g(p, k)).collect();
+        let mut args = vec!["train", "--library", &lib_s, "--place", p];
+        args.extend(stored.iter().map(String::as_str));
+        ok(&args);
+    }
+    let route: Vec<String> = ["a", "e", "b", "e", "c"].iter().map(|p| g(p, 3)).collect();
+    let mut args = vec!["recognize", "--library", &lib_s, "--tour", "--doors-from", "office", "--json"];
+    args.extend(route.iter().map(String::as_str));
+    let o = ok(&args);
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect();
+    assert_eq!(lines.len(), 5);
+    for (t, l) in lines.iter().enumerate() {
+        assert_eq!(l["step"], t + 1);
+        assert_eq!(l["odometry"], true, "simulated grids carry their poses");
+        let p = l["probability"].as_f64().unwrap_or(-1.0);
+        assert!((0.0..=1.0).contains(&p), "{l}");
+    }
+    let right =
+        lines.iter().zip(["a", "e", "b", "e", "c"]).filter(|(l, p)| l["smoothed"]["place"] == *p).count();
+    assert!(right >= 3, "smoothed labels {lines:?}");
+}
