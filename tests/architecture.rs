@@ -28,12 +28,11 @@ const LAYERS: &[(&str, &[&str])] = &[
 /// External crates only the binary may use: argument parsing, application errors, progress, charts.
 const BINARY_ONLY: &[&str] = &["clap", "anyhow", "indicatif", "plotters"];
 
-/// The environment variables library crates read, each with its one home.
+/// The environment variables library crates read, each with its one home (limits are a `ReadLimits`
+/// value the binary maps the environment onto).
 const LIBRARY_ENV: &[(&str, &str)] = &[
     // The crash points of the tests, compiled only with the `fault-injection` feature.
     ("crates/placestore/src/lib.rs", "PLACELEARN_FAULT"),
-    ("crates/sensorlog/src/input.rs", "PLACELEARN_MAX_INPUT_MB"),
-    ("crates/sensorlog/src/map_server.rs", "PLACELEARN_MAX_PIXELS"),
 ];
 
 fn root() -> PathBuf {

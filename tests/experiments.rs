@@ -169,8 +169,23 @@ fn building_experiment_runs_end_to_end_on_a_generated_and_a_shared_plan() {
         assert_eq!(methods, Some(7), "{}", r["tours"]);
         for m in r["tours"]["methods"].as_array().into_iter().flatten() {
             assert_eq!(m["per_step"].as_array().map(Vec::len), Some(5));
-            let ece = m["ece"].as_f64().unwrap_or(-1.0);
-            assert!((0.0..=1.0).contains(&ece), "{m}");
+            // The stated ECE is the one of its own reliability bins: sum over bins of count / n times
+            // |accuracy - confidence|, and the bins hold every step of every tour.
+            let ece = m["ece"].as_f64().unwrap_or(f64::NAN);
+            let bins = m["reliability"].as_array().cloned().unwrap_or_default();
+            let count = |b: &serde_json::Value| b["count"].as_f64().unwrap_or(0.0);
+            let n: f64 = bins.iter().map(count).sum();
+            assert_eq!(n, 20.0 * 5.0, "20 tours of 5 steps: {m}");
+            let by_hand: f64 = bins
+                .iter()
+                .filter(|b| count(b) > 0.0)
+                .map(|b| {
+                    let gap = b["accuracy"].as_f64().unwrap_or(f64::NAN)
+                        - b["confidence"].as_f64().unwrap_or(f64::NAN);
+                    count(b) / n * gap.abs()
+                })
+                .sum();
+            assert!((ece - by_hand).abs() < 1e-9, "ECE {ece} against {by_hand} from the bins: {m}");
         }
         let top1 = r["loo_top1"].as_f64().unwrap_or(-1.0);
         assert!(top1 > 1.0 / places as f64, "leave-one-out top-1 {top1} is no better than chance");

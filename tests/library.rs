@@ -455,8 +455,11 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
     for (t, l) in lines.iter().enumerate() {
         assert_eq!(l["step"], t + 1);
         assert_eq!(l["odometry"], true, "simulated grids carry their poses");
-        let p = l["probability"].as_f64().unwrap_or(-1.0);
-        assert!((0.0..=1.0).contains(&p), "{l}");
+        // Each probability is that of its posterior's most probable place among the six: at least 1/6.
+        for p in [&l["probability"], &l["smoothed"]["probability"], &l["sensing"]["probability"]] {
+            let p = p.as_f64().unwrap_or(-1.0);
+            assert!((1.0 / 6.0 - 1e-12..=1.0).contains(&p), "{l}");
+        }
     }
     let right =
         lines.iter().zip(["a", "e", "b", "e", "c"]).filter(|(l, p)| l["smoothed"]["place"] == *p).count();

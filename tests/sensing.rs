@@ -15,6 +15,12 @@ fn worlds_lists_the_paper_places() {
     let a = &v[0]["places"][0];
     assert_eq!(a["name"], "A");
     assert_eq!(a["neighbours"], serde_json::json!(["B", "C"]));
+    // A reader that went away (`placelearn worlds | head -0`): a quiet stop, as grep's, no error line.
+    let (reader, writer) = std::io::pipe().unwrap_or_else(|e| panic!("{e}"));
+    drop(reader);
+    let o = bin().arg("worlds").stdout(writer).output().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(o.status.code(), Some(141), "{}", stderr(&o));
+    assert!(o.stderr.is_empty(), "{}", stderr(&o));
 }
 
 #[test]
@@ -102,6 +108,31 @@ fn render_writes_a_png() {
         &png.to_string_lossy(),
     ]);
     assert_eq!(png_size(&png).0, 300);
+    // NaN and infinity are refused wherever a number is asked for (a NaN threshold would compare false
+    // with everything and turn a check off).
+    for (option, value) in [("--min-agreement", "nan"), ("--max-residual", "inf"), ("--stay", "NaN")] {
+        let args = ["align", "x.mcap", "--world", "office", option, value, "--out", "a.json"];
+        let args = if option == "--stay" {
+            vec!["recognize", "--library", "l.db", "--tour", "--stay", value, "g"]
+        } else {
+            args.to_vec()
+        };
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("not a finite number"), "{args:?}: {}", stderr(&o));
+    }
+    // The read limits come from the environment: a limit is used, a value that is no number refused.
+    let plan = ["render", "plan", "--world", &yaml.to_string_lossy(), "--out", &png.to_string_lossy()];
+    let o = bin().env("PLACELEARN_MAX_PIXELS", "1000").args(plan).output().unwrap_or_else(|e| panic!("{e}"));
+    assert!(!o.status.success() && stderr(&o).contains("over the limit of 1000"), "{}", stderr(&o));
+    for (var, value) in [("PLACELEARN_MAX_INPUT_MB", "lots"), ("PLACELEARN_MAX_PIXELS", "0")] {
+        let o = bin().env(var, value).args(plan).output().unwrap_or_else(|e| panic!("{e}"));
+        let err = stderr(&o);
+        assert!(
+            !o.status.success() && err.contains(&format!("{var}={value} is not a positive whole number")),
+            "{err}"
+        );
+    }
 }
 
 #[test]

@@ -156,7 +156,7 @@ pub struct BuildingArgs {
     #[arg(long, default_value_t = placestudy::tours::TourConfig::default().length)]
     pub tour_length: usize,
     /// Probability that the robot senses again in the same room instead of leaving it.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = values::finite)]
     pub stay: f64,
     /// experiment buildings / all: the folder of the shared floor plans.
     #[arg(long, default_value = "../shared/data/floorplans")]
@@ -276,7 +276,7 @@ pub struct RecognizeArgs {
     #[arg(long, requires = "doors_from")]
     pub doors_labels: Option<PathBuf>,
     /// With --tour: the probability that two successive grids were sensed in the same place.
-    #[arg(long, default_value_t = 0.05, requires = "tour")]
+    #[arg(long, default_value_t = 0.05, requires = "tour", value_parser = values::finite)]
     pub stay: f64,
     /// With --tour: ignore the grids' poses (the filter without odometry).
     #[arg(long, requires = "tour")]
@@ -457,7 +457,7 @@ pub struct CarmenArgs {
 #[derive(Debug, Args, Clone)]
 pub struct GridOptions {
     /// Cell side, metres.
-    #[arg(long, default_value_t = GridConfig::default().cell_size_m)]
+    #[arg(long, default_value_t = GridConfig::default().cell_size_m, value_parser = values::finite)]
     pub cell_size: f64,
     /// Log-odds clamping bounds MIN,MAX (OctoMap's); "none" for no clamping.
     #[arg(long, value_name = "MIN,MAX|none", value_parser = values::clamp, allow_hyphen_values = true,
@@ -467,13 +467,13 @@ pub struct GridOptions {
     #[arg(long, value_name = "X0,Y0,ROWS,COLS", value_parser = values::fixed_extent, allow_hyphen_values = true)]
     pub fixed: Option<Extent>,
     /// Sonar model: probability at the occupied arc.
-    #[arg(long, default_value_t = SonarConeModel::default().occupied_peak)]
+    #[arg(long, default_value_t = SonarConeModel::default().occupied_peak, value_parser = values::finite)]
     pub occupied: f64,
     /// Sonar model: probability in the free region.
-    #[arg(long, default_value_t = SonarConeModel::default().free_peak)]
+    #[arg(long, default_value_t = SonarConeModel::default().free_peak, value_parser = values::finite)]
     pub free: f64,
     /// Sonar model: half-thickness of the occupied arc, metres.
-    #[arg(long, default_value_t = SonarConeModel::default().arc_tolerance_m)]
+    #[arg(long, default_value_t = SonarConeModel::default().arc_tolerance_m, value_parser = values::finite)]
     pub arc_tolerance: f64,
     /// Let max-range readings mark their cone (or laser ray) free.
     #[arg(long)]
@@ -561,17 +561,17 @@ pub struct AlignArgs {
     #[arg(long, default_value_t = plantruth::align::AlignConfig::default().coarse_cell_m, value_parser = values::metres)]
     pub coarse_cell: f64,
     /// Angle step of the coarse level over the full circle, degrees.
-    #[arg(long, default_value_t = plantruth::align::AlignConfig::default().coarse_step_deg)]
+    #[arg(long, default_value_t = plantruth::align::AlignConfig::default().coarse_step_deg, value_parser = values::finite)]
     pub step_deg: f64,
     /// Least margin (1 - runner-up / best score) to trust the alignment; below it the command fails.
-    #[arg(long, default_value_t = plantruth::align::MIN_MARGIN)]
+    #[arg(long, default_value_t = plantruth::align::MIN_MARGIN, value_parser = values::finite)]
     pub min_margin: f64,
     /// Least agreement (the score over the log's known cells) to trust the alignment: below it the plan
     /// does not explain the log (a wrong building).
-    #[arg(long, default_value_t = plantruth::align::MIN_AGREEMENT)]
+    #[arg(long, default_value_t = plantruth::align::MIN_AGREEMENT, value_parser = values::finite)]
     pub min_agreement: f64,
     /// Largest residual (median distance of the log's walls to the plan's, log cells) to trust the alignment.
-    #[arg(long, default_value_t = plantruth::align::MAX_RESIDUAL_CELLS)]
+    #[arg(long, default_value_t = plantruth::align::MAX_RESIDUAL_CELLS, value_parser = values::finite)]
     pub max_residual: f64,
     /// Skip the search and use this transform (an alignment JSON, as `align` writes, or written by
     /// hand): the fallback when the search fails. Its residual is still measured and reported.
@@ -687,16 +687,16 @@ pub struct SensorArgs {
     #[arg(long, value_enum, default_value = "one-position")]
     pub strategy: StrategyArg,
     /// The paper's `error`: relative range noise (0, 0.15, 0.30, 0.45 in the paper).
-    #[arg(long, default_value_t = sonar_sim::strategy::DEFAULT_ERROR)]
+    #[arg(long, default_value_t = sonar_sim::strategy::DEFAULT_ERROR, value_parser = values::finite)]
     pub error: f64,
     /// Noise model.
     #[arg(long, value_enum, default_value = "uniform")]
     pub noise: NoiseArg,
     /// The paper's `critical`: grazing angle (degrees) at or below which surfaces reflect specularly.
-    #[arg(long, default_value_t = sonar_sim::sonar::DEFAULT_CRITICAL_DEG)]
+    #[arg(long, default_value_t = sonar_sim::sonar::DEFAULT_CRITICAL_DEG, value_parser = values::finite)]
     pub critical_deg: f64,
     /// The paper's `halfcone`: half of each sonar's field of view, degrees.
-    #[arg(long, default_value_t = sonar_sim::sonar::DEFAULT_HALF_CONE_DEG)]
+    #[arg(long, default_value_t = sonar_sim::sonar::DEFAULT_HALF_CONE_DEG, value_parser = values::finite)]
     pub halfcone_deg: f64,
     /// Rays cast per sonar cone.
     #[arg(long, default_value_t = SonarConfig::default().rays_per_cone)]
@@ -705,13 +705,13 @@ pub struct SensorArgs {
     #[arg(long, default_value_t = SonarConfig::default().count)]
     pub sonars: usize,
     /// Ring radius, metres.
-    #[arg(long, default_value_t = SonarConfig::default().ring_radius_m)]
+    #[arg(long, default_value_t = SonarConfig::default().ring_radius_m, value_parser = values::finite)]
     pub ring_radius: f64,
     /// Minimum range, metres.
-    #[arg(long, default_value_t = SonarConfig::default().min_range_m)]
+    #[arg(long, default_value_t = SonarConfig::default().min_range_m, value_parser = values::finite)]
     pub min_range: f64,
     /// Maximum range, metres (255 inches).
-    #[arg(long, default_value_t = SonarConfig::default().max_range_m)]
+    #[arg(long, default_value_t = SonarConfig::default().max_range_m, value_parser = values::finite)]
     pub max_range: f64,
     /// Specular reflection mode.
     #[arg(long, value_enum, default_value = "max-range")]
@@ -720,29 +720,29 @@ pub struct SensorArgs {
     #[arg(long)]
     pub no_quantise: bool,
     /// Robot radius for keeping clear of walls, metres.
-    #[arg(long, default_value_t = SimConfig::default().robot_radius_m)]
+    #[arg(long, default_value_t = SimConfig::default().robot_radius_m, value_parser = values::finite)]
     pub robot_radius: f64,
     /// Draw each case's start heading at random instead of facing the world's x axis.
     #[arg(long)]
     pub random_heading: bool,
     /// Compass error: standard deviation of each case's start heading, degrees (0: exact, as in the
     /// paper); grids are built as if the compass were right.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = values::finite)]
     pub heading_error: f64,
     /// The range sensor: the sonar ring, or a 2-D laser scanner fired at the same poses.
     #[arg(long, value_enum, default_value = "sonar")]
     pub sensor: SensorArg,
     /// Laser field of view, degrees (270; 360 for a spinning scanner).
-    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().fov_deg)]
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().fov_deg, value_parser = values::finite)]
     pub laser_fov: f64,
     /// Degrees between laser beams.
-    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().resolution_deg)]
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().resolution_deg, value_parser = values::finite)]
     pub laser_resolution: f64,
     /// Laser maximum range, metres.
-    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().max_range_m)]
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().max_range_m, value_parser = values::finite)]
     pub laser_max_range: f64,
     /// Standard deviation of the laser's range noise, metres.
-    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().sigma_m)]
+    #[arg(long, default_value_t = sonar_sim::LaserConfig::default().sigma_m, value_parser = values::finite)]
     pub laser_sigma: f64,
 }
 

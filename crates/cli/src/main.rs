@@ -30,8 +30,21 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if let Err(e) = read_limits().map(sensorlog::input::ReadLimits::install) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     match commands::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of our output went away (`| head`): stop quietly, as grep does.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
+            ExitCode::from(141)
+        }
         Err(e) => {
             // One line: the outermost context, then its causes.
             let mut msg = format!("error: {e}");
@@ -43,4 +56,25 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The read limits, from `PLACELEARN_MAX_INPUT_MB` (every byte limit, in MiB) and
+/// `PLACELEARN_MAX_PIXELS` (pixels in one image); a value that is not a positive whole number is
+/// refused, not ignored.
+fn read_limits() -> Result<sensorlog::input::ReadLimits, String> {
+    let var = |name: &str| -> Result<Option<u64>, String> {
+        match std::env::var(name) {
+            Err(std::env::VarError::NotPresent) => Ok(None),
+            Err(std::env::VarError::NotUnicode(_)) => Err(format!("{name} is not a number")),
+            Ok(v) => match v.trim().parse::<u64>() {
+                Ok(n) if n > 0 => Ok(Some(n)),
+                _ => Err(format!("{name}={} is not a positive whole number", v.escape_debug())),
+            },
+        }
+    };
+    let defaults = sensorlog::input::ReadLimits::default();
+    Ok(sensorlog::input::ReadLimits {
+        max_input_bytes: var("PLACELEARN_MAX_INPUT_MB")?.map(|mb| mb.saturating_mul(1 << 20)),
+        max_pixels: var("PLACELEARN_MAX_PIXELS")?.unwrap_or(defaults.max_pixels),
+    })
 }

@@ -129,6 +129,16 @@ pub fn seconds_ns(text: &str) -> Result<u64, String> {
     Ok((v * 1e9).round() as u64)
 }
 
+/// A finite number: NaN and infinities are refused (a NaN threshold compares false with everything,
+/// which would turn a check off).
+pub fn finite(text: &str) -> Result<f64, String> {
+    let v: f64 = text.trim().parse().map_err(|_| format!("'{text}' is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!("{v} is not a finite number"));
+    }
+    Ok(v)
+}
+
 /// A range in metres, positive and finite.
 pub fn metres(text: &str) -> Result<f64, String> {
     let v: f64 = text.trim().parse().map_err(|_| format!("'{text}' is not a number of metres"))?;
@@ -182,6 +192,10 @@ mod tests {
 
     #[test]
     fn values_parse_and_say_what_is_wrong() {
+        assert_eq!(finite(" -2.5 "), Ok(-2.5));
+        for bad in ["nan", "NaN", "inf", "-inf", "1e999", "x"] {
+            assert!(finite(bad).is_err(), "{bad}");
+        }
         assert_eq!(clamp("-2,3.5"), Ok(ClampArg(Clamp { min: -2.0, max: 3.5 })));
         assert_eq!(clamp("none"), Ok(ClampArg(Clamp::NONE)));
         assert_eq!(ClampArg(Clamp::default()).to_string(), "-2,3.5");

@@ -69,7 +69,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let naive = if n <= 64 {
             let t = Instant::now();
             let nr = register_naive(&q, &s, &lps, &opts)?;
-            assert_eq!((nr.score, nr.dx, nr.dy), (r.score, r.dx, r.dy), "fast and naive disagree at {n}");
+            assert_eq!(
+                (nr.score, nr.dx_cells, nr.dy_cells),
+                (r.score, r.dx_cells, r.dy_cells),
+                "fast and naive disagree at {n}"
+            );
             Some(t.elapsed().as_secs_f64())
         } else {
             None
@@ -77,7 +81,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!(
             "{}",
             serde_json::json!({
-                "n": n, "score": r.score, "dx": r.dx, "dy": r.dy,
+                "n": n, "score": r.score, "dx": r.dx_cells, "dy": r.dy_cells,
                 "ours_in_library_s": in_library, "ours_with_query_s": with_query, "ours_cold_s": cold,
                 "ours_no_match_s": no_match,
                 "ours_mb_in_library_s": mb_in_library, "naive_s": naive,

@@ -679,7 +679,12 @@ impl Calibration {
     }
 
     /// `P(place | scores)` under a uniform prior, which is the observation likelihood up to a constant.
+    /// A query no place supports (no positive score: a grid with no evidence, say) carries no evidence:
+    /// every place alike.
     pub fn likelihood(&self, scores: &[f64]) -> Vec<f64> {
+        if !scores.iter().any(|&s| s > 0.0 && s.is_finite()) {
+            return vec![1.0 / self.true_mean.len().max(1) as f64; self.true_mean.len()];
+        }
         let f: Vec<f64> = self.features(scores).iter().zip(&self.place_beta).map(|(x, b)| x * b).collect();
         softmax(&f, 1.0)
     }
@@ -850,5 +855,25 @@ mod tests {
         let r = paper_markov_step(&[0.3, 0.3, 0.4], &[1.0, 0.0, 0.0], &trans);
         assert!(r[2] < 1e-12, "{r:?}");
         assert!((r.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_query_without_evidence_carries_none_into_the_filter() {
+        // Three places whose true matches score clearly above the others.
+        let held: Vec<HeldOut> = (0..30)
+            .map(|i| {
+                let truth = i % 3;
+                let scores =
+                    (0..3).map(|p| if p == truth { 50.0 + i as f64 } else { 5.0 + (i % 7) as f64 }).collect();
+                HeldOut { truth, scores }
+            })
+            .collect();
+        let cal = Calibration::fit(3, &held).unwrap_or_else(|e| panic!("{e}"));
+        let some = cal.likelihood(&[60.0, 4.0, 6.0]);
+        assert!(some[0] > 0.9, "{some:?}");
+        // A grid with no evidence scores 0 against everything; a query no place supports is no better.
+        for none in [[0.0, 0.0, 0.0], [-3.0, -1.0, f64::NEG_INFINITY]] {
+            assert_eq!(cal.likelihood(&none), vec![1.0 / 3.0; 3], "{none:?}");
+        }
     }
 }

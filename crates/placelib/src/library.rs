@@ -442,7 +442,7 @@ pub fn decide(
         probability: probs[top],
         entry: stored[i].0,
         registration,
-        position_m: registration.offset_m,
+        position_m: registration.query_origin_in_stored_m,
         ranked,
         matches: stored.iter().map(|e| e.0).zip(regs).collect(),
     })

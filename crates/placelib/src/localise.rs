@@ -12,8 +12,8 @@ pub fn true_offset_m(query_start_in_world: &Pose2, stored_start_in_world: &Pose2
     [stored_from_query.x_m, stored_from_query.y_m]
 }
 
-/// The localisation error, metres: the distance between a registration's `offset_m` (the query's origin
-/// in the stored grid's frame, see [`crate::Registration::offset_m`]) and the true offset.
+/// The localisation error, metres: the distance between a registration's `query_origin_in_stored_m` (the query's origin
+/// in the stored grid's frame, see [`crate::Registration::query_origin_in_stored_m`]) and the true offset.
 ///
 /// ```
 /// use placelib::localisation_error_m;

@@ -76,7 +76,7 @@ pub fn score_matrix(
         for r in lib.match_all(g, cfg)? {
             scores.push(r.score);
             overlaps.push(r.overlap);
-            offsets_m.push(r.offset_m);
+            offsets_m.push(r.query_origin_in_stored_m);
         }
         progress();
     }

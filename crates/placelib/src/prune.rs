@@ -618,7 +618,7 @@ pub fn recognize_pruned<'a>(
         place: places[top_match.matched.place].clone(),
         entry: candidates[top_match.index].id,
         registration,
-        position_m: registration.offset_m,
+        position_m: registration.query_origin_in_stored_m,
         ranked: order
             .iter()
             .take(top)

@@ -62,7 +62,7 @@ fn peaked_pair(max_side: usize) -> impl Strategy<Value = (EvidenceGrid, Evidence
 
 fn same(a: &placelib::Registration, b: &placelib::Registration) -> bool {
     (a.score == b.score || (a.score.is_nan() && b.score.is_nan()))
-        && (a.dx, a.dy, a.overlap) == (b.dx, b.dy, b.overlap)
+        && (a.dx_cells, a.dy_cells, a.overlap) == (b.dx_cells, b.dy_cells, b.overlap)
 }
 
 proptest! {
@@ -134,7 +134,7 @@ fn a_cut_and_shifted_grid_registers_back_to_its_offset() {
         for metric in [Metric::LPS, Metric::Mb] {
             let r = register(&q, &g, &metric, Engine::Fast, &SearchOptions::default())
                 .unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!((r.dx, r.dy), (c0 as i64, r0 as i64), "place {place} {metric:?}");
+            assert_eq!((r.dx_cells, r.dy_cells), (c0 as i64, r0 as i64), "place {place} {metric:?}");
             assert_eq!(r.overlap, (rows * cols) as u64);
         }
     }
@@ -209,7 +209,7 @@ fn ties_follow_the_rule() {
     for engine in [Engine::Naive, Engine::Fast] {
         let r = register(&q, &s, &Metric::LPS, engine, &SearchOptions::default())
             .unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((r.score, r.dx, r.dy), (1.0, 0, 0), "{engine:?}");
+        assert_eq!((r.score, r.dx_cells, r.dy_cells), (1.0, 0, 0), "{engine:?}");
     }
     let s = g(3, 3, &[0.5, 0.9, 0.5, 0.9, 0.5, 0.9, 0.5, 0.9, 0.5]);
     for engine in [Engine::Naive, Engine::Fast] {
@@ -217,7 +217,7 @@ fn ties_follow_the_rule() {
             .unwrap_or_else(|e| panic!("{e}"));
         // Candidates (1,0), (0,1), (2,1), (1,2) all score 1 with overlap 1; |dx|+|dy| = 1 for (1,0) and
         // (0,1); the smallest (dy, dx) is dy = 0, dx = 1.
-        assert_eq!((r.dx, r.dy), (1, 0), "{engine:?}");
+        assert_eq!((r.dx_cells, r.dy_cells), (1, 0), "{engine:?}");
     }
     // Larger overlap wins among equal scores: nothing known at all, so every shift scores 0.
     let q = g(2, 2, &[0.5; 4]);
@@ -225,7 +225,7 @@ fn ties_follow_the_rule() {
     for engine in [Engine::Naive, Engine::Fast] {
         let r = register(&q, &s, &Metric::LPS, engine, &SearchOptions::default())
             .unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((r.score, r.overlap, r.dx, r.dy), (0.0, 4, 0, 0), "{engine:?}");
+        assert_eq!((r.score, r.overlap, r.dx_cells, r.dy_cells), (0.0, 4, 0, 0), "{engine:?}");
     }
 }
 
@@ -240,5 +240,9 @@ fn a_rotation_search_undoes_a_known_rotation() {
     let r = register(&q, &g, &Metric::LPS, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
     assert!((r.rotation_rad.to_degrees() + 4.0).abs() < 1e-9, "found {} deg", r.rotation_rad.to_degrees());
     // The robot (origin of the query frame) lies at the origin of the stored frame, to within a cell.
-    assert!(r.offset_m[0].hypot(r.offset_m[1]) <= 0.15, "{:?}", r.offset_m);
+    assert!(
+        r.query_origin_in_stored_m[0].hypot(r.query_origin_in_stored_m[1]) <= 0.15,
+        "{:?}",
+        r.query_origin_in_stored_m
+    );
 }

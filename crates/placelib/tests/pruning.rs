@@ -40,7 +40,8 @@ fn check(
     let full = lib.recognize(query, cfg).map_err(|e| e.to_string())?;
     let pruned = lib.recognize_pruned(query, cfg, top).map_err(|e| e.to_string())?;
     let same_reg = |a: &placelib::Registration, b: &placelib::Registration| {
-        (a.score, a.dx, a.dy, a.overlap, a.rotation_rad) == (b.score, b.dx, b.dy, b.overlap, b.rotation_rad)
+        (a.score, a.dx_cells, a.dy_cells, a.overlap, a.rotation_rad)
+            == (b.score, b.dx_cells, b.dy_cells, b.overlap, b.rotation_rad)
     };
     if pruned.place != full.place
         || pruned.entry != full.entry

@@ -421,7 +421,7 @@ impl Level {
             .count() as f64;
         let r =
             register_pair(&Query::new(q), &self.plan, &Metric::LPS, Engine::Fast, &SearchOptions::default())?;
-        Ok(Pose { scale, angle, mirrored, score: r.score, known, offset: r.offset_m })
+        Ok(Pose { scale, angle, mirrored, score: r.score, known, offset: r.query_origin_in_stored_m })
     }
 }
 

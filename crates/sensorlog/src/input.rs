@@ -1,12 +1,68 @@
 //! Reading input files within stated limits: only regular files (a FIFO would block forever, a device
 //! such as `/dev/zero` never ends), and never more bytes than the format can honestly need.
 //!
-//! Every limit is in [`Limit`]; `PLACELEARN_MAX_INPUT_MB` raises (or lowers) all byte limits at once,
-//! for a user whose real files are larger than ours.
+//! Every limit is in [`Limit`]; [`ReadLimits`] can raise (or lower) all byte limits at once, for a user
+//! whose real files are larger than ours, and the pixels of an image. The readers take the limits the
+//! program installed ([`ReadLimits::install`]; placelearn maps `PLACELEARN_MAX_INPUT_MB` and
+//! `PLACELEARN_MAX_PIXELS` onto them), else the defaults: no library crate reads the environment.
 
 use crate::error::{LogError, Result};
 use std::io::Read;
 use std::path::Path;
+use std::sync::OnceLock;
+
+/// Most pixels in one image, by default (25 Mi: a 5000 x 5000 plan, 250 m a side at 5 cm a pixel; the
+/// shared plans are under 1 Mi). A world made from a plan and its ground-truth image holds about 27
+/// bytes a pixel (428 MB measured for 4000 x 4000), so the default bounds it to under 750 MB.
+pub const DEFAULT_MAX_PIXELS: u64 = 25 << 20;
+
+/// The size limits every reader keeps to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    /// Every byte limit of [`Limit`] at once, when set (at least 1 MiB); the streamed kinds have none.
+    pub max_input_bytes: Option<u64>,
+    /// Most pixels in one image (checked from its header, before decoding).
+    pub max_pixels: u64,
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        Self { max_input_bytes: None, max_pixels: DEFAULT_MAX_PIXELS }
+    }
+}
+
+static INSTALLED: OnceLock<ReadLimits> = OnceLock::new();
+
+impl ReadLimits {
+    /// Makes these the limits of this process (once, before anything is read); `false` when limits
+    /// were installed already (they stay).
+    pub fn install(self) -> bool {
+        INSTALLED.set(self).is_ok()
+    }
+
+    /// The limits in force: the installed ones, else the defaults.
+    pub fn current() -> Self {
+        INSTALLED.get().copied().unwrap_or_default()
+    }
+
+    /// The byte limit of files of kind `limit`.
+    pub fn bytes(&self, limit: Limit) -> u64 {
+        if matches!(limit, Limit::SensorLog | Limit::Database) {
+            return u64::MAX;
+        }
+        if let Some(b) = self.max_input_bytes {
+            return b.max(1 << 20);
+        }
+        match limit {
+            Limit::MapYaml => 1 << 20,
+            Limit::Image | Limit::CarmenLog => 256 << 20,
+            Limit::FileList | Limit::Json => 16 << 20,
+            Limit::Grid => 1 << 30,
+            Limit::Library => 4 << 30,
+            Limit::SensorLog | Limit::Database => u64::MAX,
+        }
+    }
+}
 
 /// Byte limits of the files placelearn reads, by kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,25 +88,9 @@ pub enum Limit {
 }
 
 impl Limit {
-    /// The limit in bytes, after `PLACELEARN_MAX_INPUT_MB` if it is set (it sets every limit to that many
-    /// MiB, but never below 1 MiB).
+    /// The limit in bytes under the limits in force ([`ReadLimits::current`]).
     pub fn bytes(self) -> u64 {
-        if matches!(self, Limit::SensorLog | Limit::Database) {
-            return u64::MAX;
-        }
-        if let Some(mb) =
-            std::env::var("PLACELEARN_MAX_INPUT_MB").ok().and_then(|v| v.trim().parse::<u64>().ok())
-        {
-            return mb.max(1).saturating_mul(1 << 20);
-        }
-        match self {
-            Limit::MapYaml => 1 << 20,
-            Limit::Image | Limit::CarmenLog => 256 << 20,
-            Limit::FileList | Limit::Json => 16 << 20,
-            Limit::Grid => 1 << 30,
-            Limit::Library => 4 << 30,
-            Limit::SensorLog | Limit::Database => u64::MAX,
-        }
+        ReadLimits::current().bytes(self)
     }
 
     /// What the limit is for, in words.

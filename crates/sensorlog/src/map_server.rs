@@ -154,19 +154,11 @@ pub struct GreyImage {
     pub pixels: Vec<u8>,
 }
 
-/// Most pixels in one image, by default (25 Mi: a 5000 x 5000 plan, 250 m a side at 5 cm a pixel; the
-/// shared plans are under 1 Mi). `PLACELEARN_MAX_PIXELS` sets another limit. A world made from a plan and
-/// its ground-truth image holds about 27 bytes a pixel (428 MB measured for 4000 x 4000), so the default
-/// bounds it to under 750 MB.
-pub const DEFAULT_MAX_PIXELS: u64 = 25 << 20;
+pub use crate::input::DEFAULT_MAX_PIXELS;
 
-/// The pixel limit in force: `PLACELEARN_MAX_PIXELS`, else [`DEFAULT_MAX_PIXELS`].
+/// The pixel limit in force ([`crate::input::ReadLimits::current`]).
 pub fn max_pixels() -> u64 {
-    std::env::var("PLACELEARN_MAX_PIXELS")
-        .ok()
-        .and_then(|v| v.trim().parse::<u64>().ok())
-        .filter(|&n| n > 0)
-        .unwrap_or(DEFAULT_MAX_PIXELS)
+    crate::input::ReadLimits::current().max_pixels
 }
 
 /// Reads an 8-bit grey image from PNG (grey, grey + alpha, RGB or RGBA, 8 or 16 bits; colour reduced to

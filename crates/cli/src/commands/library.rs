@@ -44,6 +44,9 @@ pub(super) fn store_error(e: StoreError, lib: &Path) -> anyhow::Error {
             lib.display(),
             lib.display()
         ),
+        StoreError::Missing => {
+            anyhow::anyhow!("library {}: no library there (train one first: `placelearn train`)", lib.display())
+        }
         e => anyhow::Error::new(e).context(format!("library {}", lib.display())),
     }
 }
@@ -346,7 +349,7 @@ fn write_answer(
 ) -> Result<()> {
     // With simulated ground truth on both sides (same world, and the right place), the localisation
     // error.
-    let position_m = r.registration.offset_m;
+    let position_m = r.registration.query_origin_in_stored_m;
     let error_m = prepared.provenance(r.entry).and_then(|stored| {
         let same_place = query.world.is_some() && query.world == stored.world && query.place == stored.place;
         let (q, s) = (query.start_in_world.as_ref()?, stored.start_in_world.as_ref()?);
@@ -358,8 +361,8 @@ fn write_answer(
             "place": r.place,
             "entry": r.entry,
             "score": json_num(r.registration.score),
-            "dx": r.registration.dx,
-            "dy": r.registration.dy,
+            "dx": r.registration.dx_cells,
+            "dy": r.registration.dy_cells,
             "overlap": r.registration.overlap,
             "rotation_deg": r.registration.rotation_rad.to_degrees(),
             "position_m": position_m,
@@ -404,8 +407,8 @@ fn write_answer(
         },
         r.entry,
         r.registration.score,
-        r.registration.dx,
-        r.registration.dy,
+        r.registration.dx_cells,
+        r.registration.dy_cells,
         position_m[0],
         position_m[1],
         error_m.map(|e| format!(", error {e:.2} m")).unwrap_or_default(),
@@ -430,7 +433,7 @@ pub fn match_grids(a: MatchArgs) -> Result<()> {
     let mut out = std::io::stdout().lock();
     if a.json {
         let mut v = json!({
-            "score": json_num(r.score), "dx": r.dx, "dy": r.dy, "overlap": r.overlap, "offset_m": r.offset_m,
+            "score": json_num(r.score), "dx": r.dx_cells, "dy": r.dy_cells, "overlap": r.overlap, "offset_m": r.query_origin_in_stored_m,
         });
         if r.rotation_rad != 0.0 || opts.rotation.is_some() {
             v["rotation_deg"] = json!(r.rotation_rad.to_degrees());
@@ -441,11 +444,11 @@ pub fn match_grids(a: MatchArgs) -> Result<()> {
             out,
             "score {}  dx {}  dy {}  overlap {} cells  offset ({:.2}, {:.2}) m{}",
             r.score,
-            r.dx,
-            r.dy,
+            r.dx_cells,
+            r.dy_cells,
             r.overlap,
-            r.offset_m[0],
-            r.offset_m[1],
+            r.query_origin_in_stored_m[0],
+            r.query_origin_in_stored_m[1],
             if opts.rotation.is_some() {
                 format!("  rotation {:.1} deg", r.rotation_rad.to_degrees())
             } else {

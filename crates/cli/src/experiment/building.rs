@@ -727,6 +727,14 @@ pub fn compass_cases(spec: &BuildingSpec, quick: bool) -> Result<Vec<CompassCase
                 ],
             };
             for (search, rot, walls) in searches {
+                // A quick run searches a third of the angles (the search's cost, not its idea, is
+                // what makes it slow).
+                let rot = rot.map(|r| match quick {
+                    true if r.step_deg < 90.0 => {
+                        RotationSearch { step_deg: (3.0 * r.step_deg).min(90.0), ..r }
+                    }
+                    _ => r,
+                });
                 out.push(CompassCase {
                     world: world.clone(),
                     heading: name,

@@ -38,11 +38,11 @@ impl Candidate {
     pub fn registration(&self, query: &EvidenceGrid, stored: &EvidenceGrid) -> Registration {
         Registration {
             score: self.score,
-            dx: self.dx,
-            dy: self.dy,
+            dx_cells: self.dx,
+            dy_cells: self.dy,
             overlap: self.overlap,
             rotation_rad: 0.0,
-            offset_m: super::offset_m(query, stored, self.dx, self.dy),
+            query_origin_in_stored_m: super::offset_m(query, stored, self.dx, self.dy),
         }
     }
 }

@@ -70,17 +70,20 @@ use serde::{Deserialize, Serialize};
 pub struct Registration {
     /// Match score `M` at the best shift.
     pub score: f64,
-    /// Column shift, cells.
-    pub dx: i64,
+    /// Column shift, cells: query cell (r, c) lies on stored cell (r + dy, c + dx).
+    #[serde(rename = "dx")]
+    pub dx_cells: i64,
     /// Row shift, cells.
-    pub dy: i64,
+    #[serde(rename = "dy")]
+    pub dy_cells: i64,
     /// Number of overlapping cells at that shift.
     pub overlap: u64,
     /// Rotation applied to the query, radians (0 without a rotation search).
     pub rotation_rad: f64,
     /// The translation (metres) that maps points of the (rotated) query's frame into the stored grid's
     /// frame: where the query's origin, the robot at the start of its case, lies in the stored grid.
-    pub offset_m: [f64; 2],
+    #[serde(rename = "offset_m")]
+    pub query_origin_in_stored_m: [f64; 2],
 }
 
 /// The shifts searched between grids of these sizes (for library-level bounds).
@@ -88,7 +91,7 @@ pub(crate) fn domain_for(q: (usize, usize), s: (usize, usize), window: Option<u3
     Domain::new(q, s, window)
 }
 
-/// `offset_m` of a shift between two grids.
+/// [`Registration::query_origin_in_stored_m`] of a shift between two grids.
 pub fn offset_m(query: &EvidenceGrid, stored: &EvidenceGrid, dx: i64, dy: i64) -> [f64; 2] {
     let cs = stored.cell_size_m();
     let (q, s) = (query.origin_m(), stored.origin_m());

@@ -75,12 +75,16 @@ fn hard_mismatches_keep_the_mb_bound_a_bound() {
     let (qp, sp) = (q.probabilities(), s.probabilities());
     let cells = super::domain::CellPair { q: &qp[..], q_size: (16, 16), s: &sp[..], s_size: (16, 48) };
     let b = score_at(&Metric::Mb, &cells, 24, 0);
-    assert_eq!((naive.dx, naive.dy), (0, 0), "A wins");
+    assert_eq!((naive.dx_cells, naive.dy_cells), (0, 0), "A wins");
     assert!(naive.score > b && naive.score - b < 2.0, "A {} just above B {b}", naive.score);
     for quintic in [false, true] {
         let tuning = if quintic { QUINTIC_ALWAYS } else { Tuning::default() };
         let (fast, _) = register_tuned(&q, &s, &Metric::Mb, None, &tuning).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((fast.score, fast.dx, fast.dy), (naive.score, naive.dx, naive.dy), "quintic {quintic}");
+        assert_eq!(
+            (fast.score, fast.dx_cells, fast.dy_cells),
+            (naive.score, naive.dx_cells, naive.dy_cells),
+            "quintic {quintic}"
+        );
     }
 }
 
@@ -118,7 +122,10 @@ fn the_quintic_mb_bound_keeps_the_answer() {
         let (fast, _) =
             register_tuned(&q, &s, &Metric::Mb, None, &QUINTIC_ALWAYS).unwrap_or_else(|e| panic!("{e}"));
         let same = fast.score == naive.score || (fast.score.is_nan() && naive.score.is_nan());
-        assert!(same && (fast.dx, fast.dy) == (naive.dx, naive.dy), "fast {fast:?} naive {naive:?}");
+        assert!(
+            same && (fast.dx_cells, fast.dy_cells) == (naive.dx_cells, naive.dy_cells),
+            "fast {fast:?} naive {naive:?}"
+        );
     }
 }
 
@@ -132,8 +139,8 @@ fn a_sharp_peak_leaves_one_tile_of_rows_to_invert() {
             register_tuned(&q, &s, &metric, None, &Tuning::default()).unwrap_or_else(|e| panic!("{e}"));
         let rows = stats.rows_inverted;
         let naive = register_naive(&q, &s, &metric, &opts).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((fast.score, fast.dx, fast.dy), (naive.score, naive.dx, naive.dy));
-        assert_eq!((fast.dx, fast.dy), (8, 8));
+        assert_eq!((fast.score, fast.dx_cells, fast.dy_cells), (naive.score, naive.dx_cells, naive.dy_cells));
+        assert_eq!((fast.dx_cells, fast.dy_cells), (8, 8));
         // Of the 128 rows of the 128 x 128 correlation, the tile holding the peak's row.
         assert_eq!(rows, crate::fft2::TILE, "{metric:?}");
     }
@@ -164,6 +171,6 @@ fn grids_too_different_in_shape_are_refused_before_anything_is_allocated() {
     let r = register(&wide, &short, &Metric::Mb, Engine::Fast, &SearchOptions::default())
         .unwrap_or_else(|e| panic!("{e}"));
     let own: f64 = short.probabilities().iter().map(|&p| Metric::Mb.cell(p, p)).sum();
-    assert_eq!((r.dx, r.dy, r.overlap), (0, 0, 90_000), "{r:?}");
+    assert_eq!((r.dx_cells, r.dy_cells, r.overlap), (0, 0, 90_000), "{r:?}");
     assert!((r.score - own).abs() < 1e-6 * own, "score {} against {own}", r.score);
 }

@@ -113,7 +113,7 @@ impl RouteTracker {
         let position_by_place = self.odometry.map(|_| {
             let matched = r.matches.iter().map(|(id, reg)| {
                 let place = self.entries.get(id).map_or(usize::MAX, |e| e.0);
-                (place, reg.score, (*id, reg.offset_m))
+                (place, reg.score, (*id, reg.query_origin_in_stored_m))
             });
             best_grids_per_place(self.places, matched)
                 .into_iter()
