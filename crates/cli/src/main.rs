@@ -3,8 +3,10 @@
 //! The binary is thin: it parses arguments into the library crates' typed configurations, does the file
 //! I/O, draws progress bars and writes reports. No maths lives here.
 
+mod alignment;
 mod args;
 mod commands;
+mod config;
 mod draw;
 mod experiment;
 mod fsio;

@@ -10,17 +10,15 @@
 
 use super::read_grid;
 use crate::args::{
-    EngineArg, ForgetArgs, InspectArgs, LibraryImportArgs, MatchArgs, MetricArg, OnOff, RecognizeArgs,
-    RegisterOptions, RuleArg, TrainArgs, WriterOptions,
+    ForgetArgs, InspectArgs, LibraryImportArgs, MatchArgs, OnOff, RecognizeArgs, RuleArg, TrainArgs,
+    WriterOptions,
 };
+use crate::config::{engine, metric, search_options};
 use crate::fsio::check_parent;
 use anyhow::{bail, Context, Result};
 use placelib::openset::answers_unknown;
 use placelib::runtime::Recognizer;
-use placelib::{
-    Engine, Metric, PlaceLibrary, PrunedRecognition, Recognition, RecognizeConfig, Registration, Rule,
-    SearchOptions,
-};
+use placelib::{PlaceLibrary, PrunedRecognition, Recognition, RecognizeConfig, Registration, Rule};
 use placestore::{OpenOptions, Snapshot, Store, StoreError};
 use sensorlog::input::Limit;
 use sensorlog::Provenance;
@@ -91,24 +89,6 @@ pub(super) fn open_read(lib: &Path) -> Result<Source> {
 fn open_write(lib: &Path, w: &WriterOptions) -> Result<Store> {
     check_parent(lib)?;
     Store::open_or_create(lib, open_options(Some(w))).map_err(|e| store_error(e, lib))
-}
-
-pub(super) fn search_options(a: &RegisterOptions) -> SearchOptions {
-    SearchOptions { window: a.window, rotation: a.rotate }
-}
-
-pub(super) fn metric(m: MetricArg) -> Metric {
-    match m {
-        MetricArg::Lps => Metric::LPS,
-        MetricArg::Mb => Metric::Mb,
-    }
-}
-
-pub(super) fn engine(e: EngineArg) -> Engine {
-    match e {
-        EngineArg::Fast => Engine::Fast,
-        EngineArg::Naive => Engine::Naive,
-    }
 }
 
 fn json_num(v: f64) -> Value {

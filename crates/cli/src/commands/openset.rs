@@ -7,25 +7,20 @@
 //! otherwise fits from a fresh sample (saying so on stderr). A version-1 file is always calibrated
 //! afresh.
 
-use super::library::{
-    engine, metric, on_library, open_read, paths_from, search_options, store_error, Source,
-};
+use super::library::{on_library, open_read, paths_from, store_error, Source};
 use super::read_grid;
 use crate::args::{CalibrateArgs, DiscoverArgs, OpenSetOptions};
+use crate::config::{open_set as options, recognize_config};
 use anyhow::{bail, Context, Result};
 use evgrid::EvidenceGrid;
 use placelib::discovery::{discover as discover_places, discovery_samples, DiscoveryConfig};
 use placelib::openset::{self_score, OpenSet};
 use placelib::runtime::{self, CalibrationRecord, FitNote, Recognizer, CALIBRATION_NAME};
-use placelib::{RecognizeConfig, Rule};
+use placelib::RecognizeConfig;
 use placestore::{OpenOptions, Store};
 use serde_json::json;
 use std::io::Write;
 use std::path::Path;
-
-fn options(o: &OpenSetOptions) -> runtime::OpenSetOptions {
-    runtime::OpenSetOptions { unknown_prior: o.unknown_prior, calibration_grids: o.calibration_grids }
-}
 
 /// What `recognize` and `discover` say of how the model was had.
 fn note(source: &Source, lib: &Path, how: &FitNote) -> String {
@@ -98,16 +93,6 @@ fn check_places(source: &Source, lib: &Path) -> Result<()> {
         lib.display()
     );
     Ok(())
-}
-
-fn recognize_config(r: &crate::args::RegisterOptions) -> RecognizeConfig {
-    RecognizeConfig {
-        metric: metric(r.metric),
-        rule: Rule::BestMatch,
-        engine: engine(r.engine),
-        search: search_options(r),
-        parallel: true,
-    }
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {

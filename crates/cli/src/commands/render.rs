@@ -1,7 +1,8 @@
 //! `placelearn render`.
 
-use super::{load_world, read_grid, strategy};
+use super::{load_world, read_grid};
 use crate::args::{GridRenderArgs, PlanArgs, RenderCommand};
+use crate::config::strategy;
 use crate::draw::grid::{render_grid, GridStyle};
 use crate::draw::plan::render_world;
 use crate::fsio::{check_parent, write_atomic};

@@ -6,11 +6,10 @@
 //! or connect every place; a grid's pose is its provenance's (`start_in_fixed` for a grid from a log,
 //! else the simulated `start_in_world`), for the stored grids and the route's alike.
 
-use super::library::{
-    engine, metric, on_library, open_read, query_paths, search_options, store_error, Source,
-};
+use super::library::{on_library, open_read, query_paths, store_error, Source};
 use super::read_grid;
 use crate::args::RecognizeArgs;
+use crate::config::{engine, metric, search_options};
 use anyhow::{bail, Context, Result};
 use evgrid::EvidenceGrid;
 use placelib::filter::most_probable;

@@ -5,9 +5,9 @@
 //! compass`). The maths is `placestudy::building_study` and `tours`; this module picks the
 //! conditions, aggregates grid sets, draws and writes.
 
-use super::plot::{Chart, Series};
 use super::{world_with, Output, Runner};
 use crate::args::ExperimentArgs;
+use crate::draw::chart::{Chart, Series};
 use anyhow::{bail, Context, Result};
 use placelib::{Metric, RotationSearch};
 use placestudy::protocol::{Condition, Overrides, Storage};
@@ -65,7 +65,7 @@ impl BuildingSpec {
     /// The spec of the command line.
     pub fn from_args(a: &ExperimentArgs) -> Result<Self> {
         let b = &a.building;
-        let sim = crate::commands::sim_config(&a.sensor)?;
+        let sim = crate::config::sim_config(&a.sensor)?;
         let mut cfg = BuildingConfig { cases: b.cases, stored: b.stored, ..BuildingConfig::default() };
         cfg.tours.tours = b.tours;
         cfg.tours.length = b.tour_length;

@@ -6,7 +6,7 @@
 
 mod building;
 mod openset;
-mod plot;
+
 mod reallog;
 mod report;
 mod shard;
@@ -21,6 +21,7 @@ pub fn parse_shard(text: &str) -> Result<Shard, String> {
 }
 
 use crate::args::{ExperimentArgs, ExperimentKind};
+use crate::draw::chart::{Chart, Series};
 use crate::fsio::{create_dir, write_atomic};
 use crate::progress::bar;
 use anyhow::{Context, Result};
@@ -34,7 +35,6 @@ use placestudy::{
     confusion_leave_one_out, history_experiment, learning_curve, score_matrix, subset_curves, CurveConfig,
     CurvePoint, ScoreMatrix,
 };
-use plot::{Chart, Series};
 use serde_json::{json, Value};
 use sonar_sim::{SimConfig, World};
 use std::collections::BTreeMap;

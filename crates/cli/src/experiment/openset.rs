@@ -4,8 +4,8 @@
 //! studies' (the same conditions, so `experiment all` computes each once).
 
 use super::building::{check_world, condition, over_sets, pct, sensor_name, with_laser, BuildingSpec};
-use super::plot::{Chart, Series};
 use super::{world_with, Output, Runner};
+use crate::draw::chart::{Chart, Series};
 use anyhow::{Context, Result};
 use placelib::discovery::{discovery_samples, DiscoveryConfig};
 use placelib::openset::{auroc, OpenSet, DEFAULT_PRIOR_UNKNOWN};

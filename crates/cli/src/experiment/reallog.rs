@@ -3,9 +3,9 @@
 //! The maths is `plantruth::align`, `plantruth::labelling` and `placestudy::reallog`; this
 //! module reads the logs, builds the grids, draws and writes.
 
-use super::plot::{Chart, Series};
 use super::{Output, Runner};
-use crate::commands::align::{align_log, LogPoses};
+use crate::alignment::{align_log, load_plan, LogPoses};
+use crate::draw::chart::{Chart, Series};
 use crate::draw::overlay::{caption_bar, overlay, plan_image};
 use crate::progress::bar;
 use anyhow::{bail, Context, Result};
@@ -86,7 +86,7 @@ fn prepare(
     let log = sensorlog::carmen::parse_carmen(&bytes, None)
         .with_context(|| format!("reading CARMEN log {shown}"))?;
     let plan_path = plans.join(format!("{stem}.yaml"));
-    let world = crate::commands::align::load_plan(&plan_path)?;
+    let world = load_plan(&plan_path)?;
     let poses: Vec<Pose2> = log.scans.iter().map(|s| s.robot_in_fixed).collect();
     let lp = LogPoses { scans: log.scans, fixed_frame: "map".into() };
     let cfg = AlignConfig { scales: SCALES, mirror: true, ..AlignConfig::default() };
