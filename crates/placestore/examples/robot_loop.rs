@@ -7,8 +7,8 @@
 //!    and builds each case's evidence grid as it arrives;
 //! 3. on the teaching lap a teacher names the place of each case and it is stored in a library
 //!    database; one room (`f`) is never taught;
-//! 4. on the second lap each case is recognised with the "unknown place" answer and fed to the route
-//!    tracker with its odometry pose.
+//! 4. on the second lap each case is recognised, through an owned [`Reader`] of the library, with the
+//!    "unknown place" answer and fed to the route tracker with its odometry pose.
 //!
 //! Run: `cargo run -p placestore --example robot_loop` (CI runs it). It exits non-zero when the
 //! filtered answers are no better than chance or the untaught room is not the least familiar.
@@ -18,7 +18,7 @@
 use evgrid::{build_grid, start_in_fixed, GridConfig};
 use placelib::runtime::{Library, Recognizer, RouteTracker, TrackerConfig};
 use placelib::RecognizeConfig;
-use placestore::Store;
+use placestore::{Reader, Store};
 use sensorlog::bag::{read_log_stream, write_log_bytes, ReadOptions};
 use sensorlog::{Provenance, Scan};
 use sonar_sim::{office, simulate_case, SimConfig};
@@ -78,12 +78,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect::<Result<Vec<_>, evgrid::GridError>>()?;
 
     // 3. The teaching lap, stored in one transaction.
-    let mut store = Store::open_or_create(&dir.path().join("office.placedb"), Default::default())?;
+    let library = dir.path().join("office.placedb");
+    let mut store = Store::open_or_create(&library, Default::default())?;
     let lessons = teaching.iter().zip(&grids).map(|(p, (g, prov))| (p.to_string(), g.clone(), prov.clone()));
     store.insert(lessons.collect())?;
 
-    // 4. The test lap: recognition with the unknown answer, filtered along the route.
-    let snapshot = store.snapshot()?;
+    // 4. The test lap: recognition with the unknown answer, filtered along the route, through an owned
+    // reader (it keeps the summaries between snapshots and reads only what a later train adds).
+    let mut reader = Reader::open(&library, Default::default())?;
+    let snapshot = reader.snapshot()?;
     let cfg = RecognizeConfig::default();
     let (recognizer, how) = Recognizer::for_library(&snapshot, &cfg, &Default::default(), &|_| {})?;
     let index = |name: &str| snapshot.places().iter().position(|p| p == name);

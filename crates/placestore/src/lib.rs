@@ -67,9 +67,11 @@
 #![warn(missing_docs)]
 
 mod error;
+mod reader;
 mod snapshot;
 
 pub use error::{Result, StoreError};
+pub use reader::Reader;
 pub use snapshot::Snapshot;
 
 use error::classify;

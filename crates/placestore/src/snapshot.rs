@@ -10,6 +10,7 @@ use placelib::{
 use rayon::prelude::*;
 use rusqlite::{params, OptionalExtension};
 use sensorlog::Provenance;
+use std::sync::Arc;
 
 /// Stored grids as read: `(id, grid bytes)`.
 type StoredBytes = Vec<(u64, Vec<u8>)>;
@@ -27,10 +28,13 @@ fn decode(id: u64, bytes: &[u8]) -> Result<PreparedGrid> {
 #[derive(Debug)]
 pub struct Snapshot<'a> {
     store: &'a Store,
-    places: Vec<String>,
-    /// `(id, place index, summary)` in storage order.
-    entries: Vec<(u64, usize, GridSummary)>,
+    places: Arc<Vec<String>>,
+    /// `(id, place index, summary)` in storage order (shared with a [`crate::Reader`]'s cache).
+    entries: Arc<Vec<Entry>>,
 }
+
+/// A stored grid as the searches need it in memory: `(id, place index, summary)`.
+pub(crate) type Entry = (u64, usize, GridSummary);
 
 impl Drop for Snapshot<'_> {
     fn drop(&mut self) {
@@ -42,12 +46,22 @@ impl Drop for Snapshot<'_> {
 impl<'a> Snapshot<'a> {
     /// Begins the read transaction and reads the places and summaries.
     pub(crate) fn take(store: &'a Store) -> Result<Self> {
-        Snapshot { store, places: Vec::new(), entries: Vec::new() }.fill()
+        let (places, entries) = read_summaries(store, 0)?;
+        Ok(Snapshot { store, places: Arc::new(places), entries: Arc::new(entries) })
     }
 
-    fn fill(mut self) -> Result<Self> {
-        let conn = &self.store.conn;
-        let err = |e| self.store.err(e);
+    /// A snapshot over places and summaries already read (inside the read transaction the caller began).
+    pub(crate) fn over(store: &'a Store, places: Arc<Vec<String>>, entries: Arc<Vec<Entry>>) -> Self {
+        Snapshot { store, places, entries }
+    }
+}
+
+/// The places, and the entries with an id of at least `from` with their summaries (CRC-checked), in
+/// storage order, read inside the caller's transaction.
+pub(crate) fn read_summaries(store: &Store, from: u64) -> Result<(Vec<String>, Vec<Entry>)> {
+    {
+        let conn = &store.conn;
+        let err = |e| store.err(e);
         let mut st = conn.prepare("SELECT id, name FROM places ORDER BY id").map_err(err)?;
         let places: Vec<(i64, String)> = st
             .query_map([], |r| Ok((r.get(0)?, r.get(1)?)))
@@ -56,9 +70,10 @@ impl<'a> Snapshot<'a> {
             .map_err(err)?;
         let index: std::collections::HashMap<i64, usize> =
             places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
-        let mut st =
-            conn.prepare("SELECT id, place, summary, summary_crc FROM entries ORDER BY id").map_err(err)?;
-        let mut rows = st.query([]).map_err(err)?;
+        let mut st = conn
+            .prepare("SELECT id, place, summary, summary_crc FROM entries WHERE id >= ?1 ORDER BY id")
+            .map_err(err)?;
+        let mut rows = st.query(params![from as i64]).map_err(err)?;
         let mut entries = Vec::new();
         while let Some(r) = rows.next().map_err(err)? {
             let id = r.get::<_, i64>(0).map_err(err)? as u64;
@@ -78,11 +93,11 @@ impl<'a> Snapshot<'a> {
         }
         drop(rows);
         drop(st);
-        self.places = places.into_iter().map(|(_, n)| n).collect();
-        self.entries = entries;
-        Ok(self)
+        Ok((places.into_iter().map(|(_, n)| n).collect(), entries))
     }
+}
 
+impl<'a> Snapshot<'a> {
     /// Place names, in the order first stored.
     pub fn places(&self) -> &[String] {
         &self.places
@@ -352,7 +367,7 @@ impl<'a> Snapshot<'a> {
         let bytes = self.load(&ids)?;
         bytes
             .iter()
-            .zip(&self.entries)
+            .zip(self.entries.iter())
             .map(|((id, b), e)| {
                 let g = evgrid::io::from_binary(b)
                     .map_err(|x| StoreError::Damaged { id: *id, why: x.to_string() })?;

@@ -288,3 +288,51 @@ fn calibrations_keep_their_revision_and_self_scores_match_the_grids() {
     let after_train = store.snapshot().and_then(|s| s.revision()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((after_forget.as_str(), after_train.as_str()), ("2:3", "3:4"));
 }
+
+#[test]
+fn a_reader_reads_only_what_changed_and_answers_as_a_fresh_snapshot() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(21);
+    let path = dir.path().join("lib.placedb");
+    let mut store = Store::open_or_create(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let add = |store: &mut Store, x: &mut ChaCha8Rng, n: usize| {
+        let grids = (0..n).map(|k| (format!("p{}", k % 3), random_grid(x, 12), Provenance::new())).collect();
+        store.insert(grids).unwrap_or_else(|e| panic!("{e}"))
+    };
+    add(&mut store, &mut x, 6);
+    let mut reader =
+        placestore::Reader::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let queries: Vec<EvidenceGrid> = (0..4).map(|_| random_grid(&mut x, 12)).collect();
+    let cfg = RecognizeConfig::default();
+    let same = |reader: &mut placestore::Reader, store: &Store| {
+        let fresh = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        let mine = reader.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(mine.places(), fresh.places());
+        assert_eq!(mine.ids(), fresh.ids());
+        let a = mine.recognize_many(&queries, &cfg).unwrap_or_else(|e| panic!("{e}"));
+        let b = fresh.recognize_many(&queries, &cfg).unwrap_or_else(|e| panic!("{e}"));
+        for (a, b) in a.iter().zip(&b) {
+            let (a, b) = (a.as_ref().ok(), b.as_ref().ok());
+            assert_eq!(
+                a.map(|r| (&r.place, r.entry, r.registration)),
+                b.map(|r| (&r.place, r.entry, r.registration))
+            );
+        }
+    };
+    same(&mut reader, &store);
+    assert_eq!(reader.summaries_read(), 6);
+    // Unchanged: nothing read. A train: only its grids (a new place among them).
+    same(&mut reader, &store);
+    assert_eq!(reader.summaries_read(), 6);
+    store
+        .insert(vec![("p9".into(), random_grid(&mut x, 12), Provenance::new())])
+        .unwrap_or_else(|e| panic!("{e}"));
+    add(&mut store, &mut x, 2);
+    same(&mut reader, &store);
+    assert_eq!(reader.summaries_read(), 9);
+    // A forget: everything again, and the answers still the fresh snapshot's.
+    store.forget_place("p1").unwrap_or_else(|e| panic!("{e}"));
+    same(&mut reader, &store);
+    let left = store.len().unwrap_or_else(|e| panic!("{e}")) as u64;
+    assert_eq!(reader.summaries_read(), 9 + left);
+}
