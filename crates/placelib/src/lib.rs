@@ -5,8 +5,10 @@
 //! reference and fast exact engines, the [`PlaceLibrary`] with best-match and averaging recognition, and
 //! library files as bytes.
 //!
-//! placelib never touches files: [`PlaceLibrary::to_bytes`] and [`PlaceLibrary::from_bytes`] are for the
-//! caller to store.
+//! To embed recognition in a robot, start at [`runtime`]: the open-set answer ([`runtime::Recognizer`])
+//! and the route filter ([`runtime::RouteTracker`]) over a library in memory or in a placestore
+//! database. placelib never touches files: [`PlaceLibrary::to_bytes`] and [`PlaceLibrary::from_bytes`]
+//! are the version-1 library bytes, kept for old libraries (placestore is where libraries live now).
 //!
 //! ```
 //! use evgrid::{build_grid, GridConfig};

@@ -107,7 +107,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut p_untaught, mut p_taught) = (Vec::new(), Vec::new());
     for (t, ((grid, prov), place)) in grids.iter().zip(&truth).skip(teaching.len()).enumerate() {
         let r = snapshot.recognize_all(std::slice::from_ref(grid), &cfg)?.remove(0);
-        let p_unknown = recognizer.p_unknown(grid, &r).unwrap_or(f64::NAN);
+        let p_unknown = recognizer.p_unknown(grid, &r).ok_or("a recognition without matches")?;
         let step = tracker.step(&r, prov.start_in_fixed);
         let best = placelib::filter::most_probable(&step.filtered);
         let named = &snapshot.places()[best];

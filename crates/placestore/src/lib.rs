@@ -604,7 +604,10 @@ impl Store {
     /// are visited; a writer's later commits are not seen by it.
     pub fn snapshot(&self) -> Result<Snapshot<'_>> {
         self.conn.execute_batch("BEGIN DEFERRED").map_err(|e| self.err(e))?;
-        Snapshot::take(self)
+        Snapshot::take(self).inspect_err(|_| {
+            // The snapshot was not made, so nothing will end the transaction but this.
+            self.conn.execute_batch("ROLLBACK").ok();
+        })
     }
 }
 

@@ -68,7 +68,7 @@ pub fn decode_text(bytes: &[u8]) -> Result<String> {
     let raw = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
         flate2::read::MultiGzDecoder::new(bytes)
-            .take(max + 1)
+            .take(max.saturating_add(1))
             .read_to_end(&mut out)
             .map_err(|e| err(0, format!("gzip: {e}")))?;
         if out.len() as u64 > max {

@@ -132,6 +132,10 @@ fn io_error(path: &Path, reason: impl Into<String>) -> LogError {
 /// Checks that `path` is a regular file (following symlinks) of at most `limit` bytes, without opening it
 /// (opening a FIFO blocks); returns its size.
 pub fn check_regular(path: &Path, limit: Limit) -> Result<u64> {
+    check_regular_within(path, limit, limit.bytes())
+}
+
+fn check_regular_within(path: &Path, limit: Limit, max: u64) -> Result<u64> {
     let meta = std::fs::metadata(path).map_err(|e| io_error(path, e.to_string()))?;
     let ft = meta.file_type();
     if !ft.is_file() {
@@ -154,7 +158,6 @@ pub fn check_regular(path: &Path, limit: Limit) -> Result<u64> {
         let kind = if ft.is_dir() { "a folder" } else { "not a regular file" };
         return Err(io_error(path, format!("is {kind}, not a file")));
     }
-    let max = limit.bytes();
     if meta.len() > max {
         return Err(io_error(
             path,
@@ -172,11 +175,16 @@ pub fn check_regular(path: &Path, limit: Limit) -> Result<u64> {
 /// Reads a whole regular file of at most `limit` bytes (see [`check_regular`]); a file that grows past the
 /// limit while it is read is refused too.
 pub fn read_file(path: &Path, limit: Limit) -> Result<Vec<u8>> {
-    let len = check_regular(path, limit)?;
+    read_limited(path, limit, &ReadLimits::current())
+}
+
+/// [`read_file`] under the limits `limits` rather than the installed ones.
+pub fn read_limited(path: &Path, limit: Limit, limits: &ReadLimits) -> Result<Vec<u8>> {
+    let max = limits.bytes(limit);
+    let len = check_regular_within(path, limit, max)?;
     let file = std::fs::File::open(path).map_err(|e| io_error(path, e.to_string()))?;
-    let max = limit.bytes();
     let mut out = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
-    file.take(max + 1).read_to_end(&mut out).map_err(|e| io_error(path, e.to_string()))?;
+    file.take(max.saturating_add(1)).read_to_end(&mut out).map_err(|e| io_error(path, e.to_string()))?;
     if out.len() as u64 > max {
         return Err(io_error(path, format!("grew past the {} limit for {}", human_bytes(max), limit.what())));
     }
@@ -186,6 +194,17 @@ pub fn read_file(path: &Path, limit: Limit) -> Result<Vec<u8>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_largest_limit_still_reads_files() {
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let p = dir.path().join("f.json");
+        std::fs::write(&p, b"{}").unwrap_or_else(|e| panic!("{e}"));
+        let huge = ReadLimits { max_input_bytes: Some(u64::MAX), ..ReadLimits::default() };
+        assert_eq!(huge.bytes(Limit::Json), u64::MAX);
+        // `max + 1` once wrapped to 0 here, and every file read as empty.
+        assert_eq!(read_limited(&p, Limit::Json, &huge).ok(), Some(b"{}".to_vec()));
+    }
 
     #[test]
     fn sizes_read_as_people_write_them() {

@@ -116,7 +116,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     pb.finish_and_clear();
     let model = OpenSet::fit(&samples, a.open_set.unknown_prior)
         .with_context(|| format!("fitting the open-set model of library {}", a.library.display()))?;
-    let value = CalibrationRecord::new(&cfg.metric, grids, samples).to_json();
+    let value = CalibrationRecord::new(&cfg, grids, samples).to_json();
     let rev = revision.context("a database has a revision")?;
     drop(source);
     let mut store = Store::open(

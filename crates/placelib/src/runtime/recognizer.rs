@@ -11,6 +11,7 @@ use crate::error::{invalid, PlaceError};
 use crate::library::{Recognition, RecognizeConfig};
 use crate::metric::Metric;
 use crate::openset::{self_score, similarity, Evidence, OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
+use crate::register::SearchOptions;
 use evgrid::EvidenceGrid;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -43,6 +44,10 @@ pub struct CalibrationRecord {
     version: u32,
     /// The metric the scores were registered with.
     pub metric: String,
+    /// The search they were registered with (window, rotation); absent in records written before it
+    /// was kept, which were registered with the default search.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<String>,
     /// Stored grids registered.
     pub grids: usize,
     /// The samples.
@@ -50,9 +55,23 @@ pub struct CalibrationRecord {
 }
 
 impl CalibrationRecord {
-    /// A record of `samples` from `grids` stored grids registered with `metric`.
-    pub fn new(metric: &Metric, grids: usize, samples: Vec<OpenSetSample>) -> Self {
-        Self { format: FORMAT.into(), version: VERSION, metric: metric_name(metric), grids, samples }
+    /// A record of `samples` from `grids` stored grids registered under `cfg` (its metric and search).
+    pub fn new(cfg: &RecognizeConfig, grids: usize, samples: Vec<OpenSetSample>) -> Self {
+        Self {
+            format: FORMAT.into(),
+            version: VERSION,
+            metric: metric_name(&cfg.metric),
+            search: Some(search_name(&cfg.search)),
+            grids,
+            samples,
+        }
+    }
+
+    /// Whether the samples were registered as `cfg` registers (the same metric and search).
+    pub fn registered_as(&self, cfg: &RecognizeConfig) -> bool {
+        let default_search = search_name(&SearchOptions::default());
+        self.metric == metric_name(&cfg.metric)
+            && self.search.as_deref().unwrap_or(&default_search) == search_name(&cfg.search)
     }
 
     /// The record as JSON text (floats exact).
@@ -62,16 +81,23 @@ impl CalibrationRecord {
     }
 
     /// A record from its JSON text; `None` when it is of another format or version (a newer
-    /// placelearn's), an error when it does not parse.
+    /// placelearn's, whatever its fields), an error when it is ours and does not parse.
     pub fn from_json(text: &str) -> Result<Option<Self>, PlaceError> {
-        let r: Self = serde_json::from_str(text)
-            .map_err(|e| PlaceError::Malformed(format!("open-set calibration: {e}")))?;
-        Ok((r.format == FORMAT && r.version == VERSION).then_some(r))
+        let bad = |e: serde_json::Error| PlaceError::Malformed(format!("open-set calibration: {e}"));
+        let v: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
+        if v["format"] != FORMAT || v["version"] != VERSION {
+            return Ok(None);
+        }
+        serde_json::from_value(v).map(Some).map_err(bad)
     }
 }
 
 fn metric_name(m: &Metric) -> String {
     format!("{m:?}")
+}
+
+fn search_name(s: &SearchOptions) -> String {
+    format!("{s:?}")
 }
 
 /// How [`Recognizer::for_library`] had its model.
@@ -148,9 +174,12 @@ impl Recognizer {
         Ok(Self { model, entries, places, metric: *metric, samples })
     }
 
-    /// The library's recognizer: its stored calibration when that is current (same revision, format
-    /// and metric), else a calibration of up to `o.calibration_grids` stored grids fitted now
-    /// ([`Recognizer::calibration_samples`]; `progress` is told the grids registered so far).
+    /// The library's recognizer: its stored calibration when that is current (same revision, format,
+    /// metric and search), else a calibration of up to `o.calibration_grids` stored grids fitted now
+    /// ([`Recognizer::calibration_samples`]: one full search per grid, the cost to expect on a large
+    /// library; `progress` is told the grids registered so far). Fails when the library cannot learn
+    /// a model (check [`can_learn`] first). Build it again when the library's revision changes: it
+    /// knows the entries of the snapshot it was made from, and answers for the same `cfg`.
     pub fn for_library<L: Library>(
         lib: &L,
         cfg: &RecognizeConfig,
@@ -165,8 +194,8 @@ impl Recognizer {
                 match CalibrationRecord::from_json(&text)? {
                     None => why = "the stored one is of another version",
                     Some(_) if at != rev => why = "the library changed since it was stored",
-                    Some(c) if c.metric != metric_name(&cfg.metric) => {
-                        why = "the stored one is for another metric"
+                    Some(c) if !c.registered_as(cfg) => {
+                        why = "the stored one was registered with another metric or search"
                     }
                     Some(c) => stored = Some(c),
                 }
@@ -228,8 +257,9 @@ impl Recognizer {
         Ok((samples, grids.len()))
     }
 
-    /// P(unknown) of a query recognised against the library (`r` from [`Library::recognize_all`]);
-    /// `None` when no match names a known entry.
+    /// P(unknown) of a query recognised against the library (`r` from [`Library::recognize_all`], with
+    /// the `cfg` the recognizer was made for); `None` when no match names a known entry. The answer
+    /// is "unknown place" when [`crate::openset::answers_unknown`] says so (above one half).
     pub fn p_unknown(&self, query: &EvidenceGrid, r: &Recognition) -> Option<f64> {
         let sq = self_score(query, &self.metric);
         evidence(&self.entries, self.places, sq, r, |_, _| false).map(|e| self.model.probability_unknown(&e))
@@ -276,10 +306,23 @@ mod tests {
     #[test]
     fn a_record_reads_back_and_another_version_is_not_used() {
         let s = vec![OpenSetSample { features: [0.25, 0.1, 0.3], unknown: true }];
-        let r = CalibrationRecord::new(&Metric::LPS, 7, s);
+        let cfg = RecognizeConfig::default();
+        let r = CalibrationRecord::new(&cfg, 7, s);
         assert_eq!(CalibrationRecord::from_json(&r.to_json()).ok().flatten(), Some(r.clone()));
-        let newer = r.to_json().replace("\"version\":1", "\"version\":2");
+        assert!(r.registered_as(&cfg));
+        // Another search (a window, a rotation) or metric registers otherwise: the record is not used.
+        let windowed =
+            RecognizeConfig { search: SearchOptions { window: Some(0), ..SearchOptions::default() }, ..cfg };
+        assert!(!r.registered_as(&windowed));
+        assert!(!r.registered_as(&RecognizeConfig { metric: Metric::Mb, ..cfg }));
+        // A record written before the search was kept was registered with the default search.
+        let old = CalibrationRecord { search: None, ..r.clone() };
+        assert!(old.registered_as(&cfg) && !old.registered_as(&windowed));
+        // Another version is not used, whatever its fields; our own that does not parse is an error.
+        let newer = r.to_json().replace("\"version\":1", "\"version\":2").replace("\"samples\"", "\"other\"");
         assert_eq!(CalibrationRecord::from_json(&newer).ok().flatten(), None);
         assert!(CalibrationRecord::from_json("{").is_err());
+        let damaged = r.to_json().replace("\"grids\":7", "\"grids\":\"x\"");
+        assert!(CalibrationRecord::from_json(&damaged).is_err());
     }
 }

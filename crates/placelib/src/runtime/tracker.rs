@@ -18,7 +18,7 @@ pub const CALIBRATION_GRIDS: usize = 400;
 pub struct TrackerConfig {
     /// Probability of staying in a place between steps.
     pub stay: f64,
-    /// Probability mass leaked to every place, for steps the doors do not explain.
+    /// Probability per step of a jump the doors do not explain, spread over every place.
     pub leak: f64,
     /// Use odometry when every stored grid has a pose (the route's poses come with each step).
     pub odometry: bool,
@@ -62,7 +62,10 @@ pub struct RouteTracker {
 
 impl RouteTracker {
     /// A tracker for `lib` with these doors (pairs of place indices): the observation model is
-    /// calibrated on the first `tc.calibration_grids` stored grids, each registered against the others.
+    /// calibrated on the first `tc.calibration_grids` stored grids, each registered against the others
+    /// (one full search each: the cost of making one). Odometry is used when asked for and every
+    /// stored grid has a pose ([`pose_of`]); those poses must all be in one fixed frame, the route's.
+    /// Build it again when the library's revision changes.
     pub fn new<L: Library>(
         lib: &L,
         cfg: &RecognizeConfig,
@@ -106,8 +109,11 @@ impl RouteTracker {
         self.odometry.is_some()
     }
 
-    /// The next step: the query's full-search recognition and, with odometry, the query frame's pose in
-    /// the route's fixed frame (`None` drops odometry at this step).
+    /// The next step: the query's full-search recognition (under the `cfg` the tracker was made with)
+    /// and, with odometry, where the query grid's frame lies in the route's fixed frame, metres (the
+    /// grid's origin, `evgrid::start_in_fixed` of its first scan, axes along the fixed frame's; the
+    /// heading is not used). `None` drops odometry at this step and the displacement into the next one.
+    /// Every step is kept for [`RouteTracker::smoothed`], a few vectors a step.
     pub fn step(&mut self, r: &Recognition, query_in_fixed: Option<Pose2>) -> RouteStep {
         let scores = best_per_place(self.places, &self.entries, r, None);
         let position_by_place = self.odometry.map(|_| {
