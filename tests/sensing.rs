@@ -121,6 +121,11 @@ fn render_writes_a_png() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         assert!(stderr(&o).contains("not a finite number"), "{args:?}: {}", stderr(&o));
     }
+    // A missing argument is named on the one line.
+    let o = run(&["train", "--library", "l.db"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not provided: --place <PLACE>, <GRIDS>..."), "{}", stderr(&o));
+    assert_eq!(stderr(&o).trim_end().lines().count(), 1, "{}", stderr(&o));
     // The read limits come from the environment: a limit is used, a value that is no number refused.
     let plan = ["render", "plan", "--world", &yaml.to_string_lossy(), "--out", &png.to_string_lossy()];
     let o = bin().env("PLACELEARN_MAX_PIXELS", "1000").args(plan).output().unwrap_or_else(|e| panic!("{e}"));

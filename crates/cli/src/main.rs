@@ -27,7 +27,13 @@ fn main() -> ExitCode {
         // A usage error: one line, as every other error.
         Err(e) => {
             let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("error: invalid arguments");
+            let mut lines = text.lines();
+            let mut first = lines.next().unwrap_or("error: invalid arguments").to_string();
+            // clap lists what is missing on the indented lines below ("...were not provided:").
+            if first.ends_with(':') {
+                let missing: Vec<&str> = lines.take_while(|l| l.starts_with("  ")).map(str::trim).collect();
+                first = format!("{first} {}", missing.join(", "));
+            }
             eprintln!("{first} (see --help)");
             return ExitCode::from(2);
         }
