@@ -52,14 +52,14 @@ fn metadata() -> BTreeMap<String, (BTreeSet<String>, BTreeSet<String>)> {
     packages
         .iter()
         .map(|p| {
-            let deps = p["dependencies"].as_array().map(Vec::as_slice).unwrap_or_default();
+            let deps = p["dependencies"].as_array().unwrap_or_else(|| panic!("no dependencies in {p}"));
             let names = |normal_only: bool| {
                 deps.iter()
                     .filter(|d| !normal_only || d["kind"].is_null())
                     .filter_map(|d| d["name"].as_str().map(str::to_string))
                     .collect()
             };
-            let name = p["name"].as_str().unwrap_or_default().to_string();
+            let name = p["name"].as_str().unwrap_or_else(|| panic!("no name in {p}")).to_string();
             (name, (names(true), names(false)))
         })
         .collect()

@@ -172,7 +172,8 @@ fn building_experiment_runs_end_to_end_on_a_generated_and_a_shared_plan() {
             // The stated ECE is the one of its own reliability bins: sum over bins of count / n times
             // |accuracy - confidence|, and the bins hold every step of every tour.
             let ece = m["ece"].as_f64().unwrap_or(f64::NAN);
-            let bins = m["reliability"].as_array().cloned().unwrap_or_default();
+            let bins =
+                m["reliability"].as_array().cloned().unwrap_or_else(|| panic!("no reliability bins: {m}"));
             let count = |b: &serde_json::Value| b["count"].as_f64().unwrap_or(0.0);
             let n: f64 = bins.iter().map(count).sum();
             assert_eq!(n, 20.0 * 5.0, "20 tours of 5 steps: {m}");
