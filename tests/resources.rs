@@ -24,9 +24,14 @@ struct Outcome {
 
 /// Runs placelearn with `args` under the memory limit, killing it at the time box.
 fn run(args: &[&str]) -> Outcome {
+    run_within(args, MEMORY_LIMIT_KIB)
+}
+
+/// [`run`] under a memory limit of `limit_kib`.
+fn run_within(args: &[&str], limit_kib: u64) -> Outcome {
     let mut child = Command::new("sh")
         .arg("-c")
-        .arg(format!("ulimit -v {MEMORY_LIMIT_KIB} && exec \"$0\" \"$@\""))
+        .arg(format!("ulimit -v {limit_kib} && exec \"$0\" \"$@\""))
         .arg(env!("CARGO_BIN_EXE_placelearn"))
         .args(args)
         .stdin(Stdio::null())
@@ -425,4 +430,25 @@ fn a_library_on_full_read_only_or_locked_storage_fails_in_one_line_and_loses_not
     drop(holder);
     works(&["train", "--library", &lib, "--place", "b", &small]);
     assert_eq!(grids_in(&lib), 2);
+}
+
+#[test]
+fn a_tour_of_twenty_thousand_stops_streams_within_the_memory_limit() {
+    // Each stop once held its grid, its registrations and more (28 KB a stop on these small grids, 560
+    // MB for the tour; 260 KB a stop on simulated office grids, where 20,000 stops did not fit in
+    // 2 GiB); a streamed tour keeps a few numbers a stop (24 MB in all), so 384 MiB of address space
+    // is plenty. The code before aborted here.
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let d = tmp.path();
+    let a = write_grid(d, "a.grid", &grid(20, 30));
+    let b = write_grid(d, "b.grid", &grid(30, 20));
+    let lib = s(&d.join("lib.placedb"));
+    works(&["train", "--library", &lib, "--place", "a", &a]);
+    works(&["train", "--library", &lib, "--place", "b", &b]);
+    let route = d.join("route.txt");
+    let lines: String = (0..20_000).map(|i| format!("{}\n", if i % 2 == 0 { &a } else { &b })).collect();
+    std::fs::write(&route, lines).unwrap_or_else(|e| panic!("{e}"));
+    let o =
+        run_within(&["recognize", "--library", &lib, "--tour", "--json", "--queries", &s(&route)], 384 << 10);
+    assert_eq!(o.code, Some(0), "{}", o.stderr);
 }

@@ -6,7 +6,7 @@
 //! or connect every place; a grid's pose is its provenance's (`start_in_fixed` for a grid from a log,
 //! else the simulated `start_in_world`), for the stored grids and the route's alike.
 
-use super::library::{on_library, open_read, query_paths, store_error, Source};
+use super::library::{open_read, query_paths, store_error, Source};
 use super::read_grid;
 use crate::args::RecognizeArgs;
 use crate::config::{engine, metric, search_options};
@@ -15,7 +15,7 @@ use evgrid::EvidenceGrid;
 use placelib::filter::most_probable;
 use placelib::runtime::{pose_of, Library, RouteStep, RouteTracker, TrackerConfig};
 use placelib::{RecognizeConfig, Rule};
-use sensorlog::Provenance;
+use sensorlog::Pose2;
 use serde_json::json;
 use std::collections::HashMap;
 use std::io::Write;
@@ -60,8 +60,11 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     anyhow::ensure!((0.0..1.0).contains(&a.stay), "--stay must be at least 0 and below 1, found {}", a.stay);
     let paths: Vec<PathBuf> = query_paths(a)?;
     anyhow::ensure!(!paths.is_empty(), "a tour needs at least one grid");
-    // Every grid is read (and so checked) before anything is printed.
-    let route: Vec<(EvidenceGrid, Provenance)> = paths.iter().map(|p| read_grid(p)).collect::<Result<_>>()?;
+    // Every grid is read (and so checked) before anything is printed, and the route is streamed: the
+    // first pass keeps each grid's pose only, the second recognises the grids a group at a time, so
+    // memory grows by a few numbers a stop, not by the grids and their registrations.
+    let poses: Vec<Option<Pose2>> =
+        paths.iter().map(|p| read_grid(p).map(|(_, prov)| pose_of(&prov))).collect::<Result<_>>()?;
     let source = open_read(&a.library)?;
     let places: Vec<String> = match &source {
         Source::Db(store) => store.snapshot().map_err(|e| store_error(e, &a.library))?.places().to_vec(),
@@ -83,17 +86,19 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     let (doors, doors_note) = doors(a, &places)?;
     let tc = TrackerConfig {
         stay: a.stay,
-        odometry: !a.no_odometry && route.iter().all(|(_, p)| pose_of(p).is_some()),
+        odometry: !a.no_odometry && poses.iter().all(Option::is_some),
         ..TrackerConfig::default()
     };
-    let grids: Vec<EvidenceGrid> = route.iter().map(|(g, _)| g.clone()).collect();
-    // The tracker calibrates on the library's own grids, then the route is recognised.
-    let (mut tracker, answers) =
-        on_library!(&source, &a.library, |l| RouteTracker::new(l, &cfg, &doors, &tc)
-            .and_then(|t| Ok((t, l.recognize_all(&grids, &cfg)?))))
-        .with_context(|| format!("recognising against {}", a.library.display()))?;
-    let steps: Vec<RouteStep> =
-        answers.iter().zip(&route).map(|(r, (_, prov))| tracker.step(r, pose_of(prov))).collect();
+    // The tracker calibrates on the library's own grids, then the route is recognised in groups.
+    let lib_err = |e| store_error(e, &a.library);
+    let (tracker, steps) = match &source {
+        Source::Db(store) => {
+            let snapshot = store.snapshot().map_err(lib_err)?;
+            follow(&snapshot, &cfg, &doors, &tc, &paths, &poses, lib_err)
+        }
+        Source::V1(l) => follow(l, &cfg, &doors, &tc, &paths, &poses, anyhow::Error::from),
+    }
+    .with_context(|| format!("recognising against {}", a.library.display()))?;
     let smoothed = tracker.smoothed();
     let calibration = tracker.calibration();
     let mut out = std::io::stdout().lock();
@@ -142,4 +147,29 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Stops recognised together (the store's full search reads every stored grid once per group).
+const ROUTE_GROUP: usize = 64;
+
+/// The tracker over the route: each group of grids read again, recognised, stepped, dropped.
+fn follow<L: Library>(
+    lib: &L,
+    cfg: &RecognizeConfig,
+    doors: &[(usize, usize)],
+    tc: &TrackerConfig,
+    paths: &[PathBuf],
+    poses: &[Option<Pose2>],
+    lib_err: impl Fn(L::Error) -> anyhow::Error,
+) -> Result<(RouteTracker, Vec<RouteStep>)> {
+    let mut tracker = RouteTracker::new(lib, cfg, doors, tc).map_err(&lib_err)?;
+    let mut steps = Vec::with_capacity(paths.len());
+    for (group, group_poses) in paths.chunks(ROUTE_GROUP).zip(poses.chunks(ROUTE_GROUP)) {
+        let grids: Vec<EvidenceGrid> =
+            group.iter().map(|p| read_grid(p).map(|g| g.0)).collect::<Result<_>>()?;
+        for (r, pose) in lib.recognize_all(&grids, cfg).map_err(&lib_err)?.iter().zip(group_poses) {
+            steps.push(tracker.step(r, *pose));
+        }
+    }
+    Ok((tracker, steps))
 }
