@@ -116,7 +116,7 @@ pub struct FitNote {
 pub struct Recognizer {
     model: OpenSet,
     /// Entry id -> (place index, self score).
-    entries: HashMap<u64, (usize, f64)>,
+    entries: SelfScores,
     places: usize,
     metric: Metric,
     samples: Vec<OpenSetSample>,
@@ -165,11 +165,22 @@ impl Recognizer {
         samples: Vec<OpenSetSample>,
         prior_unknown: f64,
     ) -> Result<Self, L::Error> {
+        let entries = self_scores(lib, metric)?;
+        Self::fitted(lib, entries, metric, samples, prior_unknown)
+    }
+
+    /// [`Recognizer::new`] with the library's self scores read already.
+    fn fitted<L: Library>(
+        lib: &L,
+        entries: SelfScores,
+        metric: &Metric,
+        samples: Vec<OpenSetSample>,
+        prior_unknown: f64,
+    ) -> Result<Self, L::Error> {
         let places = lib.places().len();
         if places < 2 {
             return Err(invalid("places", places, "telling an unknown place needs at least two").into());
         }
-        let entries = lib.self_scores(metric)?.into_iter().map(|(id, p, s)| (id, (p, s))).collect();
         let model = OpenSet::fit(&samples, prior_unknown)?;
         Ok(Self { model, entries, places, metric: *metric, samples })
     }
@@ -201,17 +212,19 @@ impl Recognizer {
                 }
             }
         }
+        // Self scores are read once (for a metric other than LPS that reads every stored grid).
+        let entries = self_scores(lib, &cfg.metric)?;
         let (samples, note) = match stored {
             Some(c) => {
                 let note = FitNote { stored: true, grids: c.grids, why_fitted: None };
                 (c.samples, note)
             }
             None => {
-                let (samples, grids) = Self::calibration_samples(lib, cfg, o.calibration_grids, progress)?;
+                let (samples, grids) = samples_with(lib, &entries, cfg, o.calibration_grids, progress)?;
                 (samples, FitNote { stored: false, grids, why_fitted: Some(why) })
             }
         };
-        Ok((Self::new(lib, &cfg.metric, samples, o.unknown_prior)?, note))
+        Ok((Self::fitted(lib, entries, &cfg.metric, samples, o.unknown_prior)?, note))
     }
 
     /// Calibration samples: up to `limit` stored grids, spread over the places, each registered
@@ -224,37 +237,7 @@ impl Recognizer {
         limit: usize,
         progress: &dyn Fn(usize),
     ) -> Result<(Vec<OpenSetSample>, usize), L::Error> {
-        let places = lib.places().len();
-        let ids = lib.ids();
-        let chosen = spread(&ids, places, limit);
-        let grids = lib.grids_of(&chosen)?;
-        let entries: HashMap<u64, (usize, f64)> =
-            lib.self_scores(&cfg.metric)?.into_iter().map(|(id, p, s)| (id, (p, s))).collect();
-        let mut count_by_place = vec![0usize; places];
-        for (_, p) in &ids {
-            if let Some(c) = count_by_place.get_mut(*p) {
-                *c += 1;
-            }
-        }
-        let mut samples = Vec::with_capacity(2 * grids.len());
-        let mut done = 0;
-        for chunk in grids.chunks(64) {
-            let queries: Vec<EvidenceGrid> = chunk.iter().map(|g| g.2.clone()).collect();
-            for ((id, place, g), r) in chunk.iter().zip(lib.recognize_all(&queries, cfg)?) {
-                let sq = self_score(g, &cfg.metric);
-                if count_by_place.get(*place).is_some_and(|&n| n > 1) {
-                    if let Some(e) = evidence(&entries, places, sq, &r, |j, _| j == *id) {
-                        samples.push(OpenSetSample { features: e.features(), unknown: false });
-                    }
-                }
-                if let Some(e) = evidence(&entries, places, sq, &r, |_, p| p == *place) {
-                    samples.push(OpenSetSample { features: e.features(), unknown: true });
-                }
-            }
-            done += chunk.len();
-            progress(done);
-        }
-        Ok((samples, grids.len()))
+        samples_with(lib, &self_scores(lib, &cfg.metric)?, cfg, limit, progress)
     }
 
     /// P(unknown) of a query recognised against the library (`r` from [`Library::recognize_all`], with
@@ -276,9 +259,55 @@ impl Recognizer {
     }
 }
 
+/// Entry id -> (place index, self score).
+type SelfScores = HashMap<u64, (usize, f64)>;
+
+fn self_scores<L: Library>(lib: &L, metric: &Metric) -> Result<SelfScores, L::Error> {
+    Ok(lib.self_scores(metric)?.into_iter().map(|(id, p, s)| (id, (p, s))).collect())
+}
+
+/// [`Recognizer::calibration_samples`] with the library's self scores read already.
+fn samples_with<L: Library>(
+    lib: &L,
+    entries: &SelfScores,
+    cfg: &RecognizeConfig,
+    limit: usize,
+    progress: &dyn Fn(usize),
+) -> Result<(Vec<OpenSetSample>, usize), L::Error> {
+    let places = lib.places().len();
+    let ids = lib.ids();
+    let chosen = spread(&ids, places, limit);
+    let grids = lib.grids_of(&chosen)?;
+    let mut count_by_place = vec![0usize; places];
+    for (_, p) in &ids {
+        if let Some(c) = count_by_place.get_mut(*p) {
+            *c += 1;
+        }
+    }
+    let mut samples = Vec::with_capacity(2 * grids.len());
+    let mut done = 0;
+    for chunk in grids.chunks(64) {
+        let queries: Vec<EvidenceGrid> = chunk.iter().map(|g| g.2.clone()).collect();
+        for ((id, place, g), r) in chunk.iter().zip(lib.recognize_all(&queries, cfg)?) {
+            let sq = self_score(g, &cfg.metric);
+            if count_by_place.get(*place).is_some_and(|&n| n > 1) {
+                if let Some(e) = evidence(entries, places, sq, &r, |j, _| j == *id) {
+                    samples.push(OpenSetSample { features: e.features(), unknown: false });
+                }
+            }
+            if let Some(e) = evidence(entries, places, sq, &r, |_, p| p == *place) {
+                samples.push(OpenSetSample { features: e.features(), unknown: true });
+            }
+        }
+        done += chunk.len();
+        progress(done);
+    }
+    Ok((samples, grids.len()))
+}
+
 /// A query's evidence from its registrations, skipping the entries `skip` says to.
 fn evidence(
-    entries: &HashMap<u64, (usize, f64)>,
+    entries: &SelfScores,
     places: usize,
     query_self_score: f64,
     r: &Recognition,
