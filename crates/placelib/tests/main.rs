@@ -1,7 +1,8 @@
-//! placelib's integration tests, one test binary: the fast engines against the naive reference
+//! placelib's integration tests, one test binary: the sample book against a full refit (`book`), the fast engines against the naive reference
 //! (`engines`), library bytes on mutated files (`mutations`) and pruning against the full search
 //! (`pruning`).
 
+mod book;
 mod engines;
 mod mutations;
 mod pruning;

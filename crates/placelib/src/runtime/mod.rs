@@ -30,9 +30,11 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod book;
 mod recognizer;
 mod tracker;
 
+pub use book::{calibration_grids, BookUpdate, SampleBook, BOOK_NAME, KEPT_PLACES};
 pub use recognizer::{can_learn, CalibrationRecord, FitNote, OpenSetOptions, Recognizer, CALIBRATION_NAME};
 pub use tracker::{pose_of, RouteStep, RouteTracker, TrackerConfig, CALIBRATION_GRIDS};
 

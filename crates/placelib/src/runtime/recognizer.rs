@@ -1,12 +1,12 @@
 //! [`Recognizer`]: recognition's "unknown place" answer, from the library's stored calibration when it
-//! is current, else from a calibration fitted now on a spread of stored grids.
+//! is current, else from a calibration fitted now on a fixed choice of stored grids.
 //!
 //! A calibration's samples (the [`crate::openset`] features of stored grids registered against the
 //! rest of the library: against their own place's other grids, known; with their own place left out,
 //! unknown) are kept as a [`CalibrationRecord`] with the library's revision, so any prior can be
 //! fitted from them later.
 
-use super::Library;
+use super::{calibration_grids, Library};
 use crate::error::{invalid, PlaceError};
 use crate::library::{Recognition, RecognizeConfig};
 use crate::metric::Metric;
@@ -26,8 +26,8 @@ const VERSION: u32 = 1;
 pub struct OpenSetOptions {
     /// Prior probability that a query comes from a place the library lacks.
     pub unknown_prior: f64,
-    /// Most stored grids a calibration registers against the library (spread over the places: the
-    /// first ones of each place in turn).
+    /// Most stored grids a calibration registers against the library (a fixed, uniform choice:
+    /// [`super::calibration_grids`]).
     pub calibration_grids: usize,
 }
 
@@ -132,31 +132,6 @@ pub fn can_learn(ids: &[(u64, usize)]) -> bool {
     per_place.len() >= 2 && per_place.values().any(|&n| n >= 2)
 }
 
-/// Stored grids for a calibration: the first of every place, then the second of every place, ...,
-/// up to `limit`, sorted by id.
-fn spread(ids: &[(u64, usize)], places: usize, limit: usize) -> Vec<u64> {
-    let mut by_place: Vec<Vec<u64>> = vec![Vec::new(); places];
-    for &(id, p) in ids {
-        if let Some(v) = by_place.get_mut(p) {
-            v.push(id);
-        }
-    }
-    let mut out = Vec::new();
-    let longest = by_place.iter().map(Vec::len).max().unwrap_or(0);
-    'outer: for k in 0..longest {
-        for v in &by_place {
-            if let Some(&id) = v.get(k) {
-                if out.len() == limit {
-                    break 'outer;
-                }
-                out.push(id);
-            }
-        }
-    }
-    out.sort_unstable();
-    out
-}
-
 impl Recognizer {
     /// A recognizer with `samples` fitted to `prior_unknown`, for `lib` under `metric`.
     pub fn new<L: Library>(
@@ -227,7 +202,7 @@ impl Recognizer {
         Ok((Self::fitted(lib, entries, &cfg.metric, samples, o.unknown_prior)?, note))
     }
 
-    /// Calibration samples: up to `limit` stored grids, spread over the places, each registered
+    /// Calibration samples: up to `limit` stored grids ([`super::calibration_grids`]), each registered
     /// against the whole library (a full search each); a grid whose place has another grid gives a
     /// known sample (itself left out), every grid an unknown one (its place left out). Returns the
     /// samples and the grids registered.
@@ -260,9 +235,9 @@ impl Recognizer {
 }
 
 /// Entry id -> (place index, self score).
-type SelfScores = HashMap<u64, (usize, f64)>;
+pub(super) type SelfScores = HashMap<u64, (usize, f64)>;
 
-fn self_scores<L: Library>(lib: &L, metric: &Metric) -> Result<SelfScores, L::Error> {
+pub(super) fn self_scores<L: Library>(lib: &L, metric: &Metric) -> Result<SelfScores, L::Error> {
     Ok(lib.self_scores(metric)?.into_iter().map(|(id, p, s)| (id, (p, s))).collect())
 }
 
@@ -276,7 +251,7 @@ fn samples_with<L: Library>(
 ) -> Result<(Vec<OpenSetSample>, usize), L::Error> {
     let places = lib.places().len();
     let ids = lib.ids();
-    let chosen = spread(&ids, places, limit);
+    let chosen = calibration_grids(&ids, limit);
     let grids = lib.grids_of(&chosen)?;
     let mut count_by_place = vec![0usize; places];
     for (_, p) in &ids {
@@ -306,7 +281,7 @@ fn samples_with<L: Library>(
 }
 
 /// A query's evidence from its registrations, skipping the entries `skip` says to.
-fn evidence(
+pub(super) fn evidence(
     entries: &SelfScores,
     places: usize,
     query_self_score: f64,
@@ -325,10 +300,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn spread_takes_each_place_in_turn() {
+    fn a_model_needs_two_places_and_a_place_of_two() {
         let ids = [(0, 0), (1, 0), (2, 0), (3, 1), (4, 2), (5, 2)];
-        assert_eq!(spread(&ids, 3, 4), vec![0, 1, 3, 4]);
-        assert_eq!(spread(&ids, 3, 10), vec![0, 1, 2, 3, 4, 5]);
         assert!(can_learn(&ids) && !can_learn(&[(0, 0), (1, 1)]) && !can_learn(&[(0, 0), (1, 0)]));
     }
 
