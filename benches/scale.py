@@ -1,12 +1,17 @@
 #!/usr/bin/env python3
-"""Times the place library at scale, the code before the database ("old") beside today's ("new"), in one
-run: for each library folder made by `make_library` (a version-1 file and a database of the same N
-grids, 100 grids to train, 100 queries), whole processes, wall time and peak RSS:
+"""Times the place library at scale, the code before the stored open-set calibration was kept current
+("old") beside today's ("new"), in one run: for each library folder made by `make_library` (a database
+of N grids, 100 grids to train, 100 queries), whole processes, wall time and peak RSS, in the order a
+user meets them, each binary on its own copy of the database:
 
-- `train` of 100 more grids (old: into a copy of the version-1 file; new: into a copy of the database);
-- one `recognize` (old: the version-1 file; new: the database, full search, and --prune);
-- a batch of 100 queries in one `recognize` (new, full and --prune; old too unless --skip-old-batch);
-- `inspect` of the database (opening it and listing every entry).
+- `train` of 100 more grids (new: the open-set calibration updated with them; old: it goes stale);
+- one `recognize` with the open-set answer (the default: old fits the unknown-place model now, new
+  reads the one kept current) and one with `--unknown off`;
+- a batch of 100 queries in one `recognize` (default options);
+- `recognize --prune` of one query (new), and the fraction of grids the batch's pruned search registers.
+
+The answers of old and new must agree (place, entry, score; the open-set probabilities differ where
+the calibration's sample grids do).
 
 Usage: scale.py --old OLD_BINARY --new NEW_BINARY DIR [DIR ...]   (see benches/scale.sh)
 """
@@ -37,11 +42,21 @@ def mb(n):
     return f"{n / 1e6:.0f} MB"
 
 
+def side(binary, d, tmp, name, train, q0, queries):
+    """One binary's user path on its own copy of the database: train, one query (open set on, off), a batch."""
+    lib = os.path.join(tmp, name)
+    shutil.copy(os.path.join(d, "lib.placedb"), lib)
+    t = run([binary, "train", "--library", lib, "--place", "room-new"] + train)
+    on = run([binary, "recognize", "--library", lib, "--json", q0], subprocess.PIPE)
+    off = run([binary, "recognize", "--library", lib, "--unknown", "off", "--json", q0], subprocess.PIPE)
+    batch = run([binary, "recognize", "--library", lib, "--json", "--queries", queries], subprocess.PIPE)
+    return {"train": t, "on": on, "off": off, "batch": batch, "lib": lib}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--old", required=True)
     ap.add_argument("--new", required=True)
-    ap.add_argument("--skip-old-batch", action="store_true")
     ap.add_argument("dirs", nargs="+")
     a = ap.parse_args()
     main_rows, prune_rows = [], []
@@ -52,45 +67,42 @@ def main():
         queries = os.path.join(d, "queries.txt")
         q0 = open(queries).readline().strip()
         with tempfile.TemporaryDirectory(dir=d) as tmp:
-            old_lib = os.path.join(tmp, "v1.placelib")
-            new_lib = os.path.join(tmp, "lib.placedb")
-            shutil.copy(os.path.join(d, "v1.placelib"), old_lib)
-            shutil.copy(os.path.join(d, "lib.placedb"), new_lib)
-            v1_size, db_size = os.path.getsize(old_lib), os.path.getsize(new_lib)
-            old_rec = run([a.old, "recognize", "--library", old_lib, q0])
-            new_rec = run([a.new, "recognize", "--library", new_lib, "--json", q0], subprocess.PIPE)
-            new_pruned = run([a.new, "recognize", "--library", new_lib, "--prune", "--json", q0], subprocess.PIPE)
-            full, pruned = json.loads(new_rec[2]), json.loads(new_pruned[2])
-            if (full["entry"], full["score"]) != (pruned["entry"], pruned["score"]):
-                sys.exit(f"{d}: pruned and full answers differ: {pruned} {full}")
-            old_train = run([a.old, "train", "--library", old_lib, "--place", "room-new"] + train)
-            new_train = run([a.new, "train", "--library", new_lib, "--place", "room-new"] + train)
-            batch = run([a.new, "recognize", "--library", new_lib, "--json", "--queries", queries], subprocess.PIPE)
+            old = side(a.old, d, tmp, "old.placedb", train, q0, queries)
+            new = side(a.new, d, tmp, "new.placedb", train, q0, queries)
+            for key in ["on", "off"]:
+                o, w = json.loads(old[key][2]), json.loads(new[key][2])
+                if (o["entry"], o["score"]) != (w["entry"], w["score"]):
+                    sys.exit(f"{d}: old and new answers differ ({key}): {o} {w}")
+            pruned = run([a.new, "recognize", "--library", new["lib"], "--prune", "--json", q0], subprocess.PIPE)
+            full, p1 = json.loads(new["off"][2]), json.loads(pruned[2])
+            if (full["entry"], full["score"]) != (p1["entry"], p1["score"]):
+                sys.exit(f"{d}: pruned and full answers differ: {p1} {full}")
             batch_pruned = run(
-                [a.new, "recognize", "--library", new_lib, "--prune", "--json", "--queries", queries], subprocess.PIPE
+                [a.new, "recognize", "--library", new["lib"], "--prune", "--json", "--queries", queries], subprocess.PIPE
             )
             lines = [json.loads(l) for l in batch_pruned[2].splitlines()]
             visited = sum(l["registered"] for l in lines) / max(1, sum(l["stored"] for l in lines))
-            old_batch = None
-            if not a.skip_old_batch:
-                old_batch = run([a.old, "recognize", "--library", old_lib, "--json", "--queries", queries])
-            opened = run([a.new, "inspect", new_lib])
+            db_size = os.path.getsize(new["lib"])
+        pair = lambda k, i=0, f="{:.2f} s": f"{f.format(old[k][i])} / {f.format(new[k][i])}"
+        rss = max(old[k][1] for k in ["on", "off", "batch"]), max(new[k][1] for k in ["on", "off", "batch"])
         main_rows.append(
-            f"| {n:,} | {kind} | {mb(v1_size)} / {mb(db_size)} | {old_train[0]:.2f} s / {new_train[0]:.2f} s "
-            f"| {old_rec[0]:.2f} s / {new_rec[0]:.2f} s | {old_rec[1]:.0f} MB / {new_rec[1]:.0f} MB "
-            f"| {(old_batch[0] if old_batch else float('nan')):.1f} s / {batch[0]:.1f} s | {opened[0]:.2f} s |"
+            f"| {n:,} | {kind} | {mb(db_size)} | {pair('train')} | {pair('on')} | {pair('off')} "
+            f"| {pair('batch', f='{:.1f} s')} | {rss[0]:.0f} MB / {rss[1]:.0f} MB |"
         )
         prune_rows.append(
-            f"| {n:,} | {kind} | {new_rec[0]:.2f} s | {new_pruned[0]:.2f} s | {pruned['registered']:,} of {pruned['stored']:,} "
-            f"| {batch[0]:.1f} s | {batch_pruned[0]:.1f} s | {100 * visited:.0f}% |"
+            f"| {n:,} | {kind} | {new['off'][0]:.2f} s | {pruned[0]:.2f} s | {p1['registered']:,} of {p1['stored']:,} "
+            f"| {batch_pruned[0]:.1f} s | {100 * visited:.0f}% |"
         )
-    print("Whole processes, old (version-1 file) / new (database); 2 cores.\n")
-    print("| stored grids | library | file | `train` of 100 more | `recognize` one query | peak RSS | 100 queries in one `recognize` | `inspect` |")
+    print("Whole processes, old / new, each on its own copy of the database; 2 cores.\n")
+    print(
+        "| stored grids | library | database | `train` of 100 more | one query, open set (default) "
+        "| one query, `--unknown off` | 100 queries in one `recognize` | peak RSS of recognize |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     print("\n".join(main_rows))
-    print("\nExact best match in the database: full search against --prune.\n")
-    print("| stored grids | library | one query, full | one query, --prune | grids registered | 100 queries, full | 100 queries, --prune | registered |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("\nExact best match (new): the full search against --prune, closed set.\n")
+    print("| stored grids | library | one query, full | one query, --prune | grids registered | 100 queries, --prune | registered |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     print("\n".join(prune_rows))
 
 

@@ -1,33 +1,36 @@
 #!/usr/bin/env bash
-# The place library at scale, the version-1 file (the code at OLD_REV, default e3b4155, the last before
-# the database) beside today's database, in one run: prints the tables of benches/scale.py.
+# The place library at scale, the code at OLD_REV (default f062bfd, the last before `train` kept the
+# open-set calibration current) beside today's, in one run: prints the tables of benches/scale.py.
 #
-#   bash benches/scale.sh [SIZE ...]         # default: 1000 2000 5000 10000
+#   bash benches/scale.sh [SIZE ...]         # default: 1000 2000 5000 10000; KINDS="random" for one kind
 #
 # Builds both binaries in release (OLD_REV in a git worktree under target/scale/), makes the libraries
 # with the `make_library` example (random 128 x 128 rooms, and the simulated building:N/5 with 5 cases a
-# room; cached under target/scale/), then times whole processes. Needs about 2 GB of disk per 10,000
-# grids and several minutes; the machine should be otherwise idle.
+# room, each with its open-set calibration made; cached under target/scale/), then times whole
+# processes. Needs about 2 GB of disk per 10,000 grids and, at 10,000 grids, about 15 minutes (the old
+# code fits the unknown-place model in each recognize); the machine should be otherwise idle.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sizes=("${@:-1000 2000 5000 10000}")
 read -r -a sizes <<< "${sizes[*]}"
-old_rev="${OLD_REV:-e3b4155}"
+old_rev="${OLD_REV:-f062bfd}"
 work="target/scale"
 mkdir -p "$work"
 cargo build --release -q -p placelearn-cli -p placestore --example make_library
-if [ ! -x "$work/old-target/release/placelearn" ]; then
+if [ ! -x "$work/old-target/release/placelearn" ] || [ "$(cat "$work/old-rev" 2>/dev/null)" != "$old_rev" ]; then
     rm -rf "$work/old-src"
     git worktree add -f --detach "$work/old-src" "$old_rev" > /dev/null
     (cd "$work/old-src" && CARGO_TARGET_DIR="$PWD/../old-target" cargo build --release -q -p placelearn-cli)
     git worktree remove --force "$work/old-src"
+    echo "$old_rev" > "$work/old-rev"
 fi
 dirs=()
-for kind in random building; do
+read -r -a kinds <<< "${KINDS:-random building}"
+for kind in "${kinds[@]}"; do
     for n in "${sizes[@]}"; do
         d="$work/$kind-$n"
-        [ -f "$d/meta.json" ] || target/release/examples/make_library "$kind" "$n" "$d"
+        [ -f "$d/meta.json" ] && [ -f "$d/calibrated" ] || { target/release/examples/make_library "$kind" "$n" "$d" && touch "$d/calibrated"; }
         dirs+=("$d")
     done
 done
-python3 benches/scale.py --skip-old-batch --old "$work/old-target/release/placelearn" --new target/release/placelearn "${dirs[@]}"
+python3 benches/scale.py --old "$work/old-target/release/placelearn" --new target/release/placelearn "${dirs[@]}"

@@ -25,8 +25,9 @@ fn unknown_places_calibration_and_discovery() {
         (json(&o.stdout), stderr(&o))
     };
     // A stored grid is known for certain; a grid of another building is not.
+    // (Every train kept the open-set calibration current: recognition reads it.)
     let (known, note) = recognize(&g("c", 1), &[]);
-    assert!(note.contains("fitted now on 18 stored grids (none stored"), "{note}");
+    assert!(!note.contains("open-set model"), "{note}");
     let p = known["p_unknown"].as_f64().unwrap_or(1.0);
     assert!(p < 0.05, "a stored grid: P(unknown) {p}");
     assert_eq!((known["answer"].as_str(), known["unknown"].as_bool()), (Some("c"), Some(false)));
@@ -43,15 +44,30 @@ fn unknown_places_calibration_and_discovery() {
     let (off, _) = recognize(&foreign, &["--unknown", "off"]);
     assert!(off.get("p_unknown").is_none() && off.get("answer").is_none(), "{off}");
     assert_eq!(off["place"], new["place"]);
-    // Stored, used while the library is unchanged, stale after a train.
+    // Another search than the kept calibration's: fitted now, saying why.
+    let (_, note) = recognize(&foreign, &["--window", "40"]);
+    assert!(
+        note.contains(
+            "fitted now on 18 stored grids (the stored one was registered with another metric or search"
+        ),
+        "{note}"
+    );
+    // `calibrate` makes it anew from the same grids: the same answer.
     let o = ok(&["calibrate", &lib_s]);
     assert!(stderr(&o).contains("open-set calibration of 18 stored grids"), "{}", stderr(&o));
     let (again, note) = recognize(&foreign, &[]);
     assert!(!note.contains("fitted now"), "{note}");
-    assert_eq!(again["p_unknown"], new["p_unknown"], "the stored calibration is the one fitted now");
-    ok(&["train", "--library", &lib_s, "--place", "a", &g("a", 3)]);
+    assert_eq!(again["p_unknown"], new["p_unknown"], "a calibration made anew is the one kept");
+    // A train registers its grid against the 18 sample grids, and it (now a sample) against the 19.
+    let o = ok(&["train", "--library", &lib_s, "--place", "a", &g("a", 3)]);
+    assert!(
+        stderr(&o).contains("open-set calibration updated in")
+            && stderr(&o).contains("19 sample grids; 37 registrations, 1 sample grid searched in full"),
+        "{}",
+        stderr(&o)
+    );
     let (_, note) = recognize(&foreign, &[]);
-    assert!(note.contains("the library changed since it was stored"), "{note}");
+    assert!(!note.contains("open-set model"), "{note}");
     // Discovery on a tour of the office's last cases, with the library as calibration.
     let tour: Vec<String> =
         ["a", "b", "c", "b", "a", "c"].iter().zip([3, 3, 3, 2, 2, 2]).map(|(p, c)| g(p, c)).collect();

@@ -304,9 +304,9 @@ pub struct OpenSetOptions {
     /// "unknown" less often).
     #[arg(long, default_value_t = placelib::openset::DEFAULT_PRIOR_UNKNOWN, value_parser = values::open_probability)]
     pub unknown_prior: f64,
-    /// Most stored grids a calibration registers against the library (spread over the places: the
-    /// first ones of each place in turn).
-    #[arg(long, default_value_t = 200, value_parser = values::at_least_two)]
+    /// Most stored grids a calibration registers against the library (a fixed, uniform choice by
+    /// their ids; `train` keeps a calibration of this size current).
+    #[arg(long, default_value_t = placelib::runtime::CALIBRATION_SAMPLES, value_parser = values::at_least_two)]
     pub calibration_grids: usize,
 }
 

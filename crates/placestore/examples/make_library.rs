@@ -74,6 +74,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             chunk.iter().map(|(room, g)| (format!("room-{room:05}"), g.clone(), Provenance::new())).collect(),
         )?;
     }
+    // The open-set calibration `train` keeps current (made here in one go: every sample grid searched).
+    let started = std::time::Instant::now();
+    let cfg = placelib::RecognizeConfig::default();
+    store.update_calibration((&cfg, placelib::runtime::CALIBRATION_SAMPLES), &|_, _| {})?;
+    eprintln!("open-set calibration made in {:.1} s", started.elapsed().as_secs_f64());
     drop(store);
     // 100 more grids of new cases of the first rooms, and 100 queries of random rooms.
     let mut x = ChaCha8Rng::seed_from_u64(99);

@@ -66,10 +66,12 @@
 //! ```
 #![warn(missing_docs)]
 
+mod calibration;
 mod error;
 mod reader;
 mod snapshot;
 
+pub use calibration::CalibrationUpdate;
 pub use error::{Result, StoreError};
 pub use reader::Reader;
 pub use snapshot::Snapshot;
@@ -109,9 +111,9 @@ impl Default for OpenOptions {
 /// A placelearn library database.
 #[derive(Debug)]
 pub struct Store {
-    conn: Connection,
+    pub(crate) conn: Connection,
     path: PathBuf,
-    options: OpenOptions,
+    pub(crate) options: OpenOptions,
 }
 
 /// One stored grid's row, without the grid.

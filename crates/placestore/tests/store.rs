@@ -336,3 +336,54 @@ fn a_reader_reads_only_what_changed_and_answers_as_a_fresh_snapshot() {
     let left = store.len().unwrap_or_else(|e| panic!("{e}")) as u64;
     assert_eq!(reader.summaries_read(), 9 + left);
 }
+
+#[test]
+fn the_kept_calibration_is_a_full_refit_and_recognition_reads_it() {
+    // A simulated library grown by trains and a forget, the calibration updated after each as `train`
+    // and `forget` do: it is always the one a full refit of the database gives, and current.
+    let world = office();
+    let grid = |place: &str, case| {
+        let i = world.place_index(place).unwrap_or_else(|e| panic!("{e}"));
+        let c = simulate_case(&world, i, &SimConfig::default(), 3, case).unwrap_or_else(|e| panic!("{e}"));
+        build_grid(&c.scans, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut store = Store::open_or_create(&dir.path().join("lib.placedb"), OpenOptions::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let cfg = RecognizeConfig::default();
+    let limit = 5;
+    let steps: [&[(&str, u64)]; 4] =
+        [&[("a", 0), ("b", 0), ("a", 1)], &[("c", 0), ("b", 1)], &[("d", 0), ("c", 1), ("a", 2)], &[]];
+    let mut updates = Vec::new();
+    for (k, step) in steps.iter().enumerate() {
+        if step.is_empty() {
+            store.forget_place("b").unwrap_or_else(|e| panic!("{e}"));
+        } else {
+            let grids = step.iter().map(|&(p, c)| (p.to_string(), grid(p, c), Provenance::new())).collect();
+            store.insert(grids).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let u = store.update_calibration((&cfg, limit), &|_, _| {}).unwrap_or_else(|e| panic!("{e}"));
+        assert!(u.stored && u.fresh == (k == 0), "step {k}: {u:?}");
+        updates.push(u.cost);
+        let snap = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        let (full, grids) = placelib::runtime::Recognizer::calibration_samples(&snap, &cfg, limit, &|_| {})
+            .unwrap_or_else(|e| panic!("{e}"));
+        let stored = snap.calibration("open-set").unwrap_or_else(|e| panic!("{e}"));
+        let Some((_, text)) = stored else { panic!("step {k}: no calibration stored") };
+        let record = placelib::runtime::CalibrationRecord::from_json(&text).unwrap_or_else(|e| panic!("{e}"));
+        let Some(record) = record else { panic!("step {k}: the calibration is of another version") };
+        assert_eq!((record.samples, record.grids), (full, grids), "step {k}");
+        let (_, how) = placelib::runtime::Recognizer::for_library(
+            &snap,
+            &cfg,
+            &placelib::runtime::OpenSetOptions { calibration_grids: limit, ..Default::default() },
+            &|_| {},
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert!(how.stored, "step {k}: {how:?}");
+    }
+    // The second train registered its 2 grids against the 3 samples and searched the entering ones
+    // (at most the 2 new grids) against the 5 stored; the forget registered nothing it did not need.
+    assert!(updates[1].registrations <= 3 * 2 + 2 * 5, "{:?}", updates[1]);
+    assert_eq!(updates[1].new_grids, 2);
+}

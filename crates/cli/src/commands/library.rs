@@ -117,7 +117,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let (len, places) =
         (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);
     eprintln!("library {}: {len} grids in {places} places", a.library.display());
-    Ok(())
+    super::openset::keep_calibration(&mut store, &a.library, &format!("{n} grids"))
 }
 
 /// The query grids of `recognize`: those named, then those the `--queries` file lists.
@@ -531,7 +531,10 @@ pub fn forget(a: ForgetArgs) -> Result<()> {
     };
     let left = store.len().map_err(|e| store_error(e, &a.library))?;
     eprintln!("removed {removed} grids; {left} left");
-    Ok(())
+    if left == 0 {
+        return Ok(());
+    }
+    super::openset::keep_calibration(&mut store, &a.library, "the removal")
 }
 
 pub fn import(a: LibraryImportArgs) -> Result<()> {
@@ -551,5 +554,9 @@ pub fn import(a: LibraryImportArgs) -> Result<()> {
         lib.places().len(),
         a.old.display()
     );
-    Ok(())
+    if lib.is_empty() {
+        return Ok(());
+    }
+    let mut store = Store::open(&a.new, OpenOptions::default()).map_err(|e| store_error(e, &a.new))?;
+    super::openset::keep_calibration(&mut store, &a.new, "the imported library")
 }

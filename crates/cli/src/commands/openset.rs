@@ -82,6 +82,40 @@ pub fn context(
     r
 }
 
+/// Keeps the library's open-set calibration current after `what` changed it (`train`, `forget`,
+/// `library import`): the stored sample grids are registered against the new grids, grids that enter
+/// the sample against the library (placestore's [`Store::update_calibration`]), with a bar and one line
+/// saying what it cost. The change itself is already stored: a failure here says so.
+pub fn keep_calibration(store: &mut Store, lib: &Path, what: &str) -> Result<()> {
+    let started = std::time::Instant::now();
+    let defaults = runtime::OpenSetOptions::default();
+    let cfg = RecognizeConfig::default();
+    let pb = crate::progress::bar(0, "unknown-place model");
+    let r = store.update_calibration((&cfg, defaults.calibration_grids), &|done, total| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    });
+    pb.finish_and_clear();
+    let u = r
+        .map_err(|e| store_error(e, lib))
+        .with_context(|| format!("{what} is stored; updating the open-set calibration of library {} failed (`placelearn calibrate {}` makes it anew)", lib.display(), lib.display()))?;
+    let c = u.cost;
+    let how = if u.fresh { "made" } else { "updated" };
+    let stale = if u.stored { "" } else { " (not stored: another writer changed the library meanwhile)" };
+    let full = match c.full_searches {
+        1 => "1 sample grid searched in full".to_string(),
+        n => format!("{n} sample grids searched in full"),
+    };
+    eprintln!(
+        "library {}: open-set calibration {how} in {:.2} s: {} sample grids; {} registrations, {full}{stale}",
+        lib.display(),
+        started.elapsed().as_secs_f64(),
+        c.samples,
+        c.registrations,
+    );
+    Ok(())
+}
+
 fn check_places(source: &Source, lib: &Path) -> Result<()> {
     let places = match source {
         Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.places().len(),
@@ -107,28 +141,37 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     };
     let cfg = recognize_config(&a.register);
     check_places(&source, &a.library)?;
-    let limit = a.open_set.calibration_grids;
-    let pb = crate::progress::bar(limit as u64, "calibrating");
-    let (samples, grids, revision) = on_library!(&source, &a.library, |l| {
-        Recognizer::calibration_samples(l, &cfg, limit, &|n| pb.set_position(n as u64))
-            .and_then(|(s, g)| Ok((s, g, runtime::Library::revision(l)?)))
-    })?;
-    pb.finish_and_clear();
-    let model = OpenSet::fit(&samples, a.open_set.unknown_prior)
-        .with_context(|| format!("fitting the open-set model of library {}", a.library.display()))?;
-    let value = CalibrationRecord::new(&cfg, grids, samples).to_json();
-    let rev = revision.context("a database has a revision")?;
     drop(source);
+    let limit = a.open_set.calibration_grids;
     let mut store = Store::open(
         &a.library,
         OpenOptions { busy_timeout: std::time::Duration::from_secs_f64(a.writer.busy_timeout) },
     )
     .map_err(|e| store_error(e, &a.library))?;
-    store.save_calibration(CALIBRATION_NAME, &rev, &value).map_err(|e| store_error(e, &a.library))?;
-    drop(store);
+    let pb = crate::progress::bar(0, "calibrating");
+    let u = store.rebuild_calibration(&cfg, limit, &|done, total| {
+        pb.set_length(total as u64);
+        pb.set_position(done as u64);
+    });
+    pb.finish_and_clear();
+    let u = u.map_err(|e| store_error(e, &a.library))?;
+    anyhow::ensure!(
+        u.stored,
+        "library {}: another writer changed the library while it was calibrated; run calibrate again",
+        a.library.display()
+    );
+    let record = {
+        let snapshot = store.snapshot().map_err(|e| store_error(e, &a.library))?;
+        let text = snapshot.calibration(CALIBRATION_NAME).map_err(|e| store_error(e, &a.library))?;
+        let text = text.context("the calibration was just stored")?.1;
+        CalibrationRecord::from_json(&text)?.context("the calibration was just stored")?
+    };
+    let model = OpenSet::fit(&record.samples, a.open_set.unknown_prior)
+        .with_context(|| format!("fitting the open-set model of library {}", a.library.display()))?;
     eprintln!(
-        "library {}: open-set calibration of {grids} stored grids ({} known and {} unknown samples) stored in {:.2} s; at prior {}: weights {:.2?}, bias {:.2}",
+        "library {}: open-set calibration of {} stored grids ({} known and {} unknown samples) stored in {:.2} s; at prior {}: weights {:.2?}, bias {:.2}; train and forget keep it current",
         a.library.display(),
+        record.grids,
         model.samples[0],
         model.samples[1],
         started.elapsed().as_secs_f64(),

@@ -1,3 +1,6 @@
+// One file: the lists a sample keeps, the updates that keep them and the checks that say when they still
+// give the exact features are one invariant (what a list holds, what its floor bounds); apart, each part
+// would restate it.
 //! [`SampleBook`]: the open-set calibration kept current as the library changes, so that recognition
 //! never fits it per query and keeping it costs what the change costs, not what the library costs.
 //!

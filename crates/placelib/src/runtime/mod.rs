@@ -35,7 +35,9 @@ mod recognizer;
 mod tracker;
 
 pub use book::{calibration_grids, BookUpdate, SampleBook, BOOK_NAME, KEPT_PLACES};
-pub use recognizer::{can_learn, CalibrationRecord, FitNote, OpenSetOptions, Recognizer, CALIBRATION_NAME};
+pub use recognizer::{
+    can_learn, CalibrationRecord, FitNote, OpenSetOptions, Recognizer, CALIBRATION_NAME, CALIBRATION_SAMPLES,
+};
 pub use tracker::{pose_of, RouteStep, RouteTracker, TrackerConfig, CALIBRATION_GRIDS};
 
 use crate::error::PlaceError;

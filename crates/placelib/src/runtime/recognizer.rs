@@ -21,6 +21,9 @@ pub const CALIBRATION_NAME: &str = "open-set";
 const FORMAT: &str = "placelearn-open-set";
 const VERSION: u32 = 1;
 
+/// Stored grids an open-set calibration registers against the library, by default.
+pub const CALIBRATION_SAMPLES: usize = 200;
+
 /// How the open-set model is fitted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OpenSetOptions {
@@ -33,7 +36,7 @@ pub struct OpenSetOptions {
 
 impl Default for OpenSetOptions {
     fn default() -> Self {
-        Self { unknown_prior: DEFAULT_PRIOR_UNKNOWN, calibration_grids: 200 }
+        Self { unknown_prior: DEFAULT_PRIOR_UNKNOWN, calibration_grids: CALIBRATION_SAMPLES }
     }
 }
 
