@@ -2,10 +2,14 @@
 //! (`placelib::testgrids::random_room`, five cases a room): the full search beside exact pruning, and
 //! the fraction of stored grids pruning registers (printed once per size).
 //!
-//! `cargo bench -p placelearn-benches --bench library` (about two minutes; the 10,000-grid database,
+//! Then one query against 200 stored grids with the open-set answer: off, on with the calibration
+//! `train` keeps current, and on with one fitted now (what every query paid before it was kept).
+//!
+//! `cargo bench -p placelearn-benches --bench library` (about three minutes; the 10,000-grid database,
 //! 660 MB, is made in a temporary folder first).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use placelib::runtime::{OpenSetOptions, Recognizer, CALIBRATION_SAMPLES};
 use placelib::testgrids::random_room;
 use placelib::RecognizeConfig;
 use placestore::{OpenOptions, Store};
@@ -49,5 +53,41 @@ fn library(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, library);
+fn open_set(c: &mut Criterion) {
+    let mut g = c.benchmark_group("recognize_open_set_200_of_128");
+    g.sample_size(10);
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let store = |name: &str| {
+        let mut s = Store::open_or_create(&dir.path().join(name), OpenOptions::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let grids = (0..200)
+            .map(|i| {
+                let g = random_room(i / 5, i % 5, 128).unwrap_or_else(|e| panic!("{e}"));
+                (format!("room-{}", i / 5), g, Default::default())
+            })
+            .collect();
+        s.insert(grids).unwrap_or_else(|e| panic!("{e}"));
+        s
+    };
+    let cfg = RecognizeConfig::default();
+    let mut kept = store("kept.placedb");
+    kept.update_calibration((&cfg, CALIBRATION_SAMPLES), &|_, _| {}).unwrap_or_else(|e| panic!("{e}"));
+    let stale = store("stale.placedb");
+    let query = random_room(7, 9, 128).unwrap_or_else(|e| panic!("{e}"));
+    let o = OpenSetOptions::default();
+    let answer = |s: &Store| {
+        let snap = s.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        let (r, _) = Recognizer::for_library(&snap, &cfg, &o, &|_| {}).unwrap_or_else(|e| panic!("{e}"));
+        let m = snap.recognize(&query, &cfg).unwrap_or_else(|e| panic!("{e}"));
+        r.p_unknown(&query, &m)
+    };
+    g.bench_function("off", |b| {
+        b.iter(|| black_box(kept.snapshot().and_then(|s| s.recognize(&query, &cfg))))
+    });
+    g.bench_function("on, kept calibration", |b| b.iter(|| black_box(answer(&kept))));
+    g.bench_function("on, fitted now", |b| b.iter(|| black_box(answer(&stale))));
+    g.finish();
+}
+
+criterion_group!(benches, library, open_set);
 criterion_main!(benches);

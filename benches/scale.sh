@@ -16,7 +16,9 @@ read -r -a sizes <<< "${sizes[*]}"
 old_rev="${OLD_REV:-f062bfd}"
 work="target/scale"
 mkdir -p "$work"
-cargo build --release -q -p placelearn-cli -p placestore --example make_library
+# (Two builds: with --example named, cargo builds no binary.)
+cargo build --release -q -p placelearn-cli
+cargo build --release -q -p placestore --example make_library
 if [ ! -x "$work/old-target/release/placelearn" ] || [ "$(cat "$work/old-rev" 2>/dev/null)" != "$old_rev" ]; then
     rm -rf "$work/old-src"
     git worktree add -f --detach "$work/old-src" "$old_rev" > /dev/null

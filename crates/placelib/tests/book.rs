@@ -3,6 +3,7 @@
 //! than the book keeps per sample (so matches fall below its floor) and with ties.
 
 use evgrid::{EvidenceGrid, GridGeometry};
+use placelib::filter::features;
 use placelib::runtime::{Recognizer, SampleBook};
 use placelib::{PlaceLibrary, RecognizeConfig};
 use proptest::prelude::*;
@@ -59,6 +60,22 @@ fn check(book: &SampleBook, lib: &PlaceLibrary, cfg: &RecognizeConfig, limit: us
             full.len(),
             differ.join("; ")
         ));
+    }
+    // The route filter's held-out matches: each sample grid's best score per place, itself left out
+    // (compared as the filter reads them: its features).
+    let place_of: std::collections::HashMap<u64, usize> =
+        lib.entries().iter().map(|e| (e.id, e.place)).collect();
+    for (h, id) in book.held_out(lib).iter().zip(book.sample_ids()) {
+        let entry = lib.entries().iter().find(|e| e.id == id).ok_or("a sample grid is not stored")?;
+        let r = lib.recognize(entry.grid(), cfg).map_err(|e| e.to_string())?;
+        let mut best = vec![f64::NEG_INFINITY; lib.places().len()];
+        for (j, reg) in r.matches.iter().filter(|m| m.0 != id) {
+            let b = &mut best[place_of[j]];
+            *b = b.max(reg.score);
+        }
+        if (h.truth, features(&h.scores)) != (entry.place, features(&best)) {
+            return Err(format!("sample {id}: held out {h:?}, full search {best:?}"));
+        }
     }
     Ok(())
 }

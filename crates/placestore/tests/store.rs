@@ -382,6 +382,21 @@ fn the_kept_calibration_is_a_full_refit_and_recognition_reads_it() {
         .unwrap_or_else(|e| panic!("{e}"));
         assert!(how.stored, "step {k}: {how:?}");
     }
+    // The route filter calibrates on the kept book without registering anything: the calibration a
+    // library in memory of the same grids (no book: registered now) fits.
+    let mut lib = PlaceLibrary::new();
+    for (p, c) in [("a", 0), ("b", 0), ("a", 1), ("c", 0), ("b", 1), ("d", 0), ("c", 1), ("a", 2)] {
+        lib.insert(p, grid(p, c), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    }
+    lib.remove_place("b").unwrap_or_else(|e| panic!("{e}"));
+    let lib = placelib::PlaceLibrary::from_bytes(&lib.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
+    let tc = placelib::runtime::TrackerConfig { calibration_grids: limit, ..Default::default() };
+    let snap = store.snapshot().unwrap_or_else(|e| panic!("{e}"));
+    let kept = placelib::runtime::RouteTracker::new(&snap, &cfg, &[], &tc).unwrap_or_else(|e| panic!("{e}"));
+    let now = placelib::runtime::RouteTracker::new(&lib, &cfg, &[], &tc).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!kept.calibrated_now() && now.calibrated_now());
+    assert_eq!(kept.calibration(), now.calibration());
+    drop(snap);
     // The second train registered its 2 grids against the 3 samples and searched the entering ones
     // (at most the 2 new grids) against the 5 stored; the forget registered nothing it did not need.
     assert!(updates[1].registrations <= 3 * 2 + 2 * 5, "{:?}", updates[1]);

@@ -247,6 +247,7 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
                 .collect(),
         )
         .map_err(|e| store_error(e, &a.out))?;
+    keep_calibration(&mut store, &a.out, "the discovered library")?;
     let mut out = std::io::stdout().lock();
     let mut seen = vec![false; d.places];
     for (t, (p, &k)) in paths.iter().zip(&d.assignment).enumerate() {

@@ -1,7 +1,9 @@
 //! `placelearn recognize --tour`: the grids of one route, recognised with the place filter.
 //!
-//! The observation model is calibrated inside the library (every stored grid, up to
-//! [`placelib::runtime::CALIBRATION_GRIDS`], registered against the others; [`placelib::runtime::RouteTracker`]);
+//! The observation model is calibrated inside the library: on the sample grids of the open-set
+//! calibration `train` keeps current (nothing registered), else on up to
+//! [`placelib::runtime::CALIBRATION_GRIDS`] stored grids registered against the others now, saying so
+//! ([`placelib::runtime::RouteTracker`]);
 //! the doors come from a world (`--doors-from`)
 //! or connect every place; a grid's pose is its provenance's (`start_in_fixed` for a grid from a log,
 //! else the simulated `start_in_world`), for the stored grids and the route's alike.
@@ -103,7 +105,7 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     let calibration = tracker.calibration();
     let mut out = std::io::stdout().lock();
     let how = format!(
-        "{}; {}; calibration: {} held-out matches, inverse temperature {:.2}",
+        "{}; {}; calibration: {} held-out matches ({}), inverse temperature {:.2}",
         doors_note,
         if tracker.uses_odometry() {
             "odometry from the grids' poses"
@@ -113,6 +115,7 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
             "no odometry (a grid lacks a pose)"
         },
         calibration.samples,
+        if tracker.calibrated_now() { "registered now" } else { "kept with the library" },
         calibration.beta
     );
     if !a.json {
@@ -162,6 +165,12 @@ fn follow<L: Library>(
     poses: &[Option<Pose2>],
     lib_err: impl Fn(L::Error) -> anyhow::Error,
 ) -> Result<(RouteTracker, Vec<RouteStep>)> {
+    if placelib::runtime::SampleBook::current(lib, cfg).map_err(&lib_err)?.is_none() {
+        eprintln!(
+            "calibrating the route filter: up to {} stored grids registered against the library now (the library keeps no current calibration for this search)",
+            tc.calibration_grids
+        );
+    }
     let mut tracker = RouteTracker::new(lib, cfg, doors, tc).map_err(&lib_err)?;
     let mut steps = Vec::with_capacity(paths.len());
     for (group, group_poses) in paths.chunks(ROUTE_GROUP).zip(poses.chunks(ROUTE_GROUP)) {

@@ -59,6 +59,7 @@
 use super::recognizer::{evidence, self_scores, CalibrationRecord, SelfScores};
 use super::Library;
 use crate::error::PlaceError;
+use crate::filter::HeldOut;
 use crate::library::{PlaceLibrary, Recognition, RecognizeConfig};
 use crate::openset::{self_score, similarity, Evidence, OpenSetSample, FEATURES, SUPPORT_GRIDS};
 use evgrid::EvidenceGrid;
@@ -89,6 +90,10 @@ struct BookSample {
     others: Vec<Kept>,
     /// Every other-place match dropped with its place is at most this (`None`: none dropped).
     floor: Option<f64>,
+    /// Each place's best raw score, where positive: `(entry, score)`, for the route filter's
+    /// calibration ([`SampleBook::held_out`]).
+    #[serde(default)]
+    best: Vec<Kept>,
     /// Features as a known query (its own place's other grids in the library), when it has any.
     known: Option<[f64; FEATURES]>,
     /// Features as a query of an unknown place (its own place left out), when another place has grids.
@@ -111,9 +116,9 @@ pub struct SampleBook {
     covered_through: Option<u64>,
     /// The sample grids, by id.
     samples: Vec<BookSample>,
-    /// `(entry id, place index)` of every grid the lists hold, as of the last update (so that a
-    /// forgotten grid's place is known).
-    known_places: Vec<(u64, usize)>,
+    /// `(entry id, place name)` of every other-place grid the lists hold, as of the last update (so
+    /// that a forgotten grid's place is known).
+    known_places: Vec<(u64, String)>,
 }
 
 /// What an update registered.
@@ -157,12 +162,18 @@ struct Now<'a> {
     /// Grids per place index.
     counts: Vec<usize>,
     places: usize,
+    names: &'a [String],
     scores: &'a SelfScores,
 }
 
 impl Now<'_> {
     fn count(&self, place: usize) -> usize {
         self.counts.get(place).copied().unwrap_or(0)
+    }
+
+    /// Grids of the place named `name` now (0 when it is gone).
+    fn count_named(&self, name: &str) -> usize {
+        self.names.iter().position(|n| n == name).map_or(0, |p| self.count(p))
     }
 }
 
@@ -185,6 +196,16 @@ impl SampleBook {
     /// [`KEPT_PLACES`]: fewer lists to hold, more samples searched again as places come and go.
     pub fn keeping_places(self, n: usize) -> Self {
         Self { kept_places: n.max(2), ..self }
+    }
+
+    /// The library's stored book when it is current (stored at the library's revision) and its
+    /// samples were registered as `cfg` registers; `None` otherwise (also for a book that does not
+    /// read).
+    pub fn current<L: Library>(lib: &L, cfg: &RecognizeConfig) -> Result<Option<Self>, L::Error> {
+        let Some(rev) = lib.revision()? else { return Ok(None) };
+        let Some((at, text)) = lib.stored_calibration(BOOK_NAME)? else { return Ok(None) };
+        let book = Self::from_json(&text).ok().flatten();
+        Ok(book.filter(|b| at == rev && b.record().registered_as(cfg)))
     }
 
     /// Whether the book keeps samples registered as `cfg` registers, at most `limit` of them.
@@ -244,9 +265,11 @@ impl SampleBook {
                 *c += 1;
             }
         }
-        let now = Now { place_of: ids.iter().copied().collect(), counts, places, scores: &scores };
-        // Places of the grids the lists hold, as they were (the forgotten ones are gone from `now`).
-        let before: HashMap<u64, usize> = self.known_places.drain(..).collect();
+        let names = lib.places();
+        let now = Now { place_of: ids.iter().copied().collect(), counts, places, names, scores: &scores };
+        // Places of the grids the lists hold, by name (indices move when a place goes), as they were:
+        // the forgotten grids are gone from `now`.
+        let before: HashMap<u64, String> = self.known_places.drain(..).collect();
         let chosen = calibration_grids(&ids, self.limit);
         let chosen_set: HashSet<u64> = chosen.iter().copied().collect();
         let new_ids: Vec<u64> =
@@ -301,12 +324,44 @@ impl SampleBook {
             progress(cost.registrations, total);
         }
         samples.sort_unstable_by_key(|s| s.id);
-        let held: HashSet<u64> = samples.iter().flat_map(|s| s.others.iter().map(|m| m.0)).collect();
-        self.known_places = ids.iter().copied().filter(|(id, _)| held.contains(id)).collect();
+        let held: HashSet<u64> =
+            samples.iter().flat_map(|s| s.others.iter().chain(&s.best).map(|m| m.0)).collect();
+        self.known_places = ids
+            .iter()
+            .filter(|(id, _)| held.contains(id))
+            .filter_map(|&(id, p)| Some((id, names.get(p)?.clone())))
+            .collect();
         self.samples = samples;
         self.covered_through = ids.iter().map(|e| e.0).max().or(self.covered_through);
         cost.samples = self.samples.len();
         Ok((self, cost))
+    }
+
+    /// The route filter's held-out matches ([`crate::filter::HeldOut`]): each sample grid's place and
+    /// its best score per place of `lib` (the library the book is current for), itself left out; a
+    /// place without a positive score gets −∞, which the calibration's features read as no support
+    /// (as a score at or below 0). Exactly what registering the sample grids against the library gives.
+    pub fn held_out<L: Library>(&self, lib: &L) -> Vec<HeldOut> {
+        let place_of: HashMap<u64, usize> = lib.ids().into_iter().collect();
+        let places = lib.places().len();
+        self.samples
+            .iter()
+            .filter_map(|s| {
+                let truth = *place_of.get(&s.id)?;
+                let mut scores = vec![f64::NEG_INFINITY; places];
+                for (id, score) in &s.best {
+                    if let Some(v) = place_of.get(id).and_then(|&p| scores.get_mut(p)) {
+                        *v = *score;
+                    }
+                }
+                Some(HeldOut { truth, scores })
+            })
+            .collect()
+    }
+
+    /// The sample grids' ids, by id.
+    pub fn sample_ids(&self) -> Vec<u64> {
+        self.samples.iter().map(|s| s.id).collect()
     }
 
     /// Registers every kept sample grid against the new grids and adds the matches to its lists.
@@ -344,6 +399,7 @@ impl SampleBook {
             for ((_, reg), &(id, place)) in r?.matches.iter().zip(&fresh_ids) {
                 let ss = now.scores.get(&id).map_or(0.0, |e| e.1);
                 let sim = similarity(reg.score, sq, ss);
+                s.insert_best((id, reg.score), place, now);
                 if place == *own_place {
                     insert_own(&mut s.own, (id, sim));
                 } else {
@@ -384,10 +440,19 @@ impl BookSample {
         let unknown = evidence(now.scores, now.places, sq, r, |_, p| p == place).map(|e| e.features());
         let mut own = Vec::new();
         let mut by_place: HashMap<usize, Vec<Kept>> = HashMap::new();
+        let mut best: Vec<Option<Kept>> = vec![None; now.places];
         for (j, reg) in &r.matches {
             let Some(&(p, ss)) = now.scores.get(j) else { continue };
             if *j == id {
                 continue;
+            }
+            // The first of a place's best scores, in library order (as the filter's calibration takes it).
+            if reg.score > 0.0 {
+                if let Some(b) = best.get_mut(p) {
+                    if b.is_none_or(|k| reg.score > k.1) {
+                        *b = Some((*j, reg.score));
+                    }
+                }
             }
             let m = (*j, similarity(reg.score, sq, ss));
             if p == place {
@@ -410,7 +475,8 @@ impl BookSample {
         let floor = groups.get(kept_places).map(|g| g.1[0].1);
         let mut others: Vec<Kept> = groups.into_iter().take(kept_places).flat_map(|g| g.1).collect();
         others.sort_by(order);
-        Self { id, own, others, floor, known, unknown }
+        let best = best.into_iter().flatten().collect();
+        Self { id, own, others, floor, best, known, unknown }
     }
 
     /// Drops the matches of forgotten grids; `true` when the sample must be searched again (its own
@@ -418,36 +484,43 @@ impl BookSample {
     ///
     /// Another place that lost a kept match while it has grids the list dropped is dropped whole: the
     /// floor rises to its best, which bounds every grid of it.
-    fn forget(&mut self, now: &Now<'_>, before: &HashMap<u64, usize>) -> bool {
+    fn forget(&mut self, now: &Now<'_>, before: &HashMap<u64, String>) -> bool {
         let present = |id: &u64| now.place_of.contains_key(id);
         let own_before = self.own.len();
         self.own.retain(|(id, _)| present(id));
         let own_others = now.place_of.get(&self.id).map_or(0, |&p| now.count(p).saturating_sub(1));
-        let stale = self.own.len() < own_before && own_others > self.own.len();
-        let lost: HashSet<usize> = self
-            .others
-            .iter()
-            .filter(|(id, _)| !present(id))
-            .filter_map(|(id, _)| before.get(id).copied())
-            .collect();
+        let mut stale = self.own.len() < own_before && own_others > self.own.len();
+        // A place's best score gone while the place has grids left: its next best is not known.
+        let lost_best = self.best.iter().filter(|(id, _)| !present(id));
+        stale |= lost_best.clone().any(|(id, _)| before.get(id).is_none_or(|name| now.count_named(name) > 0));
+        self.best.retain(|(id, _)| present(id));
+        let lost: HashSet<&String> =
+            self.others.iter().filter(|(id, _)| !present(id)).filter_map(|(id, _)| before.get(id)).collect();
         for q in lost {
-            let of_q = |id: &u64| before.get(id) == Some(&q);
+            let of_q = |id: &u64| before.get(id) == Some(q);
             let best =
                 self.others.iter().filter(|(id, _)| of_q(id)).map(|m| m.1).fold(f64::NEG_INFINITY, f64::max);
-            let remaining: Vec<u64> =
-                self.others.iter().filter(|(id, _)| of_q(id) && present(id)).map(|m| m.0).collect();
+            let remaining = self.others.iter().filter(|(id, _)| of_q(id) && present(id)).count();
             // All of the place's grids are still kept (or none is left): the list still holds its best.
-            let whole = remaining
-                .first()
-                .and_then(|id| now.place_of.get(id))
-                .is_some_and(|&p| now.count(p) == remaining.len());
-            if !whole {
+            if now.count_named(q) != remaining {
                 self.others.retain(|(id, _)| !of_q(id));
                 self.floor = Some(self.floor.map_or(best, |f| f.max(best)));
             }
         }
         self.others.retain(|(id, _)| present(id));
         stale
+    }
+
+    /// Adds a new grid's raw score to its place's best (kept only when positive).
+    fn insert_best(&mut self, m: Kept, place: usize, now: &Now<'_>) {
+        if m.1.is_nan() || m.1 <= 0.0 {
+            return;
+        }
+        match self.best.iter_mut().find(|k| now.place_of.get(&k.0) == Some(&place)) {
+            Some(k) if m.1 > k.1 => *k = m,
+            Some(_) => {}
+            None => self.best.push(m),
+        }
     }
 
     /// Adds a match of another place: into its place's best, or as a new place that displaces the

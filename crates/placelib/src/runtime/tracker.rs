@@ -2,7 +2,7 @@
 //! (the calibrated HMM forward filter of [`crate::filter`], odometry-aided when the stored grids and
 //! the route carry poses), with forward-backward smoothing of the steps seen so far.
 
-use super::Library;
+use super::{Library, SampleBook};
 use crate::filter::{
     best_grids_per_place, smooth, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
 };
@@ -10,8 +10,10 @@ use crate::library::{Recognition, RecognizeConfig};
 use sensorlog::{Pose2, Provenance, Vec2};
 use std::collections::HashMap;
 
-/// Most stored grids registered against the library to calibrate the filter (the first ones stored).
-pub const CALIBRATION_GRIDS: usize = 400;
+/// Most stored grids registered against the library to calibrate the filter when the library keeps
+/// no current open-set sample book (the same choice of grids as the book's:
+/// [`super::calibration_grids`]).
+pub const CALIBRATION_GRIDS: usize = super::CALIBRATION_SAMPLES;
 
 /// How a route is tracked.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +56,7 @@ pub struct RouteTracker {
     /// Entry id -> (place index, pose of its frame in the fixed frame).
     entries: HashMap<u64, (usize, Option<Pose2>)>,
     calibration: Calibration,
+    calibrated_now: bool,
     transitions: Transitions,
     odometry: Option<OdometryModel>,
     filter: PlaceFilter,
@@ -62,8 +65,11 @@ pub struct RouteTracker {
 
 impl RouteTracker {
     /// A tracker for `lib` with these doors (pairs of place indices): the observation model is
-    /// calibrated on the first `tc.calibration_grids` stored grids, each registered against the others
-    /// (one full search each: the cost of making one). Odometry is used when asked for and every
+    /// calibrated on the sample grids of the library's open-set sample book, each against the rest of
+    /// the library, when the book is current and registered as `cfg` registers (nothing is registered
+    /// then: [`super::SampleBook::held_out`]); else on up to `tc.calibration_grids` stored grids
+    /// chosen alike, each registered against the others now (one full search each: the cost of making
+    /// one; [`RouteTracker::calibrated_now`] says which). Odometry is used when asked for and every
     /// stored grid has a pose ([`pose_of`]); those poses must all be in one fixed frame, the route's.
     /// Build it again when the library's revision changes.
     pub fn new<L: Library>(
@@ -79,24 +85,50 @@ impl RouteTracker {
             .zip(lib.provenances()?)
             .map(|((id, place), (_, prov))| (id, (place, pose_of(&prov))))
             .collect();
-        let first: Vec<u64> = lib.ids().into_iter().take(tc.calibration_grids).map(|e| e.0).collect();
-        let grids = lib.grids_of(&first)?;
-        let queries: Vec<evgrid::EvidenceGrid> = grids.iter().map(|g| g.2.clone()).collect();
-        let held: Vec<HeldOut> = lib
-            .recognize_all(&queries, cfg)?
-            .iter()
-            .zip(&grids)
-            .map(|(r, (id, place, _))| HeldOut {
-                truth: *place,
-                scores: best_per_place(places, &entries, r, Some(*id)),
-            })
-            .collect();
+        let (held, calibrated_now) = match SampleBook::current(lib, cfg)? {
+            Some(book) => (book.held_out(lib), false),
+            None => (Self::held_out_now(lib, cfg, &entries, tc.calibration_grids)?, true),
+        };
         let calibration = Calibration::fit(places, &held)?;
         let transitions = Transitions::new(places, doors, tc.stay, tc.leak)?;
         let poses_known = entries.values().all(|e| e.1.is_some());
         let odometry = (tc.odometry && poses_known).then(OdometryModel::default);
         let filter = PlaceFilter::new(transitions.clone(), odometry);
-        Ok(Self { places, entries, calibration, transitions, odometry, filter, observations: Vec::new() })
+        Ok(Self {
+            places,
+            entries,
+            calibration,
+            calibrated_now,
+            transitions,
+            odometry,
+            filter,
+            observations: Vec::new(),
+        })
+    }
+
+    /// Held-out matches of up to `limit` stored grids ([`super::calibration_grids`]), each registered
+    /// against the library now, itself left out.
+    fn held_out_now<L: Library>(
+        lib: &L,
+        cfg: &RecognizeConfig,
+        entries: &HashMap<u64, (usize, Option<Pose2>)>,
+        limit: usize,
+    ) -> Result<Vec<HeldOut>, L::Error> {
+        let places = lib.places().len();
+        let mut held = Vec::new();
+        for chunk in lib.grids_of(&super::calibration_grids(&lib.ids(), limit))?.chunks(64) {
+            let queries: Vec<evgrid::EvidenceGrid> = chunk.iter().map(|g| g.2.clone()).collect();
+            for (r, (id, place, _)) in lib.recognize_all(&queries, cfg)?.iter().zip(chunk) {
+                held.push(HeldOut { truth: *place, scores: best_per_place(places, entries, r, Some(*id)) });
+            }
+        }
+        Ok(held)
+    }
+
+    /// Whether the calibration was fitted on grids registered now (the library kept no current
+    /// sample book for this registration).
+    pub fn calibrated_now(&self) -> bool {
+        self.calibrated_now
     }
 
     /// The fitted observation model.
