@@ -90,6 +90,10 @@ struct BookSample {
     others: Vec<Kept>,
     /// Every other-place match dropped with its place is at most this (`None`: none dropped).
     floor: Option<f64>,
+    /// Places kept again after some of their matches were dropped with them: `(name, bound)`, every
+    /// match of the place not kept is at most the bound (the floor when the place came back).
+    #[serde(default)]
+    bounds: Vec<(String, f64)>,
     /// Each place's best raw score, where positive: `(entry, score)`, for the route filter's
     /// calibration ([`SampleBook::held_out`]).
     #[serde(default)]
@@ -382,6 +386,10 @@ impl SampleBook {
             fresh_ids.push((id, place));
         }
         let kept_grids = lib.grids_of(&kept.iter().map(|s| s.id).collect::<Vec<_>>())?;
+        let mut new_of: HashMap<usize, usize> = HashMap::new();
+        for &(_, p) in &fresh_ids {
+            *new_of.entry(p).or_default() += 1;
+        }
         let one = RecognizeConfig { parallel: false, ..self.config };
         let done = std::sync::atomic::AtomicUsize::new(0);
         let results: Vec<Result<Recognition, PlaceError>> = kept_grids
@@ -396,14 +404,28 @@ impl SampleBook {
         for ((s, (_, own_place, g)), r) in kept.iter_mut().zip(&kept_grids).zip(results) {
             let sq = self_score(g, &self.config.metric);
             // The fresh library's entries are in `new_ids` order: match k is new grid k.
-            for ((_, reg), &(id, place)) in r?.matches.iter().zip(&fresh_ids) {
-                let ss = now.scores.get(&id).map_or(0.0, |e| e.1);
-                let sim = similarity(reg.score, sq, ss);
-                s.insert_best((id, reg.score), place, now);
+            let mut matches: Vec<(u64, usize, f64, f64)> = r?
+                .matches
+                .iter()
+                .zip(&fresh_ids)
+                .map(|((_, reg), &(id, place))| {
+                    let ss = now.scores.get(&id).map_or(0.0, |e| e.1);
+                    (id, place, similarity(reg.score, sq, ss), reg.score)
+                })
+                .collect();
+            // Best first, as a search of the whole library fills the lists: a new place's best grid
+            // comes before its others, so they do not fall below a floor its weaker grids raised.
+            matches.sort_by(|a, b| order(&(a.0, a.2), &(b.0, b.2)));
+            let mut seen: HashSet<usize> = HashSet::new();
+            for (id, place, sim, score) in matches {
+                s.insert_best((id, score), place, now);
                 if place == *own_place {
                     insert_own(&mut s.own, (id, sim));
                 } else {
-                    s.insert_other((id, sim), place, self.kept_places, now);
+                    // A place with no grid before this one (none stored before, none of the new ones
+                    // seen yet) has had none dropped.
+                    let first = seen.insert(place) && new_of.get(&place) == Some(&now.count(place));
+                    s.insert_other((id, sim), place, first, self.kept_places, now);
                 }
             }
         }
@@ -476,7 +498,7 @@ impl BookSample {
         let mut others: Vec<Kept> = groups.into_iter().take(kept_places).flat_map(|g| g.1).collect();
         others.sort_by(order);
         let best = best.into_iter().flatten().collect();
-        Self { id, own, others, floor, best, known, unknown }
+        Self { id, own, others, floor, bounds: Vec::new(), best, known, unknown }
     }
 
     /// Drops the matches of forgotten grids; `true` when the sample must be searched again (its own
@@ -504,10 +526,12 @@ impl BookSample {
             // All of the place's grids are still kept (or none is left): the list still holds its best.
             if now.count_named(q) != remaining {
                 self.others.retain(|(id, _)| !of_q(id));
+                self.bounds.retain(|b| &b.0 != q);
                 self.floor = Some(self.floor.map_or(best, |f| f.max(best)));
             }
         }
         self.others.retain(|(id, _)| present(id));
+        self.bounds.retain(|b| now.count_named(&b.0) > 0);
         stale
     }
 
@@ -525,7 +549,8 @@ impl BookSample {
 
     /// Adds a match of another place: into its place's best, or as a new place that displaces the
     /// weakest kept one (raising the floor to that one's best), or to the floor.
-    fn insert_other(&mut self, m: Kept, place: usize, kept_places: usize, now: &Now<'_>) {
+    /// `first`: no grid of the place came before this one (so none was dropped).
+    fn insert_other(&mut self, m: Kept, place: usize, first: bool, kept_places: usize, now: &Now<'_>) {
         let place_of = |id: &u64| now.place_of.get(id).copied();
         let same: Vec<usize> =
             (0..self.others.len()).filter(|&i| place_of(&self.others[i].0) == Some(place)).collect();
@@ -549,13 +574,23 @@ impl BookSample {
                     }
                 }
             }
+            // The place's grids seen before were dropped below the floor (if any was).
+            let name = |p: usize| now.names.get(p).cloned().unwrap_or_default();
+            let enter = |s: &mut Self| {
+                s.bounds.retain(|b| b.0 != name(place));
+                if let Some(f) = s.floor.filter(|_| !first) {
+                    s.bounds.push((name(place), f));
+                }
+                s.others.push(m);
+            };
             if bests.len() < kept_places {
-                self.others.push(m);
+                enter(self);
             } else if let Some(&(weakest, best)) = bests.last() {
                 if m.1 > best.1 {
+                    enter(self);
                     self.others.retain(|k| place_of(&k.0) != Some(weakest));
+                    self.bounds.retain(|b| b.0 != name(weakest));
                     self.floor = Some(self.floor.map_or(best.1, |f| f.max(best.1)));
-                    self.others.push(m);
                 } else {
                     self.floor = Some(self.floor.map_or(m.1, |f| f.max(m.1)));
                 }
@@ -618,7 +653,10 @@ impl BookSample {
             // (a forgotten one is not), and no dropped one of that place above them.
             let kept: Vec<f64> = matches.iter().filter(|m| m.0 == best).map(|m| m.1).collect();
             let wanted = now.count(best).min(SUPPORT_GRIDS);
-            if kept.len() < wanted || kept.iter().take(wanted).any(|&s| s < floor) {
+            let name = now.names.get(best).map(String::as_str);
+            let bound =
+                self.bounds.iter().find(|b| Some(b.0.as_str()) == name).map_or(f64::NEG_INFINITY, |b| b.1);
+            if kept.len() < wanted || kept.iter().take(wanted).any(|&s| s < bound) {
                 return None;
             }
         }
