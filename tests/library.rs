@@ -481,3 +481,36 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
         lines.iter().zip(["a", "e", "b", "e", "c"]).filter(|(l, p)| l["smoothed"]["place"] == *p).count();
     assert!(right >= 3, "smoothed labels {lines:?}");
 }
+
+/// Text from files we did not write reaches the terminal escaped: a path with an escape sequence in
+/// an error line, a place name another program wrote into a library.
+#[test]
+fn untrusted_text_reaches_the_terminal_escaped() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let raw = |o: &Output| stderr(o).contains('\u{1b}') || stderr(o).contains('\u{7}');
+    // An OSC title change and a line break in a file name.
+    let evil = dir.path().join("\u{1b}]0;owned\u{7}\nerror: fake.mcap");
+    let o = run(&["grid", &evil.to_string_lossy(), "--out", &dir.path().join("g.grid").to_string_lossy()]);
+    assert!(!o.status.success() && !raw(&o), "{:?}", stderr(&o));
+    assert!(
+        stderr(&o).contains("\\u{1b}]0;owned\\u{7}\\u{a}error: fake.mcap") && stderr(&o).lines().count() == 1
+    );
+    // A library whose place name holds an escape sequence (written by another program).
+    let sim = office_grids(dir.path(), "1");
+    let lib = dir.path().join("lib.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &g]);
+    let db = rusqlite::Connection::open(&lib).unwrap_or_else(|e| panic!("{e}"));
+    db.execute("UPDATE places SET name = 'a' || char(27) || '[2J'", []).unwrap_or_else(|e| panic!("{e}"));
+    drop(db);
+    for args in [vec!["recognize", "--library", &lib_s, &g], vec!["inspect", &lib_s]] {
+        let o = run(&args);
+        assert!(!o.status.success() && !raw(&o), "{args:?}: {:?}", stderr(&o));
+        assert!(
+            stderr(&o).contains("place name \"a\\u{1b}[2J\" is not printable"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+}

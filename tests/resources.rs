@@ -452,3 +452,50 @@ fn a_tour_of_twenty_thousand_stops_streams_within_the_memory_limit() {
         run_within(&["recognize", "--library", &lib, "--tour", "--json", "--queries", &s(&route)], 384 << 10);
     assert_eq!(o.code, Some(0), "{}", o.stderr);
 }
+
+/// `placelearn ARGS` with the umask set to `mask` first.
+fn works_under_umask(mask: &str, args: &[&str]) {
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!("umask {mask} && exec \"$0\" \"$@\""))
+        .arg(env!("CARGO_BIN_EXE_placelearn"))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("running placelearn: {e}"));
+    assert!(o.status.success(), "placelearn {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn mode(p: &Path) -> u32 {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(p).map(|m| m.permissions().mode() & 0o777).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn outputs_get_the_umask_or_keep_the_mode_they_replace() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let d = tmp.path();
+    let g = write_grid(d, "g.grid", &grid(20, 30));
+    // New files: 0666 less the umask (grids for other users to read under 022, private under 077).
+    for (mask, want) in [("022", 0o644), ("077", 0o600), ("002", 0o664)] {
+        let out = d.join(format!("new-{mask}.mcap"));
+        works_under_umask(mask, &["export", &g, "--format", "mcap", "--out", &s(&out)]);
+        assert_eq!(mode(&out), want, "umask {mask}");
+    }
+    // A new library too (SQLite makes it, 0644 less the umask).
+    let lib = d.join("lib.placedb");
+    works_under_umask("022", &["train", "--library", &s(&lib), "--place", "a", &g]);
+    assert_eq!(mode(&lib), 0o644);
+    // A file replaced keeps its mode, whatever the umask; through a symlink too (the target's).
+    let kept = d.join("kept.mcap");
+    std::fs::write(&kept, "old").unwrap_or_else(|e| panic!("{e}"));
+    std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o640)).unwrap_or_else(|e| panic!("{e}"));
+    works_under_umask("077", &["export", &g, "--format", "mcap", "--out", &s(&kept)]);
+    assert_eq!(mode(&kept), 0o640);
+    let link = d.join("link.mcap");
+    std::os::unix::fs::symlink(&kept, &link).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o644)).unwrap_or_else(|e| panic!("{e}"));
+    works_under_umask("077", &["export", &g, "--format", "mcap", "--out", &s(&link)]);
+    assert_eq!(mode(&kept), 0o644);
+    assert!(std::fs::symlink_metadata(&link).is_ok_and(|m| m.file_type().is_symlink()));
+}

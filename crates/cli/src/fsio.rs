@@ -1,5 +1,6 @@
 //! File output that never leaves a half-written file: a temporary file beside the target (tempfile),
-//! written and fsynced, persisted over the target by rename, then the folder fsynced.
+//! written and fsynced, persisted over the target by rename, then the folder fsynced. The file keeps
+//! the mode of the one it replaces; a new one gets the umask's.
 
 use anyhow::{Context, Result};
 use std::fs::{self, File};
@@ -78,9 +79,21 @@ pub fn stage(path: &Path, bytes: &[u8]) -> Result<Staged> {
     let dir = target.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let (prefix, suffix) = temp_affixes(&target);
     let ctx = || format!("writing {}", path.display());
-    // Dropped on any error before persist: the temporary file is removed.
-    let mut tmp =
-        tempfile::Builder::new().prefix(&prefix).suffix(suffix).tempfile_in(dir).with_context(ctx)?;
+    // Dropped on any error before persist: the temporary file is removed. Its mode is what the file
+    // it replaces has, else what a new file gets (0666 less the umask, as `open(2)` makes one), not
+    // the temporary file's private 0600.
+    let existing = fs::metadata(&target).ok().map(|m| m.permissions());
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(suffix);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(fs::Permissions::from_mode(0o666));
+    }
+    let mut tmp = builder.tempfile_in(dir).with_context(ctx)?;
+    if let Some(mode) = existing {
+        tmp.as_file().set_permissions(mode).with_context(ctx)?;
+    }
     tmp.write_all(bytes).with_context(ctx)?;
     tmp.as_file().sync_all().with_context(ctx)?;
     fault("after-write");

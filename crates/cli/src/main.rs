@@ -34,7 +34,7 @@ fn main() -> ExitCode {
                 let missing: Vec<&str> = lines.take_while(|l| l.starts_with("  ")).map(str::trim).collect();
                 first = format!("{first} {}", missing.join(", "));
             }
-            eprintln!("{first} (see --help)");
+            eprintln!("{} (see --help)", terminal_safe(&first));
             return ExitCode::from(2);
         }
     };
@@ -60,10 +60,19 @@ fn main() -> ExitCode {
                 msg.push_str(": ");
                 msg.push_str(&cause.to_string());
             }
-            eprintln!("{msg}");
+            eprintln!("{}", terminal_safe(&msg));
             ExitCode::FAILURE
         }
     }
+}
+
+/// `text` with every character that must not reach a terminal as it is (control characters, which
+/// start escape sequences, line breaks included, and text-direction controls) written as a Rust escape
+/// (`\u{1b}`): an error names paths, frame ids and topics from files we did not write.
+fn terminal_safe(text: &str) -> String {
+    text.chars()
+        .map(|c| if placelib::is_unprintable(c) { c.escape_unicode().to_string() } else { c.to_string() })
+        .collect()
 }
 
 /// The read limits, from `PLACELEARN_MAX_INPUT_MB` (every byte limit, in MiB) and

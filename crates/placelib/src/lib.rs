@@ -54,7 +54,8 @@ pub use decision::{Match, Rule, Tally};
 pub use error::{PlaceError, Result};
 pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
 pub use library::{
-    check_place_name, decide, shown_name, Entry, PlaceLibrary, RankedPlace, Recognition, RecognizeConfig,
+    check_place_name, check_stored_name, decide, is_unprintable, shown_name, Entry, PlaceLibrary,
+    RankedPlace, Recognition, RecognizeConfig,
 };
 pub use localise::{localisation_error_m, true_offset_m};
 pub use matrix::{score_matrix, ScoreMatrix};

@@ -134,6 +134,22 @@ pub fn shown_name(name: &str) -> String {
     }
 }
 
+/// Whether `c` must not reach a terminal as it is: a control character (C0, DEL, C1: escape
+/// sequences start with them) or a character that changes how the text around it reads
+/// (bidirectional controls and other format characters such as U+202E, zero-width joiners).
+pub fn is_unprintable(c: char) -> bool {
+    c.is_control() || is_format_char(c)
+}
+
+/// A stored place name as recognition uses it: refused when it holds a character that must not reach a
+/// terminal ([`is_unprintable`]); one written by another program may.
+pub fn check_stored_name(name: &str) -> Result<()> {
+    if name.is_empty() || name.chars().any(is_unprintable) {
+        return Err(PlaceError::Malformed(format!("place name {} is not printable", shown_name(name))));
+    }
+    Ok(())
+}
+
 /// Whether `c` would change how the text around it reads (bidirectional controls and other format
 /// characters such as U+202E, zero-width joiners).
 fn is_format_char(c: char) -> bool {
@@ -231,9 +247,7 @@ impl PlaceLibrary {
     ) -> Result<u64> {
         // A stored name was checked when it was inserted (by the rules of its day); one that could be
         // printed to a terminal as a command is refused all the same.
-        if place.is_empty() || place.chars().any(|c| c.is_control() || is_format_char(c)) {
-            return Err(PlaceError::Malformed(format!("place name {} is not printable", shown_name(place))));
-        }
+        check_stored_name(place)?;
         if let Some(cs) = self.cell_size_m() {
             if (cs - grid.cell_size_m()).abs() > 1e-9 * cs {
                 return Err(PlaceError::CellSizeMismatch { query_m: grid.cell_size_m(), stored_m: cs });

@@ -376,7 +376,12 @@ impl Store {
         let rows = st
             .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)? as usize)))
             .map_err(|e| self.err(e))?;
-        rows.collect::<rusqlite::Result<_>>().map_err(|e| self.err(e))
+        let counts: Vec<(String, usize)> = rows.collect::<rusqlite::Result<_>>().map_err(|e| self.err(e))?;
+        // A name another program wrote must not reach a terminal as escape sequences.
+        for (name, _) in &counts {
+            placelib::check_stored_name(name)?;
+        }
+        Ok(counts)
     }
 
     /// The cell size of the stored grids (`None` while empty).
@@ -419,6 +424,7 @@ impl Store {
         let mut out = Vec::new();
         for row in rows {
             let (id, place, rows, cols, prov) = row.map_err(|e| self.err(e))?;
+            placelib::check_stored_name(&place)?;
             let provenance = Provenance::from_json_text(&prov)
                 .map_err(|e| StoreError::Damaged { id: id as u64, why: e.to_string() })?;
             out.push(EntryInfo { id: id as u64, place, size: (rows as usize, cols as usize), provenance });
@@ -502,9 +508,15 @@ impl Store {
                     st.query_map([], |r| r.get(0)).map_err(e)?.collect::<rusqlite::Result<_>>().map_err(e)?;
                 names
             };
+            // A line, not a page: the first few names, then how many more.
+            const SHOWN: usize = 10;
+            let mut listed = known.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(", ");
+            if known.len() > SHOWN {
+                listed.push_str(&format!(", ... ({} more)", known.len() - SHOWN));
+            }
             return Err(PlaceError::UnknownPlace {
                 place: placelib::shown_name(name),
-                known: if known.is_empty() { "none".into() } else { known.join(", ") },
+                known: if known.is_empty() { "none".into() } else { listed },
             }
             .into());
         };

@@ -68,6 +68,10 @@ pub(crate) fn read_summaries(store: &Store, from: u64) -> Result<(Vec<String>, V
             .map_err(err)?
             .collect::<rusqlite::Result<_>>()
             .map_err(err)?;
+        // A name another program wrote must not reach a terminal as escape sequences.
+        for (_, name) in &places {
+            placelib::check_stored_name(name)?;
+        }
         let index: std::collections::HashMap<i64, usize> =
             places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
         let mut st = conn
