@@ -1,3 +1,5 @@
+// One file: every library command end to end on the same simulated office and helpers; split by
+// command, each part would simulate and train it again.
 //! End-to-end runs of the binary on temporary folders: libraries (train, recognize, inspect, forget,
 //! calibrate, discover, tours), damaged and concurrent.
 
@@ -68,6 +70,15 @@ fn unknown_places_calibration_and_discovery() {
     );
     let (_, note) = recognize(&foreign, &[]);
     assert!(!note.contains("open-set model"), "{note}");
+    // A stored calibration that does not read (damaged, or values no calibration writes) is fitted
+    // again, saying so, not an error.
+    let db = rusqlite::Connection::open(&lib).unwrap_or_else(|e| panic!("{e}"));
+    db.execute("UPDATE calibrations SET value = replace(value, '\"features\":[0', '\"features\":[1e300') WHERE name = 'open-set'", [])
+        .unwrap_or_else(|e| panic!("{e}"));
+    drop(db);
+    let (doctored, note) = recognize(&foreign, &[]);
+    assert!(note.contains("fitted now on 19 stored grids (the stored one does not read"), "{note}");
+    assert!(doctored["p_unknown"].as_f64().is_some_and(|p| p > 0.5), "{doctored}");
     // Discovery on a tour of the office's last cases, with the library as calibration.
     let tour: Vec<String> =
         ["a", "b", "c", "b", "a", "c"].iter().zip([3, 3, 3, 2, 2, 2]).map(|(p, c)| g(p, c)).collect();

@@ -1,3 +1,5 @@
+// One file: every case runs under the same memory limit and time box, with the same helpers to make
+// special and huge inputs.
 //! Inputs that are valid, special or merely large rather than broken, each given to the commands that
 //! read it, under a memory limit and a time box: every run ends in success or in one clear error line,
 //! with an exit code and never an abort, a hang or memory beyond the limit, and special files as outputs

@@ -137,7 +137,10 @@ impl<'a> Snapshot<'a> {
         self.store
             .conn
             .query_row("SELECT revision, value FROM calibrations WHERE name = ?1", params![name], |r| {
-                Ok((r.get(0)?, r.get(1)?))
+                // Calibrations are derived data: a value that is not text reads as empty text, which
+                // no calibration parses (so it is made again), rather than failing the library.
+                let text = |i| r.get_ref(i).map(|v| v.as_str().map(str::to_owned).unwrap_or_default());
+                Ok((text(0)?, text(1)?))
             })
             .optional()
             .map_err(err)

@@ -73,7 +73,7 @@ pub fn context(
     cfg: &RecognizeConfig,
     o: &OpenSetOptions,
 ) -> Result<(Recognizer, FitNote)> {
-    check_places(source, lib)?;
+    check_places(source, lib, " (or --unknown off)")?;
     let pb = crate::progress::bar(o.calibration_grids as u64, "calibrating the unknown-place model");
     let r = on_library!(source, lib, |l| Recognizer::for_library(l, cfg, &options(o), &|n| pb
         .set_position(n as u64)))
@@ -116,14 +116,15 @@ pub fn keep_calibration(store: &mut Store, lib: &Path, what: &str) -> Result<()>
     Ok(())
 }
 
-fn check_places(source: &Source, lib: &Path) -> Result<()> {
+/// Refuses a library of fewer than two places; `hint`: what the command can do instead.
+fn check_places(source: &Source, lib: &Path, hint: &str) -> Result<()> {
     let places = match source {
         Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.places().len(),
         Source::V1(l) => l.places().len(),
     };
     anyhow::ensure!(
         places >= 2,
-        "library {} has {places} place(s): telling an unknown place needs at least two (or --unknown off)",
+        "library {} has {places} place(s): telling an unknown place needs at least two{hint}",
         lib.display()
     );
     Ok(())
@@ -140,7 +141,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         );
     };
     let cfg = recognize_config(&a.register);
-    check_places(&source, &a.library)?;
+    check_places(&source, &a.library, "")?;
     drop(source);
     let limit = a.open_set.calibration_grids;
     let mut store = Store::open(

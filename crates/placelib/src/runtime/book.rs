@@ -250,7 +250,9 @@ impl SampleBook {
         if v["format"] != FORMAT || v["version"] != VERSION {
             return Ok(None);
         }
-        serde_json::from_value(v).map(Some).map_err(bad)
+        let book: Self = serde_json::from_value(v).map_err(bad)?;
+        book.record().check()?;
+        Ok(Some(book))
     }
 
     /// The book brought up to `lib` as it is now (see the module docs for what that registers);

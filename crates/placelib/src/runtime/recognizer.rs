@@ -91,7 +91,26 @@ impl CalibrationRecord {
         if v["format"] != FORMAT || v["version"] != VERSION {
             return Ok(None);
         }
-        serde_json::from_value(v).map(Some).map_err(bad)
+        let r: Self = serde_json::from_value(v).map_err(bad)?;
+        r.check()?;
+        Ok(Some(r))
+    }
+
+    /// Refuses a record no calibration writes: features outside what similarities can be (each in
+    /// [-2, 2]; NaN and infinities included), or more samples than two a grid.
+    pub(super) fn check(&self) -> Result<(), PlaceError> {
+        let bad = |why: String| Err(PlaceError::Malformed(format!("open-set calibration: {why}")));
+        if self.samples.len() > 2 * self.grids {
+            return bad(format!(
+                "{} samples from {} grids (at most two a grid)",
+                self.samples.len(),
+                self.grids
+            ));
+        }
+        if let Some(s) = self.samples.iter().find(|s| s.features.iter().any(|f| !(-2.0..=2.0).contains(f))) {
+            return bad(format!("a sample's features {:?} are outside [-2, 2]", s.features));
+        }
+        Ok(())
     }
 }
 
@@ -180,13 +199,15 @@ impl Recognizer {
         if let Some(rev) = lib.revision()? {
             why = "none stored";
             if let Some((at, text)) = lib.stored_calibration(CALIBRATION_NAME)? {
-                match CalibrationRecord::from_json(&text)? {
-                    None => why = "the stored one is of another version",
-                    Some(_) if at != rev => why = "the library changed since it was stored",
-                    Some(c) if !c.registered_as(cfg) => {
+                // A stored one that does not read is derived data: fitted again, and said so.
+                match CalibrationRecord::from_json(&text) {
+                    Err(_) => why = "the stored one does not read",
+                    Ok(None) => why = "the stored one is of another version",
+                    Ok(Some(_)) if at != rev => why = "the library changed since it was stored",
+                    Ok(Some(c)) if !c.registered_as(cfg) => {
                         why = "the stored one was registered with another metric or search"
                     }
-                    Some(c) => stored = Some(c),
+                    Ok(Some(c)) => stored = Some(c),
                 }
             }
         }
@@ -329,5 +350,12 @@ mod tests {
         assert!(CalibrationRecord::from_json("{").is_err());
         let damaged = r.to_json().replace("\"grids\":7", "\"grids\":\"x\"");
         assert!(CalibrationRecord::from_json(&damaged).is_err());
+        // Values no calibration writes: a feature out of range (it made P(unknown) NaN), more samples
+        // than two a grid.
+        let huge = r.to_json().replace("0.25", "1e300");
+        assert!(CalibrationRecord::from_json(&huge).is_err());
+        let one = OpenSetSample { features: [0.25, 0.1, 0.3], unknown: true };
+        let many = CalibrationRecord::new(&cfg, 1, vec![one; 3]).to_json();
+        assert!(CalibrationRecord::from_json(&many).is_err());
     }
 }
