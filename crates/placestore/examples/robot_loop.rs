@@ -77,11 +77,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
         .collect::<Result<Vec<_>, evgrid::GridError>>()?;
 
-    // 3. The teaching lap, stored in one transaction.
+    // 3. The teaching lap, stored in one transaction, and the open-set calibration kept current with it
+    // (as `placelearn train` does: only the change is registered).
     let library = dir.path().join("office.placedb");
     let mut store = Store::open_or_create(&library, Default::default())?;
     let lessons = teaching.iter().zip(&grids).map(|(p, (g, prov))| (p.to_string(), g.clone(), prov.clone()));
     store.insert(lessons.collect())?;
+    let kept = store.update_calibration(
+        (&RecognizeConfig::default(), placelib::runtime::CALIBRATION_SAMPLES),
+        &|_, _| {},
+    )?;
+    assert!(kept.stored, "no other writer here");
 
     // 4. The test lap: recognition with the unknown answer, filtered along the route, through an owned
     // reader (it keeps the summaries between snapshots and reads only what a later train adds).
@@ -97,12 +103,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let mut tracker = RouteTracker::new(&snapshot, &cfg, &doors, &TrackerConfig::default())?;
     println!(
-        "library of {} grids in {} places; unknown-place model fitted on {} grids; odometry {}",
+        "library of {} grids in {} places; unknown-place model of {} grids ({}); route filter calibrated {}; odometry {}",
         snapshot.ids().len(),
         snapshot.places().len(),
         how.grids,
+        if how.stored { "kept with the library" } else { "fitted now" },
+        if tracker.calibrated_now() { "now" } else { "on the kept samples" },
         if tracker.uses_odometry() { "on" } else { "off" }
     );
+    assert!(how.stored && !tracker.calibrated_now(), "the calibration kept at the train is current");
     let mut right = 0;
     let (mut p_untaught, mut p_taught) = (Vec::new(), Vec::new());
     for (t, ((grid, prov), place)) in grids.iter().zip(&truth).skip(teaching.len()).enumerate() {
