@@ -56,7 +56,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-use super::recognizer::{evidence, self_scores, CalibrationRecord, SelfScores};
+use super::recognizer::{evidence, self_scores, versioned_json, CalibrationRecord, SelfScores};
 use super::Library;
 use crate::error::PlaceError;
 use crate::filter::HeldOut;
@@ -245,14 +245,8 @@ impl SampleBook {
     /// A book from its JSON text; `None` when it is of another format or version, an error when it is
     /// ours and does not parse.
     pub fn from_json(text: &str) -> Result<Option<Self>, PlaceError> {
-        let bad = |e: serde_json::Error| PlaceError::Malformed(format!("open-set sample book: {e}"));
-        let v: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
-        if v["format"] != FORMAT || v["version"] != VERSION {
-            return Ok(None);
-        }
-        let book: Self = serde_json::from_value(v).map_err(bad)?;
-        book.record().check()?;
-        Ok(Some(book))
+        let book: Option<Self> = versioned_json(text, "open-set sample book", FORMAT, VERSION)?;
+        book.map(|b| b.record().check().map(|()| b)).transpose()
     }
 
     /// The book brought up to `lib` as it is now (see the module docs for what that registers);

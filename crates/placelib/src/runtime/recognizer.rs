@@ -86,14 +86,8 @@ impl CalibrationRecord {
     /// A record from its JSON text; `None` when it is of another format or version (a newer
     /// placelearn's, whatever its fields), an error when it is ours and does not parse.
     pub fn from_json(text: &str) -> Result<Option<Self>, PlaceError> {
-        let bad = |e: serde_json::Error| PlaceError::Malformed(format!("open-set calibration: {e}"));
-        let v: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
-        if v["format"] != FORMAT || v["version"] != VERSION {
-            return Ok(None);
-        }
-        let r: Self = serde_json::from_value(v).map_err(bad)?;
-        r.check()?;
-        Ok(Some(r))
+        let r: Option<Self> = versioned_json(text, "open-set calibration", FORMAT, VERSION)?;
+        r.map(|r| r.check().map(|()| r)).transpose()
     }
 
     /// Refuses a record no calibration writes: features outside what similarities can be (each in
@@ -112,6 +106,22 @@ impl CalibrationRecord {
         }
         Ok(())
     }
+}
+
+/// A value of ours from its JSON text: `None` when its `format` or `version` is another's (whatever its
+/// fields), an error naming `what` when it is ours and does not parse.
+pub(super) fn versioned_json<T: serde::de::DeserializeOwned>(
+    text: &str,
+    what: &str,
+    format: &str,
+    version: u32,
+) -> Result<Option<T>, PlaceError> {
+    let bad = |e: serde_json::Error| PlaceError::Malformed(format!("{what}: {e}"));
+    let v: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
+    if v["format"] != format || v["version"] != version {
+        return Ok(None);
+    }
+    serde_json::from_value(v).map(Some).map_err(bad)
 }
 
 fn metric_name(m: &Metric) -> String {
