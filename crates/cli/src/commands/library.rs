@@ -91,6 +91,15 @@ fn open_write(lib: &Path, w: &WriterOptions) -> Result<Store> {
     Store::open_or_create(lib, open_options(Some(w))).map_err(|e| store_error(e, lib))
 }
 
+/// `n` and `noun`, plural when `n` is not 1 ("1 grid", "2 grids").
+fn count(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 fn json_num(v: f64) -> Value {
     serde_json::Number::from_f64(v).map(Value::Number).unwrap_or_else(|| Value::String(v.to_string()))
 }
@@ -116,7 +125,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let (len, places) = (store.len(), store.counts().map(|c| c.len()));
     let (len, places) =
         (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);
-    eprintln!("library {}: {len} grids in {places} places", a.library.display());
+    eprintln!("library {}: {} in {}", a.library.display(), count(len, "grid"), count(places, "place"));
     super::openset::keep_calibration(&mut store, &a.library, &format!("{n} grids"))
 }
 
@@ -530,7 +539,7 @@ pub fn forget(a: ForgetArgs) -> Result<()> {
         (None, None) => bail!("say --place or --entry"),
     };
     let left = store.len().map_err(|e| store_error(e, &a.library))?;
-    eprintln!("removed {removed} grids; {left} left");
+    eprintln!("removed {}; {left} left", count(removed, "grid"));
     if left == 0 {
         return Ok(());
     }
