@@ -39,7 +39,8 @@ fn note(source: &Source, lib: &Path, how: &FitNote) -> String {
 }
 
 /// The open-set model for `recognize`: `None`, with a note, for a library that cannot learn one (fewer
-/// than two places, or no place with two grids), else [`context`] (with a note when fitted now).
+/// than two places, or no place with two grids), else the library's ([`context`]'s, with a note when
+/// fitted now). One snapshot of the library for all of it.
 pub fn for_recognize(
     source: &Source,
     lib: &Path,
@@ -47,22 +48,38 @@ pub fn for_recognize(
     o: &OpenSetOptions,
     notes: &mut Vec<String>,
 ) -> Result<Option<Recognizer>> {
-    let ids = match source {
-        Source::Db(store) => store.snapshot().map_err(|e| store_error(e, lib))?.ids(),
-        Source::V1(l) => runtime::Library::ids(l),
-    };
-    if !runtime::can_learn(&ids) {
-        notes.push(format!(
-            "library {}: no unknown-place check (learning it needs two places, one of them with two grids)",
-            lib.display()
-        ));
+    let pb = crate::progress::bar(o.calibration_grids as u64, "calibrating the unknown-place model");
+    let r = on_library!(source, lib, |l| learnable(l, cfg, &options(o), &|n| pb.set_position(n as u64)))
+        .with_context(|| format!("fitting the open-set model of library {}", lib.display()));
+    pb.finish_and_clear();
+    match r? {
+        None => {
+            notes.push(format!(
+                "library {}: no unknown-place check (learning it needs two places, one of them with two grids)",
+                lib.display()
+            ));
+            Ok(None)
+        }
+        Some((r, how)) => {
+            if how.why_fitted.is_some() {
+                notes.push(note(source, lib, &how));
+            }
+            Ok(Some(r))
+        }
+    }
+}
+
+/// The library's recognizer, `None` when it cannot learn one ([`runtime::can_learn`]).
+fn learnable<L: runtime::Library>(
+    l: &L,
+    cfg: &RecognizeConfig,
+    o: &runtime::OpenSetOptions,
+    progress: &dyn Fn(usize),
+) -> std::result::Result<Option<(Recognizer, FitNote)>, L::Error> {
+    if !runtime::can_learn(&runtime::Library::ids(l)) {
         return Ok(None);
     }
-    let (r, how) = context(source, lib, cfg, o)?;
-    if how.why_fitted.is_some() {
-        notes.push(note(source, lib, &how));
-    }
-    Ok(Some(r))
+    Recognizer::for_library(l, cfg, o, progress).map(Some)
 }
 
 /// The library's open-set model: stored samples when the library is unchanged since `calibrate`,
