@@ -3,10 +3,10 @@
 //! calibration it gives, so that recognition reads a current calibration instead of fitting one.
 
 use crate::error::{classify, Result};
-use crate::Store;
+use crate::{put_calibration, Store};
 use placelib::runtime::{BookUpdate, SampleBook, BOOK_NAME, CALIBRATION_NAME};
 use placelib::RecognizeConfig;
-use rusqlite::{params, TransactionBehavior};
+use rusqlite::TransactionBehavior;
 
 /// What [`Store::update_calibration`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,19 +79,11 @@ impl Store {
             )
             .map_err(e)?;
         // Another writer's change since the snapshot: this book is not of the library as it is.
-        if format!("{grids}:{next}") != revision {
+        if crate::revision(grids as u64, next as u64) != revision {
             return Ok(CalibrationUpdate { cost, fresh, stored: false });
         }
-        tx.execute_batch(
-            "CREATE TABLE IF NOT EXISTS calibrations (name TEXT PRIMARY KEY, revision TEXT NOT NULL, value TEXT NOT NULL);",
-        )
-        .map_err(e)?;
         for (name, value) in [(BOOK_NAME, book.to_json()), (CALIBRATION_NAME, record)] {
-            tx.execute(
-                "INSERT OR REPLACE INTO calibrations VALUES (?1, ?2, ?3)",
-                params![name, revision, value],
-            )
-            .map_err(e)?;
+            put_calibration(&tx, name, &revision, &value).map_err(e)?;
         }
         tx.commit().map_err(e)?;
         Ok(CalibrationUpdate { cost, fresh, stored: true })

@@ -605,12 +605,7 @@ impl Store {
     pub fn save_calibration(&mut self, name: &str, revision: &str, value: &str) -> Result<()> {
         let e = |e| classify(e, &self.options);
         let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
-        tx.execute_batch(
-            "CREATE TABLE IF NOT EXISTS calibrations (name TEXT PRIMARY KEY, revision TEXT NOT NULL, value TEXT NOT NULL);",
-        )
-        .map_err(e)?;
-        tx.execute("INSERT OR REPLACE INTO calibrations VALUES (?1, ?2, ?3)", params![name, revision, value])
-            .map_err(e)?;
+        put_calibration(&tx, name, revision, value).map_err(e)?;
         tx.commit().map_err(e)
     }
 
@@ -623,6 +618,25 @@ impl Store {
             self.conn.execute_batch("ROLLBACK").ok();
         })
     }
+}
+
+/// A library's revision: `"{grids}:{next_id}"`, which every train and forget changes.
+pub(crate) fn revision(grids: u64, next_id: u64) -> String {
+    format!("{grids}:{next_id}")
+}
+
+/// Stores calibration `name` inside `tx`, creating the table the first time.
+pub(crate) fn put_calibration(
+    tx: &rusqlite::Transaction<'_>,
+    name: &str,
+    revision: &str,
+    value: &str,
+) -> rusqlite::Result<()> {
+    tx.execute_batch(
+        "CREATE TABLE IF NOT EXISTS calibrations (name TEXT PRIMARY KEY, revision TEXT NOT NULL, value TEXT NOT NULL);",
+    )?;
+    tx.execute("INSERT OR REPLACE INTO calibrations VALUES (?1, ?2, ?3)", params![name, revision, value])?;
+    Ok(())
 }
 
 /// The CRC-32 of a row's grid bytes and provenance text.

@@ -115,7 +115,7 @@ impl<'a> Snapshot<'a> {
     /// The library's revision as of this snapshot, `"{grids}:{next_id}"`: every train (a new next id)
     /// and every forget (fewer grids) changes it.
     pub fn revision(&self) -> Result<String> {
-        Ok(format!("{}:{}", self.entries.len(), self.store.next_id()?))
+        Ok(crate::revision(self.entries.len() as u64, self.store.next_id()?))
     }
 
     /// Calibration `name` as stored: `(revision it was fitted at, value)`; `None` when there is none
