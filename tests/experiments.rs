@@ -285,7 +285,9 @@ fn a_real_log_aligns_to_its_plan_labels_by_room_and_refuses_the_wrong_building()
     assert!((1.14..1.20).contains(&scale), "scale {scale}");
     let turn = t["rotation_deg"].as_f64().unwrap_or(0.0);
     assert!((turn + 88.0).abs() < 3.0, "rotation {turn}");
-    assert!(a["search"]["agreement"].as_f64().unwrap_or(0.0) > 0.6, "{a}");
+    assert!(a["scores"]["walls"].as_f64().unwrap_or(0.0) > 0.5, "{a}");
+    assert!(a["scores"]["plan_walls"].as_f64().unwrap_or(0.0) > 0.72, "{a}");
+    assert_eq!(a["log_scans"], 910, "{a}");
     assert_eq!(png_size(&dir.path().join("a.png")).0 % 2, 0);
     // Every scan in exactly one segment, in order, each segment one room of the plan.
     ok(&["label", &p("intel.mcap"), "--alignment", &p("a.json"), "--out", &p("seg.json")]);
@@ -304,7 +306,7 @@ fn a_real_log_aligns_to_its_plan_labels_by_room_and_refuses_the_wrong_building()
     // The wrong building: refused with the reason, nothing written.
     fails(
         &[&["align", &p("intel.mcap"), "--world", &wrong][..], &search, &["--out", &p("w.json")]].concat(),
-        &["not trusted", "agreement"],
+        &["not trusted", "walls", "free"],
     );
     assert!(!dir.path().join("w.json").exists());
     // The fallback: a transform given by hand is used as it is, and said so.
@@ -318,12 +320,52 @@ fn a_real_log_aligns_to_its_plan_labels_by_room_and_refuses_the_wrong_building()
         "--out",
         &p("g.json"),
     ]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("given by hand"));
+    // A given transform is scored and trusted as a searched one: the same scores.
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("given, not searched") && out.contains("walls") && out.contains("margin"), "{out}");
     let g = json(&read(&dir.path().join("g.json")));
     assert_eq!(g["source"], "given");
-    for k in ["scale", "rotation_deg", "mirrored", "translation_m"] {
-        assert_eq!(g["plan_from_fixed"][k], t[k], "{k}");
+    for k in ["walls", "plan_walls", "free", "residual_cells"] {
+        let (x, y) = (g["scores"][k].as_f64().unwrap_or(-1.0), a["scores"][k].as_f64().unwrap_or(-2.0));
+        assert!((x - y).abs() < 0.01, "{k}: given {x}, searched {y}");
     }
+    // A guess a few degrees and a metre off comes back to the searched transform.
+    let guess = format!(
+        "{},{},{},{},mirrored",
+        t["translation_m"][0].as_f64().unwrap_or(0.0) + 1.0,
+        t["translation_m"][1].as_f64().unwrap_or(0.0) - 0.5,
+        turn + 4.0,
+        scale
+    );
+    ok(&["align", &p("intel.mcap"), "--world", &plan, "--guess", &guess, "--out", &p("q.json")]);
+    let q = json(&read(&dir.path().join("q.json")));
+    assert_eq!(q["source"], "guess");
+    let dt = (q["plan_from_fixed"]["rotation_deg"].as_f64().unwrap_or(0.0) - turn).abs();
+    assert!(dt < 1.0, "{q}");
+    fails(
+        &["align", &p("intel.mcap"), "--world", &plan, "--guess", "-500,3,0", "--out", &p("q2.json")],
+        &["outside the plan"],
+    );
+    assert!(!dir.path().join("q2.json").exists());
+    // label refuses an alignment made for another log.
+    let mut other = a.clone();
+    other["log_first_stamp_ns"] = serde_json::json!(12345);
+    write(&dir.path().join("other.json"), other.to_string().as_bytes());
+    fails(
+        &["label", &p("intel.mcap"), "--alignment", &p("other.json"), "--out", &p("s3.json")],
+        &["other.json", "made for log", "12345"],
+    );
+    assert!(!dir.path().join("s3.json").exists());
+    assert_eq!(g["plan_from_fixed"]["mirrored"], t["mirrored"]);
+    let (gt, tt) = (&g["plan_from_fixed"], t);
+    let close = |a: &serde_json::Value, b: &serde_json::Value| {
+        (a.as_f64().unwrap_or(0.0) - b.as_f64().unwrap_or(1.0)).abs() < 1e-9
+    };
+    assert!(
+        close(&gt["scale"], &tt["scale"]) && close(&gt["rotation_deg"], &tt["rotation_deg"]),
+        "{gt} {tt}"
+    );
+    assert!((0..2).all(|i| close(&gt["translation_m"][i], &tt["translation_m"][i])), "{gt} {tt}");
     write(&dir.path().join("bad.json"), br#"{"version": 1, "plan": "x.yaml", "fixed_frame": "map", "plan_from_fixed": {"scale": -1, "rotation_deg": 0, "translation_m": [0, 0]}}"#);
     fails(
         &["align", &p("intel.mcap"), "--world", &plan, "--transform", &p("bad.json"), "--out", &p("b.json")],

@@ -110,7 +110,7 @@ fn render_writes_a_png() {
     assert_eq!(png_size(&png).0, 300);
     // NaN and infinity are refused wherever a number is asked for (a NaN threshold would compare false
     // with everything and turn a check off).
-    for (option, value) in [("--min-agreement", "nan"), ("--max-residual", "inf"), ("--stay", "NaN")] {
+    for (option, value) in [("--min-walls", "nan"), ("--max-residual", "inf"), ("--stay", "NaN")] {
         let args = ["align", "x.mcap", "--world", "office", option, value, "--out", "a.json"];
         let args = if option == "--stay" {
             vec!["recognize", "--library", "l.db", "--tour", "--stay", value, "g"]

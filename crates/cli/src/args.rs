@@ -566,15 +566,27 @@ pub struct AlignArgs {
     /// Least margin (1 - runner-up / best score) to trust the alignment; below it the command fails.
     #[arg(long, default_value_t = plantruth::align::MIN_MARGIN, value_parser = values::finite)]
     pub min_margin: f64,
-    /// Least agreement (the score over the log's known cells) to trust the alignment: below it the plan
-    /// does not explain the log (a wrong building).
-    #[arg(long, default_value_t = plantruth::align::MIN_AGREEMENT, value_parser = values::finite)]
-    pub min_agreement: f64,
+    /// Least share of the log's walls on the plan's walls to trust the alignment (below it the plan does
+    /// not explain the log: a wrong building, pose or scale).
+    #[arg(long, default_value_t = plantruth::align::MIN_WALLS, value_parser = values::finite)]
+    pub min_walls: f64,
+    /// Least share of the plan's walls in the log's sight that the log has a wall by.
+    #[arg(long, default_value_t = plantruth::align::MIN_PLAN_WALLS, value_parser = values::finite)]
+    pub min_plan_walls: f64,
+    /// Least share of the log's free space on the plan's floor.
+    #[arg(long, default_value_t = plantruth::align::MIN_FREE, value_parser = values::finite)]
+    pub min_free: f64,
     /// Largest residual (median distance of the log's walls to the plan's, log cells) to trust the alignment.
     #[arg(long, default_value_t = plantruth::align::MAX_RESIDUAL_CELLS, value_parser = values::finite)]
     pub max_residual: f64,
-    /// Skip the search and use this transform (an alignment JSON, as `align` writes, or written by
-    /// hand): the fallback when the search fails. Its residual is still measured and reported.
+    /// Start from this rough transform from the fixed frame to the plan instead of searching the whole
+    /// plan: `X,Y,YAW_DEG[,SCALE[,mirrored]]` (plan metres, degrees; what RViz's pose estimate or two
+    /// points read off the picture give). The answer is the best pose within 10 degrees, 3 m and 6% of
+    /// it, refined and scored as a searched one (the margin still against the whole plan).
+    #[arg(long, value_name = "X,Y,YAW[,SCALE[,mirrored]]", value_parser = values::guess, conflicts_with = "transform", allow_hyphen_values = true)]
+    pub guess: Option<plantruth::align::PlanTransform>,
+    /// Use this transform as it is (an alignment JSON, as `align` writes, or written by hand): scored and
+    /// trusted or refused as a searched one.
     #[arg(long, value_name = "ALIGNMENT.json")]
     pub transform: Option<PathBuf>,
     /// The alignment JSON to write.

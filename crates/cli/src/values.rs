@@ -106,6 +106,36 @@ pub fn scale_range(text: &str) -> Result<(f64, f64), String> {
     }
 }
 
+/// `--guess X,Y,YAW_DEG[,SCALE[,mirrored]]`: a rough transform from the fixed frame to the plan.
+pub fn guess(text: &str) -> Result<plantruth::align::PlanTransform, String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let mirrored = parts.len() == 5 && parts[4] == "mirrored";
+    if !(3..=4).contains(&parts.len()) && !mirrored {
+        return Err(format!("'{text}': expected X,Y,YAW_DEG[,SCALE[,mirrored]]"));
+    }
+    let number = |s: &str| -> Result<f64, String> {
+        let v: f64 = s.parse().map_err(|_| format!("'{s}' in '{text}' is not a number"))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("'{s}' in '{text}' is not a finite number"))
+        }
+    };
+    let scale = match parts.get(3) {
+        Some(s) => number(s)?,
+        None => 1.0,
+    };
+    if !(scale > 0.0 && scale <= 100.0) {
+        return Err(format!("scale {scale} in '{text}' must be above 0 and at most 100"));
+    }
+    Ok(plantruth::align::PlanTransform {
+        scale,
+        rotation_rad: number(parts[2])?.to_radians(),
+        mirrored,
+        translation_m: [number(parts[0])?, number(parts[1])?],
+    })
+}
+
 /// `--pose-source tf`, `odometry` (topic `/odom`) or `odometry:TOPIC`.
 pub fn pose_source(text: &str) -> Result<sensorlog::bag::PoseSource, String> {
     use sensorlog::bag::PoseSource;

@@ -1,26 +1,36 @@
-// One file: the coarse-to-fine search, its scores (agreement, margin, residual) and the transform are one
-// method; a fifth of it is its documentation.
+// One file: the coarse-to-fine search, the scores that decide whether to trust it (walls, free space,
+// margin, residual) and the transform are one method; a fifth of it is its documentation.
 //! Aligning a whole log's evidence grid to a building plan: the transform that puts the robot's map
-//! frame on the plan, found with the project's own registration.
+//! frame on the plan, found with the project's own registration, and the scores that say whether to
+//! trust it.
 //!
 //! Method. The plan is an evidence grid too ([`plan_grid`]: walls occupied, free floor free, outside
-//! unknown; the search takes its unknown cells as occupied, and the residual leaves them out). The log's
-//! grid is turned (over the full circle), optionally mirrored (a plan image stored with its rows
-//! upside down, as image libraries do, is the log's mirror image) and optionally scaled (a plan whose
-//! stated metres per pixel is not its true scale), resampled on the plan's lattice, and registered
-//! against the plan over every translation with the LPS metric (the paper's score: known cells that
-//! agree minus cells that disagree, only where both grids know the cell). The search is coarse to fine:
-//! every angle and scale at [`AlignConfig::coarse_cell_m`], then the best few poses again at half and a
-//! quarter of that cell with finer steps around them. Pooling keeps thin walls when cells grow: a coarse
-//! cell is occupied when any of its cells is, else free when any is free.
+//! unknown; the search takes its unknown cells as occupied). The log's grid is turned (over the full
+//! circle), optionally mirrored (a plan image stored with its rows upside down, as image libraries do,
+//! is the log's mirror image) and optionally scaled (a plan whose stated metres per pixel is not its true
+//! scale), resampled on the plan's lattice, and registered against the plan over every translation with
+//! the LPS metric (the paper's score: known cells that agree minus cells that disagree, only where both
+//! grids know the cell). The search is coarse to fine: every angle and scale at
+//! [`AlignConfig::coarse_cell_m`], then the best pose and its rivals again at half and a quarter of that
+//! cell with finer steps around them, each within a short distance of where it was
+//! ([`refine_shift_m`]), so that a rival stays a rival.
 //!
-//! Confidence is the *margin*: one minus the ratio of the best score of a clearly different pose (turned
-//! by more than [`DISTINCT_ANGLE_DEG`], or the other handedness, or more than [`DISTINCT_SHIFT_M`] away)
-//! to the best score, both refined alike from the best distinct coarse poses; on a nearly symmetric
-//! building it is small even when the pose is right. The *agreement* (the score over the log's known
-//! cells) says whether the plan explains the log at all: small on a wrong building. The *residual* is the
-//! median distance, in log cells, from the log's wall cells to the plan's boundary (every cell that is
-//! not floor), over the wall cells near it ([`residual`]).
+//! [`align_from`] starts from a search, from a guess (a transform the user measured roughly: only poses
+//! near it are the answer) or from a given transform (scored as it is); all three are scored alike.
+//!
+//! Trust ([`Alignment::doubts`]) rests on scores of the answer's pose, each against the plan as drawn
+//! ([`evidence`]):
+//! - *walls*: the share of the log's wall cells within [`WALL_TOLERANCE_M`] of a wall the plan draws
+//!   (a wall landing on the floor, outside the building or off the plan is a miss): small on a wrong
+//!   building, however open its plan;
+//! - *free*: the share of the log's free cells on the plan's floor (or by its walls): a log spread
+//!   outside the building or across its walls is small here;
+//! - *margin*: one minus the ratio of the best LPS score of a clearly different pose (turned by more
+//!   than [`DISTINCT_ANGLE_DEG`], or the other handedness, or more than [`DISTINCT_SHIFT_M`] away) to the
+//!   answer's, both at the finest level, refined alike: small on a nearly symmetric building even when
+//!   the pose is right;
+//! - *residual*: the median distance, in log cells, from the log's wall cells to the nearest drawn plan
+//!   wall, over those within [`INLIER_M`] of one (the outside of the building is no wall).
 //!
 //! ```
 //! use evgrid::{EvidenceGrid, GridGeometry};
@@ -46,6 +56,7 @@
 //! let found = align(&log, &plan, &AlignConfig { coarse_cell_m: 0.4, ..AlignConfig::default() })?;
 //! let err = found.plan_from_log.apply(Vec2::new(1.0, 2.0)) - truth.apply(Vec2::new(1.0, 2.0));
 //! assert!(err.norm() < 0.2, "{err:?}");
+//! assert!(found.evidence.walls > 0.9 && found.evidence.free > 0.9, "{:?}", found.evidence);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
@@ -57,21 +68,43 @@ use placelib::{register_pair, Engine, Query, SearchOptions};
 use rayon::prelude::*;
 use sensorlog::{wrap_angle, Pose2, Vec2};
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Poses turned by more than this (degrees) from the best count as different for the margin.
 pub const DISTINCT_ANGLE_DEG: f64 = 10.0;
 /// Poses more than this far (metres, plan frame) from the best count as different for the margin.
 pub const DISTINCT_SHIFT_M: f64 = 2.0;
-/// Least margin for `placelearn align` to trust an alignment (measured on the shared logs: 0.031 and
-/// 0.129 on their own buildings, 0.010 on a wrong one that agreed best).
-pub const MIN_MARGIN: f64 = 0.02;
-/// Least agreement for `placelearn align` to trust an alignment (measured on the shared logs: 0.50 and
-/// 0.69 on their own buildings, 0.19 to 0.36 on the wrong ones).
-pub const MIN_AGREEMENT: f64 = 0.45;
-/// Largest residual (log cells) for `placelearn align` to trust an alignment.
-pub const MAX_RESIDUAL_CELLS: f64 = 5.0;
+/// A log wall cell this close (true metres) to a wall the plan draws agrees with it: the finest level's
+/// cell (0.1 m) and a drawn wall's half thickness, with room for a plan drawn a little off.
+pub const WALL_TOLERANCE_M: f64 = 0.3;
+/// A guess is refined over turns of up to this (degrees) ...
+pub const GUESS_TURN_DEG: f64 = 10.0;
+/// ... shifts of up to this (metres, plan frame) ...
+pub const GUESS_SHIFT_M: f64 = 3.0;
+/// ... and scales within this share of the guessed one.
+pub const GUESS_SCALE: f64 = 0.06;
 /// Log-odds magnitude of a plan cell made into an evidence grid (a probability of 0.98).
 pub const PLAN_LOG_ODDS: f32 = 4.0;
+// The thresholds of the acceptance set (docs/alignment.md: the two shared real logs and twelve logs
+// simulated in the four shared plans drawn with their furniture, each against every plan, 56 pairs).
+// The right pairs of real logs are the hard ones (clutter no plan draws): walls 0.46-0.57, plan walls
+// 0.78-0.82, free 0.87-0.99, residual 2.1-2.3 cells; simulated right pairs score walls 0.85, plan walls
+// 0.94 and free 0.93 or better. Wrong pairs reach walls 0.57, free 0.91 and plan walls 0.71.
+/// Least [`Evidence::walls`] for `placelearn align` to trust an alignment: a floor well below the real
+/// logs' right pairs (0.46 and 0.57), for logs far more cluttered than their plan.
+pub const MIN_WALLS: f64 = 0.35;
+/// Least [`Evidence::plan_walls`] for `placelearn align` to trust an alignment: between the best wrong
+/// pair (0.71) and the worst right pair (0.78); the narrowest gap of the set.
+pub const MIN_PLAN_WALLS: f64 = 0.72;
+/// Least [`Evidence::free`] for `placelearn align` to trust an alignment: the right pairs score 0.87 or
+/// more (a real log's long rays through doors and windows reach past the plan).
+pub const MIN_FREE: f64 = 0.85;
+/// Least margin for `placelearn align` to trust an alignment (the real right pairs: 0.034 and 0.129; a
+/// nearly symmetric building scores little even when right).
+pub const MIN_MARGIN: f64 = 0.02;
+/// Largest residual (log cells) for `placelearn align` to trust an alignment: a sanity bound (right
+/// pairs 0.0-2.4), not a discriminator.
+pub const MAX_RESIDUAL_CELLS: f64 = 4.0;
 
 /// A similarity transform with an optional reflection: `p_plan = t + s R(theta) M p_log`, where `M`
 /// turns `(x, y)` into `(x, -y)` when `mirrored`.
@@ -212,26 +245,124 @@ impl Default for AlignConfig {
 pub struct Alignment {
     /// The transform from the log grid's frame to the plan frame.
     pub plan_from_log: PlanTransform,
+    /// How the plan as drawn explains the log under it (the trust scores but the margin).
+    pub evidence: Evidence,
     /// LPS score at the finest level.
     pub score: f64,
-    /// The score over the log's own (its known cells on the plan's lattice, at the finest level): the
-    /// share of the log the plan explains, 1 when every known cell agrees, about 0 on a wrong building.
-    pub agreement: f64,
-    /// Best coarse score.
+    /// Best coarse score (of every pose searched).
     pub coarse_score: f64,
-    /// Best score of a clearly different pose, refined like the best.
+    /// Best score of a clearly different pose at the finest level, refined like the answer (0 when no
+    /// such pose scores above 0).
     pub runner_up_score: f64,
-    /// `1 - runner_up / best` (0 when the runner-up is as good).
+    /// `1 - runner_up / score`, in 0..1 (0 when the runner-up scores as well or better).
     pub margin: f64,
-    /// The runner-up's pose.
-    pub runner_up: PlanTransform,
-    /// Median distance from the log's wall cells to the nearest plan wall, log cells, over the inliers
-    /// (see [`residual`]).
-    pub residual_cells: f64,
-    /// Share of the log's wall cells on the plan that are inliers.
-    pub inlier_share: f64,
+    /// The runner-up's pose (`None` when no clearly different pose scores above 0).
+    pub runner_up: Option<PlanTransform>,
     /// Registrations done.
     pub registrations: usize,
+}
+
+/// How well the plan, as drawn, explains a log under one transform ([`evidence`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Evidence {
+    /// Share of the log's wall cells within [`WALL_TOLERANCE_M`] of a drawn plan wall (a wall on the
+    /// floor, outside the building or off the plan is a miss).
+    pub walls: f64,
+    /// Share of the plan's walls the log saw (drawn wall cells within [`SEEN_M`] of the log's free
+    /// space) that have a log wall within [`WALL_TOLERANCE_M`]: clutter in the log does not lower it.
+    pub plan_walls: f64,
+    /// Share of the log's free cells on the plan's floor or within [`WALL_TOLERANCE_M`] of a drawn wall
+    /// (free space outside the building, off the plan or across a wall is a miss).
+    pub free: f64,
+    /// Median distance from the log's wall cells to the nearest drawn plan wall, log cells, over those
+    /// within [`INLIER_M`] of one (infinite when none is).
+    pub residual_cells: f64,
+    /// Share of the log's wall cells within [`INLIER_M`] of a drawn plan wall.
+    pub inlier_share: f64,
+}
+
+/// Least scores for trusting an alignment ([`Alignment::doubts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Trust {
+    /// Least [`Evidence::walls`].
+    pub min_walls: f64,
+    /// Least [`Evidence::plan_walls`].
+    pub min_plan_walls: f64,
+    /// Least [`Evidence::free`].
+    pub min_free: f64,
+    /// Least [`Alignment::margin`].
+    pub min_margin: f64,
+    /// Largest [`Evidence::residual_cells`].
+    pub max_residual_cells: f64,
+}
+
+impl Default for Trust {
+    fn default() -> Self {
+        Self {
+            min_walls: MIN_WALLS,
+            min_plan_walls: MIN_PLAN_WALLS,
+            min_free: MIN_FREE,
+            min_margin: MIN_MARGIN,
+            max_residual_cells: MAX_RESIDUAL_CELLS,
+        }
+    }
+}
+
+impl Alignment {
+    /// Why this alignment is not to be trusted under `trust`, one reason each (empty: trusted).
+    pub fn doubts(&self, trust: &Trust) -> Vec<String> {
+        let e = &self.evidence;
+        let checks = [
+            (
+                below(e.walls, trust.min_walls),
+                format!(
+                    "walls {:.3} below {} (few of the log's walls lie on the plan's: a wrong building, pose or scale?)",
+                    e.walls, trust.min_walls
+                ),
+            ),
+            (
+                below(e.plan_walls, trust.min_plan_walls),
+                format!(
+                    "plan walls {:.3} below {} (the log misses walls the plan draws where it saw floor up to them)",
+                    e.plan_walls, trust.min_plan_walls
+                ),
+            ),
+            (
+                below(e.free, trust.min_free),
+                format!(
+                    "free {:.3} below {} (the log's free space crosses the plan's walls or leaves the building)",
+                    e.free, trust.min_free
+                ),
+            ),
+            (
+                below(self.margin, trust.min_margin),
+                format!("margin {:.3} below {} (another pose scores almost as well)", self.margin, trust.min_margin),
+            ),
+            (
+                below(-e.residual_cells, -trust.max_residual_cells),
+                format!("residual {:.2} cells above {}", e.residual_cells, trust.max_residual_cells),
+            ),
+        ];
+        checks.into_iter().filter(|(failed, _)| *failed).map(|(_, why)| why).collect()
+    }
+}
+
+/// Whether `v` falls short of `least` (a NaN always does).
+fn below(v: f64, least: f64) -> bool {
+    v.is_nan() || v < least
+}
+
+/// Where [`align_from`] starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// Every angle, scale and handedness of the [`AlignConfig`], over the whole plan.
+    Search,
+    /// Near this transform (from the log grid's frame): the answer is the best pose of its handedness
+    /// turned by at most [`GUESS_TURN_DEG`], shifted by at most [`GUESS_SHIFT_M`] and scaled by at most
+    /// [`GUESS_SCALE`], refined as a searched one.
+    Guess(PlanTransform),
+    /// This transform as it is (from the log grid's frame), scored at the finest level.
+    Given(PlanTransform),
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -240,8 +371,6 @@ struct Pose {
     angle: f64,
     mirrored: bool,
     score: f64,
-    /// Known cells of the transformed log (its LPS self score).
-    known: f64,
     offset: [f64; 2],
 }
 
@@ -261,9 +390,38 @@ impl Pose {
     }
 }
 
+/// How far (metres) a pose may move when it is refined at a level of `cell_m` cells: two and a half
+/// cells of the level before (the coarse pose's rounding and the drift a finer turn asks of it).
+pub fn refine_shift_m(cell_m: f64) -> f64 {
+    2.5 * cell_m
+}
+
+/// Registrations [`align_from`] does at least for `cfg` (the coarse search and the refinement of
+/// `cfg.candidates` poses; a rival that collapses onto the answer adds some).
+pub fn planned_registrations(cfg: &AlignConfig) -> usize {
+    let steps = (360.0 / cfg.coarse_step_deg).round().max(1.0) as usize;
+    let coarse = steps * cfg.scales.values().len() * if cfg.mirror { 2 } else { 1 };
+    let fixed = cfg.scales.min == cfg.scales.max;
+    // Each finer level tries 9 angles (and 9 scales) about each pose.
+    let local = if fixed { 9 } else { 81 };
+    coarse + 2 * local * cfg.candidates.max(2)
+}
+
 /// Finds the transform that puts `log` (a whole log's grid, its own frame) on `plan` (the plan as an
-/// evidence grid, plan frame).
+/// evidence grid, plan frame): [`align_from`] with a search and no progress.
 pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Result<Alignment> {
+    align_from(log, plan, cfg, Start::Search, &|_| {})
+}
+
+/// [`align`] from `start`; `progress` is told how many registrations are done (of about
+/// [`planned_registrations`]) as they finish.
+pub fn align_from(
+    log: &EvidenceGrid,
+    plan: &EvidenceGrid,
+    cfg: &AlignConfig,
+    start: Start,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Alignment> {
     cfg.scales.validate()?;
     // The finest level is a quarter of the coarse cell; finer than the grids' own cells buys nothing.
     let finest = 4.0 * log.cell_size_m().max(plan.cell_size_m());
@@ -280,8 +438,37 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
     if log.known_cells() == 0 || plan.known_cells() == 0 {
         return Err(invalid("grids", "empty", "the log's grid and the plan both need known cells"));
     }
-    let mut registrations = 0;
-    // Coarse: every angle, scale and handedness.
+    let mut range = (cfg.scales.min, cfg.scales.max);
+    if let Start::Guess(t) | Start::Given(t) = start {
+        t.validate()?;
+        let g = plan.geometry();
+        let (x, y) = (t.translation_m[0], t.translation_m[1]);
+        if g.cell_at(Vec2::new(x, y)).is_none() {
+            return Err(invalid(
+                "transform",
+                format!("translation ({x:.2}, {y:.2}) m"),
+                format!(
+                    "puts the log's start outside the plan ({:.1} to {:.1} m by {:.1} to {:.1} m)",
+                    g.origin_m[0],
+                    g.origin_m[0] + g.cols as f64 * g.cell_size_m,
+                    g.origin_m[1],
+                    g.origin_m[1] + g.rows as f64 * g.cell_size_m
+                ),
+            ));
+        }
+        let (lo, hi) = (t.scale * (1.0 - GUESS_SCALE), t.scale * (1.0 + GUESS_SCALE));
+        if hi / range.0.min(lo) > 8.0 || range.1.max(hi) / lo > 8.0 {
+            return Err(invalid(
+                "scale",
+                t.scale,
+                format!("too far from the searched {} to {}", cfg.scales.min, cfg.scales.max),
+            ));
+        }
+        range = (range.0.min(lo), range.1.max(hi));
+    }
+    let done = AtomicUsize::new(0);
+    let tick = |n: usize| progress(done.fetch_add(n, Ordering::Relaxed) + n);
+    // Coarse: every angle, scale and handedness, over every translation.
     let steps = (360.0 / cfg.coarse_step_deg).round().max(1.0) as usize;
     let angles: Vec<f64> =
         (0..steps).map(|k| wrap_angle((k as f64 * 360.0 / steps as f64).to_radians())).collect();
@@ -293,85 +480,152 @@ pub fn align(log: &EvidenceGrid, plan: &EvidenceGrid, cfg: &AlignConfig) -> Resu
             combos.extend(angles.iter().map(|&a| (s, a, m)));
         }
     }
-    let range = (cfg.scales.min, cfg.scales.max);
-    let walled = walled(plan)?;
-    let level = Level::new(log, &walled, cfg.coarse_cell_m, range)?;
-    let mut coarse: Vec<Pose> =
-        combos.par_iter().map(|&(s, a, m)| level.score(s, a, m)).collect::<Result<Vec<_>>>()?;
-    registrations += coarse.len();
-    coarse.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let best = coarse[0];
-    let coarse_second = coarse.iter().find(|p| p.distinct(&best)).copied().unwrap_or(best);
-    let coarse_runner_up = if coarse_second.distinct(&best) { coarse_second.score } else { 0.0 };
-    // The best few distinct poses go on.
-    let mut seeds: Vec<Pose> = Vec::new();
-    for p in &coarse {
-        if seeds.len() >= cfg.candidates.max(1) {
-            break;
-        }
-        if seeds.iter().all(|s| s.distinct(p)) {
-            seeds.push(*p);
+    // A guessed or given transform's rivals include every turn at its scale and handedness.
+    if let Start::Guess(t) | Start::Given(t) = start {
+        if !(mirrors.contains(&t.mirrored) && scales.contains(&t.scale)) {
+            combos.extend(angles.iter().map(|&a| (t.scale, a, t.mirrored)));
         }
     }
+    let walled = walled(plan)?;
+    let coarse_level = Level::new(log, &walled, cfg.coarse_cell_m, range)?;
+    let mut coarse: Vec<Pose> = combos
+        .par_iter()
+        .map(|&(s, a, m)| {
+            let p = coarse_level.score(s, a, m, Area::Whole);
+            tick(1);
+            p
+        })
+        .collect::<Result<Vec<_>>>()?;
+    coarse.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let coarse_score = coarse[0].score;
+    let levels = [
+        Level::new(log, &walled, cfg.coarse_cell_m / 2.0, range)?,
+        Level::new(log, &walled, cfg.coarse_cell_m / 4.0, range)?,
+    ];
+    let refine = |seed: Pose| -> Result<Pose> { refine(seed, &levels, cfg, &tick) };
+    // The answer's pose at the finest level.
+    let answer = match start {
+        Start::Search => refine(coarse[0])?,
+        Start::Guess(t) => {
+            let step = cfg.coarse_step_deg;
+            let turns = (GUESS_TURN_DEG / step).floor() as i64;
+            let local: Vec<(f64, f64)> = guess_scales(t.scale, cfg)
+                .into_iter()
+                .flat_map(|s| {
+                    (-turns..=turns)
+                        .map(move |k| (s, wrap_angle(t.rotation_rad + (k as f64 * step).to_radians())))
+                })
+                .collect();
+            let around = Area::Around(t.translation_m, GUESS_SHIFT_M);
+            let mut near: Vec<Pose> = local
+                .par_iter()
+                .map(|&(s, a)| coarse_level.score(s, a, t.mirrored, around))
+                .collect::<Result<Vec<_>>>()?;
+            tick(near.len());
+            near.sort_by(|a, b| b.score.total_cmp(&a.score));
+            refine(near[0])?
+        }
+        Start::Given(t) => {
+            tick(1);
+            // Scored on the finest lattice, kept as given.
+            let p = levels[1].score(t.scale, t.rotation_rad, t.mirrored, Area::Exact(t.translation_m))?;
+            Pose { offset: t.translation_m, ..p }
+        }
+    };
+    // Its rivals: the best coarse poses clearly different from it and from each other, refined alike;
+    // one that drifts onto the answer is no rival, and the next coarse pose is tried instead.
+    let wanted = cfg.candidates.max(2) - 1;
+    let mut rivals: Vec<Pose> = Vec::new();
+    let mut tried: Vec<Pose> = Vec::new();
+    for p in &coarse {
+        if rivals.len() >= wanted || tried.len() >= 4 * wanted {
+            break;
+        }
+        if !p.distinct(&answer) || !tried.iter().all(|s| s.distinct(p)) {
+            continue;
+        }
+        tried.push(*p);
+        let r = refine(*p)?;
+        if r.distinct(&answer) {
+            rivals.push(r);
+        }
+    }
+    let mut answer = answer;
+    // A searched answer is the best pose found, which may be a refined rival.
+    if start == Start::Search {
+        if let Some(i) = (0..rivals.len()).max_by(|&a, &b| rivals[a].score.total_cmp(&rivals[b].score)) {
+            if rivals[i].score > answer.score {
+                std::mem::swap(&mut answer, &mut rivals[i]);
+                rivals.retain(|r| r.distinct(&answer));
+            }
+        }
+    }
+    let second = rivals.iter().filter(|r| r.score > 0.0).max_by(|a, b| a.score.total_cmp(&b.score)).copied();
+    let runner_up_score = second.map_or(0.0, |p| p.score);
+    let margin =
+        if answer.score > 0.0 { (1.0 - runner_up_score / answer.score).clamp(0.0, 1.0) } else { 0.0 };
+    let plan_from_log = answer.transform();
+    let to_wall = distance_to(&drawn_walls(plan), plan.rows(), plan.cols());
+    let evidence = evidence_with(log, plan, &to_wall, &plan_from_log);
+    Ok(Alignment {
+        plan_from_log,
+        evidence,
+        score: answer.score,
+        coarse_score,
+        runner_up_score,
+        margin,
+        runner_up: second.map(|p| p.transform()),
+        registrations: done.load(Ordering::Relaxed),
+    })
+}
+
+/// Scales tried about a guessed one at the coarse level: the guess, and steps of the configured
+/// relative step within [`GUESS_SCALE`] when the configuration searches scales.
+fn guess_scales(scale: f64, cfg: &AlignConfig) -> Vec<f64> {
+    if cfg.scales.min == cfg.scales.max {
+        return vec![scale];
+    }
+    let n = (GUESS_SCALE / cfg.scales.step).floor() as i64;
+    (-n..=n).map(|k| scale * (1.0 + k as f64 * cfg.scales.step)).collect()
+}
+
+/// `seed` refined at the two finer levels: finer turns (and scales) about it, each within
+/// [`refine_shift_m`] of where it was.
+fn refine(seed: Pose, levels: &[Level; 2], cfg: &AlignConfig, tick: &(dyn Fn(usize) + Sync)) -> Result<Pose> {
     let mut angle_step = cfg.coarse_step_deg.to_radians();
     let mut scale_step = cfg.scales.step;
     let fixed_scale = cfg.scales.min == cfg.scales.max;
-    let mut cell = cfg.coarse_cell_m;
-    for _ in 0..2 {
-        cell /= 2.0;
-        let level = Level::new(log, &walled, cell, range)?;
+    let mut seed = seed;
+    let mut previous_cell = cfg.coarse_cell_m;
+    for level in levels {
         let (a_half, s_half) = (angle_step, scale_step);
         angle_step /= 4.0;
         scale_step /= 4.0;
-        let mut refined = Vec::new();
-        for seed in &seeds {
-            let da: Vec<f64> =
-                (-4..=4).map(|k| k as f64 * angle_step).filter(|d| d.abs() <= a_half + 1e-12).collect();
-            let ds: Vec<f64> = if fixed_scale {
-                vec![1.0]
-            } else {
-                (-4..=4)
-                    .map(|k| 1.0 + k as f64 * scale_step)
-                    .filter(|d| (d - 1.0).abs() <= s_half + 1e-12)
-                    .collect()
-            };
-            let local: Vec<(f64, f64)> = ds.iter().flat_map(|&s| da.iter().map(move |&a| (s, a))).collect();
-            let mut poses: Vec<Pose> = local
-                .par_iter()
-                .map(|&(s, a)| {
-                    let scale = (seed.scale * s).clamp(cfg.scales.min, cfg.scales.max);
-                    level.score(scale, wrap_angle(seed.angle + a), seed.mirrored)
-                })
-                .collect::<Result<Vec<_>>>()?;
-            registrations += poses.len();
-            poses.sort_by(|a, b| b.score.total_cmp(&a.score));
-            refined.push(poses[0]);
-        }
-        refined.sort_by(|a, b| b.score.total_cmp(&a.score));
-        seeds = refined;
+        let da: Vec<f64> =
+            (-4..=4).map(|k| k as f64 * angle_step).filter(|d| d.abs() <= a_half + 1e-12).collect();
+        let ds: Vec<f64> = if fixed_scale {
+            vec![1.0]
+        } else {
+            (-4..=4)
+                .map(|k| 1.0 + k as f64 * scale_step)
+                .filter(|d| (d - 1.0).abs() <= s_half + 1e-12)
+                .collect()
+        };
+        let local: Vec<(f64, f64)> = ds.iter().flat_map(|&s| da.iter().map(move |&a| (s, a))).collect();
+        let around = Area::Around(seed.offset, refine_shift_m(previous_cell));
+        let mut poses: Vec<Pose> = local
+            .par_iter()
+            .map(|&(s, a)| {
+                let scale = if fixed_scale { seed.scale } else { seed.scale * s };
+                level.score(scale, wrap_angle(seed.angle + a), seed.mirrored, around)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        tick(poses.len());
+        poses.sort_by(|a, b| b.score.total_cmp(&a.score));
+        seed = poses[0];
+        previous_cell = level.cell;
     }
-    let fine = seeds[0];
-    // The margin at the finest level, between the best pose and the best clearly different one, each
-    // refined alike; the coarse runner-up when no refined seed differs.
-    let (runner_up, second) = match seeds.iter().skip(1).find(|p| p.distinct(&fine)) {
-        Some(p) => (p.score, *p),
-        None => (coarse_runner_up, coarse_second),
-    };
-    let margin = if fine.score > 0.0 { (1.0 - runner_up.max(0.0) / fine.score).clamp(0.0, 1.0) } else { 0.0 };
-    let plan_from_log = fine.transform();
-    let (residual_cells, inlier_share) = residual(log, plan, &plan_from_log);
-    Ok(Alignment {
-        plan_from_log,
-        score: fine.score,
-        agreement: if fine.known > 0.0 { fine.score / fine.known } else { 0.0 },
-        coarse_score: best.score,
-        runner_up_score: runner_up,
-        margin,
-        runner_up: second.transform(),
-        residual_cells,
-        inlier_share,
-        registrations,
-    })
+    Ok(seed)
 }
 
 /// The plan as the search scores against it: its unknown cells (outside the building) occupied. A robot
@@ -382,11 +636,24 @@ fn walled(plan: &EvidenceGrid) -> Result<EvidenceGrid> {
     Ok(EvidenceGrid::from_log_odds(*plan.geometry(), cells)?)
 }
 
-/// One level of the search: the plan pooled to `cell` and prepared once (its spectra cached per FFT
-/// shape), and the log pooled to about the cell in log metres, once for each pooling factor the scales
-/// need.
+/// Which translations a pose is scored over.
+#[derive(Debug, Clone, Copy)]
+enum Area {
+    /// Every translation over the plan.
+    Whole,
+    /// Translations within about this many metres of this one (the plan cut to the log's footprint
+    /// there and as much around).
+    Around([f64; 2], f64),
+    /// This translation alone.
+    Exact([f64; 2]),
+}
+
+/// One level of the search: the plan pooled to `cell` (and prepared once for searches over the whole
+/// plan, its spectra cached per FFT shape), and the log pooled to about the cell in log metres, once for
+/// each pooling factor the scales need.
 struct Level {
-    plan: PreparedGrid,
+    plan: EvidenceGrid,
+    prepared: PreparedGrid,
     cell: f64,
     /// `(factor, the log pooled by it)`.
     logs: Vec<(usize, EvidenceGrid)>,
@@ -401,10 +668,11 @@ impl Level {
         let logs = (factor(scales.1)..=factor(scales.0))
             .map(|k| Ok((k, pool_by(log, k)?)))
             .collect::<Result<_>>()?;
-        Ok(Self { plan: PreparedGrid::new(plan), cell, logs, log_cell: log.cell_size_m() })
+        let cell = plan.cell_size_m();
+        Ok(Self { prepared: PreparedGrid::new(plan.clone()), plan, cell, logs, log_cell: log.cell_size_m() })
     }
 
-    fn score(&self, scale: f64, angle: f64, mirrored: bool) -> Result<Pose> {
+    fn score(&self, scale: f64, angle: f64, mirrored: bool, area: Area) -> Result<Pose> {
         let t = PlanTransform { scale, rotation_rad: angle, mirrored, translation_m: [0.0, 0.0] };
         let k = ((self.cell / scale / self.log_cell).round() as usize).max(1);
         let src = self
@@ -414,15 +682,98 @@ impl Level {
             .map(|(_, g)| g)
             .ok_or_else(|| invalid("scale", scale, "outside the searched range"))?;
         let q = transformed(src, &t, self.cell)?;
-        let (lo, hi) = placelib::LPS_THRESHOLDS;
-        let known = (0..q.rows())
-            .flat_map(|r| (0..q.cols()).map(move |c| (r, c)))
-            .filter(|&(r, c)| q.ternary(r, c, lo, hi) != 0)
-            .count() as f64;
-        let r =
-            register_pair(&Query::new(q), &self.plan, &Metric::LPS, Engine::Fast, &SearchOptions::default())?;
-        Ok(Pose { scale, angle, mirrored, score: r.score, known, offset: r.query_origin_in_stored_m })
+        let pose = |score: f64, offset: [f64; 2]| Pose { scale, angle, mirrored, score, offset };
+        let options = SearchOptions::default();
+        match area {
+            Area::Whole => {
+                let r = register_pair(&Query::new(q), &self.prepared, &Metric::LPS, Engine::Fast, &options)?;
+                Ok(pose(r.score, r.query_origin_in_stored_m))
+            }
+            Area::Around(at, radius_m) => {
+                // The query grown by `m` unknown cells a side against the plan cut to its footprint
+                // grown alike, over shifts of at most `m`: the query never leaves the cut, so every
+                // score is the whole plan's.
+                let m = (radius_m / self.cell).ceil() as usize;
+                let crop = PreparedGrid::new(self.crop(&q, at, m)?);
+                let opts = SearchOptions { window: Some(m as u32), ..options };
+                let r = register_pair(&Query::new(padded(&q, m)?), &crop, &Metric::LPS, Engine::Fast, &opts)?;
+                Ok(pose(r.score, r.query_origin_in_stored_m))
+            }
+            Area::Exact(at) => {
+                let (r0, c0) = self.corner(&q, at);
+                let (lo, hi) = placelib::LPS_THRESHOLDS;
+                let g = *self.plan.geometry();
+                let mut score = 0i64;
+                for r in 0..q.rows() {
+                    for c in 0..q.cols() {
+                        let (pr, pc) = (r as i64 + r0, c as i64 + c0);
+                        if pr < 0 || pc < 0 || pr >= g.rows as i64 || pc >= g.cols as i64 {
+                            continue;
+                        }
+                        let (a, b) =
+                            (q.ternary(r, c, lo, hi), self.plan.ternary(pr as usize, pc as usize, lo, hi));
+                        if a != 0 && b != 0 {
+                            score += if a == b { 1 } else { -1 };
+                        }
+                    }
+                }
+                let g0 = g.origin_m;
+                let o = q.origin_m();
+                let offset = [g0[0] + c0 as f64 * self.cell - o[0], g0[1] + r0 as f64 * self.cell - o[1]];
+                Ok(pose(score as f64, offset))
+            }
+        }
     }
+
+    /// The plan cell (row, column) under the query's first cell when its frame's origin is at `at`.
+    fn corner(&self, q: &EvidenceGrid, at: [f64; 2]) -> (i64, i64) {
+        let (g, o) = (self.plan.origin_m(), q.origin_m());
+        (
+            ((at[1] + o[1] - g[1]) / self.cell).round() as i64,
+            ((at[0] + o[0] - g[0]) / self.cell).round() as i64,
+        )
+    }
+
+    /// The plan cut to the query's footprint with its origin at `at`, grown by `m` cells each way
+    /// (unknown where that leaves the plan).
+    fn crop(&self, q: &EvidenceGrid, at: [f64; 2], m: usize) -> Result<EvidenceGrid> {
+        let g = *self.plan.geometry();
+        let (r0, c0) = self.corner(q, at);
+        let (ra, ca) = (r0 - m as i64, c0 - m as i64);
+        let (rows, cols) = (q.rows() + 2 * m, q.cols() + 2 * m);
+        evgrid::check_dims(rows as u64, cols as u64)?;
+        let src = self.plan.log_odds_cells();
+        let mut cells = vec![0.0f32; rows * cols];
+        for (r, row) in cells.chunks_mut(cols).enumerate() {
+            let pr = ra + r as i64;
+            if pr < 0 || pr >= g.rows as i64 {
+                continue;
+            }
+            for (c, v) in row.iter_mut().enumerate() {
+                let pc = ca + c as i64;
+                if pc >= 0 && pc < g.cols as i64 {
+                    *v = src[pr as usize * g.cols + pc as usize];
+                }
+            }
+        }
+        let origin_m = [g.origin_m[0] + ca as f64 * self.cell, g.origin_m[1] + ra as f64 * self.cell];
+        Ok(EvidenceGrid::from_log_odds(GridGeometry { rows, cols, cell_size_m: self.cell, origin_m }, cells)?)
+    }
+}
+
+/// `grid` grown by `m` unknown cells on every side (the same frame).
+fn padded(grid: &EvidenceGrid, m: usize) -> Result<EvidenceGrid> {
+    let g = *grid.geometry();
+    let (rows, cols) = (g.rows + 2 * m, g.cols + 2 * m);
+    evgrid::check_dims(rows as u64, cols as u64)?;
+    let src = grid.log_odds_cells();
+    let mut cells = vec![0.0f32; rows * cols];
+    for r in 0..g.rows {
+        cells[(r + m) * cols + m..(r + m) * cols + m + g.cols]
+            .copy_from_slice(&src[r * g.cols..(r + 1) * g.cols]);
+    }
+    let origin_m = [g.origin_m[0] - m as f64 * g.cell_size_m, g.origin_m[1] - m as f64 * g.cell_size_m];
+    Ok(EvidenceGrid::from_log_odds(GridGeometry { rows, cols, cell_size_m: g.cell_size_m, origin_m }, cells)?)
 }
 
 /// `grid` on cells of about `cell_m` (a whole number of its cells, at least one): a pooled cell takes
@@ -495,54 +846,123 @@ pub fn transformed(grid: &EvidenceGrid, t: &PlanTransform, cell_m: f64) -> Resul
     Ok(EvidenceGrid::from_log_odds(out, cells)?)
 }
 
-/// A log wall cell farther than this from every plan wall (true metres) is not an inlier of the
+/// A log wall cell farther than this from every drawn plan wall (true metres) is not an inlier of the
 /// residual.
 pub const INLIER_M: f64 = 1.0;
-/// Occupancy above which a log cell is a wall for the residual.
+/// A plan wall this close (true metres) to the log's free space was in the log's sight.
+pub const SEEN_M: f64 = 0.2;
+/// Occupancy above which a log cell is a wall for the scores.
 pub const WALL_P: f64 = 2.0 / 3.0;
+/// Occupancy below which a log cell is free for the scores.
+pub const FREE_P: f64 = 1.0 / 3.0;
 
-/// Median distance (log cells) from the log's wall cells to the nearest plan boundary under `t` (from
-/// the log grid's frame), over the *inliers*; and the share of the log's wall cells near the plan's floor
-/// that are inliers. A plan's boundary is every cell that is not floor (walls drawn black, grey or
-/// antialiased, and the outside alike); a log wall cell counts when it lands within [`INLIER_M`] of the
-/// plan's floor (farther is outside the plan's extent), and is an inlier within [`INLIER_M`] of the
-/// boundary (furniture and clutter, which no plan draws, lie farther inside).
-pub fn residual(log: &EvidenceGrid, plan: &EvidenceGrid, t: &PlanTransform) -> (f64, f64) {
+/// The walls a plan draws: its occupied cells, and its other cells that touch the floor (walls drawn
+/// grey are unknown to the map's thresholds, but the floor's edge is a wall's face all the same). The
+/// outside of the building, away from the floor, is no wall.
+pub fn drawn_walls(plan: &EvidenceGrid) -> Vec<bool> {
+    let g = *plan.geometry();
+    let v = plan.log_odds_cells();
+    let floor = |r: usize, c: usize| v[r * g.cols + c] < 0.0;
+    let mut walls = vec![false; g.rows * g.cols];
+    for r in 0..g.rows {
+        for c in 0..g.cols {
+            let i = r * g.cols + c;
+            walls[i] = v[i] > 0.0
+                || (!floor(r, c)
+                    && (r.saturating_sub(1)..(r + 2).min(g.rows))
+                        .any(|rr| (c.saturating_sub(1)..(c + 2).min(g.cols)).any(|cc| floor(rr, cc))));
+        }
+    }
+    walls
+}
+
+/// How the plan as drawn explains `log` under `t` (from the log grid's frame): each of the log's wall
+/// and free cells looked up on the plan (floor: cells with negative log-odds; walls: [`drawn_walls`]).
+/// See [`Evidence`].
+pub fn evidence(log: &EvidenceGrid, plan: &EvidenceGrid, t: &PlanTransform) -> Evidence {
+    let to_wall = distance_to(&drawn_walls(plan), plan.rows(), plan.cols());
+    evidence_with(log, plan, &to_wall, t)
+}
+
+/// [`evidence`] with the distance (plan cells) from every plan cell to the nearest drawn wall.
+fn evidence_with(log: &EvidenceGrid, plan: &EvidenceGrid, to_wall: &[f64], t: &PlanTransform) -> Evidence {
     let pg = *plan.geometry();
-    let pp = plan.probabilities();
-    let (lo, _) = placelib::LPS_THRESHOLDS;
-    let floor: Vec<bool> = pp.iter().map(|&v| v < lo).collect();
-    let to_boundary = distance_to(&floor.iter().map(|f| !f).collect::<Vec<_>>(), pg.rows, pg.cols);
-    let to_floor = distance_to(&floor, pg.rows, pg.cols);
+    let pv = plan.log_odds_cells();
     let lg = *log.geometry();
     let lp = log.probabilities();
     // Plan cells to true metres: plan metres over the scale are log metres.
     let metres = pg.cell_size_m / t.scale;
+    let (mut walls, mut wall_hits, mut free, mut free_hits) = (0usize, 0usize, 0usize, 0usize);
     let mut d = Vec::new();
-    let mut near = 0usize;
     for r in 0..lg.rows {
         for c in 0..lg.cols {
-            if lp[r * lg.cols + c] <= WALL_P {
+            let p = lp[r * lg.cols + c];
+            let is_wall = p > WALL_P;
+            if !is_wall && p >= FREE_P {
                 continue;
             }
+            let at = pg.cell_at(t.apply(lg.cell_center(r, c))).map(|(pr, pc)| pr * pg.cols + pc);
+            let near_wall = at.map(|i| to_wall[i] * metres);
+            if is_wall {
+                walls += 1;
+                if let Some(m) = near_wall.filter(|&m| m <= INLIER_M) {
+                    d.push(m / lg.cell_size_m);
+                    wall_hits += usize::from(m <= WALL_TOLERANCE_M);
+                }
+            } else {
+                free += 1;
+                let on_floor = at.is_some_and(|i| pv[i] < 0.0);
+                free_hits += usize::from(on_floor || near_wall.is_some_and(|m| m <= WALL_TOLERANCE_M));
+            }
+        }
+    }
+    // The plan's side: its walls where the log saw floor up to them, and how many of those the log
+    // has a wall by. The log's cells drawn on the plan's lattice (a log cell covers a few plan cells).
+    let (mut log_walls, mut log_free) = (vec![false; pg.rows * pg.cols], vec![false; pg.rows * pg.cols]);
+    let spread = ((lg.cell_size_m * t.scale / pg.cell_size_m / 2.0).ceil() as i64).max(0);
+    for r in 0..lg.rows {
+        for c in 0..lg.cols {
+            let p = lp[r * lg.cols + c];
+            let mask = if p > WALL_P {
+                &mut log_walls
+            } else if p < FREE_P {
+                &mut log_free
+            } else {
+                continue;
+            };
             if let Some((pr, pc)) = pg.cell_at(t.apply(lg.cell_center(r, c))) {
-                let i = pr * pg.cols + pc;
-                if to_floor[i] * metres <= INLIER_M {
-                    near += 1;
-                    if to_boundary[i] * metres <= INLIER_M {
-                        d.push(to_boundary[i] * metres / lg.cell_size_m);
+                for rr in (pr as i64 - spread).max(0)..=(pr as i64 + spread).min(pg.rows as i64 - 1) {
+                    for cc in (pc as i64 - spread).max(0)..=(pc as i64 + spread).min(pg.cols as i64 - 1) {
+                        mask[rr as usize * pg.cols + cc as usize] = true;
                     }
                 }
             }
         }
     }
-    if d.is_empty() {
-        return (f64::INFINITY, 0.0);
+    let to_log_wall = distance_to(&log_walls, pg.rows, pg.cols);
+    let to_log_free = distance_to(&log_free, pg.rows, pg.cols);
+    let (mut seen, mut explained) = (0usize, 0usize);
+    for i in 0..pg.rows * pg.cols {
+        if to_wall[i] == 0.0 && to_log_free[i] * metres <= SEEN_M {
+            seen += 1;
+            explained += usize::from(to_log_wall[i] * metres <= WALL_TOLERANCE_M);
+        }
     }
+    let share = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
     let n = d.len();
     d.sort_by(f64::total_cmp);
-    let median = if n % 2 == 1 { d[n / 2] } else { 0.5 * (d[n / 2 - 1] + d[n / 2]) };
-    (median, n as f64 / near as f64)
+    let residual_cells = match n {
+        0 => f64::INFINITY,
+        _ if n % 2 == 1 => d[n / 2],
+        _ => 0.5 * (d[n / 2 - 1] + d[n / 2]),
+    };
+    Evidence {
+        walls: share(wall_hits, walls),
+        free: share(free_hits, free),
+        plan_walls: share(explained, seen),
+        residual_cells,
+        inlier_share: share(n, walls),
+    }
 }
 
 /// Distance in cells from every cell to the nearest cell of `mask` (two-pass chamfer with weights 1 and

@@ -21,5 +21,6 @@
 pub mod align;
 mod error;
 pub mod labelling;
+pub mod simlog;
 
 pub use error::{PlaceError, Result};

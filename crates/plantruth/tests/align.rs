@@ -2,11 +2,12 @@
 //! ../shared/data; the tests fail when they are missing).
 
 use evgrid::{build_grid, GridConfig};
+use evgrid::{EvidenceGrid, GridGeometry};
 use plantruth::align::{
-    align, plan_grid, AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN,
+    align, align_from, evidence, plan_grid, AlignConfig, PlanTransform, ScaleSearch, Start, Trust,
 };
 use sensorlog::{Pose2, Scan, Vec2};
-use sonar_sim::{fire_laser, LaserConfig, World};
+use sonar_sim::{LaserConfig, World};
 use std::path::PathBuf;
 
 fn plan(stem: &str) -> World {
@@ -26,44 +27,12 @@ fn positions(world: &World) -> Vec<Vec2> {
 }
 
 /// A laser log simulated in `world` read at `1 / truth.scale` (true metres) at `positions` (plan
-/// metres), written in the log frame that `truth` maps onto the plan: poses and, when mirrored, the
-/// beams' directions reflected.
+/// metres), written in the log frame that `truth` maps onto the plan.
 fn simulated_log(world: &World, truth: &PlanTransform) -> Vec<Scan> {
-    let true_world = world.scaled(1.0 / truth.scale).unwrap_or_else(|e| panic!("{e}"));
     let laser = LaserConfig { fov_deg: 360.0, max_range_m: 8.0, ..LaserConfig::default() };
-    let mut rng = sonar_sim::strategy::case_rng(9, 0, 1);
-    positions(world)
-        .iter()
-        .enumerate()
-        .map(|(k, p)| {
-            // The pose in the plan's true frame, and the same pose in the log frame.
-            let heading_true = 0.3 * k as f64;
-            let at_true = Pose2::new(p.x / truth.scale, p.y / truth.scale, heading_true);
-            let t = Vec2::new(truth.translation_m[0], truth.translation_m[1]);
-            let q = (*p - t) * (1.0 / truth.scale);
-            let q = q.rotated(-truth.rotation_rad);
-            let (q, heading_log) = if truth.mirrored {
-                (Vec2::new(q.x, -q.y), -(heading_true - truth.rotation_rad))
-            } else {
-                (q, heading_true - truth.rotation_rad)
-            };
-            let mut s = fire_laser(
-                &true_world.geometry,
-                &laser,
-                at_true,
-                Pose2::new(q.x, q.y, heading_log),
-                k as u64,
-                &mut rng,
-            );
-            if truth.mirrored {
-                for r in &mut s.readings {
-                    let m = r.sensor_in_robot;
-                    r.sensor_in_robot = Pose2::new(m.x_m, -m.y_m, -m.heading_rad);
-                }
-            }
-            s
-        })
-        .collect()
+    let stops: Vec<Pose2> =
+        positions(world).iter().enumerate().map(|(k, p)| Pose2::new(p.x, p.y, 0.3 * k as f64)).collect();
+    plantruth::simlog::simulated_log(world, &stops, truth, &laser, 9).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The log's grid, and the alignment found, as a transform from the log frame.
@@ -101,8 +70,8 @@ fn alignment_recovers_a_known_rigid_transform_of_a_plans_own_simulated_log() {
     assert!(err < 0.25, "worst position error {err} m: found {found:?}, truth {truth:?}");
     assert!((found.rotation_rad - truth.rotation_rad).abs().to_degrees() < 1.0, "{found:?}");
     assert!(!found.mirrored && found.scale == 1.0);
-    assert!(a.residual_cells < 2.0, "residual {} cells", a.residual_cells);
-    assert!(a.margin >= MIN_MARGIN && a.agreement >= MIN_AGREEMENT, "{a:?}");
+    assert!(a.evidence.residual_cells < 2.0, "residual {} cells", a.evidence.residual_cells);
+    assert!(a.doubts(&Trust::default()).is_empty(), "{a:?}");
 }
 
 #[test]
@@ -125,7 +94,7 @@ fn alignment_recovers_a_mirrored_and_scaled_transform() {
     assert!((found.scale / truth.scale - 1.0).abs() < 0.01, "scale {} against {}", found.scale, truth.scale);
     let err = worst_error_m(&found, &truth, &log);
     assert!(err < 0.3, "worst position error {err} m: found {found:?}, truth {truth:?}");
-    assert!(a.margin >= MIN_MARGIN && a.agreement >= MIN_AGREEMENT, "{a:?}");
+    assert!(a.doubts(&Trust::default()).is_empty(), "{a:?}");
 }
 
 #[test]
@@ -134,9 +103,125 @@ fn a_log_aligned_to_the_wrong_building_is_flagged() {
     let log = simulated_log(&plan("Freiburg52_scan"), &truth);
     let (_, right) = aligned(&plan("Freiburg52_scan"), &log, &AlignConfig::default());
     let (_, wrong) = aligned(&plan("lab_c_scan"), &log, &AlignConfig::default());
-    assert!(right.margin >= MIN_MARGIN && right.agreement >= MIN_AGREEMENT, "right building: {right:?}");
+    assert!(right.doubts(&Trust::default()).is_empty(), "right building: {right:?}");
     assert!(
-        wrong.margin < MIN_MARGIN || wrong.agreement < MIN_AGREEMENT,
+        !wrong.doubts(&Trust::default()).is_empty(),
         "the wrong building passed: {wrong:?} (right: {right:?})"
     );
+}
+
+/// The plan of `world` as an evidence grid.
+fn plan_of(world: &World) -> EvidenceGrid {
+    match &world.geometry {
+        sonar_sim::world::Geometry::Raster(r) => plan_grid(r).unwrap_or_else(|e| panic!("{e}")),
+        _ => panic!("raster plan"),
+    }
+}
+
+#[test]
+fn the_margin_compares_the_runner_up_at_the_answers_level() {
+    // The runner-up's score is the finest level's LPS at its pose (as the answer's is), not the coarse
+    // level's: scoring that pose as a given transform gives the same number.
+    let world = plan("Freiburg52_scan");
+    let truth = PlanTransform { scale: 1.0, rotation_rad: 0.4, mirrored: false, translation_m: [14.0, 9.0] };
+    let log = simulated_log(&world, &truth);
+    let grid = build_grid(&log, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let plan = plan_of(&world);
+    let cfg = AlignConfig::default();
+    let a = align(&grid, &plan, &cfg).unwrap_or_else(|e| panic!("{e}"));
+    let r = a.runner_up.unwrap_or_else(|| panic!("no runner-up: {a:?}"));
+    let again = align_from(&grid, &plan, &cfg, Start::Given(r), &|_| {}).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(again.score, a.runner_up_score, "{a:?}");
+    let given = align_from(&grid, &plan, &cfg, Start::Given(a.plan_from_log), &|_| {})
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(given.score, a.score, "the answer scored as given: {given:?}");
+    assert!((a.margin - (1.0 - a.runner_up_score / a.score)).abs() < 1e-12 && a.margin < 0.9, "{a:?}");
+}
+
+/// A plan of one open hall (`w` x `h` m floor, 0.1 m cells) with its outer walls drawn and the outside
+/// unknown around it.
+fn hall(w: f64, h: f64) -> EvidenceGrid {
+    let g = GridGeometry {
+        rows: (h * 10.0) as usize + 20,
+        cols: (w * 10.0) as usize + 20,
+        cell_size_m: 0.1,
+        origin_m: [-1.0, -1.0],
+    };
+    let cells = (0..g.rows)
+        .flat_map(|r| (0..g.cols).map(move |c| (r, c)))
+        .map(|(r, c)| {
+            let p = g.cell_center(r, c);
+            let inside = p.x > 0.0 && p.x < w && p.y > 0.0 && p.y < h;
+            let wall = !inside && p.x > -0.2 && p.x < w + 0.2 && p.y > -0.2 && p.y < h + 0.2;
+            if wall {
+                4.0
+            } else if inside {
+                -4.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    EvidenceGrid::from_log_odds(g, cells).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn an_open_plan_does_not_explain_an_office_log() {
+    // Free space over free space explains nothing: an office log fits an open hall's floor everywhere,
+    // but its walls lie on the hall's floor.
+    let world = plan("Freiburg52_scan");
+    let truth = PlanTransform { scale: 1.0, rotation_rad: 0.0, mirrored: false, translation_m: [0.0, 0.0] };
+    let log = simulated_log(&world, &truth);
+    let grid = build_grid(&log, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let a = align(&grid, &hall(40.0, 25.0), &AlignConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(a.evidence.free > 0.9, "the hall's floor holds the log's free space: {a:?}");
+    assert!(a.evidence.walls < 0.35, "{a:?}");
+    let doubts = a.doubts(&Trust::default());
+    assert!(doubts.iter().any(|d| d.starts_with("walls")), "{doubts:?}");
+}
+
+#[test]
+fn the_outside_of_the_building_is_no_wall() {
+    // A log of the same hall whose walls land half a metre outside the plan's floor, in the unknown
+    // outside: half a metre from the nearest wall the plan draws (5 log cells), and no wall agrees.
+    let plan = hall(10.0, 6.0);
+    let g = GridGeometry { rows: 90, cols: 130, cell_size_m: 0.1, origin_m: [-1.5, -1.5] };
+    let cells = (0..g.rows)
+        .flat_map(|r| (0..g.cols).map(move |c| (r, c)))
+        .map(|(r, c)| {
+            let p = g.cell_center(r, c);
+            let (dx, dy) = ((p.x - 5.0).abs() - 5.7, (p.y - 3.0).abs() - 3.7);
+            if dx.max(dy).abs() < 0.05 {
+                4.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let log = EvidenceGrid::from_log_odds(g, cells).unwrap_or_else(|e| panic!("{e}"));
+    let e = evidence(&log, &plan, &PlanTransform::IDENTITY);
+    assert!((4.0..=7.0).contains(&e.residual_cells), "{e:?}");
+    assert_eq!(e.walls, 0.0, "{e:?}");
+}
+
+#[test]
+fn a_guess_is_refined_near_where_it_is_and_one_off_the_plan_is_refused() {
+    let world = plan("Freiburg52_scan");
+    let truth = PlanTransform { scale: 1.0, rotation_rad: 2.0, mirrored: false, translation_m: [14.0, 9.0] };
+    let log = simulated_log(&world, &truth);
+    let grid = build_grid(&log, &GridConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let plan = plan_of(&world);
+    let origin = log[0].robot_in_fixed.position();
+    let rough =
+        PlanTransform { rotation_rad: truth.rotation_rad + 0.08, translation_m: [15.2, 8.3], ..truth };
+    let cfg = AlignConfig::default();
+    let a = align_from(&grid, &plan, &cfg, Start::Guess(rough.after_translation(origin)), &|_| {})
+        .unwrap_or_else(|e| panic!("{e}"));
+    let found = a.plan_from_log.after_translation(-origin);
+    let err = worst_error_m(&found, &truth, &log);
+    assert!(err < 0.25, "worst position error {err} m: found {found:?}");
+    assert!(a.doubts(&Trust::default()).is_empty(), "{a:?}");
+    let off = PlanTransform { translation_m: [-50.0, 9.0], ..truth };
+    let e = align_from(&grid, &plan, &cfg, Start::Guess(off), &|_| {}).err().map(|e| e.to_string());
+    assert!(e.as_deref().is_some_and(|e| e.contains("outside the plan")), "{e:?}");
 }

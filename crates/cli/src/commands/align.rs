@@ -1,13 +1,14 @@
 //! `placelearn align` and `placelearn label`: a real log on its building's plan, and its scans labelled
 //! with the plan's rooms.
 
-use crate::alignment::{align_log, load_plan, read_alignment, read_log, LogPoses};
+use crate::alignment::{align_log, check_names_log, load_plan, read_alignment, read_log, LogPoses, Source};
 use crate::args::{AlignArgs, LabelArgs};
 use crate::config::align_config;
 use crate::draw::overlay::overlay;
 use crate::fsio::{check_parent, write_atomic};
+use crate::progress::bar;
 use anyhow::{bail, Context, Result};
-use plantruth::align::PlanTransform;
+use plantruth::align::{planned_registrations, PlanTransform, Trust};
 use plantruth::labelling::{label_poses, segments, Segment, SNAP_M};
 use sensorlog::Pose2;
 use serde::{Deserialize, Serialize};
@@ -37,11 +38,19 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         }
         None => None,
     };
+    let source = match (given, a.guess) {
+        (Some(t), _) => Source::Given(t),
+        (None, Some(t)) => Source::Guess(t),
+        (None, None) => Source::Search,
+    };
     let world = load_plan(&a.world)?;
     let shown = a.log.display().to_string();
     let log = read_log(&a.log, &a.frames.fixed_frame, a.frames.base_frame.as_deref())?;
-    // A given transform is from the fixed frame; the search works from the grid's frame.
-    let aligned = align_log(&log, &shown, &world, &a.world, &align_config(&a), given)?;
+    let cfg = align_config(&a);
+    let pb = bar(planned_registrations(&cfg) as u64, "aligning");
+    let aligned =
+        align_log(&log, &shown, &world, &a.world, &cfg, source, &|done| pb.set_position(done as u64))?;
+    pb.finish_and_clear();
     let f = &aligned.file;
     let t = f.plan_from_fixed;
     let json = serde_json::to_string_pretty(f).context("alignment JSON")?;
@@ -55,10 +64,12 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         )?;
         write_atomic(p, &img.to_png()?)?;
     }
+    let al = &aligned.alignment;
+    let e = &al.evidence;
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
-        "{shown} -> {}: rotation {:.2} deg{}, scale {:.4} (plan {:.4} m per pixel, {:.4} m true), translation ({:.2}, {:.2}) m",
+        "{shown} -> {}: rotation {:.2} deg{}, scale {:.4} (plan {:.4} m per pixel, {:.4} m true), translation ({:.2}, {:.2}) m ({})",
         a.world.display(),
         t.rotation_deg,
         if t.mirrored { ", mirrored" } else { "" },
@@ -66,58 +77,44 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         f.plan_resolution_m,
         f.corrected_resolution_m,
         t.translation_m[0],
-        t.translation_m[1]
+        t.translation_m[1],
+        match source {
+            Source::Search => "searched",
+            Source::Guess(_) => "refined from the guess",
+            Source::Given(_) => "given, not searched",
+        }
     )?;
-    match &f.search {
-        Some(s) => writeln!(
-            out,
-            "score {:.0} (agreement {:.3}), runner-up {:.0} at rotation {:.1} deg{} scale {:.3}, margin {:.3}; residual {:.2} cells ({:.0}% of the log's walls by the plan within 1 m of its walls)",
-            s.score,
-            s.agreement,
-            s.runner_up_score,
-            s.runner_up.rotation_deg,
-            if s.runner_up.mirrored { " mirrored" } else { "" },
-            s.runner_up.scale,
-            s.margin,
-            f.residual_cells,
-            100.0 * f.inlier_share
-        )?,
-        None => writeln!(
-            out,
-            "transform given by hand (not searched); residual {:.2} cells ({:.0}% of the log's walls by the plan within 1 m of its walls)",
-            f.residual_cells,
-            100.0 * f.inlier_share
-        )?,
-    }
-    if let Some(s) = &f.search {
-        let mut why = Vec::new();
-        if s.margin < a.min_margin {
-            why.push(format!(
-                "margin {:.3} below {} (another pose scores almost as well)",
-                s.margin, a.min_margin
-            ));
-        }
-        if s.agreement < a.min_agreement {
-            why.push(format!(
-                "agreement {:.3} below {} (the plan explains little of the log: a wrong building?)",
-                s.agreement, a.min_agreement
-            ));
-        }
-        if f.residual_cells.is_nan() || f.residual_cells > a.max_residual {
-            why.push(format!("residual {:.2} cells above {}", f.residual_cells, a.max_residual));
-        }
-        if !why.is_empty() {
-            bail!(
-                "the alignment of {shown} to {} is not trusted: {}; no alignment written (try --scale-search, --mirror, \
-                 or give the transform with --transform FILE)",
-                a.world.display(),
-                why.join("; ")
-            );
-        }
-    } else if f.residual_cells.is_nan() || f.residual_cells > a.max_residual {
-        eprintln!(
-            "warning: the given transform leaves a residual of {:.2} cells (above {})",
-            f.residual_cells, a.max_residual
+    let runner_up = match &al.runner_up {
+        Some(r) => format!(
+            "runner-up at rotation {:.1} deg{} scale {:.3}",
+            r.rotation_rad.to_degrees(),
+            if r.mirrored { " mirrored" } else { "" },
+            r.scale
+        ),
+        None => "no clearly different pose scores".to_string(),
+    };
+    writeln!(
+        out,
+        "walls {:.3} (of the log's on the plan's), plan walls {:.3} (of the plan's in sight, by the log's), free {:.3}; margin {:.3} ({runner_up}); residual {:.2} cells",
+        e.walls, e.plan_walls, e.free, al.margin, e.residual_cells
+    )?;
+    let trust = Trust {
+        min_walls: a.min_walls,
+        min_plan_walls: a.min_plan_walls,
+        min_free: a.min_free,
+        min_margin: a.min_margin,
+        max_residual_cells: a.max_residual,
+    };
+    let why = al.doubts(&trust);
+    if !why.is_empty() {
+        bail!(
+            "the alignment of {shown} to {} is not trusted: {}; no alignment written ({})",
+            a.world.display(),
+            why.join("; "),
+            match source {
+                Source::Search => "try --scale-search, --mirror, a --guess, or lower the threshold if the picture shows it right",
+                _ => "look at --picture; lower the threshold if the picture shows it right",
+            }
         );
     }
     write_atomic(&a.out, json.as_bytes())?;
@@ -200,6 +197,7 @@ pub fn run_label(a: LabelArgs) -> Result<()> {
     );
     let shown = a.log.display().to_string();
     let log = read_log(&a.log, &f.fixed_frame, a.base_frame.as_deref())?;
+    check_names_log(&f, &a.alignment, &log, &shown)?;
     let t = PlanTransform::from(f.plan_from_fixed);
     let labels = label_poses(&world, &poses(&log), &t, SNAP_M);
     let segs = segments(&labels);

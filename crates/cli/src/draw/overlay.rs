@@ -70,8 +70,8 @@ pub fn plan_image(world: &World) -> Result<(RgbImage, View)> {
     Ok((img, View { lo, px_per_m: f64::from(scale) / res, height: ch as u32 * scale }))
 }
 
-/// The plan ([`plan_image`]) with the log's wall cells in red, transformed by `plan_from_grid`, and a
-/// caption.
+/// The plan ([`plan_image`]) with the log's wall cells in red, transformed by `plan_from_grid`, the
+/// rooms' names and a caption.
 pub fn overlay(
     world: &World,
     grid: &EvidenceGrid,
@@ -89,7 +89,50 @@ pub fn overlay(
             }
         }
     }
+    name_rooms(&mut img, world, &px)?;
     caption_bar(img, caption)
+}
+
+/// Writes each room's name at its most interior point (the floor cell of the room farthest from the
+/// room's edge), so that a ring corridor's name sits in the corridor, not in the room it surrounds.
+fn name_rooms(img: &mut RgbImage, world: &World, view: &View) -> Result<()> {
+    let map = raster(world)?;
+    let (w, h) = map.size();
+    let (res, o) = (map.resolution_m(), map.origin());
+    let centre = |ix: usize, iy: usize| o + Vec2::new(ix as f64 + 0.5, iy as f64 + 0.5) * res;
+    let labels: Vec<u32> = (0..h)
+        .flat_map(|iy| (0..w).map(move |ix| (ix, iy)))
+        .map(|(ix, iy)| map.label_at(centre(ix, iy)).unwrap_or(0))
+        .collect();
+    // Distance from every cell to the nearest cell of another label (rows are the map's y).
+    let edge: Vec<bool> = (0..h * w)
+        .map(|i| {
+            let (iy, ix) = (i / w, i % w);
+            labels[i] == 0
+                || ix == 0
+                || iy == 0
+                || ix + 1 == w
+                || iy + 1 == h
+                || [i - 1, i + 1, i - w, i + w].iter().any(|&j| labels[j] != labels[i])
+        })
+        .collect();
+    let depth = plantruth::align::distance_to(&edge, h, w);
+    let mut best: Vec<Option<(f64, usize)>> = vec![None; world.places.len()];
+    for (i, &l) in labels.iter().enumerate() {
+        if let Some(b) = (l as usize).checked_sub(1).and_then(|k| best.get_mut(k)) {
+            if b.is_none_or(|(d, _)| depth[i] > d) {
+                *b = Some((depth[i], i));
+            }
+        }
+    }
+    for (k, b) in best.iter().enumerate() {
+        if let Some((_, i)) = b {
+            let (x, y) = view.px_of_world(centre(i % w, i / w));
+            let col = place_colour(k);
+            img.text_centred(x, y, &world.places[k].name, 13.0, [col[0] / 3, col[1] / 3, col[2] / 3])?;
+        }
+    }
+    Ok(())
 }
 
 /// The image with a white band below holding `text` (one line, centred).

@@ -4,7 +4,7 @@
 //! module reads the logs, builds the grids, draws and writes.
 
 use super::{Output, Runner};
-use crate::alignment::{align_log, load_plan, LogPoses};
+use crate::alignment::{align_log, load_plan, LogPoses, Source};
 use crate::draw::chart::{Chart, Series};
 use crate::draw::overlay::{caption_bar, overlay, plan_image};
 use crate::progress::bar;
@@ -15,7 +15,7 @@ use placelib::RecognizeConfig;
 use placestudy::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
 use placestudy::score_matrix;
 use placestudy::tours::Method;
-use plantruth::align::{AlignConfig, PlanTransform, ScaleSearch, MIN_AGREEMENT, MIN_MARGIN};
+use plantruth::align::{AlignConfig, PlanTransform, ScaleSearch, Trust};
 use plantruth::labelling::{cut_cases, label_poses, segments, CaseSpan, CaseWindow, SNAP_M};
 use sensorlog::{Pose2, Scan};
 use serde_json::json;
@@ -90,15 +90,10 @@ fn prepare(
     let poses: Vec<Pose2> = log.scans.iter().map(|s| s.robot_in_fixed).collect();
     let lp = LogPoses { scans: log.scans, fixed_frame: "map".into() };
     let cfg = AlignConfig { scales: SCALES, mirror: true, ..AlignConfig::default() };
-    let a = align_log(&lp, &shown, &world, &plan_path, &cfg, None)?;
-    let search = a.file.search.context("the alignment searched")?;
-    if search.margin < MIN_MARGIN || search.agreement < MIN_AGREEMENT {
-        bail!(
-            "{shown} does not align to {}: margin {:.3} (least {MIN_MARGIN}), agreement {:.3} (least {MIN_AGREEMENT})",
-            plan_path.display(),
-            search.margin,
-            search.agreement
-        );
+    let a = align_log(&lp, &shown, &world, &plan_path, &cfg, Source::Search, &|_| {})?;
+    let why = a.alignment.doubts(&Trust::default());
+    if !why.is_empty() {
+        bail!("{shown} does not align to {}: {}", plan_path.display(), why.join("; "));
     }
     let t = a.plan_from_fixed;
     let caption = format!(
@@ -289,7 +284,7 @@ pub fn real_log(r: &mut Runner, out: &mut Output) -> Result<()> {
     writeln!(
         sec,
         "Each log's whole laser grid (every scan, corrected poses, 0.1 m cells) is aligned to its plan with the project's registration: the log's grid turned over the full circle in {}-degree steps, mirrored or not, scaled {:.2} to {:.2} (the shared plans' 0.05 m per pixel is not measured, PROVENANCE.md), registered over every translation with LPS against the plan as an evidence grid (walls and outside occupied, floor free) at 0.4 m cells, then the best {} distinct poses again at 0.2 and 0.1 m. \
-*Agreement*: the score over the log's known cells (the share of the log the plan explains). *Margin*: one minus the best clearly different pose's score over the best's (turned by over 10 degrees, other handedness, or over 2 m away). *Residual*: the median distance from the log's wall cells to the plan's boundary (every plan cell that is not floor: walls drawn black, grey or antialiased, and the outside), over the log's wall cells within 1 m of the plan's floor and 1 m of its boundary (the farther ones are furniture and clutter no plan draws; their share is given). \
+*Walls*: the share of the log's wall cells within 0.3 m of a wall the plan draws (its black cells and the edge of its floor; the outside of the building is no wall). *Free*: the share of the log's free cells on the plan's floor. *Margin*: one minus the best clearly different pose's score over the answer's, both refined alike at the finest level (turned by over 10 degrees, other handedness, or over 2 m away). *Residual*: the median distance from the log's wall cells to the nearest drawn plan wall, over those within 1 m of one (the farther ones are furniture and clutter no plan draws). The thresholds and their acceptance test (every log against every plan, simulated logs too) are in docs/alignment.md. \
 Each scan takes the room of its pose (a pose on a wall or door line: the nearest room within {SNAP_M} m; else none). A visit (a maximal run of scans in one room) is cut into cases of at most {} scans and {} m of travel (at least {}); each case's grid is built in its own start frame from its laser scans with the range cut at {CASE_LASER_RANGE_M} m, and from the Nomad ring ({}) simulated on the plan, at its true scale, at the same poses. \
 Recognition is **leave one visit out**: a case against every case of the other visits. Rooms seen in one visit only are the open-set study's unknown places and are left out of the accuracies. The filters run along the real route (cases in log order) with the plan's doorway graph, a stay probability of one minus visits over cases, a jump probability of {}, and, for the odometry-aided filter, drift simulated on the corrected poses.\n",
         AlignConfig::default().coarse_step_deg,
@@ -303,22 +298,23 @@ Recognition is **leave one visit out**: a case against every case of the other v
         rcfg.leak,
     )
     .ok();
-    sec.push_str("| log | plan | turn (deg) | mirrored | scale (true m per pixel) | agreement | margin | residual (cells) | walls within 1 m |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    sec.push_str("| log | plan | turn (deg) | mirrored | scale (true m per pixel) | walls | free | margin | residual (cells) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for p in &prepared {
         let a = &p.align_json;
+        let score = |k: &str| a["scores"][k].as_f64().unwrap_or(f64::NAN);
         writeln!(
             sec,
-            "| {} | {} | {:.1} | {} | {:.3} ({:.4}) | {:.3} | {:.3} | {:.2} | {:.0}% |",
+            "| {} | {} | {:.1} | {} | {:.3} ({:.4}) | {:.3} | {:.3} | {:.3} | {:.2} |",
             p.name,
             p.plan_stem,
             p.transform.rotation_rad.to_degrees(),
             if p.transform.mirrored { "yes" } else { "no" },
             p.transform.scale,
             a["corrected_resolution_m"].as_f64().unwrap_or(f64::NAN),
-            a["search"]["agreement"].as_f64().unwrap_or(f64::NAN),
-            a["search"]["margin"].as_f64().unwrap_or(f64::NAN),
-            a["residual_cells"].as_f64().unwrap_or(f64::NAN),
-            100.0 * a["inlier_share"].as_f64().unwrap_or(f64::NAN),
+            score("walls"),
+            score("free"),
+            score("margin"),
+            score("residual_cells"),
         )
         .ok();
     }
