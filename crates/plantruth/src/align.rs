@@ -347,6 +347,15 @@ impl Alignment {
     }
 }
 
+/// A number for a message: two decimals, or three significant digits when large.
+fn short(v: f64) -> String {
+    if v.abs() < 1e6 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 /// Whether `v` falls short of `least` (a NaN always does).
 fn below(v: f64, least: f64) -> bool {
     v.is_nan() || v < least
@@ -446,7 +455,7 @@ pub fn align_from(
         if g.cell_at(Vec2::new(x, y)).is_none() {
             return Err(invalid(
                 "transform",
-                format!("translation ({x:.2}, {y:.2}) m"),
+                format!("translation ({}, {}) m", short(x), short(y)),
                 format!(
                     "puts the log's start outside the plan ({:.1} to {:.1} m by {:.1} to {:.1} m)",
                     g.origin_m[0],
