@@ -708,29 +708,8 @@ impl Level {
                 let r = register_pair(&Query::new(padded(&q, m)?), &crop, &Metric::LPS, Engine::Fast, &opts)?;
                 Ok(pose(r.score, r.query_origin_in_stored_m))
             }
-            Area::Exact(at) => {
-                let (r0, c0) = self.corner(&q, at);
-                let (lo, hi) = placelib::LPS_THRESHOLDS;
-                let g = *self.plan.geometry();
-                let mut score = 0i64;
-                for r in 0..q.rows() {
-                    for c in 0..q.cols() {
-                        let (pr, pc) = (r as i64 + r0, c as i64 + c0);
-                        if pr < 0 || pc < 0 || pr >= g.rows as i64 || pc >= g.cols as i64 {
-                            continue;
-                        }
-                        let (a, b) =
-                            (q.ternary(r, c, lo, hi), self.plan.ternary(pr as usize, pc as usize, lo, hi));
-                        if a != 0 && b != 0 {
-                            score += if a == b { 1 } else { -1 };
-                        }
-                    }
-                }
-                let g0 = g.origin_m;
-                let o = q.origin_m();
-                let offset = [g0[0] + c0 as f64 * self.cell - o[0], g0[1] + r0 as f64 * self.cell - o[1]];
-                Ok(pose(score as f64, offset))
-            }
+            // The registration's own score at one shift: a cut of the query's size, no shift but 0.
+            Area::Exact(at) => self.score(scale, angle, mirrored, Area::Around(at, 0.0)),
         }
     }
 
