@@ -1,7 +1,12 @@
 //! Score matrices: every grid registered against every other.
 
 use crate::error::Result;
+use crate::fft2::fast_len;
 use crate::library::{PlaceLibrary, RecognizeConfig};
+use crate::metric::Metric;
+use crate::prepared::PreparedGrid;
+use crate::register::{register_both, Engine, Registration};
+use rayon::prelude::*;
 use crate::localise::localisation_error_m;
 use evgrid::EvidenceGrid;
 use sensorlog::Pose2;
@@ -53,9 +58,14 @@ impl ScoreMatrix {
     }
 }
 
-/// Registers every grid against every other (`n * n` registrations through a [`PlaceLibrary`], rayon
-/// parallel within each query; the result does not depend on the thread count). `progress` is called
-/// once per query grid.
+/// Registers every grid against every other (`n * n` registrations, rayon parallel; the result does not
+/// depend on the thread count). `progress` is called once per query grid.
+///
+/// With the fast engine and no rotation search, each pair is searched once for both directions (the
+/// metrics are symmetric: grid `j` against grid `i` is grid `i` against grid `j` at the negated shift,
+/// ties decided as that search would decide them), which halves the work; the scores, shifts and overlaps
+/// are exactly those of registering every query against a [`PlaceLibrary`] of the grids, which is what
+/// the other settings do.
 pub fn score_matrix(
     grids: &[EvidenceGrid],
     labels: &[usize],
@@ -65,28 +75,79 @@ pub fn score_matrix(
     progress: &(dyn Fn() + Sync),
 ) -> Result<ScoreMatrix> {
     let n = grids.len();
-    let mut lib = PlaceLibrary::new();
-    for (g, &l) in grids.iter().zip(labels) {
-        lib.insert(&format!("#{l}"), g.clone(), Default::default())?;
-    }
-    let mut scores = Vec::with_capacity(n * n);
-    let mut overlaps = Vec::with_capacity(n * n);
-    let mut offsets_m = Vec::with_capacity(n * n);
-    for g in grids {
-        for r in lib.match_all(g, cfg)? {
-            scores.push(r.score);
-            overlaps.push(r.overlap);
-            offsets_m.push(r.query_origin_in_stored_m);
-        }
-        progress();
-    }
+    let regs = if cfg.engine == Engine::Fast && cfg.search.rotation.is_none() {
+        pairwise(grids, cfg, progress)?
+    } else {
+        one_query_at_a_time(grids, labels, cfg, progress)?
+    };
     Ok(ScoreMatrix {
         n,
         labels: labels.to_vec(),
         places: places.to_vec(),
-        scores,
-        overlaps,
-        offsets_m,
+        scores: regs.iter().map(|r| r.score).collect(),
+        overlaps: regs.iter().map(|r| r.overlap).collect(),
+        offsets_m: regs.iter().map(|r| r.query_origin_in_stored_m).collect(),
         start_in_world,
     })
+}
+
+/// Every query against a library of the grids, in row-major order.
+fn one_query_at_a_time(
+    grids: &[EvidenceGrid],
+    labels: &[usize],
+    cfg: &RecognizeConfig,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<Registration>> {
+    let mut lib = PlaceLibrary::new();
+    for (g, &l) in grids.iter().zip(labels) {
+        lib.insert(&format!("#{l}"), g.clone(), Default::default())?;
+    }
+    let mut regs = Vec::with_capacity(grids.len() * grids.len());
+    for g in grids {
+        regs.extend(lib.match_all(g, cfg)?);
+        progress();
+    }
+    Ok(regs)
+}
+
+/// Every pair `i <= j` searched once for both directions ([`register_both`]), in row-major order.
+fn pairwise(grids: &[EvidenceGrid], cfg: &RecognizeConfig, progress: &(dyn Fn() + Sync)) -> Result<Vec<Registration>> {
+    cfg.metric.validate()?;
+    let n = grids.len();
+    let prepared: Vec<PreparedGrid> = grids.iter().cloned().map(PreparedGrid::new).collect();
+    let rect = |g: &PreparedGrid| match cfg.metric {
+        Metric::Lps { lo, hi } => g.lps_rect(lo, hi),
+        Metric::Mb => g.mb().rect,
+    };
+    let rects: Vec<_> = if cfg.parallel {
+        prepared.par_iter().map(rect).collect()
+    } else {
+        prepared.iter().map(rect).collect()
+    };
+    // One FFT shape for every pair, as a library of these grids uses (each spectrum computed once).
+    let (rows, cols) = rects.iter().fold((0, 0), |(r, c), x| (r.max(x.rows), c.max(x.cols)));
+    let shape = (rows > 0).then(|| (fast_len(rows * 2 - 1), fast_len(cols * 2 - 1)));
+    let row = |i: usize| -> Result<Vec<(Registration, Registration)>> {
+        let r = (i..n)
+            .map(|j| register_both(&prepared[i], &prepared[j], &cfg.metric, cfg.search.window, shape))
+            .collect();
+        progress();
+        r
+    };
+    let upper: Vec<Vec<(Registration, Registration)>> = if cfg.parallel {
+        (0..n).into_par_iter().with_max_len(1).map(row).collect::<Result<_>>()?
+    } else {
+        (0..n).map(row).collect::<Result<_>>()?
+    };
+    let mut regs: Vec<Option<Registration>> = vec![None; n * n];
+    for (i, r) in upper.into_iter().enumerate() {
+        for (k, (forward, backward)) in r.into_iter().enumerate() {
+            let j = i + k;
+            regs[i * n + j] = Some(forward);
+            if j != i {
+                regs[j * n + i] = Some(backward);
+            }
+        }
+    }
+    Ok(regs.into_iter().flatten().collect())
 }

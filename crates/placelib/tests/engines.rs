@@ -1,7 +1,9 @@
 //! The fast engines against the naive reference, on random grids, and the shift round trip.
 
 use evgrid::{build_grid, EvidenceGrid, GridConfig, GridGeometry};
-use placelib::{register, register_naive, Engine, Metric, PlaceLibrary, RecognizeConfig, SearchOptions};
+use placelib::{
+    register, register_naive, score_matrix, Engine, Metric, PlaceLibrary, RecognizeConfig, SearchOptions,
+};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -60,6 +62,18 @@ fn peaked_pair(max_side: usize) -> impl Strategy<Value = (EvidenceGrid, Evidence
     })
 }
 
+/// A small grid of few states (unknown mostly, then free or occupied, certain or not) at a random
+/// origin: many shifts tie on score, overlap and distance, so the tie-break decides.
+fn tied_grid() -> impl Strategy<Value = EvidenceGrid> {
+    (1usize..=6, 1usize..=6, any::<u64>(), -3i32..=3, -3i32..=3).prop_map(|(rows, cols, seed, ox, oy)| {
+        let mut x = ChaCha8Rng::seed_from_u64(seed);
+        let p: Vec<f64> =
+            (0..rows * cols).map(|_| [0.5, 0.5, 0.5, 0.9, 0.1, 1.0, 0.0][x.random_range(0..7)]).collect();
+        let g = GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [f64::from(ox) * 0.1, f64::from(oy) * 0.3] };
+        EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"))
+    })
+}
+
 fn same(a: &placelib::Registration, b: &placelib::Registration) -> bool {
     (a.score == b.score || (a.score.is_nan() && b.score.is_nan()))
         && (a.dx_cells, a.dy_cells, a.overlap) == (b.dx_cells, b.dy_cells, b.overlap)
@@ -93,6 +107,53 @@ proptest! {
             let naive = register_naive(&q, &s, &m, &opts).unwrap_or_else(|e| panic!("{e}"));
             let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
             prop_assert!(same(&naive, &fast), "{:?}: naive {:?} fast {:?}", m, naive, fast);
+        }
+    }
+
+    #[test]
+    fn a_score_matrix_searches_each_pair_once_and_answers_as_every_query_does(
+        grids in prop::collection::vec(prop_oneof![tied_grid(), grid_strategy(14)], 1..7),
+        window in prop::option::of(0u32..5),
+    ) {
+        let labels: Vec<usize> = (0..grids.len()).collect();
+        let places: Vec<String> = labels.iter().map(|l| l.to_string()).collect();
+        let mut lib = PlaceLibrary::new();
+        for g in &grids {
+            lib.insert("p", g.clone(), Default::default()).unwrap_or_else(|e| panic!("{e}"));
+        }
+        for metric in [Metric::LPS, Metric::Mb] {
+            let cfg = RecognizeConfig { metric, search: SearchOptions { window, rotation: None }, ..RecognizeConfig::default() };
+            let m = score_matrix(&grids, &labels, &places, None, &cfg, &|| {}).unwrap_or_else(|e| panic!("{e}"));
+            for (i, q) in grids.iter().enumerate() {
+                for (j, r) in lib.match_all(q, &cfg).unwrap_or_else(|e| panic!("{e}")).iter().enumerate() {
+                    let k = i * grids.len() + j;
+                    prop_assert!(
+                        (m.scores[k] == r.score || (m.scores[k].is_nan() && r.score.is_nan()))
+                            && m.overlaps[k] == r.overlap
+                            && m.offsets_m[k] == r.query_origin_in_stored_m,
+                        "{metric:?} {i} against {j}: matrix {} {} {:?}, query {r:?}",
+                        m.scores[k], m.overlaps[k], m.offsets_m[k]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_rotation_search_skipping_what_cannot_beat_the_best_angle_equals_the_naive_one(
+        q in prop_oneof![tied_grid(), grid_strategy(16)],
+        s in prop_oneof![tied_grid(), grid_strategy(16)],
+        window in prop::option::of(0u32..6),
+    ) {
+        let rotation = Some(placelib::RotationSearch { max_deg: 90.0, step_deg: 30.0 });
+        let opts = SearchOptions { window, rotation };
+        for m in [Metric::LPS, Metric::Mb] {
+            let naive = register(&q, &s, &m, Engine::Naive, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let fast = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+            prop_assert!(
+                same(&naive, &fast) && naive.rotation_rad == fast.rotation_rad,
+                "{m:?}: naive {naive:?} fast {fast:?}"
+            );
         }
     }
 

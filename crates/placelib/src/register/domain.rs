@@ -32,6 +32,13 @@ impl Candidate {
         }
         (self.dy, self.dx) < (o.dy, o.dx)
     }
+
+    /// [`Candidate::beats`] with the last tie-break reversed (the largest `(dy, dx)` wins): what
+    /// [`Candidate::beats`] decides between the negated shifts, those of the swapped pair.
+    pub fn beats_mirrored(&self, o: &Candidate) -> bool {
+        let negated = |c: &Candidate| Candidate { dx: -c.dx, dy: -c.dy, ..*c };
+        negated(self).beats(&negated(o))
+    }
 }
 
 impl Candidate {

@@ -2,15 +2,16 @@
 //! bounded within the f32 FFT's error, and rescored exactly in integers where the bound reaches the best.
 
 use super::bounds::{fft_error, Bounds, LazyCorrelation};
-use super::domain::{pick_shape, Candidate, CellPair, CropPair, Domain};
+use super::domain::{pick_shape, CellPair, CropPair, Domain};
 use super::scratch::with_first;
-use super::search::search;
+use super::search::{search, Found};
 use super::SearchStats;
 use crate::fft2::Fft2;
 use crate::prepared::PreparedGrid;
 use rustfft::num_complex::Complex;
 
-/// The best shift of `q` against `s` under LPS with thresholds `lo`, `hi`.
+/// The best shift of `q` against `s` under LPS with thresholds `lo`, `hi` (only one scoring above
+/// `above`, if given: see [`search`]).
 pub(crate) fn lps_fast(
     q: &PreparedGrid,
     s: &PreparedGrid,
@@ -19,7 +20,8 @@ pub(crate) fn lps_fast(
     d: &Domain,
     shape: Option<(usize, usize)>,
     stats: &mut SearchStats,
-) -> Option<Candidate> {
+    above: Option<f64>,
+) -> Option<Found> {
     let (ql, sl) = (q.lps(lo, hi), s.lps(lo, hi));
     let pair = CropPair::new(ql.rect, sl.rect);
     let (qr, sr) = (ql.rect, sl.rect);
@@ -37,7 +39,7 @@ pub(crate) fn lps_fast(
         Some(sum as f64)
     };
     if pair.ranges(d).is_none() {
-        return search(d, &pair, &mut Bounds::none(), exact, |_, _| {});
+        return search(d, &pair, &mut Bounds::none(), above, exact, |_, _| {});
     }
     let shape = pick_shape(ql.rect, sl.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -57,7 +59,7 @@ pub(crate) fn lps_fast(
         let (scale, add) = (1.0 / (plan.h * plan.w) as f64, 2.0 * err);
         let lazy = LazyCorrelation::new(&plan, prod, corr, fill, (scale, add), rows);
         let mut bounds = Bounds { corr: Some(lazy), h: plan.h as i64, w: plan.w as i64, scale, add };
-        let best = search(d, &pair, &mut bounds, exact, |_, _| {});
+        let best = search(d, &pair, &mut bounds, above, exact, |_, _| {});
         bounds.record(stats);
         best
     })

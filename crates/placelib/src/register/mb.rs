@@ -3,10 +3,10 @@
 //! without `log2`, and last the exact sum (see the module docs of [`super`]).
 
 use super::bounds::{fft_error, Bounds, LazyCorrelation};
-use super::domain::{pick_shape, Candidate, CellPair, CropPair, Domain};
+use super::domain::{pick_shape, CellPair, CropPair, Domain};
 use super::naive::score_at;
 use super::scratch::{with_first, with_second};
-use super::search::{search, BoundedShift};
+use super::search::{search, BoundedShift, Found};
 use super::{SearchStats, Tuning};
 use crate::fft2::Fft2;
 use crate::metric::Metric;
@@ -74,7 +74,8 @@ pub(crate) fn mb_upper_at(cells: &CellPair<'_, f64>, dx: i64, dy: i64) -> f64 {
     sum + n * (2.3e-16 * (2.0 * abs + 53.0 * n) + 1e-12) + 1e-9
 }
 
-/// The best shift of `q` against `s` under MB.
+/// The best shift of `q` against `s` under MB (only one scoring above `above`, if given: see
+/// [`search`]).
 pub(crate) fn mb_fast(
     q: &PreparedGrid,
     s: &PreparedGrid,
@@ -82,7 +83,8 @@ pub(crate) fn mb_fast(
     shape: Option<(usize, usize)>,
     tuning: &Tuning,
     stats: &mut SearchStats,
-) -> Option<Candidate> {
+    above: Option<f64>,
+) -> Option<Found> {
     let (qm, sm) = (q.mb(), s.mb());
     let pair = CropPair::new(qm.rect, sm.rect);
     let metric = Metric::Mb;
@@ -108,7 +110,7 @@ pub(crate) fn mb_fast(
         Some(score_at(&metric, &cells, kx, ky))
     };
     if pair.ranges(d).is_none() {
-        return search(d, &pair, &mut Bounds::none(), exact, |_, _| {});
+        return search(d, &pair, &mut Bounds::none(), above, exact, |_, _| {});
     }
     let shape = pick_shape(qm.rect, sm.rect, shape);
     let plan = Fft2::plan(shape.0, shape.1);
@@ -153,7 +155,7 @@ pub(crate) fn mb_fast(
                 quintic_refine(&plan, &qm, &sm, hard_spectra, scale, todo, floor);
             }
         };
-        let best = search(d, &pair, &mut bounds, exact, refine);
+        let best = search(d, &pair, &mut bounds, above, exact, refine);
         bounds.record(stats);
         best
     })

@@ -219,18 +219,59 @@ pub(crate) fn register_prepared(
     tuning: &Tuning,
     stats: &mut SearchStats,
 ) -> Result<Registration> {
+    let found = search_fast(q, s, metric, window, shape, tuning, stats, None)?.ok_or_else(|| no_shift(window))?;
+    Ok(found.best.registration(q.grid(), s.grid()))
+}
+
+fn no_shift(window: Option<u32>) -> crate::error::PlaceError {
+    crate::error::invalid("window", format!("{window:?}"), "leaves no shift")
+}
+
+/// The fast engine's search of one pair (no rotation): the best shift, its mirrored twin
+/// ([`search::Found`]), or, with `above` (at least 0), `None` when no shift scores more than it.
+#[allow(clippy::too_many_arguments)]
+fn search_fast(
+    q: &PreparedGrid,
+    s: &PreparedGrid,
+    metric: &Metric,
+    window: Option<u32>,
+    shape: Option<(usize, usize)>,
+    tuning: &Tuning,
+    stats: &mut SearchStats,
+    above: Option<f64>,
+) -> Result<Option<search::Found>> {
     check_cells(q.grid(), s.grid())?;
     match *metric {
         Metric::Lps { lo, hi } => check_fft_size(q.lps_rect(lo, hi), s.lps_rect(lo, hi))?,
         Metric::Mb => check_fft_size(q.mb().rect, s.mb().rect)?,
     }
     let d = Domain::new(q.size(), s.size(), window);
-    let best = match *metric {
-        Metric::Lps { lo, hi } => lps::lps_fast(q, s, lo, hi, &d, shape, stats),
-        Metric::Mb => mb::mb_fast(q, s, &d, shape, tuning, stats),
+    Ok(match *metric {
+        Metric::Lps { lo, hi } => lps::lps_fast(q, s, lo, hi, &d, shape, stats, above),
+        Metric::Mb => mb::mb_fast(q, s, &d, shape, tuning, stats, above),
+    })
+}
+
+/// Both registrations of a pair with the fast engine (no rotation) from one search: `a` as the query
+/// against `b` stored, and `b` as the query against `a` stored. Both metrics are symmetric and the
+/// swapped pair's shifts are the negated ones, so one search decides both; when it cannot (the best
+/// scores at most 0 among shifts outside the crops) the swapped pair is searched as well. The answers
+/// are exactly those of two [`register_pair`] calls.
+pub(crate) fn register_both(
+    a: &PreparedGrid,
+    b: &PreparedGrid,
+    metric: &Metric,
+    window: Option<u32>,
+    shape: Option<(usize, usize)>,
+) -> Result<(Registration, Registration)> {
+    let tuning = Tuning::default();
+    let mut stats = SearchStats::default();
+    let found = search_fast(a, b, metric, window, shape, &tuning, &mut stats, None)?.ok_or_else(|| no_shift(window))?;
+    let swapped = match found.mirrored {
+        Some(m) => domain::Candidate { dx: -m.dx, dy: -m.dy, ..m }.registration(b.grid(), a.grid()),
+        None => register_prepared(b, a, metric, window, shape, &tuning, &mut stats)?,
     };
-    let b = best.ok_or_else(|| crate::error::invalid("window", format!("{window:?}"), "leaves no shift"))?;
-    Ok(b.registration(q.grid(), s.grid()))
+    Ok((found.best.registration(a.grid(), b.grid()), swapped))
 }
 
 /// Registers `query` against `stored` with `engine`, searching rotations if asked (the query is rotated
@@ -327,7 +368,22 @@ pub(crate) fn register_query(
     rot.validate()?;
     let mut best: Option<Registration> = None;
     for a in rot.angles_rad() {
-        let r = if a == 0.0 { one(q.prepared())? } else { one(q.rotated(a)?.as_ref())? };
+        let qg = if a == 0.0 { None } else { Some(q.rotated(a)?) };
+        let qg = qg.as_deref().unwrap_or(q.prepared());
+        let r = match (engine, best) {
+            // Only a strictly higher score replaces the best angle's: the fast engine skips every shift
+            // whose bound cannot reach it (the shifts outside the crops score 0, so from a score of 0 up).
+            (Engine::Fast, Some(b)) if b.score >= 0.0 => {
+                let mut stats = SearchStats::default();
+                let found =
+                    search_fast(qg, s, metric, opts.window, shape, &Tuning::default(), &mut stats, Some(b.score))?;
+                match found {
+                    Some(f) => f.best.registration(qg.grid(), s.grid()),
+                    None => continue,
+                }
+            }
+            _ => one(qg)?,
+        };
         let r = Registration { rotation_rad: a, ..r };
         if best.is_none_or(|b| r.score > b.score) {
             best = Some(r);
