@@ -204,6 +204,10 @@ def write_bag(path, layout):
             range_max = layout.get("range_max", 12.0)
             if "garbage" in layout and j == 17:
                 ranges[123] = layout["garbage"]
+            codes = layout.get("no_return_codes")
+            if codes:
+                for b in range(0, BEAMS, 7):  # glass: no echo
+                    ranges[b] = codes[(b // 7) % len(codes)]
             ranges = [r if r <= range_max else math.inf for r in ranges] if "garbage" not in layout else ranges
             scan = {
                 "header": {"stamp": stamp(ns), "frame_id": "laser"},
@@ -344,6 +348,11 @@ LAYOUTS = [
     ("uncompressed", {"compression": "none"}, [], ("walls", "odom", (0, 0, 0))),
     ("map-frame", {"map_from_odom": (3.0, 1.0, 0.5)}, ["--fixed-frame", "map"], ("walls", "map", (3.0, 1.0, 0.5))),
     ("odometry", {"pose": "odometry"}, ["--pose-source", "odometry"], ("walls", "odom", (0, 0, 0))),
+    # A driver that writes "no echo" as a fixed range below range_max (one value, or two neighbouring ones).
+    ("no-return-code-50", {"no_return_codes": (50.0,), "range_max": 80.0}, [],
+     ("walls", "odom", (0, 0, 0), "are 50.00 m, a spike at the top")),
+    ("no-return-codes-51", {"no_return_codes": (51.05, 51.1), "range_max": 80.0}, [],
+     ("walls", "odom", (0, 0, 0), "are 51.05 to 51.10 m, a spike at the top")),
     ("odometry-without-the-flag", {"pose": "odometry"}, [], ("refused", "try --pose-source odometry:/odom")),
     ("scan-7ms-before-tf", {"tf_late_ns": 7_000_000}, [], ("walls", "odom", (0, 0, 0))),
     ("scan-250ms-before-tf", {"tf_late_ns": 250_000_000}, [], ("walls", "odom", (0, 0, 0), "2 before the first pose")),
@@ -364,11 +373,14 @@ LAYOUTS = [
 ]
 
 
-def carmen_room(path, percent_g, no_return=None):
-    """A CARMEN log of the room: 180 beams over 180 degrees, poses in the (corrected) map frame."""
+def carmen_room(path, percent_g, no_return=None, param=True):
+    """A CARMEN log of the room: 180 beams over 180 degrees, poses in the (corrected) map frame; every
+    seventh beam reads `no_return` (a value, or a tuple of values taken in turn), given by a PARAM line
+    when `param`."""
+    codes = no_return if isinstance(no_return, tuple) else (no_return,)
     with open(path, "w") as f:
-        if no_return:
-            f.write(f"PARAM robot_front_laser_max {no_return} nohost 0\n")
+        if no_return and param:
+            f.write(f"PARAM robot_front_laser_max {codes[0]} nohost 0\n")
         for j in range(int(DURATION_S * 10)):
             t = j / 10.0
             x, y, yaw = robot_at(t)
@@ -377,7 +389,7 @@ def carmen_room(path, percent_g, no_return=None):
                 a = -math.pi / 2 + b * math.pi / 179
                 r = cast(x, y, yaw + a)
                 if no_return and b % 7 == 0:
-                    r = no_return  # glass: no echo
+                    r = codes[(b // 7) % len(codes)]  # glass: no echo
                 ranges.append(f"{r:.3f}")
             ts = 1134860000.0 + t
             tt = f"{ts:g}" if percent_g else f"{ts:.6f}"
@@ -408,19 +420,33 @@ def main(argv):
         if len(want) > 3 and want[3] not in text:
             fail(f"{name}: want the output to say '{want[3]}': {text}")
         n = check_walls(grid, want[2], want[1], name)
+        if name.startswith("no-return"):
+            g = json.load(open(grid))
+            extent = max(g["rows"], g["cols"]) * g["cell_size_m"]
+            if extent > 10:
+                fail(f"{name}: grid spans {extent:.1f} m: no-return readings were taken as echoes")
         if name in ("nav2-zstd", "map-frame"):
             check_export(binary, grid, work, want[2], want[1], name)
         print(f"foreign_bags: {name}: walls within a cell at {n} points: OK")
-    # CARMEN: %g times (hundreds of lines share one) and a no-return value of 50 given by PARAM.
-    for name, percent_g, no_return in (("carmen-percent-g", True, None), ("carmen-no-return-50", False, 50)):
+    # CARMEN: %g times (hundreds of lines share one), a no-return value of 50 given by PARAM, and no-return
+    # values without a PARAM line (50.0; 51.05 and 51.1), found in the readings.
+    carmen = (
+        ("carmen-percent-g", True, None, True, None),
+        ("carmen-no-return-50", False, 50, True, None),
+        ("carmen-no-param-50", False, 50.0, False, "are 50.00 m, a spike at the top"),
+        ("carmen-no-param-51", False, (51.05, 51.1), False, "are 51.05 to 51.10 m, a spike at the top"),
+    )
+    for name, percent_g, no_return, param, says in carmen:
         log = os.path.join(work, name + ".log")
-        carmen_room(log, percent_g, no_return)
+        carmen_room(log, percent_g, no_return, param)
         bag = os.path.join(work, name + "-corrected.mcap")
         rc, text = run([binary, "import", "carmen", log, "--pose-frame", "map", "--out", bag])
         if rc != 0:
             fail(f"{name}: import: {text}")
         if percent_g and "spread evenly" not in text:
             fail(f"{name}: import does not say the times were spread: {text}")
+        if says and says not in text:
+            fail(f"{name}: import does not say '{says}': {text}")
         grid = os.path.join(work, name + ".grid.json")
         rc, text = run([binary, "grid", bag, "--out", grid])
         if rc != 0:

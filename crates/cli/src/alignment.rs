@@ -140,6 +140,10 @@ pub fn read_log(path: &Path, fixed_frame: &str, base_frame: Option<&str>) -> Res
     };
     let (_, report, log) = sensorlog::bag::open_log(std::io::BufReader::new(file), len, &options)
         .with_context(|| format!("reading log {shown}"))?;
+    // What the reader decided or left out (a no-return value found, a tilted sensor), as `grid` says it.
+    for note in &report.notes {
+        eprintln!("warning: {shown}: {note}");
+    }
     let scans: Vec<Scan> = log.scans().collect();
     if scans.is_empty() {
         bail!("{shown}: no scans with a pose in frame {fixed_frame}");

@@ -442,7 +442,8 @@ pub struct CarmenArgs {
     /// The CARMEN log (.log or .log.gz).
     pub log: PathBuf,
     /// Readings at or beyond this range (metres) count as no return [default: the log's PARAM
-    /// robot_front_laser_max, else 80].
+    /// robot_front_laser_max, else the value of a spike of identical readings at the top of the log's
+    /// ranges (a laser's no-return code, said on the terminal), else 80].
     #[arg(long, value_parser = values::metres)]
     pub max_range: Option<f64>,
     /// What the laser lines' poses are [default: map if the file name says "corrected", else odom].
@@ -507,7 +508,9 @@ pub struct GridArgs {
     #[arg(long, value_name = "SECONDS", value_parser = values::seconds_ns, allow_hyphen_values = true,
           default_value = "1")]
     pub tf_max_gap: u64,
-    /// Skip readings beyond this range (metres), whatever the messages' range_max.
+    /// Skip readings beyond this range (metres), whatever the messages' range_max [default: none; a
+    /// spike of identical laser readings at the top of the log's ranges is taken as the laser's
+    /// no-return value, said on the terminal].
     #[arg(long, value_parser = values::metres)]
     pub max_range: Option<f64>,
     /// Refuse the log instead of skipping: a truncated file, any scan without a pose, an ignored topic

@@ -3,12 +3,12 @@
 use crate::error::Result;
 use crate::fft2::fast_len;
 use crate::library::{PlaceLibrary, RecognizeConfig};
+use crate::localise::localisation_error_m;
 use crate::metric::Metric;
 use crate::prepared::PreparedGrid;
 use crate::register::{register_both, Engine, Registration};
-use rayon::prelude::*;
-use crate::localise::localisation_error_m;
 use evgrid::EvidenceGrid;
+use rayon::prelude::*;
 use sensorlog::Pose2;
 use serde::{Deserialize, Serialize};
 
@@ -111,7 +111,11 @@ fn one_query_at_a_time(
 }
 
 /// Every pair `i <= j` searched once for both directions ([`register_both`]), in row-major order.
-fn pairwise(grids: &[EvidenceGrid], cfg: &RecognizeConfig, progress: &(dyn Fn() + Sync)) -> Result<Vec<Registration>> {
+fn pairwise(
+    grids: &[EvidenceGrid],
+    cfg: &RecognizeConfig,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<Registration>> {
     cfg.metric.validate()?;
     let n = grids.len();
     let prepared: Vec<PreparedGrid> = grids.iter().cloned().map(PreparedGrid::new).collect();

@@ -69,7 +69,12 @@ fn tied_grid() -> impl Strategy<Value = EvidenceGrid> {
         let mut x = ChaCha8Rng::seed_from_u64(seed);
         let p: Vec<f64> =
             (0..rows * cols).map(|_| [0.5, 0.5, 0.5, 0.9, 0.1, 1.0, 0.0][x.random_range(0..7)]).collect();
-        let g = GridGeometry { rows, cols, cell_size_m: 0.1, origin_m: [f64::from(ox) * 0.1, f64::from(oy) * 0.3] };
+        let g = GridGeometry {
+            rows,
+            cols,
+            cell_size_m: 0.1,
+            origin_m: [f64::from(ox) * 0.1, f64::from(oy) * 0.3],
+        };
         EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"))
     })
 }

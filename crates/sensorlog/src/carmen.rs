@@ -16,6 +16,7 @@
 
 use crate::error::{LogError, Result};
 use crate::geom::Pose2;
+use crate::noreturn::{find_no_return, NoReturn};
 use crate::scan::{RangeReading, Scan, SensorKind};
 use std::io::Read;
 
@@ -35,7 +36,9 @@ pub enum MaxRangeSource {
     Caller,
     /// The log's `PARAM` line.
     Param,
-    /// [`DEFAULT_MAX_RANGE_M`].
+    /// Found in the readings ([`CarmenLog::no_return`]): the log has no `PARAM` line.
+    Detected,
+    /// [`DEFAULT_MAX_RANGE_M`]: no `PARAM` line and no no-return spike in the readings.
     Default,
 }
 
@@ -50,6 +53,9 @@ pub struct CarmenLog {
     pub max_range_m: f64,
     /// Where it came from.
     pub max_range_source: MaxRangeSource,
+    /// The no-return spike found in the readings, when neither the caller nor a `PARAM` line gave a
+    /// max range ([`crate::noreturn`]).
+    pub no_return: Option<NoReturn>,
     /// Laser lines whose time did not increase over the laser line before and was spread (0 in a
     /// well-kept log).
     pub restamped_scans: usize,
@@ -123,7 +129,8 @@ pub fn spread_times(times: &mut [u64]) -> usize {
 }
 
 /// Parses a CARMEN log (plain text or gzip). `max_range_m`: the no-return range, overriding the log's
-/// `PARAM` line (`None`: the `PARAM`, else [`DEFAULT_MAX_RANGE_M`]).
+/// `PARAM` line (`None`: the `PARAM`, else a no-return spike found in the readings
+/// ([`crate::noreturn`]), else [`DEFAULT_MAX_RANGE_M`]).
 pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog> {
     if let Some(m) = max_range_m {
         if !(m.is_finite() && m > 0.0) {
@@ -147,10 +154,11 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
             param = Some(v);
         }
     }
-    let (max_range_m, max_range_source) = match (max_range_m, param) {
-        (Some(m), _) => (m, MaxRangeSource::Caller),
-        (None, Some(p)) => (p, MaxRangeSource::Param),
-        (None, None) => (DEFAULT_MAX_RANGE_M, MaxRangeSource::Default),
+    // Known now, or once every reading has been seen (a spike at the top of their distribution).
+    let given = match (max_range_m, param) {
+        (Some(m), _) => Some((m, MaxRangeSource::Caller)),
+        (None, Some(p)) => Some((p, MaxRangeSource::Param)),
+        (None, None) => None,
     };
     let mut scans = Vec::new();
     let mut odometry = Vec::new();
@@ -190,10 +198,8 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
                     }
                     let heading =
                         crate::geom::wrap_angle(facing - std::f64::consts::FRAC_PI_2 + b as f64 * inc);
-                    readings.push(RangeReading {
-                        sensor_in_robot: Pose2::new(0.0, 0.0, heading),
-                        range_m: r.min(max_range_m),
-                    });
+                    readings
+                        .push(RangeReading { sensor_in_robot: Pose2::new(0.0, 0.0, heading), range_m: r });
                 }
                 let pose = Pose2::new(num(1 + n, "x")?, num(2 + n, "y")?, num(3 + n, "theta")?);
                 let t = stamp(num(7 + n, "timestamp")?, ln)?;
@@ -203,7 +209,7 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
                     kind: SensorKind::Laser,
                     half_width_rad: (inc * 0.5).max(1e-4),
                     min_range_m: 0.0,
-                    max_range_m,
+                    max_range_m: f64::INFINITY,
                     readings,
                 });
             }
@@ -218,6 +224,22 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
     if scans.is_empty() {
         return Err(err(0, "no FLASER or RLASER lines: not a CARMEN laser log"));
     }
+    let mut no_return = None;
+    let (max_range_m, max_range_source) = given.unwrap_or_else(|| {
+        let ranges = scans.iter().flat_map(|s| s.readings.iter().map(|r| r.range_m));
+        no_return = find_no_return(ranges);
+        match no_return {
+            Some(n) => (n.range_m, MaxRangeSource::Detected),
+            None => (DEFAULT_MAX_RANGE_M, MaxRangeSource::Default),
+        }
+    });
+    // Readings at or beyond the max range are no return.
+    for s in &mut scans {
+        s.max_range_m = max_range_m;
+        for r in &mut s.readings {
+            r.range_m = r.range_m.min(max_range_m);
+        }
+    }
     // Each stream on its own: an ODOM line may share its laser line's time.
     let mut times: Vec<u64> = scans.iter().map(|s| s.stamp_ns).collect();
     let restamped_scans = spread_times(&mut times);
@@ -229,7 +251,15 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
     for (o, t) in odometry.iter_mut().zip(times) {
         o.0 = t;
     }
-    Ok(CarmenLog { scans, odometry, max_range_m, max_range_source, restamped_scans, restamped_odometry })
+    Ok(CarmenLog {
+        scans,
+        odometry,
+        max_range_m,
+        max_range_source,
+        no_return,
+        restamped_scans,
+        restamped_odometry,
+    })
 }
 
 #[cfg(test)]
@@ -283,6 +313,55 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
         let plain = "FLASER 1 81.9 0 0 0 0 0 0 1.0 h 1\n";
         let log = parse_carmen(plain.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((log.max_range_m, log.max_range_source), (DEFAULT_MAX_RANGE_M, MaxRangeSource::Default));
+    }
+
+    /// A log of `scans` laser lines of 181 beams in a room (ranges 0.5 to 8.5 m), every seventh beam
+    /// reading one of `codes` in turn.
+    fn log_with_codes(scans: usize, codes: &[f64]) -> String {
+        let mut text = String::new();
+        for k in 0..scans {
+            let ranges: Vec<String> = (0..181)
+                .map(|b| {
+                    if b % 7 == 0 {
+                        codes[(b / 7) % codes.len()]
+                    } else {
+                        0.5 + ((b * 37 + k) % 800) as f64 * 0.01
+                    }
+                })
+                .map(|r| format!("{r:.3}"))
+                .collect();
+            text += &format!("FLASER 181 {} 0 0 0 0 0 0 {k}.5 h {k}.5\n", ranges.join(" "));
+        }
+        text
+    }
+
+    #[test]
+    fn a_no_return_code_without_a_param_line_is_found_in_the_readings() {
+        for (codes, low, high) in [(&[50.0][..], 50.0, 50.0), (&[51.05, 51.1][..], 51.05, 51.1)] {
+            let text = log_with_codes(5, codes);
+            let log = parse_carmen(text.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!((log.max_range_m, log.max_range_source), (low, MaxRangeSource::Detected), "{codes:?}");
+            let n = log.no_return.unwrap_or_else(|| panic!("{codes:?}: no spike"));
+            assert_eq!((n.range_m, n.top_m, n.count, n.readings), (low, high, 5 * 26, 5 * 181));
+            let s = &log.scans[0];
+            assert!(s.is_max_range(&s.readings[0]) && s.is_max_range(&s.readings[7]), "{codes:?}");
+            assert!(!s.is_max_range(&s.readings[1]));
+            assert!(s.readings.iter().all(|r| r.range_m <= low));
+            // The caller's max range overrides: the codes are ranges again, nothing is looked for.
+            let log = parse_carmen(text.as_bytes(), Some(60.0)).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(
+                (log.max_range_m, log.max_range_source, log.no_return),
+                (60.0, MaxRangeSource::Caller, None)
+            );
+            assert!(!log.scans[0].is_max_range(&log.scans[0].readings[0]));
+        }
+        // A room without the code: nothing found, the default holds.
+        let text = log_with_codes(5, &[3.25]);
+        let log = parse_carmen(text.as_bytes(), None).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            (log.max_range_m, log.max_range_source, log.no_return),
+            (DEFAULT_MAX_RANGE_M, MaxRangeSource::Default, None)
+        );
     }
 
     #[test]

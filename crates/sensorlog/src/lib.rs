@@ -10,7 +10,8 @@
 //!   `nav_msgs/msg/OccupancyGrid` messages and map files.
 //! - [`input`]: input files read within stated limits (regular files only, bytes capped per format).
 //! - [`tf`]: a tf2-style transform buffer (chained, interpolated, with a tolerance).
-//! - [`carmen`]: CARMEN laser logs; [`map_server`]: ROS map_server YAML + PGM/PNG maps.
+//! - [`carmen`]: CARMEN laser logs; [`map_server`]: ROS map_server YAML + PGM/PNG maps; [`noreturn`]: a
+//!   laser's no-return value found in its readings.
 //! - [`Provenance`]: where a log or grid came from (world, place, ground-truth start pose, source), typed
 //!   and versioned, from a log's metadata into its grid and on into a place library.
 //!
@@ -49,6 +50,7 @@ mod error;
 pub mod geom;
 pub mod input;
 pub mod map_server;
+pub mod noreturn;
 pub mod occupancy;
 mod provenance;
 mod scan;

@@ -15,8 +15,10 @@ fn intel_log_imports_with_its_910_scans() {
     assert_eq!(log.scans.len(), 910);
     assert_eq!(log.odometry.len(), 14541);
     assert!(log.scans.iter().all(|s| s.readings.len() == 180));
-    // No PARAM gives the Intel log's max range; its no-return value is 81.83.
-    assert_eq!(log.max_range_m, sensorlog::carmen::DEFAULT_MAX_RANGE_M);
+    // No PARAM gives the Intel log's max range; its no-return value, 81.83, is found in the readings.
+    assert_eq!((log.max_range_m, log.max_range_source), (81.83, sensorlog::carmen::MaxRangeSource::Detected));
+    let n = log.no_return.unwrap_or_else(|| panic!("no spike found"));
+    assert_eq!((n.count, n.readings), (4172, 163_800));
     let bytes =
         write_log_with_odometry(&log.scans, &log.odometry, &Default::default(), &LogOptions::default())
             .unwrap_or_else(|e| panic!("{e}"));

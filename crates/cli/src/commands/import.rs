@@ -42,10 +42,15 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
                     log.restamped_scans, log.restamped_odometry
                 );
             }
-            let max_from = match log.max_range_source {
-                MaxRangeSource::Caller => "--max-range",
-                MaxRangeSource::Param => "the log's PARAM",
-                MaxRangeSource::Default => "the default; the log has no PARAM robot_front_laser_max",
+            let max_from = match (log.max_range_source, &log.no_return) {
+                (MaxRangeSource::Caller, _) => "--max-range".to_string(),
+                (MaxRangeSource::Param, _) => "the log's PARAM".to_string(),
+                (MaxRangeSource::Detected, Some(n)) => format!("no PARAM line; {}", n.describe()),
+                (MaxRangeSource::Detected | MaxRangeSource::Default, _) => {
+                    "the default; the log has no PARAM robot_front_laser_max and no spike of identical \
+                     readings at the top of its ranges"
+                        .to_string()
+                }
             };
             write_atomic(&a.out, &out)?;
             eprintln!(

@@ -219,7 +219,8 @@ pub(crate) fn register_prepared(
     tuning: &Tuning,
     stats: &mut SearchStats,
 ) -> Result<Registration> {
-    let found = search_fast(q, s, metric, window, shape, tuning, stats, None)?.ok_or_else(|| no_shift(window))?;
+    let found =
+        search_fast(q, s, metric, window, shape, tuning, stats, None)?.ok_or_else(|| no_shift(window))?;
     Ok(found.best.registration(q.grid(), s.grid()))
 }
 
@@ -266,7 +267,8 @@ pub(crate) fn register_both(
 ) -> Result<(Registration, Registration)> {
     let tuning = Tuning::default();
     let mut stats = SearchStats::default();
-    let found = search_fast(a, b, metric, window, shape, &tuning, &mut stats, None)?.ok_or_else(|| no_shift(window))?;
+    let found = search_fast(a, b, metric, window, shape, &tuning, &mut stats, None)?
+        .ok_or_else(|| no_shift(window))?;
     let swapped = match found.mirrored {
         Some(m) => domain::Candidate { dx: -m.dx, dy: -m.dy, ..m }.registration(b.grid(), a.grid()),
         None => register_prepared(b, a, metric, window, shape, &tuning, &mut stats)?,
@@ -375,8 +377,16 @@ pub(crate) fn register_query(
             // whose bound cannot reach it (the shifts outside the crops score 0, so from a score of 0 up).
             (Engine::Fast, Some(b)) if b.score >= 0.0 => {
                 let mut stats = SearchStats::default();
-                let found =
-                    search_fast(qg, s, metric, opts.window, shape, &Tuning::default(), &mut stats, Some(b.score))?;
+                let found = search_fast(
+                    qg,
+                    s,
+                    metric,
+                    opts.window,
+                    shape,
+                    &Tuning::default(),
+                    &mut stats,
+                    Some(b.score),
+                )?;
                 match found {
                     Some(f) => f.best.registration(qg.grid(), s.grid()),
                     None => continue,

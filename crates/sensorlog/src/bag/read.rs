@@ -69,7 +69,8 @@ pub struct ReadOptions {
     /// The most a sensor's plane may be tilted from the base's for a planar grid, radians (an upside-down
     /// mount is not a tilt: it mirrors the beams).
     pub max_tilt_rad: f64,
-    /// Readings beyond this range (metres) are skipped as out of range, whatever a message's range_max.
+    /// Readings beyond this range (metres) are skipped as out of range, whatever a message's range_max;
+    /// with it, no no-return value is looked for in the readings ([`crate::noreturn`]).
     pub max_range_m: Option<f64>,
     /// Refuse the log instead of skipping: a truncated file, a skipped scan, an ignored transform.
     pub strict: bool,
@@ -146,7 +147,7 @@ impl ReadingSkip {
         match self {
             ReadingSkip::Invalid => "invalid (NaN)",
             ReadingSkip::TooClose => "too close",
-            ReadingSkip::OutOfRange => "beyond range_max",
+            ReadingSkip::OutOfRange => "beyond range_max or the max range given",
         }
     }
 }
@@ -166,8 +167,12 @@ pub struct ReadReport {
     pub readings_skipped: BTreeMap<ReadingSkip, u64>,
     /// Where the file was cut off, if it was (the complete chunks before the cut were read).
     pub truncated: Option<String>,
-    /// What else was ignored, one line each (a fixed-distance Range topic, a refused transform).
+    /// What else was ignored or decided, one line each (a fixed-distance Range topic, a refused
+    /// transform, a no-return value found).
     pub notes: Vec<String>,
+    /// The laser's no-return value found in the readings ([`crate::noreturn`]; not looked for with
+    /// [`ReadOptions::max_range_m`]).
+    pub no_return: Option<crate::noreturn::NoReturn>,
 }
 
 impl ReadReport {
@@ -249,6 +254,67 @@ struct ChannelInfo {
 /// recorders a few MiB; a corrupt chunk header cannot make the reader allocate more.
 pub const MAX_RECORD_BYTES: usize = 256 << 20;
 
+/// Watches the file's top-level records as their bytes are read, and refuses a chunk that declares more
+/// than [`MAX_RECORD_BYTES`] uncompressed before the reader decompresses it (the mcap reader checks the
+/// declared size only against a chunk CRC, and a chunk whose CRC is 0 has none: 130 KB declaring 4 GiB
+/// took 33 s of CPU to fail).
+#[derive(Debug)]
+struct ChunkGuard {
+    /// File offset of the next byte to be seen.
+    pos: u64,
+    /// File offset of the next top-level record's opcode.
+    next: u64,
+    /// That record's first bytes, while they are collected.
+    header: Vec<u8>,
+}
+
+/// Opcode of an MCAP chunk record.
+const CHUNK_OPCODE: u8 = 0x06;
+/// Opcode and length of a record, then a chunk's start and end times and its uncompressed size.
+const CHUNK_HEAD_BYTES: usize = 1 + 8 + 24;
+
+impl ChunkGuard {
+    fn new() -> Self {
+        // After the 8-byte magic.
+        Self { pos: 0, next: 8, header: Vec::with_capacity(CHUNK_HEAD_BYTES) }
+    }
+
+    fn see(&mut self, bytes: &[u8]) -> Result<()> {
+        let (start, end) = (self.pos, self.pos + bytes.len() as u64);
+        self.pos = end;
+        let mut at = start.max(self.next);
+        while at < end {
+            let need = if self.header.len() >= 9 { CHUNK_HEAD_BYTES } else { 9 };
+            let take = (need - self.header.len()).min((end - at) as usize);
+            let i = (at - start) as usize;
+            self.header.extend_from_slice(&bytes[i..i + take]);
+            at += take as u64;
+            if self.header.len() < need {
+                break;
+            }
+            let len = u64::from_le_bytes(self.header[1..9].try_into().unwrap_or_default());
+            if self.header.len() == 9 && self.header[0] == CHUNK_OPCODE && len >= 24 {
+                continue;
+            }
+            if self.header.len() == CHUNK_HEAD_BYTES {
+                let size = u64::from_le_bytes(self.header[25..33].try_into().unwrap_or_default());
+                if size > MAX_RECORD_BYTES as u64 {
+                    return Err(LogError::Mcap(format!(
+                        "the chunk at byte {} declares {} uncompressed, more than the {} a chunk may hold",
+                        self.next,
+                        crate::input::human_bytes(size),
+                        crate::input::human_bytes(MAX_RECORD_BYTES as u64)
+                    )));
+                }
+            }
+            self.next = self.next.saturating_add(9).saturating_add(len);
+            self.header.clear();
+            at = at.max(self.next);
+        }
+        Ok(())
+    }
+}
+
 /// Feeds a stream of `len` bytes to a sans-io reader, calling `on_record` for each record it yields.
 /// Returns whether the stream ended in the middle of a record (truncated), with the bytes read when it
 /// did; a record that would run past the end is not read (nor allocated for).
@@ -259,6 +325,7 @@ fn feed(
     mut on_record: impl FnMut(u8, &[u8]) -> Result<()>,
 ) -> Result<Option<u64>> {
     let mut reader = LinearReader::new_with_options(options);
+    let mut guard = ChunkGuard::new();
     let mut offset = 0u64;
     while let Some(event) = reader.next_event() {
         match event {
@@ -279,6 +346,7 @@ fn feed(
                         Err(e) => return Err(LogError::Mcap(format!("reading: {e}"))),
                     }
                 }
+                guard.see(&buf[..filled])?;
                 offset += filled as u64;
                 reader.notify_read(filled);
             }
@@ -559,6 +627,7 @@ fn readings(
     raw: &RawScan,
     mounts: &mut dyn FnMut(&str) -> std::result::Result<Mount, ScanSkip>,
     cap_m: f64,
+    no_return_m: f64,
     skipped: &mut BTreeMap<ReadingSkip, u64>,
 ) -> std::result::Result<(SensorKind, f64, f64, f64, Vec<RangeReading>), ScanSkip> {
     let mut classify = |v: f32, min: f64, max: f64| -> Option<f64> {
@@ -580,12 +649,17 @@ fn readings(
     match &raw.kind {
         RawKind::Laser { frame, angle_min, increment, min, max, ranges } => {
             let mount = mounts(frame)?;
-            let max = max.min(cap_m);
+            let msg_max = *max;
+            let max = max.min(cap_m).min(no_return_m);
             let mut out = Vec::with_capacity(ranges.len());
             for (i, &v) in ranges.iter().enumerate() {
-                if let Some(r) = classify(v, *min, max) {
+                // The log's no-return value (and anything above it up to range_max) is no return.
+                let code = (no_return_m..=msg_max).contains(&f64::from(v));
+                if let Some(r) = if code { Some(max) } else { classify(v, *min, max) } {
                     let (beam, scale) = mount.beam(angle_min + i as f64 * increment);
-                    out.push(RangeReading { sensor_in_robot: beam, range_m: (r * scale).clamp(*min, max) });
+                    // No return stays no return on a tilted mount; a range is brought into the plane.
+                    let range_m = if r >= max { max } else { (r * scale).clamp(*min, max) };
+                    out.push(RangeReading { sensor_in_robot: beam, range_m });
                 }
             }
             Ok((SensorKind::Laser, increment.abs() * 0.5, *min, max, out))
@@ -597,7 +671,8 @@ fn readings(
                 let mount = mounts(frame)?;
                 if let Some(r) = classify(*v, *min, max) {
                     let (beam, scale) = mount.beam(0.0);
-                    out.push(RangeReading { sensor_in_robot: beam, range_m: (r * scale).clamp(*min, max) });
+                    let range_m = if r >= max { max } else { (r * scale).clamp(*min, max) };
+                    out.push(RangeReading { sensor_in_robot: beam, range_m });
                 }
             }
             Ok((SensorKind::Sonar, fov * 0.5, *min, max, out))
@@ -645,6 +720,8 @@ pub struct PlacedLog {
     /// Mounts whose chain to the base frame is static, looked up once.
     static_mounts: HashMap<String, Isometry3<f64>>,
     cap_m: f64,
+    /// The no-return value found in the laser readings ([`crate::noreturn`]), or infinity.
+    no_return_m: f64,
     max_tilt_rad: f64,
 }
 
@@ -695,7 +772,7 @@ impl PlacedLog {
                 ScanSkip::Tilted
             })
         };
-        match readings(raw, &mut mounts, self.cap_m, skipped) {
+        match readings(raw, &mut mounts, self.cap_m, self.no_return_m, skipped) {
             Ok((kind, half_width_rad, min_range_m, max_range_m, readings)) => Ok(Scan {
                 stamp_ns: t,
                 robot_in_fixed: Pose2::from_isometry3(&robot),
@@ -815,6 +892,21 @@ pub fn open_log(
             }
         }
     }
+    // A no-return spike among the laser readings drawn as hits (those below their message's range_max);
+    // --max-range overrides.
+    if options.max_range_m.is_none() {
+        let hits = c.scans.iter().filter_map(|raw| match &raw.kind {
+            RawKind::Laser { min, max, ranges, .. } => Some((*min, *max, ranges)),
+            RawKind::Sonar { .. } => None,
+        });
+        let ranges = hits.flat_map(|(min, max, ranges)| {
+            ranges.iter().map(|&v| f64::from(v)).filter(move |&r| r >= min && r < max - 1e-6)
+        });
+        report.no_return = crate::noreturn::find_no_return(ranges);
+    }
+    if let Some(n) = &report.no_return {
+        report.notes.push(n.describe());
+    }
     let mut log = PlacedLog {
         raw: c.scans,
         usable: Vec::new(),
@@ -823,6 +915,7 @@ pub fn open_log(
         base,
         static_mounts,
         cap_m: options.max_range_m.unwrap_or(f64::INFINITY),
+        no_return_m: report.no_return.map_or(f64::INFINITY, |n| n.range_m),
         max_tilt_rad: options.max_tilt_rad,
     };
     let mut tilted: BTreeMap<String, f64> = BTreeMap::new();

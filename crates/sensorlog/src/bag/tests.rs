@@ -135,6 +135,35 @@ fn a_flipped_byte_outside_the_chunks_is_caught_by_the_data_section_crc() {
     assert!(e.to_lowercase().contains("crc"), "{e}");
 }
 
+/// The byte offset of the first chunk record of an MCAP file (walking its top-level records).
+fn first_chunk(bytes: &[u8]) -> usize {
+    let mut at = 8;
+    while bytes[at] != 0x06 {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap_or_default());
+        at += 9 + len as usize;
+    }
+    at
+}
+
+#[test]
+fn a_chunk_declaring_more_than_a_chunk_may_hold_is_refused_before_it_is_decompressed() {
+    let bytes = write_log_bytes(&ring_scans(30), &Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    let at = first_chunk(&bytes);
+    for crc in [None, Some(0u32)] {
+        let mut b = bytes.clone();
+        // Body: start time, end time, uncompressed size, uncompressed CRC.
+        b[at + 25..at + 33].copy_from_slice(&(4u64 << 30).to_le_bytes());
+        if let Some(c) = crc {
+            b[at + 33..at + 37].copy_from_slice(&c.to_le_bytes());
+        }
+        // Refused by the declared size, not after decompressing (the reader's own check needs a CRC).
+        let e = read_log(&b).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("declares 4 GiB uncompressed"), "CRC {crc:?}: {e}");
+    }
+    // A file whose chunks declare honest sizes reads whatever its record boundaries in the reads.
+    assert_eq!(read_log(&bytes).map(|l| l.scans.len()).unwrap_or_default(), 30);
+}
+
 #[test]
 fn transforms_read_as_planar_poses_and_a_zero_quaternion_is_refused() {
     let planar = |v| super::read::isometry(v).map(|iso| Pose2::from_isometry3(&iso));
