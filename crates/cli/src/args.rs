@@ -423,7 +423,7 @@ pub struct LibraryImportArgs {
 /// `placelearn import`.
 #[derive(Debug, Subcommand)]
 pub enum ImportCommand {
-    /// A CARMEN laser log (FLASER and ODOM lines; plain or gzip) to MCAP LaserScan, /tf and /odom_pose.
+    /// A CARMEN laser log (FLASER and ODOM lines; plain or gzip) to MCAP LaserScan, /tf and /odom.
     Carmen(CarmenArgs),
 }
 
@@ -608,7 +608,8 @@ pub struct LabelArgs {
     /// The alignment JSON from `align` (it names the plan).
     #[arg(long, value_name = "ALIGNMENT.json")]
     pub alignment: PathBuf,
-    /// Frames (the alignment's fixed frame is used unless given).
+    /// The robot's body frame [default: base_link if the log has it, else base_footprint]; the fixed
+    /// frame is the alignment's.
     #[arg(long)]
     pub base_frame: Option<String>,
     /// The segments JSON to write.

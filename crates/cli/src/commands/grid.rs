@@ -63,6 +63,7 @@ pub fn run(a: GridArgs) -> Result<()> {
         eprintln!("warning: {path}: {note}");
     }
     eprintln!("{path}: {}", report.summary());
-    eprintln!("wrote {} x {} grid from {} scans to {}", grid.rows(), grid.cols(), count, a.out.display());
+    let of = if count < log.len() { format!(" of the {} placed", log.len()) } else { String::new() };
+    eprintln!("wrote {} x {} grid from {count}{of} scans to {}", grid.rows(), grid.cols(), a.out.display());
     Ok(())
 }

@@ -567,6 +567,10 @@ fn execute(
 ) -> Result<()> {
     let mut out = Output::default();
     let started = std::time::Instant::now();
+    let paper = kinds(kind).iter().any(|k| {
+        use ExperimentKind::*;
+        matches!(k, LearningCurve | Noise | Metric | Places | History | Sensitivity)
+    });
     for k in kinds(kind) {
         match k {
             ExperimentKind::LearningCurve => learning(r, &mut out)?,
@@ -601,7 +605,10 @@ fn execute(
         write_atomic(&out_dir.join(name), bytes)?;
     }
     write_atomic(&out_dir.join("results.json"), serde_json::to_string_pretty(&results)?.as_bytes())?;
-    write_atomic(&out_dir.join("REPORT.md"), report::document(&out.sections, seed, runs, quick).as_bytes())?;
+    write_atomic(
+        &out_dir.join("REPORT.md"),
+        report::document(&out.sections, seed, runs, quick, r.per_place, paper).as_bytes(),
+    )?;
     if !out.costs.is_empty() {
         let mut costs = String::from("# Costs: wall-clock seconds of this run\n\nThese differ from run to run and machine to machine (REPORT.md and results.json do not). Building studies: simulating and building the grids / computing the score matrices / replaying the protocol, over all grid sets.\n\n| study | grids | registrations | seconds |\n| --- | --- | --- | --- |\n");
         for c in &out.costs {

@@ -329,16 +329,33 @@ pub fn sensitivity(rows: &[(String, f64, f64, f64)]) -> String {
     s
 }
 
-pub fn document(sections: &[String], seed: u64, runs: usize, quick: bool) -> String {
-    let mut s = String::from("# placelearn: the paper's experiments reproduced\n\n");
+/// The report: a preamble, then `sections`. `paper` says whether the paper's own experiments (its office)
+/// are among them; `grids_per_place` is the grids simulated per place of a grid set.
+pub fn document(
+    sections: &[String],
+    seed: u64,
+    runs: usize,
+    quick: bool,
+    grids_per_place: usize,
+    paper: bool,
+) -> String {
+    let mut s = String::from(if paper {
+        "# placelearn: the paper's experiments reproduced\n\n"
+    } else {
+        "# placelearn: experiments after the paper's\n\n"
+    });
     writeln!(
         s,
         "Langley, Pfleger and Sahami, \"Lazy Acquisition of Place Knowledge\", on our simulator. Seed {seed}, {runs} runs per condition{}. \
-Six grids per place; every grid lives in its own case's start frame and every shift is searched, so a grid's position cannot give its place away. \
+{grids_per_place} grids per place in a grid set (unless a section says otherwise); every grid lives in its own case's start frame and every shift is searched, so a grid's position cannot give its place away. \
 Numbers in `results.json` and the CSV files; the same seed gives byte-identical results whatever the thread count.\n",
         if quick { " (quick mode: fewer runs, grid sets and conditions)" } else { "" }
     ).ok();
-    s.push_str("Chosen parameters (documented in the code): office 24 x 16 m with six places; 16 sonars, 13 rays per cone, nearest echo, specular at a grazing angle of 30 degrees or less; Elfes/Moravec cone model, occupied 0.7, free 0.4, 0.1 m cells, log-odds clamped to [-2, 3.5]; LPS thresholds 1/3 and 2/3. The metric section shows how the MB result moves with clamping and storage precision.\n\n");
+    if paper {
+        s.push_str("Chosen parameters (documented in the code): office 24 x 16 m with six places; 16 sonars, 13 rays per cone, nearest echo, specular at a grazing angle of 30 degrees or less; Elfes/Moravec cone model, occupied 0.7, free 0.4, 0.1 m cells, log-odds clamped to [-2, 3.5]; LPS thresholds 1/3 and 2/3. The metric section shows how the MB result moves with clamping and storage precision.\n\n");
+    } else {
+        s.push_str("The world, simulator, sensor models and grid parameters of this run are in `results.json` (`building`, `simulator`, `grid`).\n\n");
+    }
     for sec in sections {
         s.push_str(sec);
     }
