@@ -493,6 +493,38 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
     assert!(right >= 3, "smoothed labels {lines:?}");
 }
 
+#[test]
+fn a_tour_against_a_thin_calibration_warns_and_states_no_more_than_it_supports() {
+    // One stored grid a place: the held-out matches are few and their scores separate, so the fit runs
+    // to its largest inverse temperature and would state p = 1.000 for any answer.
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let grids = office_grids(dir.path(), "2");
+    let lib = dir.path().join("lib.db");
+    let lib_s = lib.to_string_lossy().into_owned();
+    let g = |p: &str, k: usize| grids.join(format!("{p}-{k:03}.grid.json")).to_string_lossy().into_owned();
+    for p in ["a", "b", "c"] {
+        ok(&["train", "--library", &lib_s, "--place", p, &g(p, 0)]);
+    }
+    let route = [g("a", 1), g("b", 1), g("c", 1)];
+    let mut args = vec!["recognize", "--library", &lib_s, "--tour", "--json"];
+    args.extend(route.iter().map(String::as_str));
+    let o = ok(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("warning: the route filter's calibration rests on"), "{err}");
+    let n: f64 = err
+        .split("rests on ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no count in {err}"));
+    let cap = (n + 1.0) / (n + 2.0);
+    for l in String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())) {
+        for p in [&l["probability"], &l["smoothed"]["probability"], &l["sensing"]["probability"]] {
+            assert!(p.as_f64().is_some_and(|p| p <= cap + 1e-12), "cap {cap}: {l}");
+        }
+    }
+}
+
 /// Text from files we did not write reaches the terminal escaped: a path with an escape sequence in
 /// an error line, a place name another program wrote into a library.
 #[test]

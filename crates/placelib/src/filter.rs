@@ -460,6 +460,34 @@ pub struct Calibration {
     pub samples: usize,
 }
 
+/// Fewest held-out matches a calibration should rest on before its probabilities are taken at their
+/// word (below it, [`Calibration::is_thin`]).
+pub const MIN_CALIBRATION_SAMPLES: usize = 30;
+
+impl Calibration {
+    /// The most probability an answer calibrated on these held-out matches may state: Laplace's rule
+    /// of succession, `(n + 1) / (n + 2)` after `n` matches (all right at best), so 0.8 after 3 and
+    /// 0.998 after 400. A fit on matches the scores separate returns [`MAX_BETA`] and would state
+    /// 1.000 for a wrong answer as readily as for a right one.
+    ///
+    /// ```
+    /// use placelib::filter::Calibration;
+    ///
+    /// let c = Calibration { true_mean: vec![], false_mean: vec![], sigma: 0.1, beta: 1e4, place_beta: vec![], samples: 3 };
+    /// assert_eq!(c.probability_cap(), 0.8);
+    /// assert!(c.is_thin());
+    /// ```
+    pub fn probability_cap(&self) -> f64 {
+        (self.samples as f64 + 1.0) / (self.samples as f64 + 2.0)
+    }
+
+    /// Whether the calibration rests on fewer than [`MIN_CALIBRATION_SAMPLES`] held-out matches, or on
+    /// matches its scores separate perfectly (the fit ran to [`MAX_BETA`]).
+    pub fn is_thin(&self) -> bool {
+        self.samples < MIN_CALIBRATION_SAMPLES || self.beta >= MAX_BETA
+    }
+}
+
 /// Pseudo-samples a place's true-place mean is shrunk by toward the mean over all places.
 pub const SHRINK_SAMPLES: f64 = 2.0;
 

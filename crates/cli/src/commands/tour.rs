@@ -121,15 +121,30 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     if !a.json {
         writeln!(out, "route of {} grids against {}: {how}", paths.len(), a.library.display())?;
     }
+    // No answer states more than its calibration's held-out matches can support.
+    let cap = calibration.probability_cap();
+    if calibration.is_thin() {
+        eprintln!(
+            "warning: the route filter's calibration rests on {} held-out matches{}: probabilities are \
+             stated at most {cap:.3} (Laplace's rule of succession); store more grids per place",
+            calibration.samples,
+            if calibration.beta >= placelib::filter::MAX_BETA {
+                " that its scores separate perfectly"
+            } else {
+                ""
+            }
+        );
+    }
     for (t, path) in paths.iter().enumerate() {
         let (f, s) = (&steps[t].filtered, &smoothed[t]);
         let (fi, si, ei) = (most_probable(f), most_probable(s), most_probable(&steps[t].sensing));
-        let sense_p = steps[t].sensing[ei];
+        let sense_p = steps[t].sensing[ei].min(cap);
+        let (f, s) = (|i: usize| f[i].min(cap), |i: usize| s[i].min(cap));
         if a.json {
             let v = json!({
                 "step": t + 1, "grid": path.display().to_string(),
-                "place": places[fi], "probability": f[fi],
-                "smoothed": {"place": places[si], "probability": s[si]},
+                "place": places[fi], "probability": f(fi),
+                "smoothed": {"place": places[si], "probability": s(si)},
                 "sensing": {"place": places[ei], "probability": sense_p},
                 "odometry": tracker.uses_odometry(),
             });
@@ -141,9 +156,9 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
                 t + 1,
                 path.display(),
                 places[fi],
-                f[fi],
+                f(fi),
                 places[si],
-                s[si],
+                s(si),
                 places[ei],
                 sense_p
             )?;
