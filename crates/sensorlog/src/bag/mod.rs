@@ -22,7 +22,7 @@ pub mod write;
 
 pub use read::{
     open_log, read_log, read_log_stream, PlacedLog, PoseSource, ReadOptions, ReadReport, ReadingSkip,
-    ScanSkip, SensorLog,
+    ScanSkip, SensorLog, MAX_LASER_BEAMS,
 };
 pub use write::{write_log_bytes, write_log_with_odometry, LogOptions, LogWriter};
 

@@ -114,7 +114,14 @@ pub enum ScanSkip {
     Tilted,
     /// Its header (angles, limits) makes no sense.
     InvalidHeader,
+    /// More beams than [`MAX_LASER_BEAMS`].
+    TooManyBeams,
 }
+
+/// Most beams a LaserScan may hold: planar lidars give a few thousand (a SICK LMS 1xx 1,141, a Hokuyo
+/// UTM 1,081, a 3-D lidar flattened one per column, 2,048); a scan with more is skipped unread, so a
+/// small compressed bag declaring millions of beams a scan cannot fill memory.
+pub const MAX_LASER_BEAMS: usize = 100_000;
 
 impl ScanSkip {
     /// The reason in words.
@@ -126,6 +133,7 @@ impl ScanSkip {
             ScanSkip::NoMount => "sensor frame not connected",
             ScanSkip::Tilted => "sensor tilted",
             ScanSkip::InvalidHeader => "invalid header",
+            ScanSkip::TooManyBeams => "more than 100000 beams",
         }
     }
 }
@@ -533,7 +541,13 @@ fn read_messages(src: impl Read, len: u64, options: &ReadOptions) -> Result<Coll
                         let _st = r.f32().map_err(e)?;
                         let min = f64::from(r.f32().map_err(e)?);
                         let max = f64::from(r.f32().map_err(e)?);
-                        let ranges = r.f32_seq().map_err(e)?;
+                        let beams = r.seq_len(4).map_err(e)?;
+                        if beams > MAX_LASER_BEAMS {
+                            *c.report.scans_skipped.entry(ScanSkip::TooManyBeams).or_default() += 1;
+                            return Ok(());
+                        }
+                        let ranges =
+                            (0..beams).map(|_| r.f32()).collect::<Result<Vec<f32>, _>>().map_err(e)?;
                         let stamp = if stamp == 0 { header.log_time } else { stamp };
                         // Beams at one angle (an increment of 0) are no scan.
                         let spread = ranges.len() < 2 || inc != 0.0;

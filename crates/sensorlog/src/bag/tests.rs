@@ -165,6 +165,32 @@ fn a_chunk_declaring_more_than_a_chunk_may_hold_is_refused_before_it_is_decompre
 }
 
 #[test]
+fn a_scan_of_more_beams_than_a_lidar_gives_is_skipped_unread() {
+    let scan = |beams: usize, k: u64| Scan {
+        stamp_ns: 1_000_000_000 + k,
+        robot_in_fixed: Pose2::new(0.0, 0.0, 0.0),
+        kind: SensorKind::Laser,
+        half_width_rad: 1e-5,
+        min_range_m: 0.0,
+        max_range_m: 30.0,
+        readings: (0..beams)
+            .map(|i| RangeReading {
+                sensor_in_robot: Pose2::new(0.0, 0.0, -3.0 + 6.0 * i as f64 / beams as f64),
+                range_m: 2.0,
+            })
+            .collect(),
+    };
+    let scans = [scan(MAX_LASER_BEAMS, 0), scan(MAX_LASER_BEAMS + 1, 1)];
+    let bytes = write_log_bytes(&scans, &Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    let (mut n, options) = (Vec::new(), ReadOptions::default());
+    let (_, report) = read_log_stream(&bytes[..], bytes.len() as u64, &options, |s| n.push(s.readings.len()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(n, [MAX_LASER_BEAMS]);
+    assert_eq!(report.scans_skipped.get(&ScanSkip::TooManyBeams), Some(&1));
+    assert!(ScanSkip::TooManyBeams.describe().contains(&MAX_LASER_BEAMS.to_string()));
+}
+
+#[test]
 fn transforms_read_as_planar_poses_and_a_zero_quaternion_is_refused() {
     let planar = |v| super::read::isometry(v).map(|iso| Pose2::from_isometry3(&iso));
     // Yaw 0.5 about z, as a TurtleBot writes it.
