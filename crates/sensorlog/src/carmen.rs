@@ -26,6 +26,8 @@ pub const DEFAULT_MAX_RANGE_M: f64 = 80.0;
 pub const MAX_BEAMS: usize = 10_000;
 /// `PARAM` names that give the front laser's no-return value.
 pub const MAX_RANGE_PARAMS: [&str; 2] = ["robot_front_laser_max", "robot_frontlaser_max"];
+/// Fields after a laser line's ranges: x y theta, odometry x y theta, the time, the host, the logger's time.
+const MAX_TRAILING_FIELDS: usize = 9;
 /// Spacing given to the lines of a final run of equal times, which has no later time to spread to.
 const LAST_RUN_SPACING_NS: u64 = 1_000_000;
 
@@ -166,7 +168,12 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
         let ln = i + 1;
         let mut f = line.split_ascii_whitespace();
         let kind = f.next();
-        let fields: Vec<&str> = f.collect();
+        if !matches!(kind, Some("FLASER" | "RLASER" | "ODOM")) {
+            continue;
+        }
+        // Never more fields than the longest line has (a line of millions of numbers is refused below
+        // without holding them).
+        let fields: Vec<&str> = f.take(MAX_BEAMS + MAX_TRAILING_FIELDS + 2).collect();
         let num = |k: usize, what: &str| -> Result<f64> {
             let s = fields.get(k).ok_or_else(|| err(ln, format!("missing {what} (field {})", k + 2)))?;
             s.parse::<f64>()
@@ -182,10 +189,21 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
                 if n == 0 || n > MAX_BEAMS {
                     return Err(err(ln, format!("beam count {n} must be 1 to {MAX_BEAMS}")));
                 }
-                if fields.len() < 1 + n + 7 {
+                // The count, the ranges, pose and odometry, the time; then the host and the logger's
+                // time, which some loggers leave out.
+                if fields.len() < 1 + n + 7 || fields.len() > 1 + n + MAX_TRAILING_FIELDS {
+                    let found = if fields.len() > MAX_BEAMS + MAX_TRAILING_FIELDS + 1 {
+                        "more".into()
+                    } else {
+                        fields.len().to_string()
+                    };
                     return Err(err(
                         ln,
-                        format!("{k} with {n} beams needs {} fields, found {}", n + 8, fields.len()),
+                        format!(
+                            "{k} with {n} beams needs {} to {} fields, found {found}",
+                            n + 8,
+                            n + 1 + MAX_TRAILING_FIELDS
+                        ),
                     ));
                 }
                 let inc = if n > 1 { std::f64::consts::PI / (n - 1) as f64 } else { 0.0 };
@@ -214,6 +232,10 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
                 });
             }
             Some("ODOM") => {
+                // x y theta tv rv accel, the time, then the host and the logger's time.
+                if !(7..=9).contains(&fields.len()) {
+                    return Err(err(ln, format!("ODOM needs 7 to 9 fields, found {}", fields.len())));
+                }
                 let pose = Pose2::new(num(0, "x")?, num(1, "y")?, num(2, "theta")?);
                 let t = stamp(num(6, "timestamp")?, ln)?;
                 odometry.push((t, pose));
@@ -293,12 +315,28 @@ FLASER 3 1.0 2.0 90.0 1.5 -2.0 0.25 1.5 -2.0 0.25 1.0 h 1.0\nNEFF 15\n";
             ("FLASER 2 1.0 nan 0 0 0 0 0 0 1.0 h 1\n", "line 1"),
             ("PARAM a b\n", "no FLASER"),
             ("PARAM robot_front_laser_max fifty\nFLASER 1 1.0 0 0 0 0 0 0 1.0 h 1\n", "line 1"),
+            // A beam count that does not match the ranges: extra tokens, or too few.
+            ("FLASER 2 1.0 2.0 3.0 0 0 0 0 0 0 1.0 h 1\n", "needs 10 to 12 fields, found 13"),
+            ("FLASER 3 1.0 2.0 0 0 0 0 0 0 1.0 h 1\n", "line 1"),
+            ("ODOM 0 0 0 0 0 0 1.0 h 1 extra\n", "ODOM needs 7 to 9 fields, found 10"),
+            ("ODOM 0 0 0 0 0 0\n", "ODOM needs 7 to 9 fields, found 6"),
         ];
         for (text, want) in bad {
             let e =
                 parse_carmen(text.as_bytes(), Some(80.0)).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(e.contains(want), "{text:?}: {e}");
         }
+    }
+
+    #[test]
+    fn a_line_of_millions_of_numbers_is_refused_without_holding_them() {
+        let mut text = String::from("FLASER 5");
+        for _ in 0..2_000_000 {
+            text.push_str(" 1.0");
+        }
+        text.push('\n');
+        let e = parse_carmen(text.as_bytes(), None).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("line 1") && e.contains("found more"), "{e}");
     }
 
     #[test]
