@@ -12,6 +12,7 @@ use rustfft::num_complex::Complex;
 
 /// The best shift of `q` against `s` under LPS with thresholds `lo`, `hi` (only one scoring above
 /// `above`, if given: see [`search`]).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn lps_fast(
     q: &PreparedGrid,
     s: &PreparedGrid,
