@@ -8,5 +8,6 @@ mod bad_inputs;
 mod common;
 mod experiments;
 mod library;
+mod own_building;
 mod resources;
 mod sensing;

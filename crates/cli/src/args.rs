@@ -39,6 +39,9 @@ pub enum Command {
     Align(AlignArgs),
     /// Label a log's scans with the plan's rooms (after `align`): the segments, runs of scans in one room.
     Label(LabelArgs),
+    /// Cut a labelled log (after `label`) into cases: one grid per stretch of a visit, with its pose and
+    /// room, a manifest for `train --manifest` and the route in log order for `recognize --tour`.
+    Cases(CasesArgs),
     /// Export an evidence grid for other tools: a ROS map (YAML + PGM) or MCAP OccupancyGrid.
     Export(ExportArgs),
     /// Store labelled grids in a place library (creates it, or appends).
@@ -225,11 +228,14 @@ pub struct TrainArgs {
     #[arg(long)]
     pub library: PathBuf,
     /// The place the grids show.
-    #[arg(long)]
-    pub place: String,
+    #[arg(long, required_unless_present = "manifest")]
+    pub place: Option<String>,
     /// Grid files.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "manifest", conflicts_with = "manifest")]
     pub grids: Vec<PathBuf>,
+    /// A manifest.json of `cases` or `simulate`: every grid it lists under its place, in one go.
+    #[arg(long, value_name = "MANIFEST.json", conflicts_with = "place")]
+    pub manifest: Option<PathBuf>,
     /// Waiting for other writers.
     #[command(flatten)]
     pub writer: WriterOptions,
@@ -613,6 +619,42 @@ pub struct LabelArgs {
     #[arg(long)]
     pub base_frame: Option<String>,
     /// The segments JSON to write.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `placelearn cases`.
+#[derive(Debug, Args)]
+pub struct CasesArgs {
+    /// The sensor log (MCAP) that `label` labelled.
+    pub log: PathBuf,
+    /// The segments JSON from `label` (it names the log, the fixed frame and each segment's room).
+    #[arg(long, value_name = "SEGMENTS.json")]
+    pub segments: PathBuf,
+    /// The robot's body frame [default: base_link if the log has it, else base_footprint].
+    #[arg(long)]
+    pub base_frame: Option<String>,
+    /// Most scans in a case.
+    #[arg(long, default_value_t = plantruth::labelling::CaseWindow::default().max_scans,
+          value_parser = values::at_least_one)]
+    pub max_scans: usize,
+    /// Most travel within a case, metres (along the route, first scan to last).
+    #[arg(long, default_value_t = plantruth::labelling::CaseWindow::default().max_travel_m,
+          value_parser = values::metres)]
+    pub max_travel: f64,
+    /// Fewest scans in a case (a shorter rest of a visit is left out).
+    #[arg(long, default_value_t = plantruth::labelling::CaseWindow::default().min_scans,
+          value_parser = values::at_least_one)]
+    pub min_scans: usize,
+    /// Laser ranges are cut at this distance (metres; a cut or no-return ray clears free space up to
+    /// it), so a case's grid shows its room rather than the corridors seen through its door, as in
+    /// `experiment real-log`.
+    #[arg(long, default_value_t = 5.0, value_parser = values::metres)]
+    pub case_range: f64,
+    /// Grid options.
+    #[command(flatten)]
+    pub grid: GridOptions,
+    /// The folder to write: one grid per case, manifest.json and tour.txt.
     #[arg(long)]
     pub out: PathBuf,
 }

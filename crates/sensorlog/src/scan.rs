@@ -49,4 +49,13 @@ impl Scan {
     pub fn is_max_range(&self, r: &RangeReading) -> bool {
         r.range_m >= self.max_range_m - 1e-6
     }
+
+    /// This scan with its ranges cut at `range_m` (metres): readings beyond it become max-range ones
+    /// of the new, shorter max range.
+    pub fn cut_at(&self, range_m: f64) -> Scan {
+        let max = self.max_range_m.min(range_m);
+        let readings =
+            self.readings.iter().map(|r| RangeReading { range_m: r.range_m.min(max), ..*r }).collect();
+        Scan { max_range_m: max, readings, ..self.clone() }
+    }
 }

@@ -135,9 +135,22 @@ pub struct SegmentsFile {
     pub snap_m: f64,
     /// Scans in all.
     pub scans: usize,
+    /// The frame the scans were placed in (version 2; version 1 files read as `map`).
+    #[serde(default = "map_frame")]
+    pub fixed_frame: String,
+    /// The stamp of the log's first scan, nanoseconds (version 2; 0 in a version 1 file: not checked).
+    #[serde(default)]
+    pub log_first_stamp_ns: u64,
     /// The segments in log order.
     pub segments: Vec<SegmentJson>,
 }
+
+fn map_frame() -> String {
+    "map".into()
+}
+
+/// The newest segments file version written.
+pub const SEGMENTS_VERSION: u32 = 2;
 
 /// One segment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -202,11 +215,13 @@ pub fn run_label(a: LabelArgs) -> Result<()> {
     let labels = label_poses(&world, &poses(&log), &t, SNAP_M);
     let segs = segments(&labels);
     let out = SegmentsFile {
-        version: 1,
+        version: SEGMENTS_VERSION,
         log: shown.clone(),
         plan: f.plan.clone(),
         snap_m: SNAP_M,
         scans: log.scans.len(),
+        fixed_frame: log.fixed_frame.clone(),
+        log_first_stamp_ns: log.scans[0].stamp_ns,
         segments: segment_json(&world, &log, &segs),
     };
     write_atomic(&a.out, serde_json::to_string_pretty(&out).context("segments JSON")?.as_bytes())?;

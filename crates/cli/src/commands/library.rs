@@ -105,23 +105,30 @@ fn json_num(v: f64) -> Value {
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
+    // Every grid with its place: those named under --place, or those a manifest lists.
+    let listed: Vec<(String, PathBuf)> = match (&a.manifest, &a.place) {
+        (Some(m), _) => super::cases::manifest_grids(m)?,
+        (None, Some(place)) => a.grids.iter().map(|p| (place.clone(), p.clone())).collect(),
+        (None, None) => bail!("train needs --place with grid files, or --manifest"),
+    };
     // Read and check every grid before touching the library.
-    let grids = a
-        .grids
+    let grids = listed
         .iter()
-        .map(|p| {
+        .map(|(place, p)| {
             read_grid(p).map(|(g, extra)| {
                 let provenance = Provenance { source_grid: Some(p.display().to_string()), ..extra };
-                (a.place.clone(), g, provenance)
+                (place.clone(), g, provenance)
             })
         })
         .collect::<Result<Vec<_>>>()?;
     let mut store = open_write(&a.library, &a.writer)?;
     let n = grids.len();
-    store
-        .insert(grids)
-        .map_err(|e| store_error(e, &a.library))
-        .with_context(|| format!("adding {n} grids to place {}", placelib::shown_name(&a.place)))?;
+    store.insert(grids).map_err(|e| store_error(e, &a.library)).with_context(|| match &a.place {
+        Some(place) => format!("adding {n} grids to place {}", placelib::shown_name(place)),
+        None => {
+            format!("adding the {n} grids of {}", a.manifest.as_deref().unwrap_or(Path::new("")).display())
+        }
+    })?;
     let (len, places) = (store.len(), store.counts().map(|c| c.len()));
     let (len, places) =
         (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);

@@ -1,6 +1,7 @@
 //! The subcommands: argument conversion (stage two), file I/O and output.
 
 pub mod align;
+mod cases;
 mod export;
 mod grid;
 mod import;
@@ -30,6 +31,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Import(a) => import::run(a),
         Command::Align(a) => align::run_align(a),
         Command::Label(a) => align::run_label(a),
+        Command::Cases(a) => cases::run(a),
         Command::Export(a) => export::run(a),
         Command::Train(a) => library::train(a),
         Command::Recognize(a) => library::recognize(a),

@@ -54,22 +54,6 @@ struct Prepared {
     seconds: f64,
 }
 
-/// The laser scans of a case with ranges cut at [`CASE_LASER_RANGE_M`].
-fn capped(scans: &[Scan]) -> Vec<Scan> {
-    scans
-        .iter()
-        .map(|s| {
-            let max = s.max_range_m.min(CASE_LASER_RANGE_M);
-            let mut s = s.clone();
-            for r in &mut s.readings {
-                r.range_m = r.range_m.min(max);
-            }
-            s.max_range_m = max;
-            s
-        })
-        .collect()
-}
-
 fn prepare(
     dir: &Path,
     plans: &Path,
@@ -122,7 +106,11 @@ fn prepare(
     for (ci, c) in cases.iter().enumerate() {
         let scans = &lp.scans[c.first..c.end];
         laser.push(
-            evgrid::build_grid(&capped(scans), &grid_cfg).with_context(|| format!("{shown}: case {ci}"))?,
+            evgrid::build_grid(
+                &scans.iter().map(|s| s.cut_at(CASE_LASER_RANGE_M)).collect::<Vec<_>>(),
+                &grid_cfg,
+            )
+            .with_context(|| format!("{shown}: case {ci}"))?,
         );
         let first = scans[0].robot_in_fixed;
         laser_starts.push(Pose2::new(first.x_m, first.y_m, 0.0));
