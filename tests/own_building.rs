@@ -67,9 +67,38 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
         &["made", "for", "log"],
     );
     assert!(!dir.path().join("mixed").exists());
+    // Manifests that do not say what they must: refused, and no library is left behind.
+    let manifest_text = std::fs::read_to_string(dir.path().join("first/manifest.json")).unwrap_or_default();
+    let first_grid = "\"grid\": \"case-0000.grid.json\"";
+    assert!(manifest_text.contains(first_grid), "{manifest_text}");
+    let doctored = [
+        (
+            manifest_text.replacen(first_grid, "\"grid\": \"../first.mcap\"", 1),
+            "not a file of the manifest's folder",
+        ),
+        (manifest_text.replacen(first_grid, "\"grid\": \"case-0001.grid.json\"", 1), "twice"),
+        (manifest_text.replacen("\"version\": 1", "\"version\": 2", 1), "version 2"),
+        (manifest_text.replacen("\"place\": \"", "\"place\": \"x", 1), "but the grid says it shows"),
+    ];
+    for (k, (text, says)) in doctored.iter().enumerate() {
+        let m = dir.path().join(format!("first/doctored-{k}.json"));
+        std::fs::write(&m, text).unwrap_or_else(|e| panic!("{e}"));
+        let lib = d(&format!("doctored-{k}.placedb"));
+        fails(
+            &["train", "--library", &lib, "--manifest", &m.to_string_lossy()],
+            &says.split(' ').collect::<Vec<_>>(),
+        );
+        assert!(!Path::new(&lib).exists(), "{says}: a refused train leaves no library");
+    }
+    // A second run into the same folder takes away what the first left (a case it no longer makes).
+    std::fs::write(dir.path().join("first/case-9999.grid.json"), "{}").unwrap_or_else(|e| panic!("{e}"));
+    ok(&["cases", &d("first.mcap"), "--segments", &d("first-segments.json"), "--out", &d("first")]);
+    assert!(!dir.path().join("first/case-9999.grid.json").exists());
     let lib = d("lib.placedb");
     ok(&["train", "--library", &lib, "--manifest", &d("first/manifest.json")]);
-    let o = ok(&["recognize", "--library", &lib, "--tour", "--queries", &d("second/tour.txt"), "--json"]);
+    let tour = d("second/tour.txt");
+    let o =
+        ok(&["recognize", "--library", &lib, "--tour", "--queries", &tour, "--doors-from", &plan, "--json"]);
     let manifest: serde_json::Value = serde_json::from_slice(
         &std::fs::read(dir.path().join("second/manifest.json")).unwrap_or_else(|e| panic!("{e}")),
     )

@@ -120,6 +120,19 @@ pub fn create_dir(path: &Path) -> Result<()> {
     fs::create_dir_all(path).with_context(|| format!("creating folder {}", path.display()))
 }
 
+/// Checks that the output `out` is not the input `input` (the same file, through any path or link):
+/// writing it would destroy what is being read.
+pub fn check_not_input(out: &Path, input: &Path) -> Result<()> {
+    let same = match (fs::canonicalize(out), fs::canonicalize(input)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        anyhow::bail!("cannot write {}: it is the input {}", out.display(), input.display());
+    }
+    Ok(())
+}
+
 /// Checks that `path`'s folder exists, before any work is done.
 pub fn check_parent(path: &Path) -> Result<()> {
     match path.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -5,13 +5,16 @@
 //! distribution, with almost nothing just below them, which real surfaces never make (ranges to walls
 //! spread continuously).
 //!
-//! The rule, on every finite reading of a log's laser scans: the *top* is the readings within
-//! [`TOP_WIDTH_M`] of the largest one. It is a no-return spike when it holds at most
-//! [`MAX_DISTINCT_VALUES`] distinct values and at least [`MIN_COUNT`] readings, at least [`MIN_CONTRAST`]
-//! times as many as the [`BELOW_WIDTH_M`] just below it. No share of all readings is asked for: the
-//! public logs' spikes hold 0.02% to 2.5% of their readings (620 readings of 50.0 m, 4,172 of 81.83 m in
-//! the shared Intel log, 36,004 of 81.91 m in the Freiburg 079 one, where `PARAM` says 80.99). The no-return range is the top's smallest value: readings at or above
-//! it are no return.
+//! The rule, on every finite reading of a log's laser scans (up to [`MAX_RANGE_LOOKED_AT_M`]): looking
+//! down from the largest, the first window of [`TOP_WIDTH_M`] (two bins of 0.1 m) holding at least
+//! [`MIN_COUNT`] readings, [`MIN_CONTRAST`] times as many as lie above it (a stray reading or two above
+//! the code, a glitch, does not hide it) and as many as lie in the [`BELOW_WIDTH_M`] just below it, and
+//! at most [`MAX_DISTINCT_VALUES`] distinct values, is the no-return spike. No share of all readings is
+//! asked for: the public logs' spikes hold 0.02% to 2.5% of their readings (620 readings of 50.0 m,
+//! 4,172 of 81.83 m in the shared Intel log, 36,004 of 81.91 m in the Freiburg 079 one, where `PARAM`
+//! says 80.99). The no-return range is the spike's smallest value: readings at or above it are no
+//! return (the strays above it included). A noise-free simulated wall measured identically many times
+//! with nothing near it would pass the rule too; a real sensor's noise spreads such readings.
 //!
 //! ```
 //! use sensorlog::noreturn::find_no_return;
@@ -31,6 +34,10 @@ pub const TOP_WIDTH_M: f64 = 0.2;
 pub const BELOW_WIDTH_M: f64 = 1.0;
 /// Most distinct values a spike holds (a value, its float neighbours, a second code).
 pub const MAX_DISTINCT_VALUES: usize = 4;
+/// Readings beyond this range (metres) are not looked at (no laser reaches it; a log's garbage may).
+pub const MAX_RANGE_LOOKED_AT_M: f64 = 10_000.0;
+/// Histogram bin, metres: [`TOP_WIDTH_M`] is two bins.
+const BIN_M: f64 = 0.1;
 /// Fewest readings in a spike.
 pub const MIN_COUNT: u64 = 50;
 /// A spike holds at least this many times as many readings as the band below it.
@@ -66,14 +73,15 @@ impl NoReturn {
 }
 
 /// Finds a no-return spike among `ranges` (metres; non-finite and negative values are ignored), by the
-/// rule of the module documentation. Two passes over the iterator's values, memory constant.
+/// rule of the module documentation. Three passes over the iterator's values; memory: a histogram of
+/// 0.1 m bins up to the largest reading.
 pub fn find_no_return<I>(ranges: I) -> Option<NoReturn>
 where
     I: IntoIterator<Item = f64>,
     I::IntoIter: Clone,
 {
     let it = ranges.into_iter();
-    let usable = |v: &f64| v.is_finite() && *v >= 0.0;
+    let usable = |v: &f64| v.is_finite() && *v >= 0.0 && *v <= MAX_RANGE_LOOKED_AT_M;
     let (mut readings, mut top) = (0u64, f64::NEG_INFINITY);
     for v in it.clone().filter(usable) {
         readings += 1;
@@ -82,26 +90,53 @@ where
     if readings == 0 {
         return None;
     }
-    let top_m = top;
-    let (top_lo, below_lo) = (top_m - TOP_WIDTH_M, top_m - TOP_WIDTH_M - BELOW_WIDTH_M);
-    let mut distinct: Vec<f64> = Vec::with_capacity(MAX_DISTINCT_VALUES + 1);
-    let (mut count, mut below) = (0u64, 0u64);
-    for v in it.filter(usable) {
-        if v >= top_lo {
-            count += 1;
-            if !distinct.contains(&v) {
-                if distinct.len() == MAX_DISTINCT_VALUES {
-                    return None;
-                }
-                distinct.push(v);
-            }
-        } else if v >= below_lo {
-            below += 1;
+    let bin = |v: f64| (v / BIN_M) as usize;
+    let mut hist = vec![0u64; bin(top) + 1];
+    for v in it.clone().filter(usable) {
+        hist[bin(v)] += 1;
+    }
+    let below_bins = (BELOW_WIDTH_M / BIN_M).round() as usize;
+    let mut above = 0u64;
+    // Windows of two bins, from the top down; `above` counts the readings above the window.
+    for b in (1..hist.len()).rev() {
+        let count = hist[b] + hist[b - 1];
+        let below: u64 = hist[(b - 1).saturating_sub(below_bins)..b - 1].iter().sum();
+        let contrast = |n: u64| count as f64 >= MIN_CONTRAST * n as f64;
+        if count >= MIN_COUNT && contrast(above) && contrast(below) {
+            return spike_in(it, usable, (b - 1) as f64 * BIN_M, (b + 1) as f64 * BIN_M, readings);
+        }
+        above += hist[b];
+        if above as f64 * MIN_CONTRAST > readings as f64 {
+            // Too much lies above for any window further down to stand out.
+            return None;
         }
     }
-    let spike = count >= MIN_COUNT && count as f64 >= MIN_CONTRAST * below as f64;
-    let range_m = distinct.iter().copied().fold(top, f64::min);
-    spike.then_some(NoReturn { range_m, top_m, count, readings })
+    None
+}
+
+/// The spike whose readings lie in `[lo, hi)` (metres), if they hold at most [`MAX_DISTINCT_VALUES`]
+/// distinct values.
+fn spike_in(
+    it: impl Iterator<Item = f64>,
+    usable: impl Fn(&f64) -> bool,
+    lo: f64,
+    hi: f64,
+    readings: u64,
+) -> Option<NoReturn> {
+    let mut distinct: Vec<f64> = Vec::with_capacity(MAX_DISTINCT_VALUES);
+    let mut count = 0u64;
+    for v in it.filter(|v| usable(v) && (lo..hi).contains(v)) {
+        count += 1;
+        if !distinct.contains(&v) {
+            if distinct.len() == MAX_DISTINCT_VALUES {
+                return None;
+            }
+            distinct.push(v);
+        }
+    }
+    let range_m = distinct.iter().copied().fold(f64::INFINITY, f64::min);
+    let top_m = distinct.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    Some(NoReturn { range_m, top_m, count, readings })
 }
 
 #[cfg(test)]
@@ -124,6 +159,15 @@ mod tests {
         let f = find_no_return(r.iter().copied()).unwrap_or_else(|| panic!("no spike found"));
         assert_eq!((f.range_m, f.top_m, f.count), (51.05, 51.1, 647));
         assert!(f.describe().contains("51.05 to 51.10 m"), "{}", f.describe());
+    }
+
+    #[test]
+    fn a_stray_reading_above_the_code_does_not_hide_it() {
+        let mut r = office(100_000, 25.0);
+        r.extend(std::iter::repeat_n(50.0f64, 620));
+        r.push(65.3);
+        let f = find_no_return(r.iter().copied()).unwrap_or_else(|| panic!("no spike found"));
+        assert_eq!((f.range_m, f.top_m, f.count), (50.0, 50.0, 620));
     }
 
     #[test]

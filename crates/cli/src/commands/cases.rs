@@ -63,6 +63,10 @@ fn read_segments(path: &Path) -> Result<SegmentsFile> {
     }
     let mut next = 0;
     for (i, s) in f.segments.iter().enumerate() {
+        if s.room != "none" {
+            placelib::check_place_name(&s.room)
+                .with_context(|| format!("segments {shown}: segment {i}'s room"))?;
+        }
         if s.first_scan != next || s.end_scan <= s.first_scan || s.end_scan > f.scans {
             bail!(
                 "segments {shown}: segment {i} covers scans {}..{}, expected a run from scan {next} within the {} scans",
@@ -119,9 +123,18 @@ pub fn run(a: CasesArgs) -> Result<()> {
             a.max_travel
         );
     }
+    anyhow::ensure!(
+        a.min_scans <= a.max_scans,
+        "--min-scans {} is more than --max-scans {}: no case can be cut",
+        a.min_scans,
+        a.max_scans
+    );
     let mut cfg = grid_config(&a.grid)?;
     cfg.laser.free_on_max_range = true;
     create_dir(&a.out)?;
+    clear_previous_run(&a.out)?;
+    // The tour lists absolute paths, so that it reads from any folder.
+    let out_abs = std::fs::canonicalize(&a.out).with_context(|| format!("resolving {}", a.out.display()))?;
     let pb = bar(spans.len() as u64, "cases");
     let mut cases = Vec::with_capacity(spans.len());
     let mut tour = String::new();
@@ -142,7 +155,7 @@ pub fn run(a: CasesArgs) -> Result<()> {
             ..Provenance::new()
         };
         write_grid(&a.out.join(&file), &grid, &provenance)?;
-        tour.push_str(&format!("{}\n", a.out.join(&file).display()));
+        tour.push_str(&format!("{}\n", out_abs.join(&file).display()));
         cases.push(CaseEntry {
             grid: file,
             place: rooms[c.room].clone(),
@@ -187,6 +200,34 @@ pub fn run(a: CasesArgs) -> Result<()> {
     Ok(())
 }
 
+/// Takes away what a previous run into `dir` left: its manifest and tour first (so that a run killed
+/// midway leaves no manifest naming a mix of old and new grids: a manifest is written last), then its
+/// case grids and our temporary files. Other files are left alone.
+fn clear_previous_run(dir: &Path) -> Result<()> {
+    for name in ["manifest.json", "tour.txt"] {
+        let p = dir.join(name);
+        match std::fs::remove_file(&p) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e).with_context(|| format!("removing the old {}", p.display())),
+        }
+    }
+    let rd = std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?;
+    for e in rd.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        let case = n.strip_prefix("case-").and_then(|r| r.strip_suffix(".grid.json"));
+        let ours = case.is_some_and(|k| k.len() == 4 && k.bytes().all(|b| b.is_ascii_digit()));
+        let temp = n.starts_with('.')
+            && n.ends_with(".tmp")
+            && [".grid.json.", "manifest.json.", "tour.txt."].iter().any(|k| n.contains(k));
+        if ours || temp {
+            std::fs::remove_file(e.path())
+                .with_context(|| format!("removing the old {}", e.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
 /// The grids a manifest of `cases` or `simulate` lists, with their places: paths relative to the
 /// manifest's folder.
 pub fn manifest_grids(path: &Path) -> Result<Vec<(String, std::path::PathBuf)>> {
@@ -198,6 +239,7 @@ pub fn manifest_grids(path: &Path) -> Result<Vec<(String, std::path::PathBuf)>> 
     #[derive(Deserialize)]
     struct Listed {
         format: String,
+        version: u32,
         cases: Vec<Case>,
     }
     let shown = path.display();
@@ -208,8 +250,25 @@ pub fn manifest_grids(path: &Path) -> Result<Vec<(String, std::path::PathBuf)>> 
     if !matches!(m.format.as_str(), "placelearn-cases" | "placelearn-simulation") {
         bail!("manifest {shown}: format {:?} is not a manifest of cases or simulate", m.format);
     }
+    if m.version != 1 {
+        bail!("manifest {shown}: version {} is not one this placelearn reads (1)", m.version);
+    }
     if m.cases.is_empty() {
         bail!("manifest {shown}: lists no grids");
+    }
+    let mut seen = std::collections::HashSet::new();
+    for c in &m.cases {
+        // A grid of the manifest's own folder, named once.
+        let plain = Path::new(&c.grid).components().all(|k| matches!(k, std::path::Component::Normal(_)));
+        if c.grid.is_empty() || !plain {
+            bail!(
+                "manifest {shown}: grid {} is not a file of the manifest's folder",
+                placelib::shown_name(&c.grid)
+            );
+        }
+        if !seen.insert(c.grid.as_str()) {
+            bail!("manifest {shown}: lists grid {} twice", placelib::shown_name(&c.grid));
+        }
     }
     let dir = path.parent().unwrap_or(Path::new("."));
     Ok(m.cases.into_iter().map(|c| (c.place, dir.join(c.grid))).collect())

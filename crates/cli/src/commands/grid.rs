@@ -2,7 +2,7 @@
 
 use super::{grid_config, write_grid};
 use crate::args::GridArgs;
-use crate::fsio::check_parent;
+use crate::fsio::{check_not_input, check_parent};
 use anyhow::{bail, Context, Result};
 use sensorlog::bag::ReadOptions;
 use sensorlog::Provenance;
@@ -10,6 +10,7 @@ use sensorlog::Provenance;
 pub fn run(a: GridArgs) -> Result<()> {
     let cfg = grid_config(&a.grid)?;
     check_parent(&a.out)?;
+    check_not_input(&a.out, &a.log)?;
     let path = a.log.display().to_string();
     let len = sensorlog::input::check_regular(&a.log, sensorlog::input::Limit::SensorLog)
         .with_context(|| format!("reading log {path}"))?;

@@ -1,7 +1,7 @@
 //! `placelearn import`.
 
 use crate::args::{ImportCommand, PoseFrame};
-use crate::fsio::{check_parent, write_atomic};
+use crate::fsio::{check_not_input, check_parent, write_atomic};
 use anyhow::{Context, Result};
 use sensorlog::bag::LogOptions;
 use sensorlog::carmen::MaxRangeSource;
@@ -11,6 +11,7 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
     match cmd {
         ImportCommand::Carmen(a) => {
             check_parent(&a.out)?;
+            check_not_input(&a.out, &a.log)?;
             let path = a.log.display().to_string();
             let bytes = sensorlog::input::read_file(&a.log, sensorlog::input::Limit::CarmenLog)
                 .with_context(|| format!("reading {path}"))?;

@@ -115,20 +115,57 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let grids = listed
         .iter()
         .map(|(place, p)| {
-            read_grid(p).map(|(g, extra)| {
-                let provenance = Provenance { source_grid: Some(p.display().to_string()), ..extra };
-                (place.clone(), g, provenance)
-            })
+            let (g, extra) = read_grid(p)?;
+            if let (Some(m), Some(own)) = (&a.manifest, &extra.place) {
+                anyhow::ensure!(
+                    own == place,
+                    "manifest {}: lists {} under place {}, but the grid says it shows {}",
+                    m.display(),
+                    p.display(),
+                    placelib::shown_name(place),
+                    placelib::shown_name(own)
+                );
+            }
+            let provenance = Provenance { source_grid: Some(p.display().to_string()), ..extra };
+            Ok((place.clone(), g, provenance))
         })
         .collect::<Result<Vec<_>>>()?;
+    // What the store would refuse among the grids themselves, refused before it is opened (which
+    // creates a missing library): all the grids or none, and no empty library.
+    for (place, _, _) in &grids {
+        placelib::check_place_name(place).with_context(|| match &a.manifest {
+            Some(m) => format!("manifest {}", m.display()),
+            None => "--place".to_string(),
+        })?;
+    }
+    if let Some((_, first, _)) = grids.first() {
+        let cs = first.cell_size_m();
+        if let Some((p, g)) = grids
+            .iter()
+            .zip(&listed)
+            .map(|(g, l)| (&l.1, &g.1))
+            .find(|(_, g)| (g.cell_size_m() - cs).abs() > 1e-9 * cs)
+        {
+            bail!(
+                "{}: cells of {} m, the other grids' are {cs} m: a library holds one cell size",
+                p.display(),
+                g.cell_size_m()
+            );
+        }
+    }
     let mut store = open_write(&a.library, &a.writer)?;
     let n = grids.len();
-    store.insert(grids).map_err(|e| store_error(e, &a.library)).with_context(|| match &a.place {
-        Some(place) => format!("adding {n} grids to place {}", placelib::shown_name(place)),
-        None => {
-            format!("adding the {n} grids of {}", a.manifest.as_deref().unwrap_or(Path::new("")).display())
-        }
-    })?;
+    if let Err(e) = store.insert(grids) {
+        return Err(store_error(e, &a.library)).with_context(|| match &a.place {
+            Some(place) => format!("adding {n} grids to place {}", placelib::shown_name(place)),
+            None => {
+                format!(
+                    "adding the {n} grids of {}",
+                    a.manifest.as_deref().unwrap_or(Path::new("")).display()
+                )
+            }
+        });
+    }
     let (len, places) = (store.len(), store.counts().map(|c| c.len()));
     let (len, places) =
         (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);
