@@ -538,8 +538,14 @@ fn untrusted_text_reaches_the_terminal_escaped() {
     assert!(
         stderr(&o).contains("\\u{1b}]0;owned\\u{7}\\u{a}error: fake.mcap") && stderr(&o).lines().count() == 1
     );
-    // A library whose place name holds an escape sequence (written by another program).
+    // The same name on a log that reads: the success lines name it escaped too.
     let sim = office_grids(dir.path(), "1");
+    std::fs::copy(sim.join("a-000.mcap"), &evil).unwrap_or_else(|e| panic!("{e}"));
+    let out = dir.path().join("\u{1b}[2Jg.grid");
+    let o = run(&["grid", &evil.to_string_lossy(), "--out", &out.to_string_lossy()]);
+    assert!(o.status.success() && !raw(&o), "{:?}", stderr(&o));
+    assert!(stderr(&o).contains("\\u{1b}[2Jg.grid"), "{}", stderr(&o));
+    // A library whose place name holds an escape sequence (written by another program).
     let lib = dir.path().join("lib.placedb");
     let lib_s = lib.to_string_lossy().into_owned();
     let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();

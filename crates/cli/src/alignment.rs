@@ -142,7 +142,7 @@ pub fn read_log(path: &Path, fixed_frame: &str, base_frame: Option<&str>) -> Res
         .with_context(|| format!("reading log {shown}"))?;
     // What the reader decided or left out (a no-return value found, a tilted sensor), as `grid` says it.
     for note in &report.notes {
-        eprintln!("warning: {shown}: {note}");
+        say!("warning: {shown}: {note}");
     }
     let scans: Vec<Scan> = log.scans().collect();
     if scans.is_empty() {

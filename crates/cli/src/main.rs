@@ -3,6 +3,22 @@
 //! The binary is thin: it parses arguments into the library crates' typed configurations, does the file
 //! I/O, draws progress bars and writes reports. No maths lives here.
 
+/// `eprintln!` with the text made safe for a terminal ([`terminal_safe`]): what the commands say names
+/// paths, frames, topics and places from files we did not write.
+macro_rules! say {
+    ($($arg:tt)*) => {
+        eprintln!("{}", $crate::terminal_safe(&format!($($arg)*)))
+    };
+}
+
+/// `writeln!` with the text made safe for a terminal ([`terminal_safe`]); JSON lines are written as they
+/// are (serde_json escapes control characters itself, and an escape here would not be JSON).
+macro_rules! tell {
+    ($out:expr, $($arg:tt)*) => {
+        writeln!($out, "{}", $crate::terminal_safe(&format!($($arg)*)))
+    };
+}
+
 mod alignment;
 mod args;
 mod commands;
@@ -69,7 +85,7 @@ fn main() -> ExitCode {
 /// `text` with every character that must not reach a terminal as it is (control characters, which
 /// start escape sequences, line breaks included, and text-direction controls) written as a Rust escape
 /// (`\u{1b}`): an error names paths, frame ids and topics from files we did not write.
-fn terminal_safe(text: &str) -> String {
+pub(crate) fn terminal_safe(text: &str) -> String {
     text.chars()
         .map(|c| if placelib::is_unprintable(c) { c.escape_unicode().to_string() } else { c.to_string() })
         .collect()

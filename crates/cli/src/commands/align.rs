@@ -67,7 +67,7 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
     let al = &aligned.alignment;
     let e = &al.evidence;
     let mut out = std::io::stdout().lock();
-    writeln!(
+    tell!(
         out,
         "{shown} -> {}: rotation {:.2} deg{}, scale {:.4} (plan {:.4} m per pixel, {:.4} m true), translation ({:.2}, {:.2}) m ({})",
         a.world.display(),
@@ -93,7 +93,7 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         ),
         None => "no clearly different pose scores".to_string(),
     };
-    writeln!(
+    tell!(
         out,
         "walls {:.3} (of the log's on the plan's), plan walls {:.3} (of the plan's in sight, by the log's), free {:.3}; margin {:.3} ({runner_up}); residual {:.2} cells",
         e.walls, e.plan_walls, e.free, al.margin, e.residual_cells
@@ -118,7 +118,7 @@ pub fn run_align(a: AlignArgs) -> Result<()> {
         );
     }
     write_atomic(&a.out, json.as_bytes())?;
-    eprintln!("wrote {}", a.out.display());
+    say!("wrote {}", a.out.display());
     Ok(())
 }
 
@@ -227,7 +227,7 @@ pub fn run_label(a: LabelArgs) -> Result<()> {
     write_atomic(&a.out, serde_json::to_string_pretty(&out).context("segments JSON")?.as_bytes())?;
     let rooms: std::collections::BTreeSet<usize> = segs.iter().filter_map(|s| s.room).collect();
     let none = labels.iter().filter(|l| l.is_none()).count();
-    writeln!(
+    tell!(
         std::io::stdout().lock(),
         "{shown}: {} scans in {} segments over {} of {} rooms; {none} scans in no room",
         log.scans.len(),
@@ -235,6 +235,6 @@ pub fn run_label(a: LabelArgs) -> Result<()> {
         rooms.len(),
         world.places.len()
     )?;
-    eprintln!("wrote {}", a.out.display());
+    say!("wrote {}", a.out.display());
     Ok(())
 }

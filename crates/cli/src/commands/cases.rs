@@ -185,14 +185,14 @@ pub fn run(a: CasesArgs) -> Result<()> {
     write_atomic(&a.out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
     let visits: std::collections::BTreeSet<usize> = spans.iter().map(|c| c.visit).collect();
     let used: std::collections::BTreeSet<usize> = spans.iter().map(|c| c.room).collect();
-    writeln!(
+    tell!(
         std::io::stdout().lock(),
         "{shown}: {} cases from {} visits to {} rooms",
         spans.len(),
         visits.len(),
         used.len()
     )?;
-    eprintln!(
+    say!(
         "wrote {} grids, manifest.json (for train --manifest) and tour.txt (for recognize --tour --queries) to {}",
         spans.len(),
         a.out.display()

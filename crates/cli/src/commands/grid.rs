@@ -58,13 +58,13 @@ pub fn run(a: GridArgs) -> Result<()> {
     write_grid(&a.out, &grid, &provenance)?;
     // What was skipped, once the grid is written (a failure is one error line).
     if let Some(cut) = &report.truncated {
-        eprintln!("warning: {path} is truncated: {cut}");
+        say!("warning: {path} is truncated: {cut}");
     }
     for note in &report.notes {
-        eprintln!("warning: {path}: {note}");
+        say!("warning: {path}: {note}");
     }
-    eprintln!("{path}: {}", report.summary());
+    say!("{path}: {}", report.summary());
     let of = if count < log.len() { format!(" of the {} placed", log.len()) } else { String::new() };
-    eprintln!("wrote {} x {} grid from {count}{of} scans to {}", grid.rows(), grid.cols(), a.out.display());
+    say!("wrote {} x {} grid from {count}{of} scans to {}", grid.rows(), grid.cols(), a.out.display());
     Ok(())
 }

@@ -36,11 +36,12 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
                 sensorlog::bag::write_log_with_odometry(&log.scans, &log.odometry, &provenance, &options)
                     .context("encoding MCAP log")?;
             if log.restamped_scans + log.restamped_odometry > 0 {
-                eprintln!(
+                say!(
                     "warning: {path}: the times of {} laser and {} odometry lines did not increase (printed \
                      with too few digits, or jumping back): spread evenly in file order; each scan keeps its \
                      own pose",
-                    log.restamped_scans, log.restamped_odometry
+                    log.restamped_scans,
+                    log.restamped_odometry
                 );
             }
             let max_from = match (log.max_range_source, &log.no_return) {
@@ -54,7 +55,7 @@ pub fn run(cmd: ImportCommand) -> Result<()> {
                 }
             };
             write_atomic(&a.out, &out)?;
-            eprintln!(
+            say!(
                 "imported {} scans ({frame} -> base_link) and {} odometry poses to {}; no return at {} m ({max_from})",
                 log.scans.len(),
                 log.odometry.len(),

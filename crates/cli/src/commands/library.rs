@@ -169,7 +169,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let (len, places) = (store.len(), store.counts().map(|c| c.len()));
     let (len, places) =
         (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);
-    eprintln!("library {}: {} in {}", a.library.display(), count(len, "grid"), count(places, "place"));
+    say!("library {}: {} in {}", a.library.display(), count(len, "grid"), count(places, "place"));
     super::openset::keep_calibration(&mut store, &a.library, &format!("{n} grids"))
 }
 
@@ -362,7 +362,7 @@ pub fn recognize(a: RecognizeArgs) -> Result<()> {
         }
     }
     for n in notes {
-        eprintln!("{n}");
+        say!("{n}");
     }
     Ok(())
 }
@@ -422,13 +422,13 @@ fn write_answer(
         return Ok(());
     }
     if many {
-        writeln!(out, "{}:", path.display())?;
+        tell!(out, "{}:", path.display())?;
     }
     let unknown = r.p_unknown.is_some_and(answers_unknown);
     if let (true, Some(p)) = (unknown, r.p_unknown) {
-        writeln!(out, "unknown place  (P(unknown) = {p:.3}); best stored candidate:")?;
+        tell!(out, "unknown place  (P(unknown) = {p:.3}); best stored candidate:")?;
     }
-    writeln!(
+    tell!(
         out,
         "{}{}  ({}{}entry {}, score {}, shift dx {} dy {}, position ({:.2}, {:.2}) m in its frame{}; {} of {} grids registered)",
         if unknown { "  " } else { "" },
@@ -450,8 +450,8 @@ fn write_answer(
     )?;
     for (place, p, score, _) in r.ranked.iter().take(a.top) {
         match p {
-            Some(p) => writeln!(out, "  {place:<16} p = {p:.3}  best score {score}")?,
-            None => writeln!(out, "  {place:<16} best score {score}")?,
+            Some(p) => tell!(out, "  {place:<16} p = {p:.3}  best score {score}")?,
+            None => tell!(out, "  {place:<16} best score {score}")?,
         }
     }
     Ok(())
@@ -473,7 +473,7 @@ pub fn match_grids(a: MatchArgs) -> Result<()> {
         }
         writeln!(out, "{v}")?;
     } else {
-        writeln!(
+        tell!(
             out,
             "score {}  dx {}  dy {}  overlap {} cells  offset ({:.2}, {:.2}) m{}",
             r.score,
@@ -551,7 +551,7 @@ pub fn inspect(a: InspectArgs) -> Result<()> {
         writeln!(out, "{}", serde_json::to_string_pretty(&v)?)?;
         return Ok(());
     }
-    writeln!(
+    tell!(
         out,
         "{} ({format}): {grids} grids, {} places, cell size {}",
         a.library.display(),
@@ -560,11 +560,11 @@ pub fn inspect(a: InspectArgs) -> Result<()> {
     )?;
     for (p, n) in &counts {
         if a.place.as_deref().is_none_or(|q| q == p) {
-            writeln!(out, "  {p:<16} {n} grids")?;
+            tell!(out, "  {p:<16} {n} grids")?;
         }
     }
     for (id, place, rows, cols, _) in entries {
-        writeln!(out, "  entry {id:>4}  {place:<16} {rows} x {cols} cells")?;
+        tell!(out, "  entry {id:>4}  {place:<16} {rows} x {cols} cells")?;
     }
     Ok(())
 }
@@ -583,7 +583,7 @@ pub fn forget(a: ForgetArgs) -> Result<()> {
         (None, None) => bail!("say --place or --entry"),
     };
     let left = store.len().map_err(|e| store_error(e, &a.library))?;
-    eprintln!("removed {}; {left} left", count(removed, "grid"));
+    say!("removed {}; {left} left", count(removed, "grid"));
     if left == 0 {
         return Ok(());
     }
@@ -600,7 +600,7 @@ pub fn import(a: LibraryImportArgs) -> Result<()> {
     let lib = PlaceLibrary::from_bytes(&bytes).with_context(ctx)?;
     check_parent(&a.new)?;
     Store::create_from(&a.new, &lib, OpenOptions::default()).map_err(|e| store_error(e, &a.new))?;
-    eprintln!(
+    say!(
         "library {}: {} grids in {} places imported from {}",
         a.new.display(),
         lib.len(),

@@ -123,7 +123,7 @@ pub fn keep_calibration(store: &mut Store, lib: &Path, what: &str) -> Result<()>
         1 => "1 sample grid searched in full".to_string(),
         n => format!("{n} sample grids searched in full"),
     };
-    eprintln!(
+    say!(
         "library {}: open-set calibration {how} in {:.2} s: {} sample grids; {} registrations, {full}{stale}",
         lib.display(),
         started.elapsed().as_secs_f64(),
@@ -186,7 +186,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     };
     let model = OpenSet::fit(&record.samples, a.open_set.unknown_prior)
         .with_context(|| format!("fitting the open-set model of library {}", a.library.display()))?;
-    eprintln!(
+    say!(
         "library {}: open-set calibration of {} stored grids ({} known and {} unknown samples) stored in {:.2} s; at prior {}: weights {:.2?}, bias {:.2}; train and forget keep it current",
         a.library.display(),
         record.grids,
@@ -275,7 +275,7 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
             let v = json!({"step": t + 1, "grid": p.display().to_string(), "place": name(k), "first_grid_of_place": new, "p_unknown": d.p_unknown[t]});
             writeln!(out, "{}", serde_json::to_string(&v)?)?;
         } else {
-            writeln!(
+            tell!(
                 out,
                 "step {:>3}  {}  {}{}  (P(unknown) when it came {:.3})",
                 t + 1,
@@ -290,7 +290,7 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
         let v = json!({"grids": n, "places": d.places, "merges": d.merges, "library": a.out.display().to_string()});
         writeln!(out, "{}", serde_json::to_string(&v)?)?;
     }
-    eprintln!(
+    say!(
         "{n} grids, {} places ({} joined by the merge pass); library {} written. {}",
         d.places,
         d.merges,

@@ -117,7 +117,7 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         cases,
     };
     write_atomic(&a.out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
-    eprintln!("wrote {written} logs, their grids and manifest.json to {}", a.out.display());
+    say!("wrote {written} logs, their grids and manifest.json to {}", a.out.display());
     Ok(())
 }
 

@@ -119,12 +119,12 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
         calibration.beta
     );
     if !a.json {
-        writeln!(out, "route of {} grids against {}: {how}", paths.len(), a.library.display())?;
+        tell!(out, "route of {} grids against {}: {how}", paths.len(), a.library.display())?;
     }
     // No answer states more than its calibration's held-out matches can support.
     let cap = calibration.probability_cap();
     if calibration.is_thin() {
-        eprintln!(
+        say!(
             "warning: the route filter's calibration rests on {} held-out matches{}: probabilities are \
              stated at most {cap:.3} (Laplace's rule of succession); store more grids per place",
             calibration.samples,
@@ -150,7 +150,7 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
             });
             writeln!(out, "{}", serde_json::to_string(&v)?)?;
         } else {
-            writeln!(
+            tell!(
                 out,
                 "step {:>3}  {}  {} (p {:.3})  smoothed {} (p {:.3})  sensing alone {} (p {:.3})",
                 t + 1,
@@ -181,7 +181,7 @@ fn follow<L: Library>(
     lib_err: impl Fn(L::Error) -> anyhow::Error,
 ) -> Result<(RouteTracker, Vec<RouteStep>)> {
     if placelib::runtime::SampleBook::current(lib, cfg).map_err(&lib_err)?.is_none() {
-        eprintln!(
+        say!(
             "calibrating the route filter: up to {} stored grids registered against the library now (the library keeps no current calibration for this search)",
             tc.calibration_grids
         );

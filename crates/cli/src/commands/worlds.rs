@@ -39,10 +39,10 @@ pub fn run(a: WorldsArgs) -> Result<()> {
         return Ok(());
     }
     for w in &worlds {
-        writeln!(out, "{} ({} places)", w.name, w.places.len())?;
+        tell!(out, "{} ({} places)", w.name, w.places.len())?;
         for (i, p) in w.places.iter().enumerate() {
             let nb: Vec<&str> = w.neighbours(i).iter().map(|&j| w.places[j].name.as_str()).collect();
-            writeln!(
+            tell!(
                 out,
                 "  {:<12} {:>7.1} m2  {}  [connects: {}]",
                 p.name,
@@ -53,7 +53,7 @@ pub fn run(a: WorldsArgs) -> Result<()> {
         }
     }
     if a.world.is_none() {
-        writeln!(out, "building:N takes any N from 1 to 2000 (shown: building:12); any map_server .yaml file is a world too.")?;
+        tell!(out, "building:N takes any N from 1 to 2000 (shown: building:12); any map_server .yaml file is a world too.")?;
     }
     Ok(())
 }

@@ -617,6 +617,6 @@ fn execute(
         write_atomic(&out_dir.join("COSTS.md"), costs.as_bytes())?;
         write_atomic(&out_dir.join("timings.json"), serde_json::to_string_pretty(&out.timings)?.as_bytes())?;
     }
-    eprintln!("wrote {} in {:.1} s", out_dir.join("REPORT.md").display(), started.elapsed().as_secs_f64());
+    say!("wrote {} in {:.1} s", out_dir.join("REPORT.md").display(), started.elapsed().as_secs_f64());
     Ok(())
 }

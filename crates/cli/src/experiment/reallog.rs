@@ -432,6 +432,6 @@ Recognition is **leave one visit out**: a case against every case of the other v
     sec.push_str(&beside_simulated(out, &prepared));
     out.sections.push(sec);
     out.json.insert("real_log".into(), serde_json::Value::Object(json_out));
-    eprintln!("real-log: {:.1} s", started.elapsed().as_secs_f64());
+    say!("real-log: {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
 }

@@ -180,7 +180,7 @@ pub fn run_shard(kind: ExperimentKind, r: &mut Runner, s: Shard, out: &Path) -> 
     create_dir(out)?;
     let path = out.join(partial_name(s));
     write_atomic(&path, serde_json::to_string(&partial)?.as_bytes())?;
-    eprintln!("wrote {}: {} of the {} conditions", path.display(), mine.len(), planned.len());
+    say!("wrote {}: {} of the {} conditions", path.display(), mine.len(), planned.len());
     Ok(())
 }
 
