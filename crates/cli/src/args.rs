@@ -450,7 +450,7 @@ pub struct CarmenArgs {
     /// Readings at or beyond this range (metres) count as no return [default: the log's PARAM
     /// robot_front_laser_max, else the value of a spike of identical readings at the top of the log's
     /// ranges (a laser's no-return code, said on the terminal), else 80].
-    #[arg(long, value_parser = values::metres)]
+    #[arg(long, value_parser = values::sensor_range, allow_hyphen_values = true)]
     pub max_range: Option<f64>,
     /// What the laser lines' poses are [default: map if the file name says "corrected", else odom].
     #[arg(long, value_enum)]
@@ -517,7 +517,7 @@ pub struct GridArgs {
     /// Skip readings beyond this range (metres), whatever the messages' range_max [default: none; a
     /// spike of identical laser readings at the top of the log's ranges is taken as the laser's
     /// no-return value, said on the terminal].
-    #[arg(long, value_parser = values::metres)]
+    #[arg(long, value_parser = values::sensor_range, allow_hyphen_values = true)]
     pub max_range: Option<f64>,
     /// Refuse the log instead of skipping: a truncated file, any scan without a pose, an ignored topic
     /// or transform.

@@ -178,6 +178,16 @@ pub fn metres(text: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// A sensor's range, metres: positive, at most 10 km (no laser or sonar reaches further; a larger value is
+/// a typo that would draw rays across a city).
+pub fn sensor_range(text: &str) -> Result<f64, String> {
+    let v = metres(text)?;
+    if v > 10_000.0 {
+        return Err(format!("{v:e} m is beyond any range sensor's reach (at most 10000 m)"));
+    }
+    Ok(v)
+}
+
 /// A busy timeout: 0 to one day, seconds.
 pub fn busy_timeout(text: &str) -> Result<f64, String> {
     let v: f64 = text.trim().parse().map_err(|_| format!("{text:?} is not a number of seconds"))?;

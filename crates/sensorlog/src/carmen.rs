@@ -220,7 +220,12 @@ pub fn parse_carmen(bytes: &[u8], max_range_m: Option<f64>) -> Result<CarmenLog>
                         .push(RangeReading { sensor_in_robot: Pose2::new(0.0, 0.0, heading), range_m: r });
                 }
                 let pose = Pose2::new(num(1 + n, "x")?, num(2 + n, "y")?, num(3 + n, "theta")?);
-                let t = stamp(num(7 + n, "timestamp")?, ln)?;
+                // Without its host and logger time a line is two fields shorter: a missing range shows here.
+                let t = num(7 + n, "timestamp").map_err(|_| {
+                    let found = fields.get(7 + n).copied().unwrap_or("");
+                    err(ln, format!("timestamp '{found}' is not a finite number (a {k} line of {n} beams: is a range missing?)"))
+                })?;
+                let t = stamp(t, ln)?;
                 scans.push(Scan {
                     stamp_ns: t,
                     robot_in_fixed: pose,

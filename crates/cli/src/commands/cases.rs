@@ -86,7 +86,13 @@ fn read_segments(path: &Path) -> Result<SegmentsFile> {
 pub fn run(a: CasesArgs) -> Result<()> {
     let f = read_segments(&a.segments)?;
     let shown = a.log.display().to_string();
-    let log = read_log(&a.log, &f.fixed_frame, a.base_frame.as_deref())?;
+    let log = read_log(&a.log, &f.fixed_frame, a.base_frame.as_deref()).with_context(|| {
+        format!(
+            "segments {} were made in frame {}",
+            a.segments.display(),
+            placelib::shown_name(&f.fixed_frame)
+        )
+    })?;
     let (scans, first) = (log.scans.len(), log.scans[0].stamp_ns);
     if f.scans != scans || (f.log_first_stamp_ns != 0 && f.log_first_stamp_ns != first) {
         bail!(
