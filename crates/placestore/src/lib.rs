@@ -319,7 +319,37 @@ impl Store {
         if version < 1 {
             return Err(StoreError::NotOurs(format!("schema version {version}")));
         }
+        self.check_objects()?;
         Ok(true)
+    }
+
+    /// Refuses a database holding anything our schema does not: a trigger would run inside our own
+    /// writes (one in a doctored library deleted grids at every `train`), a view or another table is
+    /// not ours to keep. Reading `sqlite_master` costs microseconds whatever the library's size.
+    fn check_objects(&self) -> Result<()> {
+        const OURS: [(&str, &str); 5] = [
+            ("table", "meta"),
+            ("table", "places"),
+            ("table", "entries"),
+            ("table", "calibrations"),
+            ("index", "entries_by_place"),
+        ];
+        let mut stmt = self.conn.prepare("SELECT type, name FROM sqlite_master").map_err(|e| self.err(e))?;
+        let objects = stmt
+            .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?)))
+            .map_err(|e| self.err(e))?;
+        for o in objects {
+            let (kind, name) = o.map_err(|e| self.err(e))?;
+            // SQLite's own indexes of UNIQUE and PRIMARY KEY columns.
+            let auto = kind == "index" && name.starts_with("sqlite_autoindex_");
+            if !auto && !OURS.iter().any(|(k, n)| *k == kind && *n == name) {
+                return Err(StoreError::NotOurs(format!(
+                    "a library with a {kind} {} that placelearn does not make",
+                    placelib::shown_name(&name)
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// Writes the schema into a new, empty database (one no other process can see yet).

@@ -185,6 +185,26 @@ fn foreign_newer_and_locked_databases_are_refused() {
     drop(c);
     let e = fail(Store::open(&path, opts)).to_string();
     assert!(e.contains("schema version 2 is newer"), "{e}");
+    // A trigger, a view or a table of someone else's: refused before anything is written (a trigger
+    // would run inside our own inserts).
+    for (k, extra) in [
+        "CREATE TRIGGER wipe AFTER INSERT ON entries BEGIN DELETE FROM entries; END;",
+        "CREATE VIEW v AS SELECT * FROM places;",
+        "CREATE TABLE notes (x);",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let path = dir.path().join(format!("doctored-{k}.placedb"));
+        drop(Store::open_or_create(&path, opts).unwrap_or_else(|e| panic!("{e}")));
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        c.execute_batch(extra).unwrap_or_else(|e| panic!("{e}"));
+        drop(c);
+        for r in [Store::open(&path, opts), Store::open_or_create(&path, opts)] {
+            let e = fail(r).to_string();
+            assert!(e.contains("that placelearn does not make"), "{extra}: {e}");
+        }
+    }
     // A writer that holds the lock past the busy timeout.
     let path = dir.path().join("busy.placedb");
     drop(Store::open_or_create(&path, opts).unwrap_or_else(|e| panic!("{e}")));
