@@ -55,7 +55,18 @@ fn draw_err<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> a
     anyhow!("drawing a chart: {e}")
 }
 
+/// Whether every x of the chart is a whole number (counts).
+fn whole_x_data(c: &Chart) -> bool {
+    c.series.iter().all(|s| s.points.iter().all(|p| (p.0 - p.0.round()).abs() < 1e-9))
+}
+
 impl Chart {
+    /// The earlier series whose points are exactly these (it would be drawn over and hidden), if any.
+    fn same_as(&self, i: usize) -> Option<usize> {
+        let p = &self.series[i].points;
+        (0..i).find(|&j| !p.is_empty() && self.series[j].points == *p)
+    }
+
     /// The x range of the data (a unit range around a single value).
     fn x_range(&self) -> (f64, f64) {
         let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
@@ -82,6 +93,9 @@ impl Chart {
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(draw_err)?;
         let is_whole = |v: f64| (v - v.round()).abs() < 1e-9;
+        // Fractions (accuracies, probabilities) all with two decimals, "0.00" to "1.00", not "0", "0.90", "1".
+        let fraction_y = y1 - y0 <= 1.5;
+        let fraction_x = !whole_x_data(self) && x1 - x0 <= 1.5;
         // Whole-numbered x (counts) over a short range: one label per whole number, no halves.
         let whole_x = self.series.iter().all(|s| s.points.iter().all(|p| is_whole(p.0)));
         let x_labels = if whole_x && x1 - x0 <= 20.0 { (x1 - x0).round() as usize + 1 } else { 10 };
@@ -94,25 +108,50 @@ impl Chart {
             .label_style((FONT, 13))
             .light_line_style(WHITE)
             .bold_line_style(RGBColor(225, 225, 225))
-            .x_label_formatter(&|v| if is_whole(*v) { format!("{}", v.round()) } else { format!("{v:.1}") })
-            .y_label_formatter(&|v| if is_whole(*v) { format!("{}", v.round()) } else { format!("{v:.2}") })
+            .x_label_formatter(&|v| {
+                if fraction_x {
+                    format!("{v:.1}")
+                } else if is_whole(*v) {
+                    format!("{}", v.round())
+                } else {
+                    format!("{v:.1}")
+                }
+            })
+            .y_label_formatter(&|v| {
+                if fraction_y {
+                    format!("{v:.2}")
+                } else if is_whole(*v) {
+                    format!("{}", v.round())
+                } else {
+                    format!("{v:.1}")
+                }
+            })
             .draw()
             .map_err(draw_err)?;
         for (i, s) in self.series.iter().enumerate() {
             let c = colour(i);
             if let Some(band) = &s.band {
+                // Within the plot: an interval reaching past 1.0 is drawn to the top, not over the title.
+                let within = |v: f64| v.clamp(y0, y1);
                 let mut outline: Vec<(f64, f64)> =
-                    s.points.iter().zip(band).map(|(p, b)| (p.0, b.1)).collect();
-                outline.extend(s.points.iter().zip(band).rev().map(|(p, b)| (p.0, b.0)));
+                    s.points.iter().zip(band).map(|(p, b)| (p.0, within(b.1))).collect();
+                outline.extend(s.points.iter().zip(band).rev().map(|(p, b)| (p.0, within(b.0))));
                 chart.draw_series([Polygon::new(outline, c.mix(0.18).filled())]).map_err(draw_err)?;
             }
             let clamped: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (x, y.clamp(y0, y1))).collect();
-            if s.dashed {
+            // A series drawn exactly over an earlier one is dashed, so that both colours show.
+            if s.dashed || self.same_as(i).is_some() {
                 chart
-                    .draw_series(DashedLineSeries::new(clamped, 7, 5, c.stroke_width(2)))
+                    .draw_series(DashedLineSeries::new(clamped.clone(), 7, 5, c.stroke_width(2)))
                     .map_err(draw_err)?;
             } else {
-                chart.draw_series(LineSeries::new(clamped, c.stroke_width(2))).map_err(draw_err)?;
+                chart.draw_series(LineSeries::new(clamped.clone(), c.stroke_width(2))).map_err(draw_err)?;
+            }
+            // A series of one point draws no line: a marker shows it (and what its legend entry means).
+            if clamped.len() == 1 {
+                chart
+                    .draw_series(clamped.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                    .map_err(draw_err)?;
             }
         }
         self.draw_legend(&legend)
@@ -122,11 +161,12 @@ impl Chart {
     /// right of the plot.
     fn draw_legend<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
         let style = TextStyle::from((FONT, 13).into_font()).color(&BLACK);
-        let top = 52;
+        let small = TextStyle::from((FONT, 11).into_font()).color(&RGBColor(90, 90, 90));
+        let mut y = 52 - 20;
         for (i, s) in self.series.iter().enumerate() {
-            let y = top + 20 * i as i32;
+            y += 20;
             let c = colour(i);
-            if s.dashed {
+            if s.dashed || self.same_as(i).is_some() {
                 for k in 0..3 {
                     let x = 4 + 10 * k;
                     area.draw(&PathElement::new(vec![(x, y), (x + 6, y)], c.stroke_width(2)))
@@ -140,9 +180,15 @@ impl Chart {
                 area.draw(&PathElement::new(vec![(4, y), (30, y)], c.stroke_width(2))).map_err(draw_err)?;
             }
             area.draw(&Text::new(s.name.clone(), (38, y - 7), style.clone())).map_err(draw_err)?;
+            // A series hidden under an earlier one says so, on a line of its own.
+            if let Some(j) = self.same_as(i) {
+                y += 14;
+                let note = format!("same as {}", self.series[j].name);
+                area.draw(&Text::new(note, (38, y - 6), small.clone())).map_err(draw_err)?;
+            }
         }
         if self.series.iter().any(|s| s.band.is_some()) {
-            let y = top + 20 * self.series.len() as i32 + 6;
+            let y = y + 26;
             area.draw(&Text::new("shaded: 95% interval", (4, y), style.clone())).map_err(draw_err)?;
         }
         Ok(())
@@ -208,6 +254,25 @@ mod tests {
             assert!(svg.contains(text), "{text} missing");
         }
         assert!(svg.contains("stroke-dasharray") || svg.matches("<polyline").count() >= 3);
+    }
+
+    #[test]
+    fn nothing_in_the_legend_is_hidden_in_the_plot() {
+        let mut c = chart();
+        let first = c.series[0].points.clone();
+        c.series.push(Series { name: "a copy".into(), points: first, band: None, dashed: false });
+        c.series.push(Series {
+            name: "one point".into(),
+            points: vec![(5.0, 0.5)],
+            band: None,
+            dashed: false,
+        });
+        // A band past the top of the range is drawn to the top.
+        c.series[0].band = Some(vec![(0.1, 1.4), (0.5, 0.7), (0.75, 0.85)]);
+        let svg = c.svg().unwrap_or_else(|e| panic!("{e}"));
+        assert!(svg.contains("same as grid set 0"), "a series drawn over another says so");
+        assert!(svg.contains("<circle"), "a one-point series shows as a marker");
+        assert!(svg.contains("0.00") && svg.contains("1.00") && !svg.contains(">1<"), "ticks alike");
     }
 
     #[test]
