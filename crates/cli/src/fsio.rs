@@ -120,6 +120,15 @@ pub fn create_dir(path: &Path) -> Result<()> {
     fs::create_dir_all(path).with_context(|| format!("creating folder {}", path.display()))
 }
 
+/// Removes the file at `path` if there is one.
+pub fn remove_if_present(path: &Path) -> Result<()> {
+    match fs::remove_file(path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("removing the old {}", path.display())),
+    }
+}
+
 /// Checks that the output `out` is not the input `input` (the same file, through any path or link):
 /// writing it would destroy what is being read.
 pub fn check_not_input(out: &Path, input: &Path) -> Result<()> {

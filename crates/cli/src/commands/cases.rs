@@ -5,7 +5,7 @@ use super::align::{SegmentsFile, SEGMENTS_VERSION};
 use super::{grid_config, write_grid};
 use crate::alignment::read_log;
 use crate::args::CasesArgs;
-use crate::fsio::{create_dir, write_atomic};
+use crate::fsio::{create_dir, remove_if_present, write_atomic};
 use crate::progress::bar;
 use anyhow::{bail, Context, Result};
 use plantruth::labelling::{cut_cases, CaseWindow, Segment};
@@ -211,12 +211,7 @@ pub fn run(a: CasesArgs) -> Result<()> {
 /// case grids and our temporary files. Other files are left alone.
 fn clear_previous_run(dir: &Path) -> Result<()> {
     for name in ["manifest.json", "tour.txt"] {
-        let p = dir.join(name);
-        match std::fs::remove_file(&p) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(e).with_context(|| format!("removing the old {}", p.display())),
-        }
+        remove_if_present(&dir.join(name))?;
     }
     let rd = std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?;
     for e in rd.flatten() {

@@ -124,12 +124,7 @@ pub fn run(a: SimulateArgs) -> Result<()> {
 /// Removes `dir`'s manifest and the temporary files of ours a killed run left there (`.NAME.*.tmp` for
 /// a log, grid or manifest).
 fn clear_previous_run(dir: &std::path::Path) -> Result<()> {
-    let manifest = dir.join("manifest.json");
-    match std::fs::remove_file(&manifest) {
-        Ok(()) => {}
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(e).with_context(|| format!("removing the old {}", manifest.display())),
-    }
+    crate::fsio::remove_if_present(&dir.join("manifest.json"))?;
     let rd = std::fs::read_dir(dir).with_context(|| format!("reading folder {}", dir.display()))?;
     for e in rd.flatten() {
         let n = e.file_name().to_string_lossy().into_owned();

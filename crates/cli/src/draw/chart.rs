@@ -55,6 +55,16 @@ fn draw_err<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> a
     anyhow!("drawing a chart: {e}")
 }
 
+/// A tick's label: with `decimals` (every tick of a fraction axis alike), else whole numbers as such and
+/// the rest with one decimal.
+fn tick_label(v: f64, decimals: Option<usize>) -> String {
+    match decimals {
+        Some(d) => format!("{v:.d$}"),
+        None if (v - v.round()).abs() < 1e-9 => format!("{}", v.round()),
+        None => format!("{v:.1}"),
+    }
+}
+
 /// Whether every x of the chart is a whole number (counts).
 fn whole_x_data(c: &Chart) -> bool {
     c.series.iter().all(|s| s.points.iter().all(|p| (p.0 - p.0.round()).abs() < 1e-9))
@@ -92,12 +102,11 @@ impl Chart {
             .y_label_area_size(58)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(draw_err)?;
-        let is_whole = |v: f64| (v - v.round()).abs() < 1e-9;
         // Fractions (accuracies, probabilities) all with two decimals, "0.00" to "1.00", not "0", "0.90", "1".
         let fraction_y = y1 - y0 <= 1.5;
-        let fraction_x = !whole_x_data(self) && x1 - x0 <= 1.5;
         // Whole-numbered x (counts) over a short range: one label per whole number, no halves.
-        let whole_x = self.series.iter().all(|s| s.points.iter().all(|p| is_whole(p.0)));
+        let whole_x = whole_x_data(self);
+        let fraction_x = !whole_x && x1 - x0 <= 1.5;
         let x_labels = if whole_x && x1 - x0 <= 20.0 { (x1 - x0).round() as usize + 1 } else { 10 };
         chart
             .configure_mesh()
@@ -108,24 +117,8 @@ impl Chart {
             .label_style((FONT, 13))
             .light_line_style(WHITE)
             .bold_line_style(RGBColor(225, 225, 225))
-            .x_label_formatter(&|v| {
-                if fraction_x {
-                    format!("{v:.1}")
-                } else if is_whole(*v) {
-                    format!("{}", v.round())
-                } else {
-                    format!("{v:.1}")
-                }
-            })
-            .y_label_formatter(&|v| {
-                if fraction_y {
-                    format!("{v:.2}")
-                } else if is_whole(*v) {
-                    format!("{}", v.round())
-                } else {
-                    format!("{v:.1}")
-                }
-            })
+            .x_label_formatter(&|v| tick_label(*v, fraction_x.then_some(1)))
+            .y_label_formatter(&|v| tick_label(*v, fraction_y.then_some(2)))
             .draw()
             .map_err(draw_err)?;
         for (i, s) in self.series.iter().enumerate() {
