@@ -635,8 +635,11 @@ impl BookSample {
             // Nothing kept: exact only when no other place's match was ever dropped.
             return self.floor.is_none().then_some(None);
         };
-        // All similarities are at least 0: a best of 0 makes every feature 0, whichever place it is.
-        if e.similarity == 0.0 {
+        // All similarities are at least 0: a best of 0 makes every feature 0, whichever place it is,
+        // unless a match dropped with its place (under the floor or a place's bound) may be above 0.
+        let nothing_dropped_above_zero =
+            self.floor.is_none_or(|f| f <= 0.0) && self.bounds.iter().all(|b| b.1 <= 0.0);
+        if e.similarity == 0.0 && nothing_dropped_above_zero {
             return Some(Some(e.features()));
         }
         let floor = self.floor.unwrap_or(f64::NEG_INFINITY);
