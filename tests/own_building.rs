@@ -52,6 +52,7 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     let plan = shared(&format!("data/floorplans/{stem}.yaml")).to_string_lossy().into_owned();
     let truth = PlanTransform { scale: 1.0, rotation_rad: 0.4, mirrored: false, translation_m: [3.0, -2.0] };
     // The first route trains the library, the second is recognised.
+    let mut stay = String::new();
     for (name, rooms, seed) in [("first", 30, 1), ("second", 10, 2)] {
         let log = d(&format!("{name}.mcap"));
         route_log(&world, rooms, seed, &truth, Path::new(&log));
@@ -59,7 +60,17 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
         ok(&["align", &log, "--world", &plan, "--out", &align]);
         let segments = d(&format!("{name}-segments.json"));
         ok(&["label", &log, "--alignment", &align, "--out", &segments]);
-        ok(&["cases", &log, "--segments", &segments, "--out", &d(name)]);
+        let o = ok(&["cases", &log, "--segments", &segments, "--out", &d(name)]);
+        // The training route's share of successive cases in one room, as the filter's stay.
+        if name == "first" {
+            let text = String::from_utf8_lossy(&o.stdout).into_owned();
+            stay = text
+                .split("--stay ")
+                .nth(1)
+                .map(|t| t.trim().trim_end_matches(')').to_string())
+                .unwrap_or_default();
+            assert!(stay.parse::<f64>().is_ok_and(|v| (0.0..1.0).contains(&v)), "{text}");
+        }
     }
     // A segments file of another log is refused, nothing written.
     fails(
@@ -97,8 +108,19 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     let lib = d("lib.placedb");
     ok(&["train", "--library", &lib, "--manifest", &d("first/manifest.json")]);
     let tour = d("second/tour.txt");
-    let o =
-        ok(&["recognize", "--library", &lib, "--tour", "--queries", &tour, "--doors-from", &plan, "--json"]);
+    let o = ok(&[
+        "recognize",
+        "--library",
+        &lib,
+        "--tour",
+        "--queries",
+        &tour,
+        "--doors-from",
+        &plan,
+        "--stay",
+        &stay,
+        "--json",
+    ]);
     let manifest: serde_json::Value = serde_json::from_slice(
         &std::fs::read(dir.path().join("second/manifest.json")).unwrap_or_else(|e| panic!("{e}")),
     )
@@ -118,6 +140,6 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     };
     let filtered = right(&|l| l["place"].as_str().unwrap_or_default().to_string());
     let sensing = right(&|l| l["sensing"]["place"].as_str().unwrap_or_default().to_string());
-    eprintln!("{} cases: filtered {filtered:.2}, sensing alone {sensing:.2}", lines.len());
+    eprintln!("{} cases, stay {stay}: filtered {filtered:.2}, sensing alone {sensing:.2}", lines.len());
     assert!(filtered >= 0.7, "filtered {filtered:.2}, sensing alone {sensing:.2}");
 }

@@ -44,6 +44,9 @@ struct Manifest<'a> {
     max_travel_m: f64,
     min_scans: usize,
     case_range_m: f64,
+    /// The share of successive cases in the same room along this route, `1 - visits / cases`: the stay
+    /// probability a route filter takes for a route like it (as `experiment real-log` does).
+    route_stay: f64,
     grid_config: &'a evgrid::GridConfig,
     cases: Vec<CaseEntry>,
 }
@@ -174,6 +177,8 @@ pub fn run(a: CasesArgs) -> Result<()> {
     }
     pb.finish_and_clear();
     let segments = a.segments.display().to_string();
+    let visits: std::collections::BTreeSet<usize> = spans.iter().map(|c| c.visit).collect();
+    let route_stay = 1.0 - visits.len() as f64 / spans.len() as f64;
     let manifest = Manifest {
         format: "placelearn-cases",
         version: 1,
@@ -184,16 +189,17 @@ pub fn run(a: CasesArgs) -> Result<()> {
         max_travel_m: a.max_travel,
         min_scans: a.min_scans,
         case_range_m: a.case_range,
+        route_stay,
         grid_config: &cfg,
         cases,
     };
     write_atomic(&a.out.join("tour.txt"), tour.as_bytes())?;
     write_atomic(&a.out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
-    let visits: std::collections::BTreeSet<usize> = spans.iter().map(|c| c.visit).collect();
     let used: std::collections::BTreeSet<usize> = spans.iter().map(|c| c.room).collect();
     tell!(
         std::io::stdout().lock(),
-        "{shown}: {} cases from {} visits to {} rooms",
+        "{shown}: {} cases from {} visits to {} rooms; successive cases in the same room: {route_stay:.2} \
+         (a route like this one: recognize --tour --stay {route_stay:.2})",
         spans.len(),
         visits.len(),
         used.len()
