@@ -68,7 +68,7 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
                 .split("--stay ")
                 .nth(1)
                 .map(|t| t.trim().trim_end_matches(')').to_string())
-                .unwrap_or_default();
+                .unwrap_or_else(|| panic!("cases names no stay: {text}"));
             assert!(stay.parse::<f64>().is_ok_and(|v| (0.0..1.0).contains(&v)), "{text}");
         }
     }
@@ -79,7 +79,8 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     );
     assert!(!dir.path().join("mixed").exists());
     // Manifests that do not say what they must: refused, and no library is left behind.
-    let manifest_text = std::fs::read_to_string(dir.path().join("first/manifest.json")).unwrap_or_default();
+    let manifest_text =
+        std::fs::read_to_string(dir.path().join("first/manifest.json")).unwrap_or_else(|e| panic!("{e}"));
     let first_grid = "\"grid\": \"case-0000.grid.json\"";
     assert!(manifest_text.contains(first_grid), "{manifest_text}");
     let doctored = [
@@ -127,8 +128,10 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     .unwrap_or_else(|e| panic!("{e}"));
     let truth_rooms: Vec<String> = manifest["cases"]
         .as_array()
-        .map(|c| c.iter().map(|c| c["place"].as_str().unwrap_or_default().to_string()).collect())
-        .unwrap_or_default();
+        .unwrap_or_else(|| panic!("no cases in {manifest}"))
+        .iter()
+        .map(|c| c["place"].as_str().unwrap_or_else(|| panic!("a case without a place: {c}")).to_string())
+        .collect();
     let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
         .lines()
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
