@@ -141,8 +141,11 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     let right = |key: &dyn Fn(&serde_json::Value) -> String| {
         lines.iter().zip(&truth_rooms).filter(|(l, t)| key(l) == **t).count() as f64 / lines.len() as f64
     };
-    let filtered = right(&|l| l["place"].as_str().unwrap_or_default().to_string());
-    let sensing = right(&|l| l["sensing"]["place"].as_str().unwrap_or_default().to_string());
+    let place = |v: &serde_json::Value| {
+        v.as_str().unwrap_or_else(|| panic!("an answer without a place: {v}")).to_string()
+    };
+    let filtered = right(&|l| place(&l["place"]));
+    let sensing = right(&|l| place(&l["sensing"]["place"]));
     eprintln!("{} cases, stay {stay}: filtered {filtered:.2}, sensing alone {sensing:.2}", lines.len());
     assert!(filtered >= 0.7, "filtered {filtered:.2}, sensing alone {sensing:.2}");
 }
