@@ -19,6 +19,7 @@ import argparse
 import json
 import os
 import shutil
+import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -42,10 +43,16 @@ def mb(n):
     return f"{n / 1e6:.0f} MB"
 
 
-def side(binary, d, tmp, name, train, q0, queries):
-    """One binary's user path on its own copy of the database: train, one query (open set on, off), a batch."""
+def side(binary, d, tmp, name, train, q0, queries, version_1=False):
+    """One binary's user path on its own copy of the database: train, one query (open set on, off), a batch.
+    With version_1, the copy is taken to schema version 1 first (its `search_data` dropped), which is what
+    a build before it reads."""
     lib = os.path.join(tmp, name)
     shutil.copy(os.path.join(d, "lib.placedb"), lib)
+    if version_1:
+        c = sqlite3.connect(lib)
+        c.executescript("DROP TABLE IF EXISTS search_data; PRAGMA user_version = 1;")
+        c.close()
     t = run([binary, "train", "--library", lib, "--place", "room-new"] + train)
     on = run([binary, "recognize", "--library", lib, "--json", q0], subprocess.PIPE)
     off = run([binary, "recognize", "--library", lib, "--unknown", "off", "--json", q0], subprocess.PIPE)
@@ -67,7 +74,7 @@ def main():
         queries = os.path.join(d, "queries.txt")
         q0 = open(queries).readline().strip()
         with tempfile.TemporaryDirectory(dir=d) as tmp:
-            old = side(a.old, d, tmp, "old.placedb", train, q0, queries)
+            old = side(a.old, d, tmp, "old.placedb", train, q0, queries, version_1=True)
             new = side(a.new, d, tmp, "new.placedb", train, q0, queries)
             for key in ["on", "off"]:
                 o, w = json.loads(old[key][2]), json.loads(new[key][2])

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The place library at scale, the code at OLD_REV (default f062bfd, the last before `train` kept the
-# open-set calibration current) beside today's, in one run: prints the tables of benches/scale.py.
+# The place library at scale, the code at OLD_REV (default 68d5fbf, the last before the full search read
+# the stored LPS crops instead of the grids) beside today's, in one run: prints the tables of
+# benches/scale.py. (f062bfd, the last before `train` kept the open-set calibration current, is the
+# revision the open-set figures of issue 27 were measured against.)
 #
 #   bash benches/scale.sh [SIZE ...]         # default: 1000 2000 5000 10000; KINDS="random" for one kind
 #
@@ -13,7 +15,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 sizes=("${@:-1000 2000 5000 10000}")
 read -r -a sizes <<< "${sizes[*]}"
-old_rev="${OLD_REV:-f062bfd}"
+old_rev="${OLD_REV:-68d5fbf}"
 work="target/scale"
 mkdir -p "$work"
 # (Two builds: with --example named, cargo builds no binary.)
@@ -31,7 +33,8 @@ read -r -a kinds <<< "${KINDS:-random building}"
 for kind in "${kinds[@]}"; do
     for n in "${sizes[@]}"; do
         d="$work/$kind-$n"
-        [ -f "$d/meta.json" ] && [ -f "$d/calibrated" ] || { target/release/examples/make_library "$kind" "$n" "$d" && touch "$d/calibrated"; }
+        # (Libraries of schema version 2; benches/scale.py gives the old binary a version-1 copy.)
+        [ -f "$d/meta.json" ] && [ -f "$d/calibrated-v2" ] || { rm -rf "$d" && target/release/examples/make_library "$kind" "$n" "$d" && touch "$d/calibrated-v2"; }
         dirs+=("$d")
     done
 done

@@ -32,6 +32,12 @@ mod values;
 use clap::Parser;
 use std::process::ExitCode;
 
+/// mimalloc, not the system allocator: a search allocates and frees a spectrum of a few hundred KB per
+/// stored grid on every worker thread, which glibc's malloc serves from fresh pages each time (a third
+/// of one query's time on 10,000 grids went to page faults and zeroing).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = match args::Cli::try_parse() {
         Ok(cli) => cli,

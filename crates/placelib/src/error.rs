@@ -76,6 +76,15 @@ pub enum PlaceError {
     /// A library file that ends early or has inconsistent sizes.
     #[error("library file is malformed: {0}")]
     Malformed(String),
+    /// A stored grid prepared from its LPS crop alone ([`crate::PreparedGrid::from_lps_crop`]) asked for
+    /// what needs its cells.
+    #[error("a grid read as its LPS crop at thresholds {}, {} cannot be registered with {wanted}: it needs the whole grid", held.0, held.1)]
+    OnlyLpsCrop {
+        /// What was asked for.
+        wanted: String,
+        /// The crop's thresholds.
+        held: (f64, f64),
+    },
     /// A grid problem.
     #[error(transparent)]
     Grid(#[from] evgrid::GridError),

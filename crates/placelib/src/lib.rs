@@ -60,7 +60,7 @@ pub use library::{
 pub use localise::{localisation_error_m, true_offset_m};
 pub use matrix::{score_matrix, ScoreMatrix};
 pub use metric::{ternary, CellMetric, Metric, LPS_THRESHOLDS};
-pub use prepared::PreparedGrid;
+pub use prepared::{LpsCrop, PreparedGrid};
 pub use prune::{recognize_pruned, GridSummary, PlaceMatch, PrunedRecognition};
 pub use register::{
     register, register_naive, register_pair, Engine, Query, Registration, RotationSearch, SearchOptions,

@@ -51,6 +51,7 @@ pub struct Entry {
     pub place: usize,
     /// Where the grid came from (source file, world, place, ground-truth pose...).
     pub provenance: Provenance,
+    cells: std::sync::Arc<EvidenceGrid>,
     grid: PreparedGrid,
     summary: GridSummary,
 }
@@ -58,7 +59,7 @@ pub struct Entry {
 impl Entry {
     /// The stored grid.
     pub fn grid(&self) -> &EvidenceGrid {
-        self.grid.grid()
+        &self.cells
     }
     /// The grid's block summary, for pruned recognition.
     pub fn summary(&self) -> &GridSummary {
@@ -265,17 +266,18 @@ impl PlaceLibrary {
             }
         };
         let summary = GridSummary::of(&grid);
-        let prepared = PreparedGrid::new(grid);
+        let cells = std::sync::Arc::new(grid);
+        let prepared = PreparedGrid::shared(cells.clone());
         let (lo, hi) = crate::metric::LPS_THRESHOLDS;
-        let crop = prepared.lps_rect(lo, hi);
+        let crop = prepared.lps_rect(lo, hi)?;
         self.max_lps_crop = (self.max_lps_crop.0.max(crop.rows), self.max_lps_crop.1.max(crop.cols));
-        self.entries.push(Entry { id, place: p, provenance, grid: prepared, summary });
+        self.entries.push(Entry { id, place: p, provenance, cells, grid: prepared, summary });
         self.ids.insert(id);
         self.next_id = self.next_id.max(id + 1);
         let (r, c) = self.max_lps_crop;
         let shape = (r > 0).then(|| (fast_len(r * 2 - 1), fast_len(c * 2 - 1)));
         if let (Some(e), Some((h, w))) = (self.entries.last(), shape) {
-            let d = e.grid.lps(lo, hi);
+            let d = e.grid.lps(lo, hi)?;
             if !d.rect.is_empty() && h.saturating_mul(w) <= crate::register::MAX_FFT_CELLS {
                 // Computed now into the entry's cache, so that recognition only transforms the query.
                 drop(d.spectrum(&crate::fft2::Fft2::plan(h, w)));
@@ -323,22 +325,18 @@ impl PlaceLibrary {
 
     /// The common FFT shape for queries whose crop is at most `query` rows x cols (`None`: as large as
     /// the largest stored crop), so every entry's spectrum is computed once.
-    fn shape(&self, metric: &Metric, query: Option<(usize, usize)>) -> Option<(usize, usize)> {
-        let rect = |e: &Entry| match *metric {
-            Metric::Lps { lo, hi } => e.grid.lps_rect(lo, hi),
-            Metric::Mb => e.grid.mb().rect,
-        };
+    fn shape(&self, metric: &Metric, query: Option<(usize, usize)>) -> Result<Option<(usize, usize)>> {
         let (mut r, mut c) = (0, 0);
         for e in &self.entries {
-            let rc = rect(e);
+            let rc = e.grid.crop_rect(metric)?;
             r = r.max(rc.rows);
             c = c.max(rc.cols);
         }
         if r == 0 {
-            return None;
+            return Ok(None);
         }
         let (qr, qc) = query.unwrap_or((r, c));
-        Some((fast_len(r.max(qr) * 2 - 1), fast_len(c.max(qc) * 2 - 1)))
+        Ok(Some((fast_len(r.max(qr) * 2 - 1), fast_len(c.max(qc) * 2 - 1))))
     }
 
     /// Registers `query` against every stored grid, in library order.
@@ -348,11 +346,8 @@ impl PlaceLibrary {
             return Err(PlaceError::EmptyLibrary);
         }
         let q = Query::new(query.clone());
-        let qrect = match cfg.metric {
-            Metric::Lps { lo, hi } => q.prepared().lps_rect(lo, hi),
-            Metric::Mb => q.prepared().mb().rect,
-        };
-        let shape = self.shape(&cfg.metric, Some((qrect.rows, qrect.cols)));
+        let qrect = q.prepared().crop_rect(&cfg.metric)?;
+        let shape = self.shape(&cfg.metric, Some((qrect.rows, qrect.cols)))?;
         let one = |e: &Entry| register_query(&q, &e.grid, &cfg.metric, cfg.engine, &cfg.search, shape);
         if cfg.parallel {
             self.entries.par_iter().map(one).collect()

@@ -4,7 +4,6 @@ use crate::error::Result;
 use crate::fft2::fast_len;
 use crate::library::{PlaceLibrary, RecognizeConfig};
 use crate::localise::localisation_error_m;
-use crate::metric::Metric;
 use crate::prepared::PreparedGrid;
 use crate::register::{register_both, Engine, Registration};
 use evgrid::EvidenceGrid;
@@ -119,14 +118,11 @@ fn pairwise(
     cfg.metric.validate()?;
     let n = grids.len();
     let prepared: Vec<PreparedGrid> = grids.iter().cloned().map(PreparedGrid::new).collect();
-    let rect = |g: &PreparedGrid| match cfg.metric {
-        Metric::Lps { lo, hi } => g.lps_rect(lo, hi),
-        Metric::Mb => g.mb().rect,
-    };
+    let rect = |g: &PreparedGrid| g.crop_rect(&cfg.metric);
     let rects: Vec<_> = if cfg.parallel {
-        prepared.par_iter().map(rect).collect()
+        prepared.par_iter().map(rect).collect::<Result<_>>()?
     } else {
-        prepared.iter().map(rect).collect()
+        prepared.iter().map(rect).collect::<Result<_>>()?
     };
     // One FFT shape for every pair, as a library of these grids uses (each spectrum computed once).
     let (rows, cols) = rects.iter().fold((0, 0), |(r, c), x| (r.max(x.rows), c.max(x.cols)));

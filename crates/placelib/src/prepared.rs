@@ -4,10 +4,15 @@
 //! 0, for MB the bounding box of the cells whose probability is not exactly 0.5. Every other cell scores
 //! exactly 0 under its metric, so cropping changes no score. Spectra are computed once per FFT shape and
 //! cached (the library computes them at insert time).
+//!
+//! A stored grid can also be prepared from its LPS crop alone ([`LpsCrop`], 2 bits a cell, what a
+//! database keeps beside each grid): it then registers under LPS at the crop's thresholds without its
+//! cells ever being read, and refuses anything else with [`PlaceError::OnlyLpsCrop`].
 
+use crate::error::{PlaceError, Result};
 use crate::fft2::Fft2;
 use crate::metric::ternary;
-use evgrid::{EvidenceGrid, LogOdds};
+use evgrid::{EvidenceGrid, GridGeometry, LogOdds};
 use rustfft::num_complex::Complex;
 use std::sync::{Arc, Mutex};
 
@@ -97,6 +102,174 @@ impl LpsData {
             [plan.forward(&f, self.rect.rows, self.rect.cols)]
         })
     }
+}
+
+/// A grid's LPS ternary crop at one pair of thresholds, with the grid's geometry: everything LPS
+/// registration reads of a stored grid. Its bytes ([`LpsCrop::to_bytes`]) take 2 bits a cell of the
+/// crop, about a sixteenth of the grid's own.
+///
+/// ```
+/// use evgrid::{EvidenceGrid, GridGeometry};
+/// use placelib::{LpsCrop, Metric, PreparedGrid};
+///
+/// let g = GridGeometry { rows: 4, cols: 4, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+/// let mut p = [0.5; 16];
+/// p[5] = 0.9;
+/// p[10] = 0.1;
+/// let grid = EvidenceGrid::from_probabilities(g, &p)?;
+/// let crop = PreparedGrid::new(grid.clone()).lps_crop(Metric::LPS)?;
+/// assert_eq!(crop.size(), (2, 2));
+/// let back = LpsCrop::from_bytes(&crop.to_bytes())?;
+/// assert_eq!(back, crop);
+/// let stored = PreparedGrid::from_lps_crop(back);
+/// assert!(stored.grid().is_none());
+/// let r = placelib::register_pair(&placelib::Query::new(grid), &stored, &Metric::LPS, Default::default(), &Default::default())?;
+/// assert_eq!((r.score, r.dx_cells, r.dy_cells), (2.0, 0, 0));
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct LpsCrop {
+    geometry: GridGeometry,
+    lo: f64,
+    hi: f64,
+    rect: Rect,
+    /// Ternary states inside `rect`, row-major.
+    cells: Vec<i8>,
+}
+
+/// First bytes of [`LpsCrop::to_bytes`], with its version.
+const CROP_MAGIC: &[u8; 8] = b"PLLPSC1\n";
+/// Bytes of [`LpsCrop::to_bytes`] before the packed cells.
+const CROP_HEADER: usize = 8 + 8 * 2 + 8 * 3 + 8 * 6;
+
+impl LpsCrop {
+    /// The thresholds `(lo, hi)` it was cut at.
+    pub fn thresholds(&self) -> (f64, f64) {
+        (self.lo, self.hi)
+    }
+
+    /// The geometry of the grid it was cut from.
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
+    }
+
+    /// Rows and columns of the crop (0 x 0 when no cell is free or occupied).
+    pub fn size(&self) -> (usize, usize) {
+        (self.rect.rows, self.rect.cols)
+    }
+
+    /// The crop in bytes: a magic line, the thresholds, cell size and origin (f64), the grid's rows and
+    /// columns and the crop's first row, first column, rows and columns (u64), all little-endian, then
+    /// the cells row-major, four to a byte from the low bits up (`00` unknown, `01` occupied, `10` free).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(CROP_HEADER + self.cells.len().div_ceil(4));
+        out.extend_from_slice(CROP_MAGIC);
+        let g = &self.geometry;
+        for v in [self.lo, self.hi, g.cell_size_m, g.origin_m[0], g.origin_m[1]] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        let r = &self.rect;
+        for v in [g.rows, g.cols, r.r0, r.c0, r.rows, r.cols] {
+            out.extend_from_slice(&(v as u64).to_le_bytes());
+        }
+        for four in self.cells.chunks(4) {
+            let mut b = 0u8;
+            for (k, &t) in four.iter().enumerate() {
+                let code = match t {
+                    1 => 1u8,
+                    -1 => 2,
+                    _ => 0,
+                };
+                b |= code << (2 * k);
+            }
+            out.push(b);
+        }
+        out
+    }
+
+    /// Reads [`LpsCrop::to_bytes`]; every size is checked against the bytes there are before anything is
+    /// allocated, and the crop must lie inside a valid grid geometry.
+    pub fn from_bytes(b: &[u8]) -> Result<Self> {
+        let bad = |why: String| PlaceError::Malformed(format!("LPS crop: {why}"));
+        if b.len() < CROP_HEADER || &b[..8] != CROP_MAGIC {
+            return Err(bad(format!("not an LPS crop ({} bytes, no header)", b.len())));
+        }
+        let f = |i: usize| f64::from_le_bytes(b[8 + 8 * i..16 + 8 * i].try_into().unwrap_or_default());
+        let u = |i: usize| u64::from_le_bytes(b[48 + 8 * i..56 + 8 * i].try_into().unwrap_or_default());
+        let (lo, hi) = (f(0), f(1));
+        crate::Metric::Lps { lo, hi }.validate()?;
+        let geometry = GridGeometry {
+            rows: usize::try_from(u(0)).map_err(|_| bad("rows out of range".into()))?,
+            cols: usize::try_from(u(1)).map_err(|_| bad("columns out of range".into()))?,
+            cell_size_m: f(2),
+            origin_m: [f(3), f(4)],
+        };
+        geometry.validate()?;
+        let (r0, c0, rows, cols) = (u(2), u(3), u(4), u(5));
+        let inside =
+            |start: u64, len: u64, all: usize| start.checked_add(len).is_some_and(|e| e <= all as u64);
+        if !inside(r0, rows, geometry.rows) || !inside(c0, cols, geometry.cols) || (rows == 0) != (cols == 0)
+        {
+            return Err(bad(format!(
+                "crop of {rows} x {cols} cells at ({r0}, {c0}) outside its {} x {} grid",
+                geometry.rows, geometry.cols
+            )));
+        }
+        let rect = Rect { r0: r0 as usize, c0: c0 as usize, rows: rows as usize, cols: cols as usize };
+        let n = rect.rows * rect.cols;
+        let packed = &b[CROP_HEADER..];
+        if packed.len() != n.div_ceil(4) {
+            return Err(bad(format!(
+                "{} bytes of cells for {n} cells (want {})",
+                packed.len(),
+                n.div_ceil(4)
+            )));
+        }
+        // A byte holds a code 3 when some pair of its bits is 11.
+        if let Some(i) = packed.iter().position(|&b| b & (b >> 1) & 0x55 != 0) {
+            return Err(bad(format!("byte {i} of the cells holds the unused code 3")));
+        }
+        let mut cells = Vec::with_capacity(packed.len() * 4);
+        for &byte in packed {
+            cells.extend_from_slice(&UNPACK[usize::from(byte)]);
+        }
+        cells.truncate(n);
+        if !n.is_multiple_of(4) && packed.last().is_some_and(|&l| l >> (2 * (n % 4)) != 0) {
+            return Err(bad("bits set past the last cell".into()));
+        }
+        if rect.rows > 0 && !crop_is_tight(&cells, rect.cols) {
+            return Err(bad("the crop is not the bounding box of its free and occupied cells".into()));
+        }
+        Ok(LpsCrop { geometry, lo, hi, rect, cells })
+    }
+}
+
+/// The four cells of each packed byte ([`LpsCrop::to_bytes`]; code 3 reads as 0, refused before).
+const UNPACK: [[i8; 4]; 256] = {
+    let mut t = [[0i8; 4]; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut k = 0;
+        while k < 4 {
+            t[b][k] = match (b >> (2 * k)) & 3 {
+                1 => 1,
+                2 => -1,
+                _ => 0,
+            };
+            k += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Whether the first and last rows and columns of a crop each hold a non-zero cell (it is the bounding
+/// box of its non-zero cells, as [`PreparedGrid::lps_crop`] cuts it).
+fn crop_is_tight(cells: &[i8], cols: usize) -> bool {
+    let rows = cells.len() / cols;
+    let row_has = |r: usize| cells[r * cols..(r + 1) * cols].iter().any(|&v| v != 0);
+    let col_has = |c: usize| (0..rows).any(|r| cells[r * cols + c] != 0);
+    row_has(0) && row_has(rows - 1) && col_has(0) && col_has(cols - 1)
 }
 
 /// A cell is *hard* (near-certain) when `|2p - 1| >= HARD`: p below 0.0005 or above 0.9995.
@@ -205,7 +378,9 @@ fn spectra_bytes<const N: usize>(cache: &SpectrumCache<N>) -> usize {
 /// A grid with the data the fast engines need, computed on first use and kept.
 #[derive(Debug)]
 pub struct PreparedGrid {
-    grid: EvidenceGrid,
+    geometry: GridGeometry,
+    /// The cells; `None` for a grid prepared from its LPS crop alone.
+    grid: Option<Arc<EvidenceGrid>>,
     lps: Mutex<Vec<Arc<LpsData>>>,
     mb: std::sync::OnceLock<Arc<MbData>>,
 }
@@ -213,44 +388,125 @@ pub struct PreparedGrid {
 impl PreparedGrid {
     /// Wraps a grid; nothing is computed yet.
     pub fn new(grid: EvidenceGrid) -> Self {
-        Self { grid, lps: Mutex::new(Vec::new()), mb: std::sync::OnceLock::new() }
+        Self::shared(Arc::new(grid))
     }
 
-    /// The grid.
-    pub fn grid(&self) -> &EvidenceGrid {
-        &self.grid
+    /// Wraps a grid held elsewhere too.
+    pub fn shared(grid: Arc<EvidenceGrid>) -> Self {
+        Self {
+            geometry: *grid.geometry(),
+            grid: Some(grid),
+            lps: Mutex::new(Vec::new()),
+            mb: Default::default(),
+        }
+    }
+
+    /// A stored grid known only by its LPS crop: it registers under LPS at the crop's thresholds, as
+    /// the grid it was cut from does, with either engine's answer; anything else is
+    /// [`PlaceError::OnlyLpsCrop`].
+    pub fn from_lps_crop(crop: LpsCrop) -> Self {
+        let norm2 = crop.cells.iter().filter(|&&v| v != 0).count() as f64;
+        let d = LpsData {
+            lo: crop.lo,
+            hi: crop.hi,
+            rect: crop.rect,
+            t: crop.cells,
+            norm2,
+            spectra: Mutex::new(Vec::new()),
+        };
+        Self {
+            geometry: crop.geometry,
+            grid: None,
+            lps: Mutex::new(vec![Arc::new(d)]),
+            mb: Default::default(),
+        }
+    }
+
+    /// The grid, unless it was prepared from its LPS crop alone.
+    pub fn grid(&self) -> Option<&EvidenceGrid> {
+        self.grid.as_deref()
+    }
+
+    /// Where its cells are.
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
     }
 
     /// Rows and columns.
     pub fn size(&self) -> (usize, usize) {
-        (self.grid.rows(), self.grid.cols())
+        (self.geometry.rows, self.geometry.cols)
+    }
+
+    /// The LPS crop at `metric`'s thresholds, for storing beside the grid ([`PreparedGrid::from_lps_crop`]).
+    pub fn lps_crop(&self, metric: crate::Metric) -> Result<LpsCrop> {
+        let crate::Metric::Lps { lo, hi } = metric else {
+            return Err(crate::error::invalid("metric", "mb", "an LPS crop needs LPS thresholds"));
+        };
+        metric.validate()?;
+        let d = self.lps(lo, hi)?;
+        Ok(LpsCrop { geometry: self.geometry, lo, hi, rect: d.rect, cells: d.t.clone() })
+    }
+
+    /// The cells, or why a grid prepared from its crop cannot do `what`.
+    fn cells(&self, what: impl FnOnce() -> String) -> Result<&EvidenceGrid> {
+        self.grid.as_deref().ok_or_else(|| {
+            let held = self
+                .lps
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .first()
+                .map_or((0.0, 0.0), |d| (d.lo, d.hi));
+            PlaceError::OnlyLpsCrop { wanted: what(), held }
+        })
+    }
+
+    /// The cells for the naive engine, which reads them all.
+    pub(crate) fn cells_for_naive(&self) -> Result<&EvidenceGrid> {
+        self.cells(|| "the naive engine".into())
     }
 
     /// The LPS crop of this grid (for thresholds `lo`, `hi`).
-    pub(crate) fn lps_rect(&self, lo: f64, hi: f64) -> Rect {
-        self.lps(lo, hi).rect
+    pub(crate) fn lps_rect(&self, lo: f64, hi: f64) -> Result<Rect> {
+        Ok(self.lps(lo, hi)?.rect)
     }
 
-    pub(crate) fn lps(&self, lo: f64, hi: f64) -> Arc<LpsData> {
+    /// The crop the fast engine searches under `metric`.
+    pub(crate) fn crop_rect(&self, metric: &crate::Metric) -> Result<Rect> {
+        Ok(match *metric {
+            crate::Metric::Lps { lo, hi } => self.lps(lo, hi)?.rect,
+            crate::Metric::Mb => self.mb()?.rect,
+        })
+    }
+
+    pub(crate) fn lps(&self, lo: f64, hi: f64) -> Result<Arc<LpsData>> {
         let mut v = self.lps.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(d) = v.iter().find(|d| d.lo == lo && d.hi == hi) {
-            return d.clone();
+            return Ok(d.clone());
         }
-        let cols = self.grid.cols();
-        let t = ternary_cells(&self.grid, lo, hi);
+        let Some(grid) = self.grid.as_deref() else {
+            let held = v.first().map_or((0.0, 0.0), |d| (d.lo, d.hi));
+            return Err(PlaceError::OnlyLpsCrop { wanted: format!("LPS at thresholds {lo}, {hi}"), held });
+        };
+        let cols = grid.cols();
+        let t = ternary_cells(grid, lo, hi);
         let rect = bbox(&t, cols, |&v| v != 0);
         let t = crop(&t, cols, rect);
         let norm2 = t.iter().filter(|&&v| v != 0).count() as f64;
         let d = Arc::new(LpsData { lo, hi, rect, t, norm2, spectra: Mutex::new(Vec::new()) });
         v.push(d.clone());
-        d
+        Ok(d)
     }
 
-    pub(crate) fn mb(&self) -> Arc<MbData> {
-        self.mb
+    pub(crate) fn mb(&self) -> Result<Arc<MbData>> {
+        if let Some(m) = self.mb.get() {
+            return Ok(m.clone());
+        }
+        let grid = self.cells(|| "MB".into())?;
+        Ok(self
+            .mb
             .get_or_init(|| {
-                let cols = self.grid.cols();
-                let p = self.grid.probabilities();
+                let cols = grid.cols();
+                let p = grid.probabilities();
                 let rect = bbox(&p, cols, |&v| v != 0.5);
                 let p = crop(&p, cols, rect);
                 let mut norms = [0.0f64; 5];
@@ -275,12 +531,12 @@ impl PreparedGrid {
                     high_spectra: Mutex::new(Vec::new()),
                 })
             })
-            .clone()
+            .clone())
     }
 
     /// Bytes held by this prepared grid (cells, crops and cached spectra).
     pub fn memory_bytes(&self) -> usize {
-        let mut n = self.grid.rows() * self.grid.cols() * 4;
+        let mut n = self.grid.as_ref().map_or(0, |g| g.rows() * g.cols() * 4);
         for d in self.lps.lock().unwrap_or_else(|e| e.into_inner()).iter() {
             n += d.t.len();
             n += d

@@ -2,7 +2,8 @@
 
 use evgrid::{build_grid, EvidenceGrid, GridConfig, GridGeometry};
 use placelib::{
-    register, register_naive, score_matrix, Engine, Metric, PlaceLibrary, RecognizeConfig, SearchOptions,
+    register, register_naive, register_pair, score_matrix, Engine, LpsCrop, Metric, PlaceError, PlaceLibrary,
+    PreparedGrid, Query, RecognizeConfig, RotationSearch, SearchOptions,
 };
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -159,6 +160,56 @@ proptest! {
                 same(&naive, &fast) && naive.rotation_rad == fast.rotation_rad,
                 "{m:?}: naive {naive:?} fast {fast:?}"
             );
+        }
+    }
+
+    #[test]
+    fn a_stored_grid_known_by_its_lps_crop_alone_registers_as_the_grid(
+        q in grid_strategy(24),
+        s in grid_strategy(24),
+        window in prop::option::of(0u32..8),
+        origin in (-5i32..5, -5i32..5),
+        thresholds in prop::sample::select(vec![(1.0 / 3.0, 2.0 / 3.0), (0.2, 0.9), (0.5, 0.5)]),
+        rotate in any::<bool>(),
+    ) {
+        // The stored grid somewhere else in the world, so the offset in metres depends on its origin.
+        let g = s.geometry();
+        let moved = GridGeometry { origin_m: [f64::from(origin.0) * 0.3, f64::from(origin.1) * 0.1], ..*g };
+        let s = EvidenceGrid::from_log_odds(moved, s.log_odds_cells().to_vec()).unwrap_or_else(|e| panic!("{e}"));
+        let m = Metric::Lps { lo: thresholds.0, hi: thresholds.1 };
+        let rotation = rotate.then_some(RotationSearch { max_deg: 4.0, step_deg: 2.0 });
+        let opts = SearchOptions { window, rotation };
+        let crop = PreparedGrid::new(s.clone()).lps_crop(m).unwrap_or_else(|e| panic!("{e}"));
+        let back = LpsCrop::from_bytes(&crop.to_bytes()).unwrap_or_else(|e| panic!("{e}"));
+        prop_assert_eq!(&back, &crop);
+        let stored = PreparedGrid::from_lps_crop(back);
+        let query = Query::new(q.clone());
+        let want = register(&q, &s, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        let got = register_pair(&query, &stored, &m, Engine::Fast, &opts).unwrap_or_else(|e| panic!("{e}"));
+        prop_assert_eq!(got, want);
+        // What needs the cells is refused, never answered from the crop.
+        let other = Metric::Lps { lo: 0.1, hi: 0.95 };
+        for (metric, engine) in [(Metric::Mb, Engine::Fast), (other, Engine::Fast), (m, Engine::Naive)] {
+            let r = register_pair(&query, &stored, &metric, engine, &opts);
+            prop_assert!(matches!(r, Err(PlaceError::OnlyLpsCrop { .. })), "{:?} {:?}: {:?}", metric, engine, r);
+        }
+    }
+
+    #[test]
+    fn lps_crop_bytes_that_are_not_one_are_refused(bytes in prop::collection::vec(any::<u8>(), 0..400), flips in prop::collection::vec((any::<prop::sample::Index>(), 0u8..8), 1..4)) {
+        // Arbitrary bytes, and a real crop with a few bits flipped: an error or a crop, never a panic,
+        // and a crop only when its bytes say exactly that crop.
+        let _ = LpsCrop::from_bytes(&bytes);
+        let g = GridGeometry { rows: 9, cols: 7, cell_size_m: 0.1, origin_m: [0.0, 0.0] };
+        let p: Vec<f64> = (0..63).map(|i| [0.5, 0.9, 0.1, 0.5, 0.5][(i * 7 + i / 5) % 5]).collect();
+        let grid = EvidenceGrid::from_probabilities(g, &p).unwrap_or_else(|e| panic!("{e}"));
+        let mut b = PreparedGrid::new(grid).lps_crop(Metric::LPS).unwrap_or_else(|e| panic!("{e}")).to_bytes();
+        for (i, bit) in flips {
+            let k = i.index(b.len());
+            b[k] ^= 1 << bit;
+        }
+        if let Ok(c) = LpsCrop::from_bytes(&b) {
+            prop_assert_eq!(c.to_bytes(), b);
         }
     }
 

@@ -91,7 +91,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // 4. The test lap: recognition with the unknown answer, filtered along the route, through an owned
     // reader (it keeps the summaries between snapshots and reads only what a later train adds).
-    let mut reader = Reader::open(&library, Default::default())?;
+    let reader = Reader::open(&library, Default::default())?;
     let snapshot = reader.snapshot()?;
     let cfg = RecognizeConfig::default();
     let (recognizer, how) = Recognizer::for_library(&snapshot, &cfg, &Default::default(), &|_| {})?;

@@ -17,18 +17,31 @@
 //!   ([`Snapshot::recognize_pruned`]); the full search ([`Snapshot::recognize`]) streams every grid in
 //!   batches, so memory is bounded either way.
 //!
-//! Schema (version 1):
+//! Schema (version 2):
 //!
 //! ```sql
 //! PRAGMA application_id = 0x504C4C42;  -- "PLLB"
-//! PRAGMA user_version = 1;
+//! PRAGMA user_version = 2;
 //! CREATE TABLE meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);   -- next_id
 //! CREATE TABLE places (id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE);
 //! CREATE TABLE entries (id INTEGER PRIMARY KEY, place INTEGER NOT NULL REFERENCES places(id),
 //!     rows INTEGER NOT NULL, cols INTEGER NOT NULL, cell_size_m REAL NOT NULL,
 //!     provenance TEXT NOT NULL, summary BLOB NOT NULL, grid BLOB NOT NULL,
 //!     summary_crc INTEGER NOT NULL, grid_crc INTEGER NOT NULL);
+//! CREATE TABLE search_data (id INTEGER PRIMARY KEY REFERENCES entries(id),
+//!     summary_crc INTEGER NOT NULL, lo REAL NOT NULL, hi REAL NOT NULL, crop_crc INTEGER NOT NULL,
+//!     summary BLOB NOT NULL, crop BLOB NOT NULL);
 //! ```
+//!
+//! `search_data` holds what a search reads of each grid, apart from the grid itself: its summary (a
+//! copy of the one in `entries`) and its LPS ternary crop at the paper's thresholds
+//! ([`placelib::LpsCrop`], 2 bits a cell, about 4 KB for a 128 x 128 grid against its 64 KB). The
+//! full search under LPS reads these and never the grids: a sixteenth of the bytes and no decoding.
+//! (In `entries` the CRCs follow the grid, so reading a summary there walks the grid's overflow
+//! pages: the whole file.) It is derived data: a grid without its row there (none is missing unless
+//! the table was edited) is read from `entries` instead. Version 1 had no `search_data`; it is still
+//! read as it is (from `entries`), and the first write to it (train, forget) fills `search_data` for
+//! every stored grid and marks it version 2, in the write's transaction.
 //!
 //! Calibrations fitted on the library (the open-set model) are kept beside it, each with the
 //! library's revision it was fitted at (`"{grids}:{next_id}"`, which every train and forget changes),
@@ -88,7 +101,9 @@ use std::time::Duration;
 /// `PRAGMA application_id` of a placelearn library ("PLLB").
 pub const APPLICATION_ID: i32 = 0x504C_4C42;
 /// The schema version this build writes and reads.
-pub const SCHEMA_VERSION: i32 = 1;
+pub const SCHEMA_VERSION: i32 = 2;
+/// The LPS thresholds `(lo, hi)` the stored crops are cut at (the paper's, those of the default metric).
+const CROP_THRESHOLDS: (f64, f64) = placelib::LPS_THRESHOLDS;
 /// Stored grids registered per step of the full search.
 const STREAM_BATCH: usize = 64;
 /// Largest FFT shared by every pair of a many-query search (1 Mi cells, 4 MB a spectrum): grids larger
@@ -327,11 +342,12 @@ impl Store {
     /// writes (one in a doctored library deleted grids at every `train`), a view or another table is
     /// not ours to keep. Reading `sqlite_master` costs microseconds whatever the library's size.
     fn check_objects(&self) -> Result<()> {
-        const OURS: [(&str, &str); 5] = [
+        const OURS: [(&str, &str); 6] = [
             ("table", "meta"),
             ("table", "places"),
             ("table", "entries"),
             ("table", "calibrations"),
+            ("table", "search_data"),
             ("index", "entries_by_place"),
         ];
         let mut stmt = self.conn.prepare("SELECT type, name FROM sqlite_master").map_err(|e| self.err(e))?;
@@ -377,12 +393,18 @@ impl Store {
                  grid BLOB NOT NULL,
                  summary_crc INTEGER NOT NULL,
                  grid_crc INTEGER NOT NULL);
-             CREATE INDEX entries_by_place ON entries(place);"
+             CREATE INDEX entries_by_place ON entries(place);
+             {SEARCH_TABLE}"
         ))
         .map_err(|e| classify(e, &self.options))?;
         tx.commit().map_err(|e| classify(e, &self.options))?;
         self.check_header()?;
         Ok(())
+    }
+
+    /// The library's schema version (`PRAGMA user_version`): 1 until its first write by this build.
+    pub fn schema_version(&self) -> Result<i32> {
+        self.conn.pragma_query_value(None, "user_version", |r| r.get(0)).map_err(|e| self.err(e))
     }
 
     /// Number of stored grids.
@@ -471,12 +493,23 @@ impl Store {
             .map(|(place, grid, prov)| {
                 let summary = GridSummary::of(&grid).to_bytes();
                 let bytes = evgrid::io::to_binary(&grid);
-                (place, grid.rows(), grid.cols(), grid.cell_size_m(), prov.to_json_text(), summary, bytes)
+                let crop = crop_bytes(&grid)?;
+                Ok((
+                    place,
+                    grid.rows(),
+                    grid.cols(),
+                    grid.cell_size_m(),
+                    prov.to_json_text(),
+                    summary,
+                    bytes,
+                    crop,
+                ))
             })
-            .collect();
+            .collect::<Result<_>>()?;
         let options = self.options;
         let e = move |e: rusqlite::Error| classify(e, &options);
         let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        upgrade(&tx, &options)?;
         let mut cell: Option<f64> = tx
             .query_row("SELECT cell_size_m FROM entries ORDER BY id LIMIT 1", [], |r| r.get(0))
             .optional()
@@ -493,7 +526,8 @@ impl Store {
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 )
                 .map_err(e)?;
-            for (place, r, c, cs, prov, summary, bytes) in rows {
+            let mut add_crop = tx.prepare_cached(ADD_SEARCH).map_err(e)?;
+            for (place, r, c, cs, prov, summary, bytes, crop) in rows {
                 let (scrc, gcrc) = (crc32fast::hash(&summary), grid_crc(&bytes, &prov));
                 if let Some(stored) = cell {
                     if (stored - cs).abs() > 1e-9 * stored {
@@ -511,6 +545,7 @@ impl Store {
                 };
                 add.execute(params![next, pid, r as i64, c as i64, cs, prov, summary, bytes, scrc, gcrc])
                     .map_err(e)?;
+                add_crop.execute(search_params(next, &summary, &crop)).map_err(e)?;
                 ids.push(next as u64);
                 next += 1;
             }
@@ -527,6 +562,7 @@ impl Store {
         let options = self.options;
         let e = move |e: rusqlite::Error| classify(e, &options);
         let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        upgrade(&tx, &options)?;
         let pid: Option<i64> = tx
             .query_row("SELECT id FROM places WHERE name = ?1", params![name], |r| r.get(0))
             .optional()
@@ -550,6 +586,11 @@ impl Store {
             }
             .into());
         };
+        tx.execute(
+            "DELETE FROM search_data WHERE id IN (SELECT id FROM entries WHERE place = ?1)",
+            params![pid],
+        )
+        .map_err(e)?;
         let n = tx.execute("DELETE FROM entries WHERE place = ?1", params![pid]).map_err(e)?;
         tx.execute("DELETE FROM places WHERE id = ?1", params![pid]).map_err(e)?;
         tx.commit().map_err(e)?;
@@ -558,13 +599,16 @@ impl Store {
 
     /// Removes one grid (its place stays, even when it has no grid left).
     pub fn forget_entry(&mut self, id: u64) -> Result<()> {
-        let n = self
-            .conn
-            .execute("DELETE FROM entries WHERE id = ?1", params![id as i64])
-            .map_err(|e| self.err(e))?;
+        let options = self.options;
+        let e = move |e: rusqlite::Error| classify(e, &options);
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).map_err(e)?;
+        upgrade(&tx, &options)?;
+        tx.execute("DELETE FROM search_data WHERE id = ?1", params![id as i64]).map_err(e)?;
+        let n = tx.execute("DELETE FROM entries WHERE id = ?1", params![id as i64]).map_err(e)?;
         if n == 0 {
             return Err(PlaceError::UnknownEntry { id }.into());
         }
+        tx.commit().map_err(e)?;
         Ok(())
     }
 
@@ -588,6 +632,7 @@ impl Store {
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                 )
                 .map_err(e)?;
+            let mut add_crop = tx.prepare(ADD_SEARCH).map_err(e)?;
             let mut last: Option<u64> = None;
             for en in lib.entries() {
                 if let Some(previous) = last.filter(|&l| en.id <= l) {
@@ -611,6 +656,7 @@ impl Store {
                     gcrc
                 ])
                 .map_err(e)?;
+                add_crop.execute(search_params(en.id as i64, &summary, &crop_bytes(g)?)).map_err(e)?;
             }
         }
         let next = lib.next_id().max(lib.entries().iter().map(|e| e.id + 1).max().unwrap_or(0));
@@ -648,6 +694,57 @@ impl Store {
             self.conn.execute_batch("ROLLBACK").ok();
         })
     }
+}
+
+/// The table of what a search reads of each stored grid (schema version 2).
+const SEARCH_TABLE: &str = "CREATE TABLE search_data (id INTEGER PRIMARY KEY REFERENCES entries(id), \
+    summary_crc INTEGER NOT NULL, lo REAL NOT NULL, hi REAL NOT NULL, crop_crc INTEGER NOT NULL, \
+    summary BLOB NOT NULL, crop BLOB NOT NULL);";
+/// Adds one grid's row: [`search_params`].
+const ADD_SEARCH: &str = "INSERT INTO search_data (id, summary_crc, lo, hi, crop_crc, summary, crop) \
+    VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)";
+
+/// A grid's LPS crop at [`CROP_THRESHOLDS`], in bytes.
+fn crop_bytes(grid: &EvidenceGrid) -> Result<Vec<u8>> {
+    let (lo, hi) = CROP_THRESHOLDS;
+    Ok(placelib::PreparedGrid::new(grid.clone()).lps_crop(placelib::Metric::Lps { lo, hi })?.to_bytes())
+}
+
+/// The parameters of [`ADD_SEARCH`] for grid `id`.
+fn search_params<'a>(id: i64, summary: &'a [u8], crop: &'a [u8]) -> impl rusqlite::Params + 'a {
+    let crc = |b: &[u8]| i64::from(crc32fast::hash(b));
+    (id, crc(summary), CROP_THRESHOLDS.0, CROP_THRESHOLDS.1, crc(crop), summary, crop)
+}
+
+/// Brings a version-1 library to version 2 inside a write transaction: `search_data`, filled from every
+/// stored grid (each read, CRC-checked and decoded once, one at a time).
+fn upgrade(tx: &rusqlite::Transaction<'_>, options: &OpenOptions) -> Result<()> {
+    let e = |e: rusqlite::Error| classify(e, options);
+    let version: i32 = tx.pragma_query_value(None, "user_version", |r| r.get(0)).map_err(e)?;
+    if version >= 2 {
+        return Ok(());
+    }
+    tx.execute_batch(SEARCH_TABLE).map_err(e)?;
+    {
+        let mut st = tx
+            .prepare("SELECT id, summary, summary_crc, grid, provenance, grid_crc FROM entries ORDER BY id")
+            .map_err(e)?;
+        let mut add = tx.prepare(ADD_SEARCH).map_err(e)?;
+        let mut rows = st.query([]).map_err(e)?;
+        while let Some(r) = rows.next().map_err(e)? {
+            let id: i64 = r.get(0).map_err(e)?;
+            let (summary, scrc): (Vec<u8>, i64) = (r.get(1).map_err(e)?, r.get(2).map_err(e)?);
+            let (bytes, prov, gcrc): (Vec<u8>, String, i64) =
+                (r.get(3).map_err(e)?, r.get(4).map_err(e)?, r.get(5).map_err(e)?);
+            check_crc(id as u64, "summary", scrc, crc32fast::hash(&summary))?;
+            check_crc(id as u64, "grid", gcrc, grid_crc(&bytes, &prov))?;
+            let g = evgrid::io::from_binary(&bytes)
+                .map_err(|x| StoreError::Damaged { id: id as u64, why: x.to_string() })?;
+            add.execute(search_params(id, &summary, &crop_bytes(&g)?)).map_err(e)?;
+        }
+    }
+    tx.pragma_update(None, "user_version", SCHEMA_VERSION).map_err(e)?;
+    Ok(())
 }
 
 /// A library's revision: `"{grids}:{next_id}"`, which every train and forget changes.

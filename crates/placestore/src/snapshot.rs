@@ -14,13 +14,31 @@ use std::sync::Arc;
 
 /// Stored grids as read: `(id, grid bytes)`.
 type StoredBytes = Vec<(u64, Vec<u8>)>;
+/// Stored grids as a search reads them: `(id, the grid or its LPS crop)`.
+type StoredData = Vec<(u64, Stored)>;
+
+/// What a search reads of a stored grid.
+#[derive(Debug)]
+enum Stored {
+    /// The grid, in evgrid's binary form.
+    Grid(Vec<u8>),
+    /// Its LPS crop ([`placelib::LpsCrop::to_bytes`]), when the search is under those thresholds.
+    Crop(Vec<u8>),
+}
 /// Registrations of `(stored index in its batch, query index)` pairs.
 type PairResults = Vec<((usize, usize), placelib::Result<Registration>)>;
 
-/// A stored grid's bytes as a grid ready to register.
-fn decode(id: u64, bytes: &[u8]) -> Result<PreparedGrid> {
-    let g = evgrid::io::from_binary(bytes).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
-    Ok(PreparedGrid::new(g))
+/// A stored grid (or its crop) as read, ready to register.
+fn decode(id: u64, stored: &Stored) -> Result<PreparedGrid> {
+    let damaged = |why: String| StoreError::Damaged { id, why };
+    Ok(match stored {
+        Stored::Grid(bytes) => {
+            PreparedGrid::new(evgrid::io::from_binary(bytes).map_err(|e| damaged(e.to_string()))?)
+        }
+        Stored::Crop(bytes) => PreparedGrid::from_lps_crop(
+            placelib::LpsCrop::from_bytes(bytes).map_err(|e| damaged(e.to_string()))?,
+        ),
+    })
 }
 
 /// A consistent view of a library for recognising one query or many: places and summaries in memory,
@@ -74,9 +92,14 @@ pub(crate) fn read_summaries(store: &Store, from: u64) -> Result<(Vec<String>, V
         }
         let index: std::collections::HashMap<i64, usize> =
             places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
-        let mut st = conn
-            .prepare("SELECT id, place, summary, summary_crc FROM entries WHERE id >= ?1 ORDER BY id")
-            .map_err(err)?;
+        // From `search_data` where it is (the copy in `entries` lies beyond each grid's overflow pages).
+        let sql = if has_search_data(store)? {
+            "SELECT e.id, e.place, coalesce(s.summary, e.summary), coalesce(s.summary_crc, e.summary_crc)
+             FROM entries e LEFT JOIN search_data s ON s.id = e.id WHERE e.id >= ?1 ORDER BY e.id"
+        } else {
+            "SELECT id, place, summary, summary_crc FROM entries WHERE id >= ?1 ORDER BY id"
+        };
+        let mut st = conn.prepare(sql).map_err(err)?;
         let mut rows = st.query(params![from as i64]).map_err(err)?;
         let mut entries = Vec::new();
         while let Some(r) = rows.next().map_err(err)? {
@@ -99,6 +122,19 @@ pub(crate) fn read_summaries(store: &Store, from: u64) -> Result<(Vec<String>, V
         drop(st);
         Ok((places.into_iter().map(|(_, n)| n).collect(), entries))
     }
+}
+
+/// Whether the library keeps `search_data` (schema version 2), as seen inside the caller's transaction.
+fn has_search_data(store: &Store) -> Result<bool> {
+    let n: i64 = store
+        .conn
+        .query_row(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'search_data'",
+            [],
+            |r| r.get(0),
+        )
+        .map_err(|e| store.err(e))?;
+    Ok(n > 0)
 }
 
 impl<'a> Snapshot<'a> {
@@ -198,6 +234,45 @@ impl<'a> Snapshot<'a> {
         self.entries.is_empty()
     }
 
+    /// What the fast engine needs of stored grids `ids` under `cfg`: their LPS crops when the search is
+    /// under LPS at the crops' thresholds (falling back to the grid where a crop is missing), else the
+    /// grids; CRC-checked.
+    fn load_for(&self, ids: &[u64], cfg: &RecognizeConfig) -> Result<StoredData> {
+        let crops = match cfg.metric {
+            placelib::Metric::Lps { lo, hi }
+                if cfg.engine == placelib::Engine::Fast && (lo, hi) == crate::CROP_THRESHOLDS =>
+            {
+                has_search_data(self.store)?
+            }
+            _ => false,
+        };
+        if !crops {
+            return Ok(self.load(ids)?.into_iter().map(|(id, b)| (id, Stored::Grid(b))).collect());
+        }
+        let err = |e| self.store.err(e);
+        let mut st = self
+            .store
+            .conn
+            .prepare_cached("SELECT crop, crop_crc FROM search_data WHERE id = ?1 AND lo = ?2 AND hi = ?3")
+            .map_err(err)?;
+        let (lo, hi) = crate::CROP_THRESHOLDS;
+        let mut out = Vec::with_capacity(ids.len());
+        for &id in ids {
+            let row: Option<(Vec<u8>, i64)> = st
+                .query_row(params![id as i64, lo, hi], |r| Ok((r.get(0)?, r.get(1)?)))
+                .optional()
+                .map_err(err)?;
+            out.push(match row {
+                Some((bytes, crc)) => {
+                    check_crc(id, "LPS crop", crc, crc32fast::hash(&bytes))?;
+                    (id, Stored::Crop(bytes))
+                }
+                None => (id, Stored::Grid(self.load(&[id])?.remove(0).1)),
+            });
+        }
+        Ok(out)
+    }
+
     /// Reads stored grids' bytes and checks their CRCs (in the calling thread: the connection is
     /// not shared); decoding is left to [`decode`], which can run on any thread.
     fn load(&self, ids: &[u64]) -> Result<StoredBytes> {
@@ -247,7 +322,7 @@ impl<'a> Snapshot<'a> {
         let mut failure: Option<StoreError> = None;
         let mut load = |ix: &[usize]| -> placelib::Result<Vec<Visit<'static>>> {
             let ids: Vec<u64> = ix.iter().map(|&i| self.entries[i].0).collect();
-            match self.load(&ids) {
+            match self.load_for(&ids, cfg) {
                 Ok(v) => Ok(v
                     .into_iter()
                     .map(|(id, bytes)| {
@@ -304,12 +379,12 @@ impl<'a> Snapshot<'a> {
         let chunks: Vec<Vec<u64>> =
             self.entries.chunks(STREAM_BATCH).map(|c| c.iter().map(|e| e.0).collect()).collect();
         // The connection reads in this thread while the workers register the chunk read before.
-        let mut next = Some(self.load(&chunks[0])?);
+        let mut next = Some(self.load_for(&chunks[0], cfg)?);
         for k in 0..chunks.len() {
             let bytes = next.take().unwrap_or_default();
             let live: Vec<usize> = (0..nq).filter(|&q| failed[q].is_none()).collect();
             let mut out: Result<PairResults> = Ok(Vec::new());
-            let mut read: Option<Result<StoredBytes>> = None;
+            let mut read: Option<Result<StoredData>> = None;
             rayon::in_place_scope(|scope| {
                 scope.spawn(|_| {
                     out = (|| {
@@ -337,7 +412,7 @@ impl<'a> Snapshot<'a> {
                     })();
                 });
                 if k + 1 < chunks.len() {
-                    read = Some(self.load(&chunks[k + 1]));
+                    read = Some(self.load_for(&chunks[k + 1], cfg));
                 }
             });
             if let Some(r) = read {

@@ -181,10 +181,10 @@ fn foreign_newer_and_locked_databases_are_refused() {
     let path = dir.path().join("lib.placedb");
     drop(Store::open_or_create(&path, opts).unwrap_or_else(|e| panic!("{e}")));
     let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
-    c.pragma_update(None, "user_version", 2).unwrap_or_else(|e| panic!("{e}"));
+    c.pragma_update(None, "user_version", 3).unwrap_or_else(|e| panic!("{e}"));
     drop(c);
     let e = fail(Store::open(&path, opts)).to_string();
-    assert!(e.contains("schema version 2 is newer"), "{e}");
+    assert!(e.contains("schema version 3 is newer"), "{e}");
     // A trigger, a view or a table of someone else's: refused before anything is written (a trigger
     // would run inside our own inserts).
     for (k, extra) in [
@@ -232,32 +232,115 @@ fn a_flipped_bit_in_a_stored_row_is_an_error_naming_the_entry() {
     let (_, store) = both(grids, dir.path());
     let path = store.path().to_path_buf();
     drop(store);
-    for column in ["grid", "summary"] {
+    // Each blob a search reads, with the metric that reads it: the grid itself (MB reads whole grids),
+    // and the summary and LPS crop that the paper's LPS reads from `search_data`.
+    for (table, column, cfg, what) in [
+        ("entries", "grid", RecognizeConfig { metric: placelib::Metric::Mb, ..Default::default() }, "grid"),
+        ("search_data", "summary", RecognizeConfig::default(), "summary"),
+        ("search_data", "crop", RecognizeConfig::default(), "LPS crop"),
+    ] {
+        let flip = |blob: &mut Vec<u8>| {
+            let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+            c.execute(&format!("UPDATE {table} SET {column} = ?1 WHERE id = 1"), [&*blob])
+                .unwrap_or_else(|e| panic!("{e}"));
+        };
         let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
         let mut blob: Vec<u8> = c
-            .query_row(&format!("SELECT {column} FROM entries WHERE id = 1"), [], |r| r.get(0))
-            .unwrap_or_else(|e| panic!("{e}"));
-        let at = blob.len() - 3;
-        blob[at] ^= 0x04;
-        c.execute(&format!("UPDATE entries SET {column} = ?1 WHERE id = 1"), [&blob])
+            .query_row(&format!("SELECT {column} FROM {table} WHERE id = 1"), [], |r| r.get(0))
             .unwrap_or_else(|e| panic!("{e}"));
         drop(c);
+        let at = blob.len() - 1;
+        blob[at] ^= 0x04;
+        flip(&mut blob);
         let s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
-        let cfg = RecognizeConfig::default();
         let e = match s.snapshot() {
             Ok(snap) => fail(snap.recognize(&query, &cfg)),
             Err(e) => e,
         };
         assert!(
-            matches!(&e, StoreError::Damaged { id: 1, why } if why.contains(&format!("its {column} checksum"))),
+            matches!(&e, StoreError::Damaged { id: 1, why } if why.contains(&format!("its {what} checksum"))),
             "{column}: {e}"
         );
+        drop(s);
         // Put it back for the next column.
-        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
         blob[at] ^= 0x04;
-        c.execute(&format!("UPDATE entries SET {column} = ?1 WHERE id = 1"), [&blob])
-            .unwrap_or_else(|e| panic!("{e}"));
+        flip(&mut blob);
     }
+}
+
+/// A library of schema version 1 (no `search_data`) as an older placelearn wrote it.
+fn make_version_1(path: &std::path::Path) {
+    let c = rusqlite::Connection::open(path).unwrap_or_else(|e| panic!("{e}"));
+    c.execute_batch("DROP TABLE search_data; PRAGMA user_version = 1;").unwrap_or_else(|e| panic!("{e}"));
+}
+
+/// The full search reads each grid's LPS crop from `search_data`, or the grid where the crop is
+/// missing, and a version-1 library (none kept) is read whole and upgraded by its next write: the
+/// answers are the in-memory library's in every case, for LPS and MB.
+#[test]
+fn lps_crops_missing_crops_and_version_1_libraries_answer_alike() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(21);
+    let grids: Vec<(String, EvidenceGrid)> =
+        ["a", "b", "a", "c", "b", "c"].iter().map(|p| (p.to_string(), random_grid(&mut x, 18))).collect();
+    let queries: Vec<EvidenceGrid> = (0..4).map(|_| random_grid(&mut x, 18)).collect();
+    let (mut lib, store) = both(grids, dir.path());
+    let path = store.path().to_path_buf();
+    drop(store);
+    let metrics = [placelib::Metric::LPS, placelib::Metric::Mb, placelib::Metric::Lps { lo: 0.2, hi: 0.8 }];
+    let check = |lib: &PlaceLibrary, why: &str| {
+        let s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let snap = s.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        for metric in metrics {
+            let cfg = RecognizeConfig { metric, ..Default::default() };
+            for q in &queries {
+                let want = lib.recognize(q, &cfg).unwrap_or_else(|e| panic!("{e}"));
+                let got = snap.recognize(q, &cfg).unwrap_or_else(|e| panic!("{why}: {e}"));
+                assert_eq!(got, want, "{why}, {metric:?}");
+                let pruned = snap.recognize_pruned(q, &cfg, 2).unwrap_or_else(|e| panic!("{why}: {e}"));
+                assert_eq!((pruned.entry, pruned.registration), (want.entry, want.registration), "{why}");
+            }
+        }
+    };
+    check(&lib, "crops");
+    let sql = |q: &str| {
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        c.execute_batch(q).unwrap_or_else(|e| panic!("{e}"));
+    };
+    sql("DELETE FROM search_data WHERE id IN (1, 4);");
+    check(&lib, "two rows missing");
+    make_version_1(&path);
+    check(&lib, "version 1");
+    // The next write upgrades it: every grid gets its row again.
+    let extra = random_grid(&mut x, 18);
+    lib.insert("d", extra.clone(), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    let mut s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    s.insert(vec![("d".into(), extra, Provenance::new())]).unwrap_or_else(|e| panic!("{e}"));
+    drop(s);
+    let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+    let version: i32 =
+        c.pragma_query_value(None, "user_version", |r| r.get(0)).unwrap_or_else(|e| panic!("{e}"));
+    let rows: i64 =
+        c.query_row("SELECT count(*) FROM search_data", [], |r| r.get(0)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((version, rows), (2, 7));
+    drop(c);
+    check(&lib, "upgraded");
+    // A forget removes the grid's row with it.
+    lib.remove_place("a").unwrap_or_else(|e| panic!("{e}"));
+    let mut s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    s.forget_place("a").unwrap_or_else(|e| panic!("{e}"));
+    s.forget_entry(4).unwrap_or_else(|e| panic!("{e}"));
+    lib.remove(4).unwrap_or_else(|e| panic!("{e}"));
+    drop(s);
+    let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+    let orphans: i64 = c
+        .query_row("SELECT count(*) FROM search_data WHERE id NOT IN (SELECT id FROM entries)", [], |r| {
+            r.get(0)
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(orphans, 0);
+    drop(c);
+    check(&lib, "after forgets");
 }
 
 /// Calibrations are kept with the revision they were fitted at; every train and forget makes them

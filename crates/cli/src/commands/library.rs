@@ -51,7 +51,9 @@ pub(super) fn store_error(e: StoreError, lib: &Path) -> anyhow::Error {
 
 /// A library for reading: a database, or a version-1 file read whole.
 pub(super) enum Source {
-    Db(Store),
+    /// Through a reader, so that the snapshots of one command (the open-set model's, the search's)
+    /// read the summaries once.
+    Db(placestore::Reader),
     V1(PlaceLibrary),
 }
 
@@ -82,13 +84,27 @@ pub(super) fn open_read(lib: &Path) -> Result<Source> {
         let bytes = sensorlog::input::read_file(lib, Limit::Library).with_context(ctx)?;
         return Ok(Source::V1(PlaceLibrary::from_bytes(&bytes).with_context(ctx)?));
     }
-    Store::open(lib, OpenOptions::default()).map(Source::Db).map_err(|e| store_error(e, lib))
+    Store::open(lib, OpenOptions::default())
+        .map(|s| Source::Db(placestore::Reader::over(s)))
+        .map_err(|e| store_error(e, lib))
 }
 
 /// Opens a library for writing (created if missing); the path's folder and kind are checked first.
 fn open_write(lib: &Path, w: &WriterOptions) -> Result<Store> {
     check_parent(lib)?;
-    Store::open_or_create(lib, open_options(Some(w))).map_err(|e| store_error(e, lib))
+    let store = Store::open_or_create(lib, open_options(Some(w))).map_err(|e| store_error(e, lib))?;
+    let version = store.schema_version().map_err(|e| store_error(e, lib))?;
+    if version < placestore::SCHEMA_VERSION {
+        // The write upgrades it; on a large library that takes a while, once.
+        let grids = store.len().map_err(|e| store_error(e, lib))?;
+        say!(
+            "library {}: schema version {version}; this write upgrades it to {} (the search data of its {}, once)",
+            lib.display(),
+            placestore::SCHEMA_VERSION,
+            count(grids, "grid")
+        );
+    }
+    Ok(store)
 }
 
 /// `n` and `noun`, plural when `n` is not 1 ("1 grid", "2 grids").
@@ -497,7 +513,8 @@ pub fn inspect(a: InspectArgs) -> Result<()> {
     let ctx = |e| store_error(e, &a.library);
     // (places with counts, cell size, entries as (id, place, rows, cols, provenance), format)
     let (counts, cell, entries, format) = match &source {
-        Source::Db(s) => {
+        Source::Db(reader) => {
+            let s = reader.store();
             let counts = s.counts().map_err(ctx)?;
             if let Some(p) = &a.place {
                 if !counts.iter().any(|(n, _)| n == p) {

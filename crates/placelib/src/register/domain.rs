@@ -4,7 +4,7 @@
 use crate::error::{PlaceError, Result};
 use crate::fft2::fast_len;
 use crate::prepared::Rect;
-use evgrid::EvidenceGrid;
+use evgrid::GridGeometry;
 
 use super::Registration;
 
@@ -42,14 +42,14 @@ impl Candidate {
 }
 
 impl Candidate {
-    pub fn registration(&self, query: &EvidenceGrid, stored: &EvidenceGrid) -> Registration {
+    pub fn registration(&self, query: &GridGeometry, stored: &GridGeometry) -> Registration {
         Registration {
             score: self.score,
             dx_cells: self.dx,
             dy_cells: self.dy,
             overlap: self.overlap,
             rotation_rad: 0.0,
-            query_origin_in_stored_m: super::offset_m(query, stored, self.dx, self.dy),
+            query_origin_in_stored_m: super::offset_between(query, stored, self.dx, self.dy),
         }
     }
 }
@@ -91,8 +91,8 @@ impl Domain {
     }
 }
 
-pub(crate) fn check_cells(q: &EvidenceGrid, s: &EvidenceGrid) -> Result<()> {
-    let (a, b) = (q.cell_size_m(), s.cell_size_m());
+pub(crate) fn check_cells(q: &GridGeometry, s: &GridGeometry) -> Result<()> {
+    let (a, b) = (q.cell_size_m, s.cell_size_m);
     if (a - b).abs() > 1e-9 * a.max(b) {
         return Err(PlaceError::CellSizeMismatch { query_m: a, stored_m: b });
     }

@@ -7,23 +7,19 @@ use super::scratch::with_first;
 use super::search::{search, Found};
 use super::SearchStats;
 use crate::fft2::Fft2;
-use crate::prepared::PreparedGrid;
+use crate::prepared::LpsData;
 use rustfft::num_complex::Complex;
 
-/// The best shift of `q` against `s` under LPS with thresholds `lo`, `hi` (only one scoring above
-/// `above`, if given: see [`search`]).
-#[allow(clippy::too_many_arguments)]
+/// The best shift of the query's LPS data `ql` against the stored grid's `sl` (at the same thresholds;
+/// only one scoring above `above`, if given: see [`search`]).
 pub(crate) fn lps_fast(
-    q: &PreparedGrid,
-    s: &PreparedGrid,
-    lo: f64,
-    hi: f64,
+    ql: &LpsData,
+    sl: &LpsData,
     d: &Domain,
     shape: Option<(usize, usize)>,
     stats: &mut SearchStats,
     above: Option<f64>,
 ) -> Option<Found> {
-    let (ql, sl) = (q.lps(lo, hi), s.lps(lo, hi));
     let pair = CropPair::new(ql.rect, sl.rect);
     let (qr, sr) = (ql.rect, sl.rect);
     let cells = CellPair {

@@ -10,7 +10,7 @@ use super::search::{search, BoundedShift, Found};
 use super::{SearchStats, Tuning};
 use crate::fft2::Fft2;
 use crate::metric::Metric;
-use crate::prepared::{MbData, PreparedGrid};
+use crate::prepared::MbData;
 use rustfft::num_complex::Complex;
 
 /// Tangents of `log2` on `[1, 2)` at the midpoints of 16 equal buckets: since `log2` is concave,
@@ -77,15 +77,14 @@ pub(crate) fn mb_upper_at(cells: &CellPair<'_, f64>, dx: i64, dy: i64) -> f64 {
 /// The best shift of `q` against `s` under MB (only one scoring above `above`, if given: see
 /// [`search`]).
 pub(crate) fn mb_fast(
-    q: &PreparedGrid,
-    s: &PreparedGrid,
+    qm: &MbData,
+    sm: &MbData,
     d: &Domain,
     shape: Option<(usize, usize)>,
     tuning: &Tuning,
     stats: &mut SearchStats,
     above: Option<f64>,
 ) -> Option<Found> {
-    let (qm, sm) = (q.mb(), s.mb());
     let pair = CropPair::new(qm.rect, sm.rect);
     let metric = Metric::Mb;
     let cells = CellPair {
@@ -126,7 +125,7 @@ pub(crate) fn mb_fast(
         let kappa = (1.0 - crate::prepared::HARD * crate::prepared::HARD).ln() + 1.0;
         // Rounded up, so the bound stays a bound.
         let kappa = (kappa + 1e-6) as f32;
-        err += f64::from(kappa.abs()) * hard_pairs_error(shape, &qm, &sm);
+        err += f64::from(kappa.abs()) * hard_pairs_error(shape, qm, sm);
         (qm.hard_spectra(&plan), sm.hard_spectra(&plan), kappa)
     });
     let err = err / ln2;
@@ -152,7 +151,7 @@ pub(crate) fn mb_fast(
         let hard_spectra = hard.as_ref().map(|(hq, hs, _)| (hq.clone(), hs.clone()));
         let refine = |todo: &mut Vec<BoundedShift>, floor: f64| {
             if todo.len() >= tuning.quintic_min_candidates {
-                quintic_refine(&plan, &qm, &sm, hard_spectra, scale, todo, floor);
+                quintic_refine(&plan, qm, sm, hard_spectra, scale, todo, floor);
             }
         };
         let best = search(d, &pair, &mut bounds, above, exact, refine);

@@ -62,7 +62,7 @@ use crate::metric::Metric;
 use crate::prepared::PreparedGrid;
 pub use domain::MAX_FFT_CELLS;
 use domain::{check_cells, check_fft_size, Domain};
-use evgrid::EvidenceGrid;
+use evgrid::{EvidenceGrid, GridGeometry};
 use serde::{Deserialize, Serialize};
 
 /// The best alignment found.
@@ -93,8 +93,13 @@ pub(crate) fn domain_for(q: (usize, usize), s: (usize, usize), window: Option<u3
 
 /// [`Registration::query_origin_in_stored_m`] of a shift between two grids.
 pub fn offset_m(query: &EvidenceGrid, stored: &EvidenceGrid, dx: i64, dy: i64) -> [f64; 2] {
-    let cs = stored.cell_size_m();
-    let (q, s) = (query.origin_m(), stored.origin_m());
+    offset_between(query.geometry(), stored.geometry(), dx, dy)
+}
+
+/// [`offset_m`] from the grids' geometries.
+fn offset_between(query: &GridGeometry, stored: &GridGeometry, dx: i64, dy: i64) -> [f64; 2] {
+    let cs = stored.cell_size_m;
+    let (q, s) = (query.origin_m, stored.origin_m);
     [s[0] - q[0] + dx as f64 * cs, s[1] - q[1] + dy as f64 * cs]
 }
 
@@ -178,6 +183,7 @@ pub struct SearchStats {
 /// A query prepared once for many stored grids: its spectra per FFT shape are cached here.
 #[derive(Debug)]
 pub struct Query {
+    cells: std::sync::Arc<EvidenceGrid>,
     grid: PreparedGrid,
     /// Rotated copies for a rotation search, prepared once per angle and shared by every stored grid.
     rotated: std::sync::Mutex<Vec<(u64, std::sync::Arc<PreparedGrid>)>>,
@@ -186,7 +192,8 @@ pub struct Query {
 impl Query {
     /// Prepares a query grid.
     pub fn new(grid: EvidenceGrid) -> Self {
-        Self { grid: PreparedGrid::new(grid), rotated: std::sync::Mutex::new(Vec::new()) }
+        let cells = std::sync::Arc::new(grid);
+        Self { grid: PreparedGrid::shared(cells.clone()), cells, rotated: std::sync::Mutex::new(Vec::new()) }
     }
     /// The query rotated by `angle_rad`, resampled (and its spectra computed) only the first time.
     fn rotated(&self, angle_rad: f64) -> Result<std::sync::Arc<PreparedGrid>> {
@@ -201,7 +208,7 @@ impl Query {
     }
     /// The grid.
     pub fn grid(&self) -> &EvidenceGrid {
-        self.grid.grid()
+        &self.cells
     }
     pub(crate) fn prepared(&self) -> &PreparedGrid {
         &self.grid
@@ -221,7 +228,7 @@ pub(crate) fn register_prepared(
 ) -> Result<Registration> {
     let found =
         search_fast(q, s, metric, window, shape, tuning, stats, None)?.ok_or_else(|| no_shift(window))?;
-    Ok(found.best.registration(q.grid(), s.grid()))
+    Ok(found.best.registration(q.geometry(), s.geometry()))
 }
 
 fn no_shift(window: Option<u32>) -> crate::error::PlaceError {
@@ -241,15 +248,19 @@ fn search_fast(
     stats: &mut SearchStats,
     above: Option<f64>,
 ) -> Result<Option<search::Found>> {
-    check_cells(q.grid(), s.grid())?;
-    match *metric {
-        Metric::Lps { lo, hi } => check_fft_size(q.lps_rect(lo, hi), s.lps_rect(lo, hi))?,
-        Metric::Mb => check_fft_size(q.mb().rect, s.mb().rect)?,
-    }
+    check_cells(q.geometry(), s.geometry())?;
     let d = Domain::new(q.size(), s.size(), window);
     Ok(match *metric {
-        Metric::Lps { lo, hi } => lps::lps_fast(q, s, lo, hi, &d, shape, stats, above),
-        Metric::Mb => mb::mb_fast(q, s, &d, shape, tuning, stats, above),
+        Metric::Lps { lo, hi } => {
+            let (ql, sl) = (q.lps(lo, hi)?, s.lps(lo, hi)?);
+            check_fft_size(ql.rect, sl.rect)?;
+            lps::lps_fast(&ql, &sl, &d, shape, stats, above)
+        }
+        Metric::Mb => {
+            let (qm, sm) = (q.mb()?, s.mb()?);
+            check_fft_size(qm.rect, sm.rect)?;
+            mb::mb_fast(&qm, &sm, &d, shape, tuning, stats, above)
+        }
     })
 }
 
@@ -270,10 +281,10 @@ pub(crate) fn register_both(
     let found = search_fast(a, b, metric, window, shape, &tuning, &mut stats, None)?
         .ok_or_else(|| no_shift(window))?;
     let swapped = match found.mirrored {
-        Some(m) => domain::Candidate { dx: -m.dx, dy: -m.dy, ..m }.registration(b.grid(), a.grid()),
+        Some(m) => domain::Candidate { dx: -m.dx, dy: -m.dy, ..m }.registration(b.geometry(), a.geometry()),
         None => register_prepared(b, a, metric, window, shape, &tuning, &mut stats)?,
     };
-    Ok((found.best.registration(a.grid(), b.grid()), swapped))
+    Ok((found.best.registration(a.geometry(), b.geometry()), swapped))
 }
 
 /// Registers `query` against `stored` with `engine`, searching rotations if asked (the query is rotated
@@ -353,7 +364,7 @@ pub(crate) fn register_query(
     shape: Option<(usize, usize)>,
 ) -> Result<Registration> {
     let one = |qg: &PreparedGrid| match engine {
-        Engine::Naive => register_naive(qg.grid(), s.grid(), metric, opts),
+        Engine::Naive => register_naive(qg.cells_for_naive()?, s.cells_for_naive()?, metric, opts),
         Engine::Fast => register_prepared(
             qg,
             s,
@@ -388,7 +399,7 @@ pub(crate) fn register_query(
                     Some(b.score),
                 )?;
                 match found {
-                    Some(f) => f.best.registration(qg.grid(), s.grid()),
+                    Some(f) => f.best.registration(qg.geometry(), s.geometry()),
                     None => continue,
                 }
             }

@@ -29,7 +29,7 @@ pub fn register_naive(
     metric: &dyn CellMetric,
     opts: &SearchOptions,
 ) -> Result<Registration> {
-    check_cells(query, stored)?;
+    check_cells(query.geometry(), stored.geometry())?;
     let d = Domain::new((query.rows(), query.cols()), (stored.rows(), stored.cols()), opts.window);
     let (q, s) = (query.probabilities(), stored.probabilities());
     let cells = CellPair { q: &q[..], q_size: (d.rq, d.cq), s: &s[..], s_size: (d.rs, d.cs) };
@@ -47,5 +47,5 @@ pub fn register_naive(
     }
     let b =
         best.ok_or_else(|| crate::error::invalid("window", format!("{:?}", opts.window), "leaves no shift"))?;
-    Ok(b.registration(query, stored))
+    Ok(b.registration(query.geometry(), stored.geometry()))
 }
