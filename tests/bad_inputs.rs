@@ -167,7 +167,7 @@ fn every_command_on_every_bad_file() {
     let (grid_a, _) =
         evgrid::io::from_bytes(&read(&work.join("a-000.grid.json"))).unwrap_or_else(|e| panic!("{e}"));
     let mut v1 = placelib::PlaceLibrary::new();
-    v1.insert("a", grid_a, sensorlog::Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+    v1.insert("a", grid_a.clone(), sensorlog::Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
     let v1_lib = v1.to_bytes();
     let mut libs: Vec<(String, Vec<u8>)> =
         variants(&v1_lib, true).into_iter().map(|(n, b)| (format!("lib-{n}.placelib"), b)).collect();
@@ -187,12 +187,22 @@ fn every_command_on_every_bad_file() {
     let grid_at = grid_at.unwrap_or_else(|| panic!("the stored grid's bytes are not in the database"));
     let mut flipped_grid = good_lib.clone();
     flipped_grid[grid_at] ^= 0x10;
+    // The grid's LPS crop, which the default search reads instead of the grid.
+    let crop = placelib::PreparedGrid::new(grid_a.clone())
+        .lps_crop(placelib::Metric::LPS)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .to_bytes();
+    let crop_at = good_lib.windows(crop.len().min(64)).position(|w| w == &crop[..crop.len().min(64)]);
+    let crop_at = crop_at.unwrap_or_else(|| panic!("the stored grid's crop is not in the database"));
+    let mut flipped_crop = good_lib.clone();
+    flipped_crop[crop_at + crop.len().min(64) - 1] ^= 0x10;
     let mut flipped_header = good_lib.clone();
     flipped_header[0] ^= 0x01;
     for (n, b) in [
         ("db-truncated-page", good_lib[..good_lib.len() - page].to_vec()),
         ("db-truncated-half", good_lib[..good_lib.len() / 2 / page * page].to_vec()),
         ("db-flipped-grid", flipped_grid),
+        ("db-flipped-crop", flipped_crop),
         ("db-flipped-header", flipped_header),
         ("db-header-only", good_lib[..100].to_vec()),
     ] {
@@ -200,11 +210,16 @@ fn every_command_on_every_bad_file() {
     }
     for (name, bytes) in &libs {
         let bad = c.write(name, bytes);
-        // inspect reads no grid, so a damaged grid is recognize's to find.
-        if !name.contains("flipped-grid") {
+        // inspect reads no grid, so a damaged grid is recognize's to find: under the default LPS it reads
+        // the grid's crop, under MB the grid.
+        if !name.contains("flipped-grid") && !name.contains("flipped-crop") {
             c.fails(&bad, &["inspect", "{}"], None);
         }
-        c.fails(&bad, &["recognize", "--library", "{}", &g], None);
+        if name.contains("flipped-grid") {
+            c.fails(&bad, &["recognize", "--library", "{}", "--metric", "mb", &g], None);
+        } else {
+            c.fails(&bad, &["recognize", "--library", "{}", &g], None);
+        }
         if name.ends_with(".placelib") || name.contains("header") {
             c.fails(&bad, &["train", "--library", "{}", "--place", "z", &g], None);
             c.fails(&bad, &["forget", "--library", "{}", "--place", "a"], None);

@@ -32,6 +32,7 @@
 //! ```
 #![warn(missing_docs)]
 
+mod crop;
 pub mod decision;
 pub mod discovery;
 mod error;
@@ -50,6 +51,7 @@ pub mod rotate;
 pub mod runtime;
 pub mod testgrids;
 
+pub use crop::LpsCrop;
 pub use decision::{Match, Rule, Tally};
 pub use error::{PlaceError, Result};
 pub use file::{LIBRARY_MAGIC, LIBRARY_VERSION};
@@ -60,7 +62,7 @@ pub use library::{
 pub use localise::{localisation_error_m, true_offset_m};
 pub use matrix::{score_matrix, ScoreMatrix};
 pub use metric::{ternary, CellMetric, Metric, LPS_THRESHOLDS};
-pub use prepared::{LpsCrop, PreparedGrid};
+pub use prepared::PreparedGrid;
 pub use prune::{recognize_pruned, GridSummary, PlaceMatch, PrunedRecognition};
 pub use register::{
     register, register_naive, register_pair, Engine, Query, Registration, RotationSearch, SearchOptions,

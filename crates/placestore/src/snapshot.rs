@@ -1,3 +1,5 @@
+// One file: a snapshot's reads (summaries, grids, LPS crops) and the searches that use them share one read
+// transaction and its error mapping.
 //! [`Snapshot`]: one read transaction over a library, the places and every grid's summary in memory,
 //! the grids read (CRC-checked) when a search visits them and decoded on the worker threads.
 

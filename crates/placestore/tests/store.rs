@@ -1,3 +1,4 @@
+// One file: every test here builds the same in-memory and database libraries and compares them.
 //! The database library against the in-memory one: the same answers (pruned and full), a version-1
 //! file imported whole, ids never reused, and every refusal with its own error.
 
