@@ -109,19 +109,6 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
     let lib = d("lib.placedb");
     ok(&["train", "--library", &lib, "--manifest", &d("first/manifest.json")]);
     let tour = d("second/tour.txt");
-    let o = ok(&[
-        "recognize",
-        "--library",
-        &lib,
-        "--tour",
-        "--queries",
-        &tour,
-        "--doors-from",
-        &plan,
-        "--stay",
-        &stay,
-        "--json",
-    ]);
     let manifest: serde_json::Value = serde_json::from_slice(
         &std::fs::read(dir.path().join("second/manifest.json")).unwrap_or_else(|e| panic!("{e}")),
     )
@@ -132,20 +119,43 @@ fn the_readme_own_building_commands_recognise_the_rooms_of_a_second_route() {
         .iter()
         .map(|c| c["place"].as_str().unwrap_or_else(|| panic!("a case without a place: {c}")).to_string())
         .collect();
-    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
-        .collect();
-    assert_eq!(lines.len(), truth_rooms.len(), "one answer a case of the second route");
-    assert!(lines.iter().all(|l| l["odometry"] == true), "cases carry their poses: the filter uses odometry");
-    let right = |key: &dyn Fn(&serde_json::Value) -> String| {
-        lines.iter().zip(&truth_rooms).filter(|(l, t)| key(l) == **t).count() as f64 / lines.len() as f64
-    };
-    let place = |v: &serde_json::Value| {
-        v.as_str().unwrap_or_else(|| panic!("an answer without a place: {v}")).to_string()
-    };
-    let filtered = right(&|l| place(&l["place"]));
-    let sensing = right(&|l| place(&l["sensing"]["place"]));
-    eprintln!("{} cases, stay {stay}: filtered {filtered:.2}, sensing alone {sensing:.2}", lines.len());
-    assert!(filtered >= 0.7, "filtered {filtered:.2}, sensing alone {sensing:.2}");
+    // The README's route, with the stay that follows the distance moved (the default) and with the
+    // training route's share that `cases` printed (`--stay`).
+    for stay_arg in [None, Some(stay.as_str())] {
+        let mut args = vec![
+            "recognize",
+            "--library",
+            &lib,
+            "--tour",
+            "--queries",
+            &tour,
+            "--doors-from",
+            &plan,
+            "--json",
+        ];
+        if let Some(s) = stay_arg {
+            args.extend(["--stay", s]);
+        }
+        let o = ok(&args);
+        let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+            .collect();
+        assert_eq!(lines.len(), truth_rooms.len(), "one answer a case of the second route");
+        assert!(
+            lines.iter().all(|l| l["odometry"] == true),
+            "cases carry their poses: the filter uses odometry"
+        );
+        let right = |key: &dyn Fn(&serde_json::Value) -> String| {
+            lines.iter().zip(&truth_rooms).filter(|(l, t)| key(l) == **t).count() as f64 / lines.len() as f64
+        };
+        let place = |v: &serde_json::Value| {
+            v.as_str().unwrap_or_else(|| panic!("an answer without a place: {v}")).to_string()
+        };
+        let filtered = right(&|l| place(&l["place"]));
+        let sensing = right(&|l| place(&l["sensing"]["place"]));
+        let how = stay_arg.map_or("stay from odometry".to_string(), |s| format!("--stay {s}"));
+        eprintln!("{} cases, {how}: filtered {filtered:.2}, sensing alone {sensing:.2}", lines.len());
+        assert!(filtered >= 0.7, "{how}: filtered {filtered:.2}, sensing alone {sensing:.2}");
+    }
 }

@@ -281,9 +281,12 @@ pub struct RecognizeArgs {
     /// With --doors-from a .yaml plan: its ground-truth segmentation image.
     #[arg(long, requires = "doors_from")]
     pub doors_labels: Option<PathBuf>,
-    /// With --tour: the probability that two successive grids were sensed in the same place.
-    #[arg(long, default_value_t = 0.05, requires = "tour", value_parser = values::finite)]
-    pub stay: f64,
+    /// With --tour: the probability that two successive grids were sensed in the same place. Without
+    /// it, a step whose grids carry poses stays with exp(-d / l), d the distance moved and l the room's
+    /// scale from its stored grids' free floor area (`cases` prints a route's own share as a guide);
+    /// other steps stay with 0.05.
+    #[arg(long, requires = "tour", value_parser = values::finite)]
+    pub stay: Option<f64>,
     /// With --tour: ignore the grids' poses (the filter without odometry).
     #[arg(long, requires = "tour")]
     pub no_odometry: bool,

@@ -46,12 +46,51 @@
 use crate::error::{invalid, Result};
 
 /// Transition probabilities from a doorway graph.
+///
+/// The stay probability is `stay`, or, with room scales ([`Transitions::with_room_scales`]) at a step
+/// whose odometry says how far the robot moved, `exp(-d / l_p)`: the robot leaves place `p` at a
+/// constant rate per metre travelled, once per `l_p` metres on average, `l_p` the place's mean chord
+/// ([`room_scale_m`]). A robot that moved a little between two stops is likely still in the room; one
+/// that crossed several room lengths is likely not.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Transitions {
     places: usize,
     neighbours: Vec<Vec<usize>>,
     stay: f64,
     leak: f64,
+    /// Per place, the distance travelled per exit, metres (see above).
+    room_scales_m: Option<Vec<f64>>,
+}
+
+/// The mean chord of a room of this free floor area, metres: `pi A / P` (Cauchy's formula for a convex
+/// region) for a square of area `A`, `(pi / 4) sqrt(A)`: how far a robot crossing it in a random
+/// direction goes on average before it meets a wall. Rooms of other shapes differ by a factor near 1
+/// (a 1:4 rectangle by 0.8); a corridor's is its width's order, but a robot in a corridor meets doors
+/// as often.
+pub fn room_scale_m(free_area_m2: f64) -> f64 {
+    std::f64::consts::FRAC_PI_4 * free_area_m2.max(0.0).sqrt()
+}
+
+/// Each place's room scale ([`room_scale_m`]) from its grids' free floor areas `(place, m^2)`: the
+/// median area of its grids (a grid sees its room and a little through the doors); a place without
+/// grids gets the median of the others' scales, and with none at all, `None`.
+pub fn room_scales_m(places: usize, areas: impl IntoIterator<Item = (usize, f64)>) -> Option<Vec<f64>> {
+    let mut by_place = vec![Vec::new(); places];
+    for (p, a) in areas {
+        if let Some(v) = by_place.get_mut(p) {
+            if a.is_finite() && a > 0.0 {
+                v.push(a);
+            }
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (!v.is_empty()).then(|| v[v.len() / 2])
+    };
+    let mut scales: Vec<Option<f64>> = by_place.iter_mut().map(|v| median(v).map(room_scale_m)).collect();
+    let mut known: Vec<f64> = scales.iter().flatten().copied().collect();
+    let fill = median(&mut known)?;
+    Some(scales.iter_mut().map(|s| s.unwrap_or(fill)).collect())
 }
 
 impl Transitions {
@@ -82,7 +121,37 @@ impl Transitions {
             n.sort_unstable();
             n.dedup();
         }
-        Ok(Self { places, neighbours, stay, leak })
+        Ok(Self { places, neighbours, stay, leak, room_scales_m: None })
+    }
+
+    /// The same graph whose stay probability follows the distance travelled at steps that know it:
+    /// `exp(-d / scales_m[p])` for place `p` (see [`Transitions`]); `stay` where the distance is not
+    /// known. Each scale must be positive and finite, one per place.
+    pub fn with_room_scales(self, scales_m: Vec<f64>) -> Result<Self> {
+        if scales_m.len() != self.places {
+            return Err(invalid(
+                "room scales",
+                scales_m.len(),
+                format!("need one per place ({})", self.places),
+            ));
+        }
+        if let Some(bad) = scales_m.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            return Err(invalid("room scale", bad, "must be a positive number of metres"));
+        }
+        Ok(Self { room_scales_m: Some(scales_m), ..self })
+    }
+
+    /// The room scales, metres, if the stay follows the distance travelled.
+    pub fn room_scales_m(&self) -> Option<&[f64]> {
+        self.room_scales_m.as_deref()
+    }
+
+    /// The probability of staying in `place` at a step that moved `distance_m` (unknown: `None`).
+    pub fn stay_after(&self, place: usize, distance_m: Option<f64>) -> f64 {
+        match (&self.room_scales_m, distance_m) {
+            (Some(l), Some(d)) if d.is_finite() => (-d.max(0.0) / l[place]).exp(),
+            _ => self.stay,
+        }
     }
 
     /// Number of places.
@@ -95,24 +164,37 @@ impl Transitions {
         &self.neighbours[place]
     }
 
-    /// `P(next = to | now = from)`.
+    /// `P(next = to | now = from)` at a step whose distance is not known.
     pub fn probability(&self, from: usize, to: usize) -> f64 {
+        self.probability_after(from, to, None)
+    }
+
+    /// `P(next = to | now = from)` at a step that moved `distance_m` ([`Transitions::stay_after`]).
+    pub fn probability_after(&self, from: usize, to: usize, distance_m: Option<f64>) -> f64 {
         let n = &self.neighbours[from];
+        let stay = self.stay_after(from, distance_m);
         let graph = if n.is_empty() {
             f64::from(u8::from(from == to))
         } else if from == to {
-            self.stay
+            stay
         } else if n.binary_search(&to).is_ok() {
-            (1.0 - self.stay) / n.len() as f64
+            (1.0 - stay) / n.len() as f64
         } else {
             0.0
         };
         (1.0 - self.leak) * graph + self.leak / self.places as f64
     }
 
-    /// The matrix `[from][to]`.
+    /// The matrix `[from][to]` at a step whose distance is not known.
     pub fn matrix(&self) -> Vec<Vec<f64>> {
-        (0..self.places).map(|i| (0..self.places).map(|j| self.probability(i, j)).collect()).collect()
+        self.matrix_after(None)
+    }
+
+    /// The matrix `[from][to]` at a step that moved `distance_m`.
+    pub fn matrix_after(&self, distance_m: Option<f64>) -> Vec<Vec<f64>> {
+        (0..self.places)
+            .map(|i| (0..self.places).map(|j| self.probability_after(i, j, distance_m)).collect())
+            .collect()
     }
 }
 
@@ -305,7 +387,12 @@ impl PlaceFilter {
     /// The pairwise factor of this step, `psi[i][j]`, and each place's new fix.
     fn factor(&self, obs: &Observation) -> (Vec<Vec<f64>>, Vec<Option<Fix>>) {
         let k = self.transitions.places();
-        let mut psi = self.transitions.matrix();
+        // How far the robot moved since the last step, when the odometry says.
+        let moved = match (self.last_odometry_m.filter(|_| self.started), obs.odometry_m) {
+            (Some(a), Some(b)) => Some((b[0] - a[0]).hypot(b[1] - a[1])),
+            _ => None,
+        };
+        let mut psi = self.transitions.matrix_after(moved);
         let candidates = |j: usize| -> &[[f64; 2]] {
             obs.position_by_place.as_ref().and_then(|p| p.get(j)).map_or(&[][..], Vec::as_slice)
         };
@@ -762,6 +849,43 @@ mod tests {
         assert!(close(f.update(&Observation::new(vec![0.5, 0.3, 0.2])), &[0.5, 0.3, 0.2]));
         let b = f.update(&Observation::new(vec![0.2, 0.2, 0.6])).to_vec();
         assert!(close(&b, &[1.0 / 6.0, 31.0 / 66.0, 4.0 / 11.0]), "{b:?}");
+    }
+
+    #[test]
+    fn the_stay_follows_the_distance_moved_and_the_room_scale() {
+        // Corridor 0 - 1 - 2 with room scales 2, 4 and 8 m; stay 0.2 where the distance is not known.
+        let t = corridor().with_room_scales(vec![2.0, 4.0, 8.0]).unwrap_or_else(|e| panic!("{e}"));
+        // Moved 2 m: stay e^-1 in room 0, e^-0.5 in 1, e^-0.25 in 2.
+        let m = t.matrix_after(Some(2.0));
+        let (a, b, c) = ((-1.0f64).exp(), (-0.5f64).exp(), (-0.25f64).exp());
+        assert!(close(&m[0], &[a, 1.0 - a, 0.0]), "{:?}", m[0]);
+        assert!(close(&m[1], &[(1.0 - b) / 2.0, b, (1.0 - b) / 2.0]), "{:?}", m[1]);
+        assert!(close(&m[2], &[0.0, 1.0 - c, c]), "{:?}", m[2]);
+        assert!(close(&t.matrix_after(None)[0], &[0.2, 0.8, 0.0]));
+        assert!(close(&t.matrix_after(Some(0.0))[1], &[0.0, 1.0, 0.0]));
+        // The filter takes the distance from the odometry of consecutive steps: 3-4-5, 5 m.
+        // Step 2 from belief (0.5, 0.3, 0.2) with stays e^-2.5 (room 0), e^-1.25 (1), e^-0.625 (2).
+        let mut f = PlaceFilter::new(t.clone(), None);
+        let obs = |l: Vec<f64>, at: [f64; 2]| Observation { odometry_m: Some(at), ..Observation::new(l) };
+        f.update(&obs(vec![0.5, 0.3, 0.2], [0.0, 0.0]));
+        let got = f.update(&obs(vec![0.2, 0.2, 0.6], [3.0, 4.0])).to_vec();
+        let m = t.matrix_after(Some(5.0));
+        let belief = [0.5, 0.3, 0.2];
+        let l2 = [0.2, 0.2, 0.6];
+        let mut want: Vec<f64> =
+            (0..3).map(|j| l2[j] * (0..3).map(|i| belief[i] * m[i][j]).sum::<f64>()).collect();
+        let sum: f64 = want.iter().sum();
+        want.iter_mut().for_each(|v| *v /= sum);
+        assert!((m[0][0] - (-2.5f64).exp()).abs() < 1e-12 && (m[2][2] - (-0.625f64).exp()).abs() < 1e-12);
+        assert!(close(&got, &want), "{got:?} {want:?}");
+        // Scales: a square room of 16 m^2 is crossed in pi m on average; a place without grids gets
+        // the median of the others'; bad scales are refused.
+        assert!((room_scale_m(16.0) - std::f64::consts::PI).abs() < 1e-12);
+        let s = room_scales_m(3, [(0, 16.0), (0, 4.0), (0, 100.0), (2, 64.0)]).unwrap_or_default();
+        assert!(close(&s, &[room_scale_m(16.0), room_scale_m(64.0), room_scale_m(64.0)]), "{s:?}");
+        assert!(room_scales_m(2, []).is_none());
+        assert!(corridor().with_room_scales(vec![1.0, 0.0, 1.0]).is_err());
+        assert!(corridor().with_room_scales(vec![1.0]).is_err());
     }
 
     #[test]

@@ -139,6 +139,11 @@ impl GridSummary {
         self.lps_occupied.iter().chain(&self.lps_free).map(|&c| u64::from(c)).sum()
     }
 
+    /// Cells LPS counts as free at the paper's thresholds (p < 1/3): the grid's free floor, in cells.
+    pub fn lps_free_cells(&self) -> u64 {
+        self.lps_free.iter().map(|&c| u64::from(c)).sum()
+    }
+
     /// Rows and columns of the grid summarised.
     pub fn size(&self) -> (usize, usize) {
         (self.rows, self.cols)

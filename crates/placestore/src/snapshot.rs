@@ -483,6 +483,11 @@ impl placelib::runtime::Library for Snapshot<'_> {
         Snapshot::self_scores(self, metric)
     }
 
+    fn free_areas_m2(&self) -> Result<Vec<(u64, usize, f64)>> {
+        let cell_m2 = self.store.cell_size_m()?.unwrap_or(0.0).powi(2);
+        Ok(self.entries.iter().map(|(id, p, s)| (*id, *p, s.lps_free_cells() as f64 * cell_m2)).collect())
+    }
+
     fn grids_of(&self, ids: &[u64]) -> Result<Vec<(u64, usize, EvidenceGrid)>> {
         Snapshot::grids_of(self, ids)
     }

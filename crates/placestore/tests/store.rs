@@ -500,6 +500,19 @@ fn the_kept_calibration_is_a_full_refit_and_recognition_reads_it() {
     let now = placelib::runtime::RouteTracker::new(&lib, &cfg, &[], &tc).unwrap_or_else(|e| panic!("{e}"));
     assert!(!kept.calibrated_now() && now.calibrated_now());
     assert_eq!(kept.calibration(), now.calibration());
+    // Both read the rooms' sizes for the stay from their summaries: the grids' free cells counted here.
+    let free_m2 = |g: &EvidenceGrid| {
+        let free =
+            g.probabilities().iter().filter(|&&p| placelib::ternary(p, 1.0 / 3.0, 2.0 / 3.0) == -1).count();
+        free as f64 * g.cell_size_m().powi(2)
+    };
+    let by_hand = placelib::filter::room_scales_m(
+        lib.places().len(),
+        lib.entries().iter().map(|e| (e.place, free_m2(e.grid()))),
+    );
+    assert!(by_hand.is_some());
+    assert_eq!(kept.room_scales_m(), by_hand.as_deref());
+    assert_eq!(now.room_scales_m(), by_hand.as_deref());
     drop(snap);
     // The second train registered its 2 grids against the 3 samples and searched the entering ones
     // (at most the 2 new grids) against the 5 stored; the forget registered nothing it did not need.

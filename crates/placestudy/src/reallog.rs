@@ -20,7 +20,9 @@ use super::{mean_se, run_rng, ScoreMatrix};
 use crate::error::{invalid, Result};
 use placelib::decision::Rule;
 use placelib::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
-use placelib::filter::{most_probable, Calibration, HeldOut, OdometryModel, Transitions};
+use placelib::filter::{
+    most_probable, room_scales_m, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
+};
 use placelib::openset::{auroc, matrix_evidence, OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
 use serde::{Deserialize, Serialize};
 
@@ -102,7 +104,29 @@ pub struct RealLogResult {
     pub open_set_queries: [usize; 2],
     /// Discovery on the route, one entry per model given.
     pub discovery: Vec<RouteDiscovery>,
+    /// The filters' accuracy along the route under each choice of stay probability (empty without
+    /// the cases' free floor areas).
+    pub stay_choices: Vec<StayChoice>,
 }
+
+/// The filters along the route under one choice of the stay probability.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StayChoice {
+    /// Which: `route` (1 - visits / cases, from the route's labels: what a user cannot know), `fixed`
+    /// (the tracker's default when it has no distance), `odometry` (exp(-d / l) from the distance
+    /// moved and each room's scale from its cases' free floor area).
+    pub stay: String,
+    /// The stay probability, or for `odometry` the mean over the route's steps of the true room's stay.
+    pub mean_stay: f64,
+    /// HMM filter accuracy over the known queries.
+    pub hmm: f64,
+    /// Odometry-aided filter accuracy (`NaN` without poses).
+    pub odometry_aided: f64,
+}
+
+/// The fixed stay the route tracker takes where no distance is known
+/// (`placelib::runtime::TrackerConfig`'s default).
+pub const FIXED_STAY: f64 = 0.05;
 
 /// Discovery along the route with one model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -115,6 +139,69 @@ pub struct RouteDiscovery {
     pub nmi: f64,
     /// Places found.
     pub found: usize,
+}
+
+/// The HMM and odometry-aided filters along the route with the route's own stay, the fixed one and the
+/// stay from the distance moved ([`StayChoice`]).
+#[allow(clippy::too_many_arguments)]
+fn compare_stays(
+    m: &ScoreMatrix,
+    steps: &[StepInput],
+    route: &Transitions,
+    free_areas_m2: &[f64],
+    route_stay: f64,
+    adjacency: &[(usize, usize)],
+    known: &[bool],
+    cfg: &RealLogConfig,
+) -> Result<Vec<StayChoice>> {
+    let k = m.places.len();
+    let fixed = Transitions::new(k, adjacency, FIXED_STAY, cfg.leak)?;
+    let scales = room_scales_m(k, m.labels.iter().copied().zip(free_areas_m2.iter().copied()))
+        .ok_or_else(|| invalid("free areas", "none", "no case has free floor"))?;
+    let by_distance = fixed.clone().with_room_scales(scales)?;
+    let obs: Vec<Observation> = steps.iter().map(|s| s.observation.clone()).collect();
+    // The HMM: no positions, the odometry kept for the distance.
+    let hmm_obs: Vec<Observation> =
+        obs.iter().map(|o| Observation { position_by_place: None, ..o.clone() }).collect();
+    let has_poses = obs.iter().all(|o| o.position_by_place.is_some() && o.odometry_m.is_some());
+    let accuracy = |t: &Transitions, obs: &[Observation], odo: Option<OdometryModel>| {
+        let mut f = PlaceFilter::new(t.clone(), odo);
+        let right: Vec<f64> = obs
+            .iter()
+            .enumerate()
+            .map(|(q, o)| (q, most_probable(f.update(o)) == m.labels[q]))
+            .filter(|&(q, _)| known[q])
+            .map(|(_, ok)| f64::from(u8::from(ok)))
+            .collect();
+        mean_se(&right).0
+    };
+    let moved: Vec<f64> = obs
+        .windows(2)
+        .filter_map(|w| {
+            Some((w[1].odometry_m?[0] - w[0].odometry_m?[0]).hypot(w[1].odometry_m?[1] - w[0].odometry_m?[1]))
+        })
+        .collect();
+    let mean_odometry_stay = if moved.is_empty() {
+        f64::NAN
+    } else {
+        (1..m.n.min(moved.len() + 1))
+            .map(|q| by_distance.stay_after(m.labels[q - 1], Some(moved[q - 1])))
+            .sum::<f64>()
+            / moved.len() as f64
+    };
+    Ok([
+        ("route", route, route_stay),
+        ("fixed", &fixed, FIXED_STAY),
+        ("odometry", &by_distance, mean_odometry_stay),
+    ]
+    .into_iter()
+    .map(|(name, t, mean_stay)| StayChoice {
+        stay: name.into(),
+        mean_stay,
+        hmm: accuracy(t, &hmm_obs, None),
+        odometry_aided: if has_poses { accuracy(t, &obs, Some(cfg.odometry)) } else { f64::NAN },
+    })
+    .collect())
 }
 
 /// Checks the layout: `visits[i]` is case `i`'s visit, cases in route order, every visit of one room.
@@ -175,14 +262,19 @@ pub fn route_samples(m: &ScoreMatrix, visits: &[usize], queries: &[usize]) -> Ve
 /// Runs the study. `m`: the cases' score matrix (labels = rooms, `start_in_world` = each case's start
 /// in the log's frame, for localisation and odometry); `visits`: each case's visit; `adjacency`: the
 /// plan's doorway graph; `discovery_models`: the open-set models discovery runs with, named.
+#[allow(clippy::too_many_arguments)]
 pub fn real_log_study(
     m: &ScoreMatrix,
     visits: &[usize],
     adjacency: &[(usize, usize)],
     discovery_models: &[(&str, &OpenSet)],
+    free_areas_m2: &[f64],
     cfg: &RealLogConfig,
 ) -> Result<RealLogResult> {
     check(m, visits)?;
+    if !free_areas_m2.is_empty() && free_areas_m2.len() != m.n {
+        return Err(invalid("free areas", free_areas_m2.len(), format!("need one per case ({})", m.n)));
+    }
     cfg.odometry.validate()?;
     let n = m.n;
     let k = m.places.len();
@@ -275,6 +367,11 @@ pub fn real_log_study(
         }
         route.push(RouteAccuracy { method: Method::ALL[mi], accuracy: mean_se(&v).0 });
     }
+    let stay_choices = if free_areas_m2.is_empty() {
+        Vec::new()
+    } else {
+        compare_stays(m, &steps, &transitions, free_areas_m2, filter_stay, adjacency, &known, cfg)?
+    };
     let idx = |meth: Method| Method::ALL.iter().position(|&x| x == meth).unwrap_or(0);
     let best_filter =
         if posts[idx(Method::Odometry)].is_some() { idx(Method::Odometry) } else { idx(Method::Hmm) };
@@ -327,6 +424,7 @@ pub fn real_log_study(
         open_set_auroc: auroc(&pos, &neg),
         open_set_queries: [pos.len(), neg.len()],
         discovery,
+        stay_choices,
     })
 }
 
@@ -371,9 +469,23 @@ mod tests {
     #[test]
     fn a_case_is_never_matched_within_its_own_visit() {
         let (m, visits) = matrix();
-        let r = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &RealLogConfig::default())
+        let r = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &[], &RealLogConfig::default())
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((r.cases, r.visits, r.rooms, r.revisited, r.known_queries), (10, 5, 3, 2, 8));
+        assert!(r.stay_choices.is_empty());
+        // With the cases' floor areas the three stays are compared; the route's stay is the main HMM's,
+        // and without poses the stay from odometry never knows a distance: it is the fixed one.
+        let areas = vec![16.0; m.n];
+        let r2 = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &areas, &RealLogConfig::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let names: Vec<&str> = r2.stay_choices.iter().map(|c| c.stay.as_str()).collect();
+        assert_eq!(names, ["route", "fixed", "odometry"]);
+        let hmm = r2.route.iter().find(|a| a.method == Method::Hmm).map_or(f64::NAN, |a| a.accuracy);
+        assert_eq!(r2.stay_choices[0].hmm, hmm);
+        assert_eq!(r2.stay_choices[1].hmm, r2.stay_choices[2].hmm);
+        assert!(r2.stay_choices.iter().all(|c| c.odometry_aided.is_nan()));
+        assert!(real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &areas[1..], &RealLogConfig::default())
+            .is_err());
         // Case 0 goes to room 1 (60 over its room's other visit, 50); its own visit's 100 is never seen.
         let full = r.curve.last().unwrap_or_else(|| panic!("no curve"));
         assert_eq!(full.per_room, None);

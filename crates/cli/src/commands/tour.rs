@@ -59,7 +59,9 @@ fn doors(a: &RecognizeArgs, places: &[String]) -> Result<(Vec<(usize, usize)>, S
 }
 
 pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
-    anyhow::ensure!((0.0..1.0).contains(&a.stay), "--stay must be at least 0 and below 1, found {}", a.stay);
+    if let Some(stay) = a.stay {
+        anyhow::ensure!((0.0..1.0).contains(&stay), "--stay must be at least 0 and below 1, found {stay}");
+    }
     let paths: Vec<PathBuf> = query_paths(a)?;
     anyhow::ensure!(!paths.is_empty(), "a tour needs at least one grid");
     // Every grid is read (and so checked) before anything is printed, and the route is streamed: the
@@ -86,9 +88,11 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
         parallel: true,
     };
     let (doors, doors_note) = doors(a, &places)?;
+    let route_poses = !a.no_odometry && poses.iter().all(Option::is_some);
     let tc = TrackerConfig {
-        stay: a.stay,
-        odometry: !a.no_odometry && poses.iter().all(Option::is_some),
+        stay: a.stay.unwrap_or(TrackerConfig::default().stay),
+        stay_from_odometry: a.stay.is_none() && route_poses,
+        odometry: route_poses,
         ..TrackerConfig::default()
     };
     // The tracker calibrates on the library's own grids, then the route is recognised in groups.
@@ -104,8 +108,22 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     let smoothed = tracker.smoothed();
     let calibration = tracker.calibration();
     let mut out = std::io::stdout().lock();
+    let stay_note = match (tracker.room_scales_m(), a.stay) {
+        (Some(l), _) => {
+            let mut l = l.to_vec();
+            l.sort_by(f64::total_cmp);
+            format!(
+                "stay exp(-distance / room scale), room scales {:.1}-{:.1} m (median {:.1})",
+                l[0],
+                l[l.len() - 1],
+                l[l.len() / 2]
+            )
+        }
+        (None, Some(s)) => format!("stay {s} (--stay)"),
+        (None, None) => format!("stay {} (no route poses)", tc.stay),
+    };
     let how = format!(
-        "{}; {}; calibration: {} held-out matches ({}), inverse temperature {:.2}",
+        "{}; {}; {stay_note}; calibration: {} held-out matches ({}), inverse temperature {:.2}",
         doors_note,
         if tracker.uses_odometry() {
             "odometry from the grids' poses"

@@ -23,6 +23,15 @@ use sonar_sim::{SimConfig, World};
 use std::fmt::Write;
 use std::path::Path;
 
+/// Each grid's free floor area, square metres (its cells LPS calls free at the paper's thresholds), as
+/// a library's summaries give it to the route tracker.
+fn free_areas_m2(grids: &[EvidenceGrid]) -> Vec<f64> {
+    grids
+        .iter()
+        .map(|g| placelib::GridSummary::of(g).lps_free_cells() as f64 * g.cell_size_m().powi(2))
+        .collect()
+}
+
 /// The shared logs and their plans: (log file, plan stem, short name).
 pub const REAL_LOGS: [(&str, &str, &str); 2] = [
     ("intel-corrected.log.gz", "lab_intel", "intel"),
@@ -316,6 +325,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
     let mut json_out = serde_json::Map::new();
     let mut chart_series = Vec::new();
     let mut goal = Vec::new();
+    let mut stay_rows = Vec::new();
     for (li, p) in prepared.iter().enumerate() {
         let visits = visits_of(p);
         for (s, sensor) in ["laser", "sonar"].iter().enumerate() {
@@ -332,11 +342,17 @@ Recognition is **leave one visit out**: a case against every case of the other v
             if let Some(o) = &other {
                 models.insert(0, ("other log", o));
             }
-            let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &rcfg)
+            let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &[], &rcfg)
                 .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
-            let res =
-                real_log_study(&matrices[li][s].similarities(), &visits, &p.world.adjacency, &models, &rcfg)
-                    .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
+            let res = real_log_study(
+                &matrices[li][s].similarities(),
+                &visits,
+                &p.world.adjacency,
+                &models,
+                &free_areas_m2(&p.grids[s]),
+                &rcfg,
+            )
+            .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
             let disc = |name: &str| {
                 res.discovery
                     .iter()
@@ -374,6 +390,20 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 disc("this log's labels"),
             )
             .ok();
+            for c in &res.stay_choices {
+                let what = match c.stay.as_str() {
+                    "route" => "the route's share of successive cases in one room (from its labels)",
+                    "fixed" => "fixed (the tracker's default without distances)",
+                    _ => "from odometry: exp(-distance / room scale)",
+                };
+                stay_rows.push(format!(
+                    "| {} | {sensor} | {what} | {:.2} | {:.0}% | {:.0}% |",
+                    p.name,
+                    c.mean_stay,
+                    100.0 * c.hmm,
+                    100.0 * c.odometry_aided
+                ));
+            }
             if s == 0 {
                 let hmm = method_accuracy(&res, Method::Hmm);
                 let best = if hmm > odo { (hmm, "HMM") } else { (odo, "odometry-aided") };
@@ -404,6 +434,14 @@ Recognition is **leave one visit out**: a case against every case of the other v
             p.cases.len() * 2,
             p.seconds
         ));
+    }
+    sec.push('\n');
+    sec.push_str(
+        "The filters' stay probability, three ways (the table above uses the route's): the route's own share of successive cases in one room needs the route's labels, which a robot on a new route does not have; the route tracker's fixed default; and the one `recognize --tour` takes when the grids carry poses, exp(-d / l) for a step that moved d metres, l the room's mean chord from its grids' free floor area ((pi / 4) sqrt(A), the median over the room's grids; the mean over the route's steps of the true room's stay is given). Known queries, as above.\n\n| log | sensor | stay | mean stay | HMM filter | odometry-aided filter |\n| --- | --- | --- | --- | --- | --- |\n",
+    );
+    for r in &stay_rows {
+        sec.push_str(r);
+        sec.push('\n');
     }
     sec.push('\n');
     out.chart(

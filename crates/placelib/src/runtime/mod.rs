@@ -59,6 +59,10 @@ pub trait Library {
     /// Every stored grid's id, place index and self score under `metric`
     /// ([`crate::openset::self_score`]), in storage order.
     fn self_scores(&self, metric: &Metric) -> Result<Vec<(u64, usize, f64)>, Self::Error>;
+    /// Every stored grid's id, place index and free floor area, square metres (its cells LPS calls
+    /// free at the paper's thresholds, from the summaries), in storage order: the room sizes of the
+    /// route filter's stay ([`crate::filter::room_scales_m`]).
+    fn free_areas_m2(&self) -> Result<Vec<(u64, usize, f64)>, Self::Error>;
     /// The stored grids `ids`, each with its place index.
     fn grids_of(&self, ids: &[u64]) -> Result<Vec<(u64, usize, EvidenceGrid)>, Self::Error>;
     /// Where every stored grid came from, in storage order.
@@ -96,6 +100,15 @@ impl Library for PlaceLibrary {
             .entries()
             .iter()
             .map(|e| (e.id, e.place, crate::openset::self_score(e.grid(), metric)))
+            .collect())
+    }
+
+    fn free_areas_m2(&self) -> Result<Vec<(u64, usize, f64)>, PlaceError> {
+        let cell_m2 = self.cell_size_m().unwrap_or(0.0).powi(2);
+        Ok(self
+            .entries()
+            .iter()
+            .map(|e| (e.id, e.place, e.summary().lps_free_cells() as f64 * cell_m2))
             .collect())
     }
 

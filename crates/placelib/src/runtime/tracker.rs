@@ -18,8 +18,12 @@ pub const CALIBRATION_GRIDS: usize = super::CALIBRATION_SAMPLES;
 /// How a route is tracked.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerConfig {
-    /// Probability of staying in a place between steps.
+    /// Probability of staying in a place between steps (with `stay_from_odometry`, at the steps whose
+    /// distance the route does not give).
     pub stay: f64,
+    /// At steps whose route poses give the distance moved, stay with `exp(-d / l)`, `l` the place's
+    /// room scale from its grids' free floor area ([`crate::filter::Transitions`]).
+    pub stay_from_odometry: bool,
     /// Probability per step of a jump the doors do not explain, spread over every place.
     pub leak: f64,
     /// Use odometry when every stored grid has a pose (the route's poses come with each step).
@@ -30,7 +34,13 @@ pub struct TrackerConfig {
 
 impl Default for TrackerConfig {
     fn default() -> Self {
-        Self { stay: 0.05, leak: 0.01, odometry: true, calibration_grids: CALIBRATION_GRIDS }
+        Self {
+            stay: 0.05,
+            leak: 0.01,
+            odometry: true,
+            stay_from_odometry: true,
+            calibration_grids: CALIBRATION_GRIDS,
+        }
     }
 }
 
@@ -90,7 +100,13 @@ impl RouteTracker {
             None => (Self::held_out_now(lib, cfg, &entries, tc.calibration_grids)?, true),
         };
         let calibration = Calibration::fit(places, &held)?;
-        let transitions = Transitions::new(places, doors, tc.stay, tc.leak)?;
+        let mut transitions = Transitions::new(places, doors, tc.stay, tc.leak)?;
+        if tc.stay_from_odometry {
+            let areas = lib.free_areas_m2()?.into_iter().map(|(_, p, a)| (p, a));
+            if let Some(scales) = crate::filter::room_scales_m(places, areas) {
+                transitions = transitions.with_room_scales(scales)?;
+            }
+        }
         let poses_known = entries.values().all(|e| e.1.is_some());
         let odometry = (tc.odometry && poses_known).then(OdometryModel::default);
         let filter = PlaceFilter::new(transitions.clone(), odometry);
@@ -136,6 +152,11 @@ impl RouteTracker {
         &self.calibration
     }
 
+    /// Each place's room scale, metres, when the stay follows the distance moved.
+    pub fn room_scales_m(&self) -> Option<&[f64]> {
+        self.transitions.room_scales_m()
+    }
+
     /// Whether the filter uses odometry (asked for, and every stored grid has a pose).
     pub fn uses_odometry(&self) -> bool {
         self.odometry.is_some()
@@ -167,7 +188,9 @@ impl RouteTracker {
                 })
                 .collect()
         });
-        let odometry_m = self.odometry.and(query_in_fixed).map(|p| [p.x_m, p.y_m]);
+        // The route's own poses serve the odometry-aided factor and the distance-dependent stay.
+        let wanted = self.odometry.is_some() || self.transitions.room_scales_m().is_some();
+        let odometry_m = query_in_fixed.filter(|_| wanted).map(|p| [p.x_m, p.y_m]);
         let obs =
             Observation { likelihood: self.calibration.likelihood(&scores), position_by_place, odometry_m };
         let filtered = self.filter.update(&obs).to_vec();
