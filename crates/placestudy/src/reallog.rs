@@ -1,3 +1,5 @@
+// One file: the real-log study's measures (curve, route filters, stays, open set, discovery) share its
+// leave-one-visit-out libraries and the route's observations; a sixth of it is tests.
 //! Place recognition on a real log labelled with its plan's rooms (`experiment real-log`): replayed
 //! from a score matrix of the log's cases, every case a short local look cut from one room visit
 //! (`plantruth::labelling`).

@@ -23,7 +23,7 @@
 //! ```
 
 use nalgebra::Isometry3;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// Why a transform could not be stored or looked up.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -118,6 +118,9 @@ struct Edge {
 #[derive(Debug, Clone)]
 pub struct TransformBuffer {
     edges: HashMap<String, Edge>,
+    /// Every frame that is some edge's parent, with how many children it has: a frame without children
+    /// cannot close a loop, and [`TransformBuffer::has_frame`] is a lookup, not a scan of the edges.
+    parents: HashMap<String, usize>,
     tolerance_ns: u64,
     max_gap_ns: u64,
 }
@@ -126,12 +129,21 @@ impl TransformBuffer {
     /// An empty buffer holding the nearest sample for up to `tolerance_ns` outside an edge's samples, and
     /// interpolating across gaps of at most `max_gap_ns`.
     pub fn new(tolerance_ns: u64, max_gap_ns: u64) -> Self {
-        Self { edges: HashMap::new(), tolerance_ns, max_gap_ns }
+        Self { edges: HashMap::new(), parents: HashMap::new(), tolerance_ns, max_gap_ns }
     }
 
     fn edge_for(&mut self, parent: &str, child: &str, is_static: bool) -> Result<&mut Edge> {
-        if parent == child || self.is_ancestor(child, parent) {
+        if parent == child {
             return Err(TfError::Loop { parent: parent.into(), child: child.into() });
+        }
+        let exists = self.edges.get(child).map(|e| e.parent == parent);
+        // A new edge closes a loop only if `child` is above `parent`, which needs `child` to have
+        // children: walking up is needed only then (an edge already there was checked when it came).
+        if exists.is_none() && self.parents.contains_key(child) && self.is_ancestor(child, parent) {
+            return Err(TfError::Loop { parent: parent.into(), child: child.into() });
+        }
+        if exists.is_none() {
+            *self.parents.entry(parent.to_string()).or_insert(0) += 1;
         }
         let edge = self.edges.entry(child.to_string()).or_insert_with(|| Edge {
             parent: parent.to_string(),
@@ -200,7 +212,7 @@ impl TransformBuffer {
 
     /// Whether any transform names `frame`, as parent or child.
     pub fn has_frame(&self, frame: &str) -> bool {
-        self.edges.contains_key(frame) || self.edges.values().any(|e| e.parent == frame)
+        self.edges.contains_key(frame) || self.parents.contains_key(frame)
     }
 
     /// The frames the buffer knows, sorted.
@@ -230,7 +242,8 @@ impl TransformBuffer {
     /// at every time). False when they are not connected.
     pub fn is_static_between(&self, target: &str, source: &str) -> bool {
         let (up_t, up_s) = (self.chain(target), self.chain(source));
-        let Some(common) = up_s.iter().position(|f| up_t.contains(f)) else { return false };
+        let above_t: HashSet<&str> = up_t.iter().copied().collect();
+        let Some(common) = up_s.iter().position(|f| above_t.contains(f)) else { return false };
         let t_links = up_t.iter().position(|f| *f == up_s[common]).unwrap_or(0);
         up_s[..common]
             .iter()
@@ -310,9 +323,11 @@ impl TransformBuffer {
         }
         let up_t = self.chain(target);
         let up_s = self.chain(source);
+        // A set, so that two deep chains meet in linear time.
+        let above_t: HashSet<&str> = up_t.iter().copied().collect();
         let common = up_s
             .iter()
-            .position(|f| up_t.contains(f))
+            .position(|f| above_t.contains(f))
             .ok_or_else(|| TfError::NotConnected { target: target.into(), from: source.into() })?;
         let ancestor = up_s[common];
         let t_links = up_t.iter().position(|f| *f == ancestor).unwrap_or(0);
@@ -334,6 +349,37 @@ mod tests {
 
     fn ok<T, E: std::fmt::Display>(r: std::result::Result<T, E>) -> T {
         r.unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn deep_chains_compose_and_still_refuse_loops() {
+        // 50,000 frames in a line, each 1 cm beyond its parent, added from the root down and a second
+        // branch from the leaf up: every lookup composes the whole chain (this was quadratic: the two
+        // chains met by a linear search of one inside the other, and every push walked to the root).
+        let n = 50_000;
+        let mut tf = TransformBuffer::new(0, 1_000);
+        for i in 0..n {
+            ok(tf.set_static(&format!("f{i}"), &format!("f{}", i + 1), iso(0.01, 0.0, 0.0)));
+        }
+        for i in (0..n).rev() {
+            ok(tf.push(&format!("g{}", i + 1), &format!("g{i}"), 5, iso(0.0, 0.02, 0.0)));
+        }
+        ok(tf.set_static("f0", &format!("g{n}"), iso(0.0, 0.0, 0.0)));
+        assert!(tf.has_frame("f0") && tf.has_frame(&format!("f{n}")) && !tf.has_frame("h"));
+        let m = ok(tf.lookup(&format!("f{n}"), "g0", 5));
+        // g0 is n * 2 cm up from the root in y; the leaf f_n is n cm along x.
+        let expect = Vector3::new(-0.01 * n as f64, 0.02 * n as f64, 0.0);
+        assert!((m.translation.vector - expect).norm() < 1e-6, "{:?}", m.translation);
+        assert!(
+            !tf.is_static_between(&format!("f{n}"), "g0") && tf.is_static_between("f0", &format!("f{n}"))
+        );
+        // Closing the line into a loop is refused at either end, and a second parent too.
+        assert!(matches!(
+            tf.set_static(&format!("f{n}"), "f0", iso(0.0, 0.0, 0.0)),
+            Err(TfError::Loop { .. })
+        ));
+        assert!(matches!(tf.push("g0", "f0", 5, iso(0.0, 0.0, 0.0)), Err(TfError::Loop { .. })));
+        assert!(matches!(tf.set_static("f7", "f3", iso(0.0, 0.0, 0.0)), Err(TfError::TwoParents { .. })));
     }
 
     #[test]
