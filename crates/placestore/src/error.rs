@@ -38,6 +38,17 @@ pub enum StoreError {
     /// The file or its directory cannot be written.
     #[error("the library is read-only; nothing was changed")]
     ReadOnly,
+    /// A reader without write access cannot read the commits a writer's journal holds.
+    #[error(
+        "the library's journal {} holds changes not yet in the library file, and this user cannot open it to read them ({why}): read with write access to the library's folder, or once the writer has closed the library",
+        journal.display()
+    )]
+    JournalUnreadable {
+        /// The `-wal` file.
+        journal: std::path::PathBuf,
+        /// What SQLite said.
+        why: String,
+    },
     /// A new library's path is taken.
     #[error("the path exists: a new library needs a path that does not")]
     Exists,

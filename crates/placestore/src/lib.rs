@@ -115,11 +115,14 @@ const SHARED_SHAPE_CELLS: usize = 1 << 20;
 pub struct OpenOptions {
     /// How long a writer waits for another one before giving up.
     pub busy_timeout: Duration,
+    /// Open for reading only, even when the file could be written ([`Store::open`] does so anyway for
+    /// a file it cannot write).
+    pub read_only: bool,
 }
 
 impl Default for OpenOptions {
     fn default() -> Self {
-        Self { busy_timeout: Duration::from_secs(30) }
+        Self { busy_timeout: Duration::from_secs(30), read_only: false }
     }
 }
 
@@ -180,7 +183,15 @@ fn writable(path: &Path) -> bool {
 
 impl Store {
     /// Opens an existing library for reading (and for [`Store::insert`] and the forgets if the file is
-    /// writable). A file on read-only media is opened immutable.
+    /// writable and [`OpenOptions::read_only`] is not set).
+    ///
+    /// A reader who cannot write the file reads it by SQLite's rules for read-only WAL readers: it sees
+    /// the last commit, including those still in a writer's `-wal` journal (a writer that is training
+    /// now, or one that was killed), through the `-shm` index. Only when SQLite cannot open it so (no
+    /// `-shm` and a folder this user cannot write) is the file read as immutable, and then only if no
+    /// journal holds commits the file lacks; otherwise [`StoreError::JournalUnreadable`] says what
+    /// access is needed. (Immutable reading of a library another process was writing gave false
+    /// corruption and stale grids.)
     pub fn open(path: &Path, options: OpenOptions) -> Result<Self> {
         if !path.exists() {
             return Err(StoreError::Missing);
@@ -188,22 +199,39 @@ impl Store {
         if is_legacy(path) {
             return Err(StoreError::LegacyFile);
         }
-        let conn = if writable(path) {
-            Connection::open_with_flags(
+        if !options.read_only && writable(path) {
+            let conn = Connection::open_with_flags(
                 path,
                 OpenFlags::SQLITE_OPEN_READ_WRITE | OpenFlags::SQLITE_OPEN_NO_MUTEX,
             )
-        } else {
-            // Nobody can write it, so no -shm file is needed (nor could one be made beside it).
-            let uri = format!("file:{}?immutable=1", uri_path(path));
-            Connection::open_with_flags(
-                uri,
-                OpenFlags::SQLITE_OPEN_READ_ONLY
-                    | OpenFlags::SQLITE_OPEN_URI
-                    | OpenFlags::SQLITE_OPEN_NO_MUTEX,
-            )
+            .map_err(|e| classify(e, &options))?;
+            return Self::opened(conn, path, options);
         }
-        .map_err(|e| classify(e, &options))?;
+        let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+        let first = Connection::open_with_flags(path, flags)
+            .map_err(|e| classify(e, &options))
+            .and_then(|conn| Self::opened(conn, path, options));
+        match first {
+            Ok(store) => Ok(store),
+            // Refusals about the file itself stand; what else fails is SQLite unable to set up a
+            // read-only WAL reader here.
+            Err(e @ (StoreError::NotOurs(_) | StoreError::NewerSchema { .. })) => Err(e),
+            Err(e) => {
+                let journal = journal_path(path);
+                if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) {
+                    return Err(StoreError::JournalUnreadable { journal, why: e.to_string() });
+                }
+                // No journal: the file holds every commit, and it is read as it is.
+                let uri = format!("file:{}?immutable=1", uri_path(path));
+                let conn = Connection::open_with_flags(uri, flags | OpenFlags::SQLITE_OPEN_URI)
+                    .map_err(|e| classify(e, &options))?;
+                Self::opened(conn, path, options)
+            }
+        }
+    }
+
+    /// A store over a connection just opened: configured and its header checked.
+    fn opened(conn: Connection, path: &Path, options: OpenOptions) -> Result<Self> {
         let store = Self { conn, path: path.to_path_buf(), options };
         store.configure()?;
         match store.check_header()? {
@@ -783,6 +811,13 @@ pub(crate) fn check_crc(id: u64, what: &str, stored: i64, computed: u32) -> Resu
         });
     }
     Ok(())
+}
+
+/// The WAL journal beside a library: its path with `-wal` appended.
+fn journal_path(path: &Path) -> PathBuf {
+    let mut os = path.as_os_str().to_owned();
+    os.push("-wal");
+    PathBuf::from(os)
 }
 
 /// `path` as the path part of an SQLite URI.

@@ -211,7 +211,7 @@ fn foreign_newer_and_locked_databases_are_refused() {
     drop(Store::open_or_create(&path, opts).unwrap_or_else(|e| panic!("{e}")));
     let holder = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
     holder.execute_batch("BEGIN IMMEDIATE").unwrap_or_else(|e| panic!("{e}"));
-    let short = OpenOptions { busy_timeout: Duration::from_millis(200) };
+    let short = OpenOptions { busy_timeout: Duration::from_millis(200), ..Default::default() };
     let mut s = Store::open(&path, short).unwrap_or_else(|e| panic!("{e}"));
     let mut x = ChaCha8Rng::seed_from_u64(1);
     let e = fail(s.insert(vec![("a".into(), random_grid(&mut x, 5), Provenance::new())]));
@@ -518,4 +518,60 @@ fn the_kept_calibration_is_a_full_refit_and_recognition_reads_it() {
     // (at most the 2 new grids) against the 5 stored; the forget registered nothing it did not need.
     assert!(updates[1].registrations <= 3 * 2 + 2 * 5, "{:?}", updates[1]);
     assert_eq!(updates[1].new_grids, 2);
+}
+
+/// A reader that opens for reading only sees every commit, also those only in a writer's journal (one
+/// training now, one killed before it checkpointed), and keeps its snapshot while a writer commits.
+#[test]
+fn a_read_only_reader_sees_every_commit_even_in_a_writers_journal() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let path = dir.path().join("lib.placedb");
+    let mut x = ChaCha8Rng::seed_from_u64(33);
+    let mut lib = PlaceLibrary::new();
+    let add = |store: &mut Store, lib: &mut PlaceLibrary, x: &mut ChaCha8Rng, n: usize| {
+        let grids: Vec<(String, EvidenceGrid, Provenance)> =
+            (0..n).map(|i| (format!("p{}", i % 3), random_grid(x, 14), Provenance::new())).collect();
+        for (p, g, _) in &grids {
+            lib.insert(p, g.clone(), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+        }
+        store.insert(grids).unwrap_or_else(|e| panic!("{e}"));
+    };
+    let mut writer = Store::open_or_create(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    add(&mut writer, &mut lib, &mut x, 3);
+    let ro = OpenOptions { read_only: true, ..Default::default() };
+    let mut reader = Store::open(&path, ro).unwrap_or_else(|e| panic!("{e}"));
+    let snap = reader.snapshot().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(snap.len(), 3);
+    add(&mut writer, &mut lib, &mut x, 2);
+    assert_eq!(snap.len(), 3, "a snapshot keeps what it saw");
+    drop(snap);
+    assert_eq!(reader.snapshot().unwrap_or_else(|e| panic!("{e}")).len(), 5);
+    let g = random_grid(&mut x, 14);
+    assert!(matches!(reader.insert(vec![("p0".into(), g, Provenance::new())]), Err(StoreError::ReadOnly)));
+    // The writer dies with commits in its journal only (never closed, never checkpointed).
+    add(&mut writer, &mut lib, &mut x, 2);
+    std::mem::forget(writer);
+    let journal = dir.path().join("lib.placedb-wal");
+    assert!(std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0), "the commits are in the journal");
+    let reader = Store::open(&path, ro).unwrap_or_else(|e| panic!("{e}"));
+    let snap = reader.snapshot().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(snap.len(), 7);
+    let q = random_grid(&mut x, 14);
+    let cfg = RecognizeConfig::default();
+    assert_eq!(
+        snap.recognize(&q, &cfg).unwrap_or_else(|e| panic!("{e}")),
+        lib.recognize(&q, &cfg).unwrap_or_else(|e| panic!("{e}"))
+    );
+    drop(snap);
+    // A copy whose -shm index cannot be opened (a folder in its place): SQLite's read-only reader
+    // keeps its own index of the journal and still sees every commit.
+    let other = dir.path().join("copy");
+    std::fs::create_dir(&other).unwrap_or_else(|e| panic!("{e}"));
+    let copy = other.join("lib.placedb");
+    for (from, to) in [(path.clone(), copy.clone()), (journal.clone(), other.join("lib.placedb-wal"))] {
+        std::fs::copy(from, to).unwrap_or_else(|e| panic!("{e}"));
+    }
+    std::fs::create_dir(other.join("lib.placedb-shm")).unwrap_or_else(|e| panic!("{e}"));
+    let s = Store::open(&copy, ro).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.snapshot().unwrap_or_else(|e| panic!("{e}")).len(), 7);
 }

@@ -29,7 +29,9 @@ use std::time::Duration;
 
 fn open_options(w: Option<&WriterOptions>) -> OpenOptions {
     match w {
-        Some(w) => OpenOptions { busy_timeout: Duration::from_secs_f64(w.busy_timeout) },
+        Some(w) => {
+            OpenOptions { busy_timeout: Duration::from_secs_f64(w.busy_timeout), ..Default::default() }
+        }
         None => OpenOptions::default(),
     }
 }

@@ -163,7 +163,10 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let limit = a.open_set.calibration_grids;
     let mut store = Store::open(
         &a.library,
-        OpenOptions { busy_timeout: std::time::Duration::from_secs_f64(a.writer.busy_timeout) },
+        OpenOptions {
+            busy_timeout: std::time::Duration::from_secs_f64(a.writer.busy_timeout),
+            ..Default::default()
+        },
     )
     .map_err(|e| store_error(e, &a.library))?;
     let pb = crate::progress::bar(0, "calibrating");
