@@ -415,6 +415,78 @@ fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {
 #[ignore = "needs the crash points: cargo test --workspace --all-features (the README's test command)"]
 fn a_write_interrupted_at_each_crash_point_leaves_the_old_or_the_new_library() {}
 
+/// A reader who cannot write the library (another user id: nobody, through `setpriv`; root only) sees
+/// every commit: those a killed writer left in the journal, and not a writer's open transaction.
+/// (Read immutable, as before, it saw 1 grid of 2 after the killed writer.)
+#[cfg(feature = "fault-injection")]
+#[test]
+fn a_reader_without_write_access_sees_the_commits_of_a_killed_writer() {
+    use std::os::unix::fs::PermissionsExt;
+    let as_nobody = |args: &[&str]| {
+        std::process::Command::new("setpriv")
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups", env!("CARGO_BIN_EXE_placelearn")])
+            .args(args)
+            .output()
+    };
+    if !nix_is_root() || as_nobody(&["--version"]).map_or(true, |o| !o.status.success()) {
+        eprintln!("library: not root or no setpriv, so no second user to read as");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let sim = office_grids(dir.path(), "1");
+    let lib = dir.path().join("l.placedb");
+    let lib_s = lib.to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib_s, "--place", "a", &sim.join("a-000.grid.json").to_string_lossy()]);
+    let o = bin()
+        .env("PLACELEARN_FAULT", "after-commit")
+        .args(["train", "--library", &lib_s, "--place", "b", &sim.join("b-000.grid.json").to_string_lossy()])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(!o.status.success(), "the fault hook should have killed the writer");
+    let journal = dir.path().join("l.placedb-wal");
+    assert!(std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0), "the commit is in the journal");
+    for f in ["l.placedb", "l.placedb-wal", "l.placedb-shm"] {
+        let p = dir.path().join(f);
+        if p.exists() {
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o644))
+                .unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    let grids = |o: std::process::Output| -> Result<u64, String> {
+        if o.status.success() {
+            Ok(json(&o.stdout)["grids"].as_u64().unwrap_or(u64::MAX))
+        } else {
+            Err(stderr(&o))
+        }
+    };
+    let read = || grids(as_nobody(&["inspect", &lib_s, "--json"]).unwrap_or_else(|e| panic!("{e}")));
+    // Two grids, or one line saying the journal cannot be read: never one grid.
+    match read() {
+        Ok(n) => assert_eq!(n, 2, "a reader without write access lost the killed writer's commit"),
+        Err(e) => assert!(e.contains("l.placedb-wal") && e.trim_end().lines().count() == 1, "{e}"),
+    }
+    // A writer's open transaction is not seen; its commit is.
+    let holder = rusqlite::Connection::open(&lib).unwrap_or_else(|e| panic!("{e}"));
+    holder
+        .execute_batch("BEGIN IMMEDIATE; DELETE FROM search_data; DELETE FROM entries;")
+        .unwrap_or_else(|e| panic!("{e}"));
+    if let Ok(n) = read() {
+        assert_eq!(n, 2, "a reader saw a transaction that has not committed");
+    }
+    holder.execute_batch("ROLLBACK").unwrap_or_else(|e| panic!("{e}"));
+    drop(holder);
+    ok(&["train", "--library", &lib_s, "--place", "c", &sim.join("c-000.grid.json").to_string_lossy()]);
+    assert_eq!(grids(as_nobody(&["inspect", &lib_s, "--json"]).unwrap_or_else(|e| panic!("{e}"))), Ok(3));
+}
+
+/// Whether this process runs as root.
+fn nix_is_root() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .is_ok_and(|s| s.lines().any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0")))
+}
+
 #[test]
 fn concurrent_trains_lose_no_grid() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
