@@ -128,6 +128,31 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
     let o = other.join("partial-2-of-3.json").to_string_lossy().into_owned();
     fails(&["experiment", "merge", &p(0), &p(1), &o, "--out", &out_s], &["another sweep"]);
     fails(&["experiment", "merge", "--out", &out_s], &["partial results"]);
+    // A partial whose scores were altered (one score's bits changed: a moved accuracy), or whose score is
+    // NaN with the digest made to match: refused, naming the file.
+    let text = String::from_utf8(read(std::path::Path::new(&p(1)))).unwrap_or_else(|e| panic!("{e}"));
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"));
+    let scores =
+        v["matrices"][0]["scores"].as_str().unwrap_or_else(|| panic!("no scores in {}", p(1))).to_string();
+    let altered = dir.path().join("altered");
+    std::fs::create_dir_all(&altered).unwrap_or_else(|e| panic!("{e}"));
+    let nudged = format!("{:016x}", 0.150f64.to_bits()) + &scores[16..];
+    v["matrices"][0]["scores"] = serde_json::Value::String(nudged);
+    let a = altered.join("partial-1-of-3.json");
+    write(&a, serde_json::to_string(&v).unwrap_or_default());
+    fails(
+        &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
+        &["partial-1-of-3.json", "does not match its digest"],
+    );
+    // The same NaN with the version set back to 1 (no digest to check): the value itself is refused.
+    let nan = format!("{:016x}", f64::NAN.to_bits()) + &scores[16..];
+    v["matrices"][0]["scores"] = serde_json::Value::String(nan);
+    v["version"] = serde_json::json!(1);
+    write(&a, serde_json::to_string(&v).unwrap_or_default());
+    fails(
+        &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
+        &["partial-1-of-3.json", "score 0 is NaN"],
+    );
     fails(&["experiment", "merge", &p(0), "--runs", "3", "--out", &out_s], &["from the partial results"]);
     fails(&["experiment", "all", "--shard", "3/3", "--out", &out_s], &["0 <= I < N"]);
     assert!(!out.exists(), "a refused merge wrote {}", out.display());

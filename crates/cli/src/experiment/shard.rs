@@ -23,7 +23,8 @@ use std::sync::Arc;
 
 /// Format tag of a partial result.
 const FORMAT: &str = "placelearn-experiment-partial";
-const VERSION: u32 = 1;
+/// Version 2 added the digest; version 1 partials are still read (their values checked, no digest).
+const VERSION: u32 = 2;
 
 /// Which slice of a sweep: shard `index` of `count` (0-based, as Kubernetes' `JOB_COMPLETION_INDEX`;
 /// Slurm arrays can number from 0 too).
@@ -148,6 +149,49 @@ struct Partial {
     /// The building experiments' worlds and protocol (absent in partials of the paper's experiments).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     building: Option<super::BuildingSpec>,
+    /// CRC-32 (hex) of everything above in canonical JSON ([`Partial::computed_digest`]), so that an
+    /// altered partial is refused rather than merged (version 2; empty in version 1).
+    #[serde(default)]
+    digest: String,
+}
+
+impl Partial {
+    /// The digest of the partial's content: CRC-32 of its fields but the digest, as canonical JSON
+    /// (object keys sorted, floats as their bits in hex).
+    fn computed_digest(&self) -> Result<String> {
+        let content = serde_json::to_value((
+            &self.format,
+            self.version,
+            self.experiment,
+            self.seed,
+            self.runs,
+            self.quick,
+            self.shard,
+            &self.planned,
+            &self.matrices,
+            &self.building,
+        ))?;
+        Ok(format!("{:08x}", crc32fast::hash(&serde_json::to_vec(&content)?)))
+    }
+}
+
+/// Checks that every value of a matrix is one a matrix can hold: scores finite or minus infinity (MB
+/// can score that), offsets and poses finite.
+fn check_values(m: &ScoreMatrix, label: &str) -> Result<()> {
+    if let Some(k) = m.scores.iter().position(|v| v.is_nan() || *v == f64::INFINITY) {
+        bail!("condition {label}: score {k} is {}, which no registration gives", m.scores[k]);
+    }
+    if let Some(k) = m.offsets_m.iter().position(|o| !o.iter().all(|v| v.is_finite())) {
+        bail!("condition {label}: offset {k} is not finite");
+    }
+    if let Some(poses) = &m.start_in_world {
+        if let Some(k) =
+            poses.iter().position(|p| ![p.x_m, p.y_m, p.heading_rad].iter().all(|v| v.is_finite()))
+        {
+            bail!("condition {label}: start pose {k} is not finite");
+        }
+    }
+    Ok(())
 }
 
 /// The file name of shard `s`'s partial result.
@@ -165,7 +209,7 @@ pub fn run_shard(kind: ExperimentKind, r: &mut Runner, s: Shard, out: &Path) -> 
         let m = r.matrix(c)?;
         matrices.push(MatrixRecord::new(c, &m));
     }
-    let partial = Partial {
+    let mut partial = Partial {
         format: FORMAT.into(),
         version: VERSION,
         experiment: kind,
@@ -176,7 +220,9 @@ pub fn run_shard(kind: ExperimentKind, r: &mut Runner, s: Shard, out: &Path) -> 
         planned: planned.iter().map(Condition::key).collect(),
         matrices,
         building: Some(r.spec.clone()),
+        digest: String::new(),
     };
+    partial.digest = partial.computed_digest()?;
     create_dir(out)?;
     let path = out.join(partial_name(s));
     write_atomic(&path, serde_json::to_string(&partial)?.as_bytes())?;
@@ -229,6 +275,16 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
                 p.version
             );
         }
+        if p.version >= 2 {
+            let computed = p.computed_digest()?;
+            if p.digest != computed {
+                bail!(
+                    "{}: its content does not match its digest (stored {:?}, computed {computed}): the partial was altered or damaged; run its shard again",
+                    f.display(),
+                    p.digest
+                );
+            }
+        }
         if let Some(a) = &first {
             let same = (a.experiment, a.seed, a.runs, a.quick, a.shard.count, &a.planned)
                 == (p.experiment, p.seed, p.runs, p.quick, p.shard.count, &p.planned);
@@ -251,6 +307,7 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
         }
         for rec in &p.matrices {
             let m = rec.matrix().with_context(ctx)?;
+            check_values(&m, &rec.label).with_context(ctx)?;
             matrices.insert(rec.key.clone(), Arc::new(m));
         }
         if first.is_none() {
