@@ -187,6 +187,21 @@ fn special_and_huge_inputs_end_in_one_clear_line() {
         &["over the 256 MiB limit for a CARMEN log"],
     );
     refused(&["worlds", "--world", &sparse(&d.join("big.yaml"), 2 << 20)], &["over the 1 MiB limit"]);
+    // A limit raised past the memory there is (5 GB allowed, 2 GiB of address space): the file that
+    // does not fit is one line naming it, not an abort in the allocator.
+    let huge = sparse(&d.join("huge.grid.json"), 3 << 30);
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!("ulimit -v {MEMORY_LIMIT_KIB} && exec \"$0\" \"$@\""))
+        .arg(env!("CARGO_BIN_EXE_placelearn"))
+        .args(["render", "grid", &huge, "--out", &png])
+        .env("PLACELEARN_MAX_INPUT_MB", "5000")
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.trim_end().lines().count() == 1 && err.contains("huge.grid.json"), "{err}");
+    assert!(err.contains("more than this machine can hold"), "{err}");
 
     // 3. A plan that decodes big: refused from its header.
     claimed_png(&d.join("huge.png"), 20_000, 20_000);

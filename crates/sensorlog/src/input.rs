@@ -183,7 +183,11 @@ pub fn read_limited(path: &Path, limit: Limit, limits: &ReadLimits) -> Result<Ve
     let max = limits.bytes(limit);
     let len = check_regular_within(path, limit, max)?;
     let file = std::fs::File::open(path).map_err(|e| io_error(path, e.to_string()))?;
-    let mut out = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
+    // Fallible: a limit raised past the memory there is gives an error naming the file, not an abort.
+    let mut out = Vec::new();
+    out.try_reserve_exact(usize::try_from(len).unwrap_or(usize::MAX)).map_err(|_| {
+        io_error(path, format!("is {}, more than this machine can hold in memory", human_bytes(len)))
+    })?;
     file.take(max.saturating_add(1)).read_to_end(&mut out).map_err(|e| io_error(path, e.to_string()))?;
     if out.len() as u64 > max {
         return Err(io_error(path, format!("grew past the {} limit for {}", human_bytes(max), limit.what())));
