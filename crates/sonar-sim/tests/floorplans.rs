@@ -27,6 +27,30 @@ fn floorplans_load_with_their_ground_truth_rooms() {
             .collect();
         assert!(isolated.len() <= rooms / 4, "{map}: isolated rooms {isolated:?}");
         assert!(matches!(w.geometry, Geometry::Raster(_)));
+        // A picture shows the known part: every known cell inside it, and a known cell on each of its
+        // edges (Freiburg79's image is more than a third unknown margin).
+        let Geometry::Raster(r) = &w.geometry else { continue };
+        let ((lo, hi), (klo, khi)) = (r.bounds(), r.known_bounds());
+        assert!(klo.x >= lo.x && klo.y >= lo.y && khi.x <= hi.x && khi.y <= hi.y, "{map}");
+        let res = r.resolution_m();
+        let cell = |p: f64, o: f64| ((p - o) / res).round() as i64;
+        let (x0, y0) = (cell(klo.x, lo.x), cell(klo.y, lo.y));
+        let (x1, y1) = (cell(khi.x, lo.x) - 1, cell(khi.y, lo.y) - 1);
+        let known = |ix: i64, iy: i64| r.cell(ix, iy).is_some();
+        let (w_all, h_all) = (cell(hi.x, lo.x), cell(hi.y, lo.y));
+        for iy in 0..h_all {
+            for ix in 0..w_all {
+                assert!(
+                    !known(ix, iy) || (x0..=x1).contains(&ix) && (y0..=y1).contains(&iy),
+                    "{map}: ({ix}, {iy})"
+                );
+            }
+        }
+        assert!((y0..=y1).any(|iy| known(x0, iy)) && (y0..=y1).any(|iy| known(x1, iy)), "{map}");
+        assert!((x0..=x1).any(|ix| known(ix, y0)) && (x0..=x1).any(|ix| known(ix, y1)), "{map}");
+        if map.starts_with("Freiburg79") {
+            assert!((khi.y - klo.y) < 0.7 * (hi.y - lo.y), "{map}: the known part is most of the image");
+        }
     }
 }
 

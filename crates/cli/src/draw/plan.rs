@@ -5,7 +5,6 @@ use anyhow::Result;
 use sensorlog::{Pose2, Vec2};
 use sonar_sim::geom::point_in_polygon;
 use sonar_sim::world::{Geometry, ObstacleKind, Region, World};
-use sonar_sim::RayCaster;
 
 /// Maps world metres to image pixels.
 #[derive(Debug, Clone, Copy)]
@@ -52,10 +51,10 @@ pub fn place_colour(i: usize) -> [u8; 3] {
     C[i % C.len()]
 }
 
-/// The view of a world's whole plan (half a metre of margin) whose longer side is at most
+/// The view of a world's plan (its known part, half a metre of margin) whose longer side is at most
 /// `max_side_px` pixels, and the plan's width and height in pixels.
 fn plan_view(world: &World, max_side_px: u32) -> (View, u32, u32) {
-    let (lo, hi) = world.geometry.bounds();
+    let (lo, hi) = world.geometry.drawn_bounds();
     let margin = 0.5;
     let lo = lo - Vec2::new(margin, margin);
     let hi = hi + Vec2::new(margin, margin);

@@ -74,6 +74,17 @@ impl RayCaster for Geometry {
     }
 }
 
+impl Geometry {
+    /// The part of the world a picture shows: a raster plan's known cells ([`RasterMap::known_bounds`]),
+    /// a vector world's bounds.
+    pub fn drawn_bounds(&self) -> (Vec2, Vec2) {
+        match self {
+            Geometry::Vector(v) => v.bounds(),
+            Geometry::Raster(r) => r.known_bounds(),
+        }
+    }
+}
+
 /// The region a place covers.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum Region {

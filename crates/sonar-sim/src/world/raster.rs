@@ -77,6 +77,24 @@ impl RasterMap {
         self.origin
     }
 
+    /// The smallest box, world metres, holding every known (free or occupied) cell: what a picture of
+    /// the plan needs to show (a plan image is often mostly unknown margin); the whole map when no cell
+    /// is known.
+    pub fn known_bounds(&self) -> (Vec2, Vec2) {
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for (iy, row) in self.cells.chunks_exact(self.width.max(1)).enumerate() {
+            let Some(first) = row.iter().position(|&c| c != UNKNOWN) else { continue };
+            let last = row.iter().rposition(|&c| c != UNKNOWN).unwrap_or(first);
+            (x0, x1) = (x0.min(first), x1.max(last));
+            (y0, y1) = (y0.min(iy), y1.max(iy));
+        }
+        if x0 == usize::MAX {
+            return self.bounds();
+        }
+        let at = |ix: usize, iy: usize| self.origin + Vec2::new(ix as f64, iy as f64) * self.resolution_m;
+        (at(x0, y0), at(x1 + 1, y1 + 1))
+    }
+
     /// Whether cell `(ix, iy)` is occupied (`Some(true)`), free (`Some(false)`) or unknown/outside (`None`).
     pub fn cell(&self, ix: i64, iy: i64) -> Option<bool> {
         if ix < 0 || iy < 0 || ix as usize >= self.width || iy as usize >= self.height {
