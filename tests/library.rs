@@ -147,7 +147,12 @@ fn train_recognize_match_inspect_forget() {
     for p in ["a", "b", "c", "d", "e", "f"] {
         let g0 = sim.join(format!("{p}-000.grid.json"));
         let g1 = sim.join(format!("{p}-001.grid.json"));
-        ok(&["train", "--library", &lib_s, "--place", p, &g0.to_string_lossy(), &g1.to_string_lossy()]);
+        let o =
+            ok(&["train", "--library", &lib_s, "--place", p, &g0.to_string_lossy(), &g1.to_string_lossy()]);
+        // What it did on standard output; standard error only for notes.
+        let said = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(said.contains("office.placedb: ") && said.contains(" grids in "), "{said}");
+        assert!(!stderr(&o).contains(" grids in "), "{}", stderr(&o));
     }
     let o = ok(&["inspect", &lib_s, "--json"]);
     let v = json(&o.stdout);

@@ -187,7 +187,14 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let (len, places) = (store.len(), store.counts().map(|c| c.len()));
     let (len, places) =
         (len.map_err(|e| store_error(e, &a.library))?, places.map_err(|e| store_error(e, &a.library))?);
-    say!("library {}: {} in {}", a.library.display(), count(len, "grid"), count(places, "place"));
+    // What the command did goes to standard output (notes and warnings to standard error).
+    tell!(
+        std::io::stdout().lock(),
+        "library {}: {} in {}",
+        a.library.display(),
+        count(len, "grid"),
+        count(places, "place")
+    )?;
     super::openset::keep_calibration(&mut store, &a.library, &format!("{n} grids"))
 }
 
@@ -602,7 +609,12 @@ pub fn forget(a: ForgetArgs) -> Result<()> {
         (None, None) => bail!("say --place or --entry"),
     };
     let left = store.len().map_err(|e| store_error(e, &a.library))?;
-    say!("removed {}; {left} left", count(removed, "grid"));
+    tell!(
+        std::io::stdout().lock(),
+        "library {}: removed {}; {left} left",
+        a.library.display(),
+        count(removed, "grid")
+    )?;
     if left == 0 {
         return Ok(());
     }
@@ -619,13 +631,14 @@ pub fn import(a: LibraryImportArgs) -> Result<()> {
     let lib = PlaceLibrary::from_bytes(&bytes).with_context(ctx)?;
     check_parent(&a.new)?;
     Store::create_from(&a.new, &lib, OpenOptions::default()).map_err(|e| store_error(e, &a.new))?;
-    say!(
+    tell!(
+        std::io::stdout().lock(),
         "library {}: {} grids in {} places imported from {}",
         a.new.display(),
         lib.len(),
         lib.places().len(),
         a.old.display()
-    );
+    )?;
     if lib.is_empty() {
         return Ok(());
     }
