@@ -30,7 +30,7 @@
 //!     summary_crc INTEGER NOT NULL, grid_crc INTEGER NOT NULL);
 //! CREATE TABLE search_data (id INTEGER PRIMARY KEY REFERENCES entries(id),
 //!     summary_crc INTEGER NOT NULL, lo REAL NOT NULL, hi REAL NOT NULL, crop_crc INTEGER NOT NULL,
-//!     summary BLOB NOT NULL, crop BLOB NOT NULL);
+//!     summary BLOB NOT NULL, crop BLOB NOT NULL);   -- CRCs of the id (u64 LE), then the blob
 //! ```
 //!
 //! `search_data` holds what a search reads of each grid, apart from the grid itself: its summary (a
@@ -740,8 +740,17 @@ fn crop_bytes(grid: &EvidenceGrid) -> Result<Vec<u8>> {
 
 /// The parameters of [`ADD_SEARCH`] for grid `id`.
 fn search_params<'a>(id: i64, summary: &'a [u8], crop: &'a [u8]) -> impl rusqlite::Params + 'a {
-    let crc = |b: &[u8]| i64::from(crc32fast::hash(b));
+    let crc = |b: &[u8]| i64::from(id_crc(id as u64, b));
     (id, crc(summary), CROP_THRESHOLDS.0, CROP_THRESHOLDS.1, crc(crop), summary, crop)
+}
+
+/// The CRC-32 of grid `id` (u64, little-endian) then `bytes`: the checksums of `search_data`, which
+/// also tell a row holding another grid's blob (two rows' crops swapped) from its own.
+pub(crate) fn id_crc(id: u64, bytes: &[u8]) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(&id.to_le_bytes());
+    h.update(bytes);
+    h.finalize()
 }
 
 /// Brings a version-1 library to version 2 inside a write transaction: `search_data`, filled from every

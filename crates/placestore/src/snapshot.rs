@@ -95,11 +95,13 @@ pub(crate) fn read_summaries(store: &Store, from: u64) -> Result<(Vec<String>, V
         let index: std::collections::HashMap<i64, usize> =
             places.iter().enumerate().map(|(i, (id, _))| (*id, i)).collect();
         // From `search_data` where it is (the copy in `entries` lies beyond each grid's overflow pages).
+        // (coalesce evaluates `entries`' columns only for a grid without its row.)
         let sql = if has_search_data(store)? {
-            "SELECT e.id, e.place, coalesce(s.summary, e.summary), coalesce(s.summary_crc, e.summary_crc)
+            "SELECT e.id, e.place, coalesce(s.summary, e.summary), coalesce(s.summary_crc, e.summary_crc),
+             s.id IS NOT NULL
              FROM entries e LEFT JOIN search_data s ON s.id = e.id WHERE e.id >= ?1 ORDER BY e.id"
         } else {
-            "SELECT id, place, summary, summary_crc FROM entries WHERE id >= ?1 ORDER BY id"
+            "SELECT id, place, summary, summary_crc, 0 FROM entries WHERE id >= ?1 ORDER BY id"
         };
         let mut st = conn.prepare(sql).map_err(err)?;
         let mut rows = st.query(params![from as i64]).map_err(err)?;
@@ -115,7 +117,10 @@ pub(crate) fn read_summaries(store: &Store, from: u64) -> Result<(Vec<String>, V
                 .map_err(err)?
                 .as_blob()
                 .map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
-            check_crc(id, "summary", r.get(3).map_err(err)?, crc32fast::hash(blob))?;
+            // A copy in `search_data` has its id in its checksum.
+            let salted: bool = r.get(4).map_err(err)?;
+            let crc = if salted { crate::id_crc(id, blob) } else { crc32fast::hash(blob) };
+            check_crc(id, "summary", r.get(3).map_err(err)?, crc)?;
             let summary =
                 GridSummary::from_bytes(blob).map_err(|e| StoreError::Damaged { id, why: e.to_string() })?;
             entries.push((id, place, summary));
@@ -266,7 +271,7 @@ impl<'a> Snapshot<'a> {
                 .map_err(err)?;
             out.push(match row {
                 Some((bytes, crc)) => {
-                    check_crc(id, "LPS crop", crc, crc32fast::hash(&bytes))?;
+                    check_crc(id, "LPS crop", crc, crate::id_crc(id, &bytes))?;
                     (id, Stored::Crop(bytes))
                 }
                 None => (id, Stored::Grid(self.load(&[id])?.remove(0).1)),

@@ -267,6 +267,28 @@ fn a_flipped_bit_in_a_stored_row_is_an_error_naming_the_entry() {
         blob[at] ^= 0x04;
         flip(&mut blob);
     }
+    // Two rows' crops (or summaries) swapped, each blob intact with its own checksum: the checksums
+    // hold the row's id, so each row is seen to hold another grid's data.
+    for column in ["crop", "summary"] {
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        let swap = format!(
+            "UPDATE search_data SET {column} = (SELECT {column} FROM search_data s WHERE s.id = 1 - search_data.id),
+                 {column}_crc = (SELECT {column}_crc FROM search_data s WHERE s.id = 1 - search_data.id)
+             WHERE id IN (0, 1)"
+        );
+        c.execute_batch(&swap).unwrap_or_else(|e| panic!("{e}"));
+        let s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+        let e = match s.snapshot() {
+            Ok(snap) => fail(snap.recognize(&query, &RecognizeConfig::default())),
+            Err(e) => e,
+        };
+        assert!(
+            matches!(&e, StoreError::Damaged { id: 0, why } if why.contains("checksum")),
+            "{column}: {e}"
+        );
+        drop(s);
+        c.execute_batch(&swap).unwrap_or_else(|e| panic!("{e}"));
+    }
 }
 
 /// A library of schema version 1 (no `search_data`) as an older placelearn wrote it.
