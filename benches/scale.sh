@@ -34,7 +34,7 @@ for kind in "${kinds[@]}"; do
     for n in "${sizes[@]}"; do
         d="$work/$kind-$n"
         # (Libraries of schema version 2; benches/scale.py gives the old binary a version-1 copy.)
-        [ -f "$d/meta.json" ] && [ -f "$d/calibrated-v2" ] || { rm -rf "$d" && target/release/examples/make_library "$kind" "$n" "$d" && touch "$d/calibrated-v2"; }
+        [ -f "$d/meta.json" ] && [ -f "$d/calibrated-v2.1" ] || { rm -rf "$d" && target/release/examples/make_library "$kind" "$n" "$d" && touch "$d/calibrated-v2.1"; }
         dirs+=("$d")
     done
 done
