@@ -144,10 +144,32 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "does not match its digest"],
     );
-    // The same NaN with the version set back to 1 (no digest to check): the value itself is refused.
+    // Set back to version 1 (no digest to check it by): refused.
+    v["version"] = serde_json::json!(1);
+    write(&a, serde_json::to_string(&v).unwrap_or_default());
+    fails(
+        &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
+        &["partial-1-of-3.json", "version 1 has no digest"],
+    );
+    // A NaN score with the digest made to match (docs/formats.md's canonical JSON): the value itself.
     let nan = format!("{:016x}", f64::NAN.to_bits()) + &scores[16..];
     v["matrices"][0]["scores"] = serde_json::Value::String(nan);
-    v["version"] = serde_json::json!(1);
+    v["version"] = serde_json::json!(2);
+    let fields = [
+        "format",
+        "version",
+        "experiment",
+        "seed",
+        "runs",
+        "quick",
+        "shard",
+        "planned",
+        "matrices",
+        "building",
+    ];
+    let content: Vec<serde_json::Value> = fields.iter().map(|k| v[*k].clone()).collect();
+    let canonical = serde_json::to_vec(&content).unwrap_or_default();
+    v["digest"] = serde_json::Value::String(format!("{:08x}", crc32fast::hash(&canonical)));
     write(&a, serde_json::to_string(&v).unwrap_or_default());
     fails(
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],

@@ -754,13 +754,24 @@ pub(crate) fn id_crc(id: u64, bytes: &[u8]) -> u32 {
 }
 
 /// Brings a version-1 library to version 2 inside a write transaction: `search_data`, filled from every
-/// stored grid (each read, CRC-checked and decoded once, one at a time).
+/// stored grid (each read, CRC-checked and decoded once, one at a time). `search_data` is derived data,
+/// so it is also made again when a version-2 library lacks it, and a version-1 library's leftover one
+/// is replaced. A damaged grid gets no row (a search then reads the grid, and says it is damaged), so
+/// that it can still be forgotten.
 fn upgrade(tx: &rusqlite::Transaction<'_>, options: &OpenOptions) -> Result<()> {
     let e = |e: rusqlite::Error| classify(e, options);
     let version: i32 = tx.pragma_query_value(None, "user_version", |r| r.get(0)).map_err(e)?;
-    if version >= 2 {
+    let table: i64 = tx
+        .query_row(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'search_data'",
+            [],
+            |r| r.get(0),
+        )
+        .map_err(e)?;
+    if version >= 2 && table > 0 {
         return Ok(());
     }
+    tx.execute_batch("DROP TABLE IF EXISTS search_data;").map_err(e)?;
     tx.execute_batch(SEARCH_TABLE).map_err(e)?;
     {
         let mut st = tx
@@ -773,10 +784,9 @@ fn upgrade(tx: &rusqlite::Transaction<'_>, options: &OpenOptions) -> Result<()> 
             let (summary, scrc): (Vec<u8>, i64) = (r.get(1).map_err(e)?, r.get(2).map_err(e)?);
             let (bytes, prov, gcrc): (Vec<u8>, String, i64) =
                 (r.get(3).map_err(e)?, r.get(4).map_err(e)?, r.get(5).map_err(e)?);
-            check_crc(id as u64, "summary", scrc, crc32fast::hash(&summary))?;
-            check_crc(id as u64, "grid", gcrc, grid_crc(&bytes, &prov))?;
-            let g = evgrid::io::from_binary(&bytes)
-                .map_err(|x| StoreError::Damaged { id: id as u64, why: x.to_string() })?;
+            let intact =
+                i64::from(crc32fast::hash(&summary)) == scrc && i64::from(grid_crc(&bytes, &prov)) == gcrc;
+            let Some(g) = intact.then(|| evgrid::io::from_binary(&bytes).ok()).flatten() else { continue };
             add.execute(search_params(id, &summary, &crop_bytes(&g)?)).map_err(e)?;
         }
     }

@@ -597,3 +597,59 @@ fn a_read_only_reader_sees_every_commit_even_in_a_writers_journal() {
     let s = Store::open(&copy, ro).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.snapshot().unwrap_or_else(|e| panic!("{e}")).len(), 7);
 }
+
+/// `search_data` is derived: a version-1 library that kept one, a version-2 library that lost it, and a
+/// version-1 library with a damaged grid are all written to (the damaged grid can be forgotten), and
+/// answer as the library in memory.
+#[test]
+fn search_data_is_made_again_whatever_state_it_was_left_in() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut x = ChaCha8Rng::seed_from_u64(44);
+    let grids: Vec<(String, EvidenceGrid)> =
+        ["a", "b", "a", "c", "b"].iter().map(|p| (p.to_string(), random_grid(&mut x, 16))).collect();
+    let (mut lib, store) = both(grids, dir.path());
+    let path = store.path().to_path_buf();
+    drop(store);
+    let sql = |q: &str| {
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        c.execute_batch(q).unwrap_or_else(|e| panic!("{e}"));
+    };
+    let rows = || -> (i32, i64) {
+        let c = rusqlite::Connection::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        let v = c.pragma_query_value(None, "user_version", |r| r.get(0)).unwrap_or_else(|e| panic!("{e}"));
+        let n = c.query_row("SELECT count(*) FROM search_data", [], |r| r.get(0)).unwrap_or(-1);
+        (v, n)
+    };
+    let q = random_grid(&mut x, 16);
+    let cfg = RecognizeConfig::default();
+    let mut next = 5u64;
+    for (state, damage) in [
+        ("PRAGMA user_version = 1;", false),
+        ("DELETE FROM search_data WHERE id = 0; DROP TABLE search_data;", false),
+        ("DROP TABLE search_data; PRAGMA user_version = 1;", true),
+    ] {
+        sql(state);
+        if damage {
+            sql("UPDATE entries SET grid = substr(grid, 1, 100) WHERE id = 1;");
+        }
+        let mut s = Store::open(&path, OpenOptions::default()).unwrap_or_else(|e| panic!("{state}: {e}"));
+        let g = random_grid(&mut x, 16);
+        lib.insert("d", g.clone(), Provenance::new()).unwrap_or_else(|e| panic!("{e}"));
+        s.insert(vec![("d".into(), g, Provenance::new())]).unwrap_or_else(|e| panic!("{state}: {e}"));
+        next += 1;
+        if damage {
+            // Every grid but the damaged one has its row; forgetting it works.
+            assert_eq!(rows(), (2, next as i64 - 1), "{state}");
+            s.forget_entry(1).unwrap_or_else(|e| panic!("{state}: {e}"));
+            lib.remove(1).unwrap_or_else(|e| panic!("{e}"));
+        } else {
+            assert_eq!(rows(), (2, next as i64), "{state}");
+        }
+        let snap = s.snapshot().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            snap.recognize(&q, &cfg).unwrap_or_else(|e| panic!("{state}: {e}")),
+            lib.recognize(&q, &cfg).unwrap_or_else(|e| panic!("{e}")),
+            "{state}"
+        );
+    }
+}

@@ -23,7 +23,8 @@ use std::sync::Arc;
 
 /// Format tag of a partial result.
 const FORMAT: &str = "placelearn-experiment-partial";
-/// Version 2 added the digest; version 1 partials are still read (their values checked, no digest).
+/// Version 2 added the digest; a version-1 partial (no digest) is refused: partials are a sweep's
+/// intermediate files, made again by running the shard.
 const VERSION: u32 = 2;
 
 /// Which slice of a sweep: shard `index` of `count` (0-based, as Kubernetes' `JOB_COMPLETION_INDEX`;
@@ -268,6 +269,13 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
         if p.format != FORMAT {
             bail!("{}: not a placelearn partial result (format {:?})", f.display(), p.format);
         }
+        if p.version < VERSION {
+            bail!(
+                "{}: partial result version {} has no digest to check it by: run its shard again with this build",
+                f.display(),
+                p.version
+            );
+        }
         if p.version > VERSION {
             bail!(
                 "{}: partial result version {} is newer than this build reads ({VERSION})",
@@ -275,7 +283,7 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
                 p.version
             );
         }
-        if p.version >= 2 {
+        {
             let computed = p.computed_digest()?;
             if p.digest != computed {
                 bail!(
