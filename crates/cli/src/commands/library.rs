@@ -195,7 +195,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         count(len, "grid"),
         count(places, "place")
     )?;
-    super::openset::keep_calibration(&mut store, &a.library, &format!("{n} grids"))
+    super::openset::keep_calibration(&mut store, &a.library, &format!("storing {}", count(n, "grid")))
 }
 
 /// The query grids of `recognize`: those named, then those the `--queries` file lists.

@@ -115,7 +115,7 @@ pub fn keep_calibration(store: &mut Store, lib: &Path, what: &str) -> Result<()>
     pb.finish_and_clear();
     let u = r
         .map_err(|e| store_error(e, lib))
-        .with_context(|| format!("{what} is stored; updating the open-set calibration of library {} failed (`placelearn calibrate {}` makes it anew)", lib.display(), lib.display()))?;
+        .with_context(|| format!("{what}: done; updating the open-set calibration of library {} failed (`placelearn calibrate {}` makes it anew)", lib.display(), lib.display()))?;
     let c = u.cost;
     let how = if u.fresh { "made" } else { "updated" };
     let stale = if u.stored { "" } else { " (not stored: another writer changed the library meanwhile)" };

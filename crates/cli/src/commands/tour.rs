@@ -119,7 +119,9 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
                 l[l.len() / 2]
             )
         }
-        (None, Some(s)) => format!("stay {s} (--stay)"),
+        // (`+ 0.0` shows -0 as 0; a tiny value in exponent form, not 300 digits.)
+        (None, Some(s)) if s != 0.0 && s.abs() < 1e-4 => format!("stay {s:e} (--stay)"),
+        (None, Some(s)) => format!("stay {} (--stay)", s + 0.0),
         (None, None) => format!("stay {} (no route poses)", tc.stay),
     };
     let how = format!(
