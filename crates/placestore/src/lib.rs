@@ -199,6 +199,10 @@ impl Store {
         if is_legacy(path) {
             return Err(StoreError::LegacyFile);
         }
+        // A file this user cannot read is said so, not as SQLite's "unable to open database file".
+        if let Err(e) = std::fs::File::open(path) {
+            return Err(StoreError::Io { what: "opening the library", source: e });
+        }
         if !options.read_only && writable(path) {
             let conn = Connection::open_with_flags(
                 path,
@@ -218,7 +222,8 @@ impl Store {
             Err(e @ (StoreError::NotOurs(_) | StoreError::NewerSchema { .. })) => Err(e),
             Err(e) => {
                 let journal = journal_path(path);
-                if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) {
+                // A journal of its 32-byte header alone holds no commit (a writer killed before one).
+                if std::fs::metadata(&journal).is_ok_and(|m| m.len() > WAL_HEADER_BYTES) {
                     return Err(StoreError::JournalUnreadable { journal, why: e.to_string() });
                 }
                 // No journal: the file holds every commit, and it is read as it is.
@@ -831,6 +836,9 @@ pub(crate) fn check_crc(id: u64, what: &str, stored: i64, computed: u32) -> Resu
     }
     Ok(())
 }
+
+/// Bytes of a WAL journal's header: a longer journal holds frames, which may be commits.
+const WAL_HEADER_BYTES: u64 = 32;
 
 /// The WAL journal beside a library: its path with `-wal` appended.
 fn journal_path(path: &Path) -> PathBuf {
