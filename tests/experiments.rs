@@ -139,14 +139,14 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
     let nudged = format!("{:016x}", 0.150f64.to_bits()) + &scores[16..];
     v["matrices"][0]["scores"] = serde_json::Value::String(nudged);
     let a = altered.join("partial-1-of-3.json");
-    write(&a, serde_json::to_string(&v).unwrap_or_default());
+    write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
     fails(
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "does not match its digest"],
     );
     // Set back to version 1 (no digest to check it by): refused.
     v["version"] = serde_json::json!(1);
-    write(&a, serde_json::to_string(&v).unwrap_or_default());
+    write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
     fails(
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "version 1 has no digest"],
@@ -168,9 +168,9 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
         "building",
     ];
     let content: Vec<serde_json::Value> = fields.iter().map(|k| v[*k].clone()).collect();
-    let canonical = serde_json::to_vec(&content).unwrap_or_default();
+    let canonical = serde_json::to_vec(&content).unwrap_or_else(|e| panic!("{e}"));
     v["digest"] = serde_json::Value::String(format!("{:08x}", crc32fast::hash(&canonical)));
-    write(&a, serde_json::to_string(&v).unwrap_or_default());
+    write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
     fails(
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "score 0 is NaN"],
