@@ -484,6 +484,15 @@ fn a_reader_without_write_access_sees_the_commits_of_a_killed_writer() {
     drop(holder);
     ok(&["train", "--library", &lib_s, "--place", "c", &sim.join("c-000.grid.json").to_string_lossy()]);
     assert_eq!(grids(as_nobody(&["inspect", &lib_s, "--json"]).unwrap_or_else(|e| panic!("{e}"))), Ok(3));
+    // A new library in a folder this user cannot write: the folder is named as the problem.
+    let g = sim.join("a-000.grid.json").to_string_lossy().into_owned();
+    let new = dir.path().join("new.placedb").to_string_lossy().into_owned();
+    let o = as_nobody(&["train", "--library", &new, "--place", "a", &g]).unwrap_or_else(|e| panic!("{e}"));
+    let err = stderr(&o);
+    assert!(
+        !o.status.success() && err.contains("new.placedb") && err.contains("folder cannot be written"),
+        "{err}"
+    );
 }
 
 /// Whether this process runs as root.

@@ -293,8 +293,10 @@ impl Store {
     ) -> Result<()> {
         let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let io = |e: std::io::Error| match e.kind() {
-            std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem => {
-                StoreError::ReadOnly
+            std::io::ErrorKind::ReadOnlyFilesystem => StoreError::ReadOnly,
+            // No library is there yet to be read-only: the folder is what this user cannot write.
+            std::io::ErrorKind::PermissionDenied => {
+                StoreError::Io { what: "creating the library: its folder cannot be written", source: e }
             }
             std::io::ErrorKind::StorageFull => StoreError::DiskFull,
             _ => StoreError::Io { what: "creating the library", source: e },
