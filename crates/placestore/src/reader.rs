@@ -76,15 +76,15 @@ impl Reader {
     pub fn snapshot(&self) -> Result<Snapshot<'_>> {
         self.store.conn.execute_batch("BEGIN DEFERRED").map_err(|e| self.store.err(e))?;
         let mut state = self.state.lock().unwrap_or_else(|e| e.into_inner());
-        match state.refresh(&self.store) {
-            Ok(()) => {}
-            Err(e) => {
-                self.store.conn.execute_batch("ROLLBACK").ok();
-                return Err(e);
-            }
+        let snap = state.refresh(&self.store).and_then(|()| {
+            let cache = state.cache.as_ref().ok_or(crate::StoreError::Missing)?;
+            Snapshot::over(&self.store, Arc::clone(&cache.places), Arc::clone(&cache.entries))
+        });
+        if snap.is_err() {
+            // No snapshot was made, so nothing else will end the transaction.
+            self.store.conn.execute_batch("ROLLBACK").ok();
         }
-        let cache = state.cache.as_ref().ok_or(crate::StoreError::Missing)?;
-        Ok(Snapshot::over(&self.store, Arc::clone(&cache.places), Arc::clone(&cache.entries)))
+        snap
     }
 
     /// Summaries read from the database since the reader was opened.

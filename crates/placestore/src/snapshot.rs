@@ -51,6 +51,8 @@ pub struct Snapshot<'a> {
     places: Arc<Vec<String>>,
     /// `(id, place index, summary)` in storage order (shared with a [`crate::Reader`]'s cache).
     entries: Arc<Vec<Entry>>,
+    /// Whether the library keeps `search_data` (schema version 2), as of this snapshot.
+    search_data: bool,
 }
 
 /// A stored grid as the searches need it in memory: `(id, place index, summary)`.
@@ -67,12 +69,12 @@ impl<'a> Snapshot<'a> {
     /// Begins the read transaction and reads the places and summaries.
     pub(crate) fn take(store: &'a Store) -> Result<Self> {
         let (places, entries) = read_summaries(store, 0)?;
-        Ok(Snapshot { store, places: Arc::new(places), entries: Arc::new(entries) })
+        Snapshot::over(store, Arc::new(places), Arc::new(entries))
     }
 
     /// A snapshot over places and summaries already read (inside the read transaction the caller began).
-    pub(crate) fn over(store: &'a Store, places: Arc<Vec<String>>, entries: Arc<Vec<Entry>>) -> Self {
-        Snapshot { store, places, entries }
+    pub(crate) fn over(store: &'a Store, places: Arc<Vec<String>>, entries: Arc<Vec<Entry>>) -> Result<Self> {
+        Ok(Snapshot { store, places, entries, search_data: has_search_data(store)? })
     }
 }
 
@@ -249,7 +251,7 @@ impl<'a> Snapshot<'a> {
             placelib::Metric::Lps { lo, hi }
                 if cfg.engine == placelib::Engine::Fast && (lo, hi) == crate::CROP_THRESHOLDS =>
             {
-                has_search_data(self.store)?
+                self.search_data
             }
             _ => false,
         };
