@@ -144,17 +144,17 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "does not match its digest"],
     );
-    // Set back to version 1 (no digest to check it by): refused.
-    v["version"] = serde_json::json!(1);
+    // Set back to version 2 (before the place maps): refused.
+    v["version"] = serde_json::json!(2);
     write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
     fails(
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
-        &["partial-1-of-3.json", "version 1 has no digest"],
+        &["partial-1-of-3.json", "version 2 is from an older build"],
     );
     // A NaN score with the digest made to match (docs/formats.md's canonical JSON): the value itself.
     let nan = format!("{:016x}", f64::NAN.to_bits()) + &scores[16..];
     v["matrices"][0]["scores"] = serde_json::Value::String(nan);
-    v["version"] = serde_json::json!(2);
+    v["version"] = serde_json::json!(3);
     let fields = [
         "format",
         "version",
@@ -237,8 +237,19 @@ fn building_experiment_runs_end_to_end_on_a_generated_and_a_shared_plan() {
         }
         let top1 = r["loo_top1"].as_f64().unwrap_or(-1.0);
         assert!(top1 > 1.0 / places as f64, "leave-one-out top-1 {top1} is no better than chance");
+        // The test cases against place maps of the stored ones: every test case counted, answers
+        // better than chance (a map that dropped its grids or a wrong frame would not be).
+        let sensing = &r["sensing"];
+        assert_eq!(sensing["tests"].as_u64(), Some(places as u64), "one test case a room: {sensing}");
+        for rule in ["best_match", "averaging", "place_maps", "place_maps_footprint"] {
+            let a = sensing[rule]["accuracy"].as_f64().unwrap_or(-1.0);
+            assert!((0.0..=1.0).contains(&a), "{rule}: {sensing}");
+        }
+        let maps = sensing["place_maps_footprint"]["accuracy"].as_f64().unwrap_or(-1.0);
+        assert!(maps > 1.0 / places as f64, "place maps {maps} no better than chance: {sensing}");
         let report = String::from_utf8(read(&out.join("REPORT.md"))).unwrap_or_else(|e| panic!("{e}"));
         assert!(report.contains("| odometry-aided filter |"), "{report}");
+        assert!(report.contains("| place maps, similarity on the query's footprint |"), "{report}");
     }
 }
 

@@ -44,6 +44,7 @@ mod localise;
 pub mod matrix;
 mod metric;
 pub mod openset;
+pub mod placemap;
 mod prepared;
 pub mod prune;
 pub mod register;

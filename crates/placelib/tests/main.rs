@@ -5,4 +5,5 @@
 mod book;
 mod engines;
 mod mutations;
+mod placemaps;
 mod pruning;

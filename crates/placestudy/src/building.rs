@@ -10,6 +10,7 @@
 //!   error of the right answers.
 //! - Tours ([`super::tours`]) with the first `stored` cases stored.
 
+use super::placemaps::{compare_rules, PlaceMapTable, SensingRules};
 use super::tours::{tour_experiment, TourConfig, TourResult};
 use super::ScoreMatrix;
 use crate::error::{invalid, Result};
@@ -97,6 +98,10 @@ pub struct BuildingResult {
     pub localisation_error_m: Option<f64>,
     /// The tours.
     pub tours: TourResult,
+    /// Sensing alone on the test cases: best match, averaging and place maps over the same stored
+    /// grids (when the place maps were computed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensing: Option<SensingRules>,
 }
 
 fn tally(m: &ScoreMatrix, q: usize, stored: impl Iterator<Item = usize>) -> Tally {
@@ -112,11 +117,14 @@ fn at(p: usize, c: usize, cases: usize) -> usize {
     p * cases + c
 }
 
-/// Runs the study on a matrix of `places x cases` grids whose places connect by `adjacency`.
+/// Runs the study on a matrix of `places x cases` grids whose places connect by `adjacency`; with the
+/// test cases registered against place maps of the stored cases (`place_maps`, made with this `cfg`'s
+/// split), it compares the recognition rules too.
 pub fn building_study(
     m: &ScoreMatrix,
     adjacency: &[(usize, usize)],
     cfg: &BuildingConfig,
+    place_maps: Option<&PlaceMapTable>,
 ) -> Result<BuildingResult> {
     cfg.validate()?;
     let k = m.places.len();
@@ -183,6 +191,17 @@ pub fn building_study(
     });
     let stored: Vec<usize> = (0..k).flat_map(|p| (0..cfg.stored).map(move |c| at(p, c, cfg.cases))).collect();
     let tours = tour_experiment(m, &stored, &tests, adjacency, &cfg.tours)?;
+    let sensing = match place_maps {
+        Some(t) if t.places != k || t.stored != cfg.stored || t.queries != tests => {
+            return Err(invalid(
+                "place-map table",
+                t.queries.len(),
+                format!("was made for another split ({} places, {} stored)", t.places, t.stored),
+            ))
+        }
+        Some(t) => Some(compare_rules(m, t, cfg.cases)),
+        None => None,
+    };
     Ok(BuildingResult {
         places: m.places.clone(),
         curve,
@@ -193,6 +212,7 @@ pub fn building_study(
         worst,
         localisation_error_m: (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64),
         tours,
+        sensing,
     })
 }
 
@@ -234,7 +254,7 @@ mod tests {
             stored: 1,
             tours: TourConfig { tours: 5, length: 4, ..TourConfig::default() },
         };
-        let r = building_study(&matrix(), &[(0, 1), (1, 2)], &cfg).unwrap_or_else(|e| panic!("{e}"));
+        let r = building_study(&matrix(), &[(0, 1), (1, 2)], &cfg, None).unwrap_or_else(|e| panic!("{e}"));
         // Tests are cases 1, 3, 5; with case 0, 2, 4 stored, 5 goes to place 1.
         assert_eq!(r.curve.len(), 1);
         assert!((r.curve[0].accuracy - 2.0 / 3.0).abs() < 1e-12);
@@ -245,6 +265,6 @@ mod tests {
         assert_eq!(r.worst[0], Confused { truth: 2, predicted: 1, rate: 1.0 });
         assert_eq!(r.tours.tours, 5);
         assert!(r.tours.method(super::super::tours::Method::Odometry).is_none(), "no poses, no odometry");
-        assert!(building_study(&matrix(), &[], &BuildingConfig { cases: 3, ..cfg }).is_err());
+        assert!(building_study(&matrix(), &[], &BuildingConfig { cases: 3, ..cfg }, None).is_err());
     }
 }

@@ -11,6 +11,7 @@ mod curves;
 mod error;
 mod history;
 mod openset;
+pub mod placemaps;
 pub mod protocol;
 pub mod reallog;
 pub mod stats;

@@ -1,9 +1,10 @@
 //! Same seed, same results, whatever the thread count: a building's grids simulated, their score
 //! matrix computed and the building study (leave one out, learning curve, tours with every filter)
-//! replayed inside rayon pools of one and of two threads give the same values, bit for bit. (The CLI's
+//! replayed with the place maps inside rayon pools of one and of two threads give the same values, bit for bit. (The CLI's
 //! quick sweep checks the same of every report file, one thread against two.)
 
 use placelib::{score_matrix, RecognizeConfig};
+use placestudy::placemaps::place_map_table;
 use placestudy::protocol::{simulate_grid_set, Condition};
 use placestudy::tours::TourConfig;
 use placestudy::{building_study, BuildingConfig};
@@ -19,16 +20,24 @@ fn run_on(threads: usize) -> String {
             tours: TourConfig { tours: 8, length: 5, ..TourConfig::default() },
         };
         let set = simulate_grid_set(&world, &cond, 7, cfg.cases).unwrap_or_else(|e| panic!("{e}"));
+        let maps = place_map_table(
+            &set,
+            cfg.cases,
+            cfg.stored,
+            &evgrid::Clamp::default(),
+            &RecognizeConfig::default(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         let m = score_matrix(
             &set.grids,
             &set.labels,
             &set.places,
-            Some(set.start_in_world),
+            Some(set.start_in_world.clone()),
             &RecognizeConfig::default(),
             &|| {},
         )
         .unwrap_or_else(|e| panic!("{e}"));
-        let study = building_study(&m, &world.adjacency, &cfg).unwrap_or_else(|e| panic!("{e}"));
+        let study = building_study(&m, &world.adjacency, &cfg, Some(&maps)).unwrap_or_else(|e| panic!("{e}"));
         // serde_json writes every float exactly (shortest round-trip form), so equal text is equal bits.
         let text = serde_json::to_string(&(&m, &study)).unwrap_or_else(|e| panic!("{e}"));
         assert!(
@@ -37,6 +46,7 @@ fn run_on(threads: usize) -> String {
             m.n,
             m.places.len()
         );
+        assert!(study.sensing.is_some());
         text
     })
 }

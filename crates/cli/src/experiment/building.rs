@@ -285,6 +285,9 @@ pub struct Summary {
     /// Per method, the mean accuracy at every step.
     pub per_step: Vec<(Method, Vec<f64>)>,
     pub grids: usize,
+    /// Sensing alone on the test cases, per grid set: best match, averaging, place maps (raw score,
+    /// footprint similarity).
+    pub rules: Vec<[f64; 4]>,
 }
 
 impl Summary {
@@ -314,18 +317,21 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     let sets = spec.sets(r.quick);
     let mut results: Vec<BuildingResult> = Vec::new();
     let mut seconds = (0.0, 0.0, 0.0);
+    let mut fusing = 0.0;
     for set in 0..sets {
         let c = condition(&s.world, s.labels.as_deref(), &s.sim, spec.cfg.cases, set, None);
         let m = r.matrix(&c)?;
+        let maps = r.place_maps(&c)?;
         if let Some((a, b)) = r.seconds.get(&c.key()) {
             seconds.0 += a;
             seconds.1 += b;
         }
+        fusing += r.place_map_seconds.get(&c.key()).copied().unwrap_or(0.0);
         let mut cfg = spec.cfg;
         cfg.tours.seed = r.seed.wrapping_add(set);
         let started = std::time::Instant::now();
         results.push(
-            building_study(&m, &w.adjacency, &cfg)
+            building_study(&m, &w.adjacency, &cfg, maps.as_deref())
                 .with_context(|| format!("building study of {}", w.name))?,
         );
         seconds.2 += started.elapsed().as_secs_f64();
@@ -526,14 +532,14 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
         registrations
     )
     .ok();
-    out.costs.push(format!(
-        "| {title} | {grids} | {registrations} | {} |\n",
-        if r.cached_only {
-            "computed in shards, not timed here".to_string()
-        } else {
-            format!("{:.1} / {:.1} / {:.2}", seconds.0, seconds.1, seconds.2)
-        }
-    ));
+    out.costs.push(if r.cached_only {
+        format!("| {title} | {grids} | {registrations} | computed in shards, not timed here | - |\n")
+    } else {
+        format!(
+            "| {title} | {grids} | {registrations} | {:.1} / {:.1} / {:.2} | {fusing:.1} |\n",
+            seconds.0, seconds.1, seconds.2
+        )
+    });
     if comps.len() > 1 {
         writeln!(
             sec,
@@ -550,6 +556,45 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
         let ece = pooled.iter().find(|p| p.0 == *m).map_or(f64::NAN, |p| p.1);
         writeln!(sec, "| {} | {} | {} | {} | {:.3} |", m.name(), pm(s1), pm(s5), pm(all), ece).ok();
     }
+    let rules: Vec<&placestudy::placemaps::SensingRules> =
+        results.iter().filter_map(|x| x.sensing.as_ref()).collect();
+    if rules.len() == results.len() && !rules.is_empty() {
+        writeln!(
+            sec,
+            "\nSensing alone on the {} test cases of each set ({} stored per room), four rules over the same stored grids: \
+best match and averaging register the query against each stored grid; **place maps** fuse each room's stored grids at their poses \
+along the training route into one map and register the query against the maps (the position is in the room's map frame), rooms ranked by the raw score \
+or by the similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows).\n",
+            rules[0].tests, spec.cfg.stored
+        )
+        .ok();
+        sec.push_str("| rule | top-1 | median error of the right answers | 95th percentile |\n| --- | --- | --- | --- |\n");
+        type Pick = fn(&placestudy::placemaps::SensingRules) -> &placestudy::placemaps::RuleResult;
+        let pick: [(&str, Pick); 4] = [
+            ("best match", |r| &r.best_match),
+            ("averaging", |r| &r.averaging),
+            ("place maps, raw score", |r| &r.place_maps),
+            ("place maps, similarity on the query's footprint", |r| &r.place_maps_footprint),
+        ];
+        for (name, f) in pick {
+            let acc: Vec<f64> = rules.iter().map(|r| f(r).accuracy).collect();
+            let metres = |v: Vec<f64>| {
+                if v.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!("{:.2} m", v.iter().sum::<f64>() / v.len() as f64)
+                }
+            };
+            writeln!(
+                sec,
+                "| {name} | {} | {} | {} |",
+                pm(&acc),
+                metres(rules.iter().filter_map(|r| f(r).median_error_m).collect()),
+                metres(rules.iter().filter_map(|r| f(r).p95_error_m).collect()),
+            )
+            .ok();
+        }
+    }
     sec.push_str("\nMost confused (leave-one-out, all grid sets):\n\n| room | taken for | rate |\n| --- | --- | --- |\n");
     for (i, j, rate) in worst.iter().take(6) {
         writeln!(sec, "| {} | {} | {} |", w.places[*i].name, w.places[*j].name, pct(*rate)).ok();
@@ -559,7 +604,7 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
     if !r.cached_only {
         out.timings.insert(
             s.stem.clone(),
-            json!({"simulate_and_build_s": seconds.0, "score_s": seconds.1, "replay_s": seconds.2}),
+            json!({"simulate_and_build_s": seconds.0, "score_s": seconds.1, "replay_s": seconds.2, "place_maps_s": fusing}),
         );
     }
     out.json.insert(
@@ -583,6 +628,18 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
             .map(|&m| (m, (0..len).map(|t| over_sets(&step_of(m, t)).0).collect()))
             .collect(),
         grids,
+        rules: results
+            .iter()
+            .filter_map(|x| x.sensing.as_ref())
+            .map(|r| {
+                [
+                    r.best_match.accuracy,
+                    r.averaging.accuracy,
+                    r.place_maps.accuracy,
+                    r.place_maps_footprint.accuracy,
+                ]
+            })
+            .collect(),
     })
 }
 
@@ -633,6 +690,26 @@ Intervals are 95% over grid sets (independent draws of every case; Student's t, 
         .ok();
     }
     head.push('\n');
+    if summaries.iter().all(|s| !s.rules.is_empty()) {
+        head.push_str("Sensing alone on the test cases, the same stored grids under four rules (best match, averaging, and the rooms' place maps ranked by raw score or by similarity on the query's footprint; sections below for each plan):\n\n| plan | best match | averaging | place maps, raw | place maps, footprint | best place-map rule - best match |\n| --- | --- | --- | --- | --- | --- |\n");
+        for s in &summaries {
+            let col = |i: usize| s.rules.iter().map(|r| r[i]).collect::<Vec<f64>>();
+            let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len().max(1) as f64;
+            let gain = mean(col(2)).max(mean(col(3))) - mean(col(0));
+            writeln!(
+                head,
+                "| {} | {} | {} | {} | {} | {:+.1} points |",
+                s.title,
+                pm(&col(0)),
+                pm(&col(1)),
+                pm(&col(2)),
+                pm(&col(3)),
+                100.0 * gain
+            )
+            .ok();
+        }
+        head.push('\n');
+    }
     head.push_str(&goals(&summaries));
     out.sections.insert(at, head);
     Ok(())

@@ -27,6 +27,7 @@ use crate::progress::bar;
 use anyhow::{Context, Result};
 use evgrid::GridConfig;
 use placelib::{Metric, RecognizeConfig, Rule};
+use placestudy::placemaps::{place_map_table, PlaceMapTable};
 use placestudy::protocol::{
     self, metric_storages, noise_levels, place_folds, sensitivity_variants, simulate_grid_set, streams,
     Condition, GridSet, STRATEGIES,
@@ -48,12 +49,17 @@ struct Runner {
     quick: bool,
     per_place: usize,
     matrices: BTreeMap<String, Arc<ScoreMatrix>>,
+    /// The building conditions' test cases against place maps of their stored cases, computed with
+    /// their matrices (the grids are at hand then).
+    place_maps: BTreeMap<String, Arc<PlaceMapTable>>,
     /// Merging shards: every matrix is given, none is computed.
     cached_only: bool,
     /// The building experiments' worlds and protocol.
     spec: BuildingSpec,
     /// Seconds spent simulating and building grids, and scoring, per computed condition.
     seconds: BTreeMap<String, (f64, f64)>,
+    /// Seconds spent fusing place maps and registering the test cases against them, per condition.
+    place_map_seconds: BTreeMap<String, f64>,
 }
 
 fn world(name: &str) -> Result<World> {
@@ -72,9 +78,11 @@ impl Runner {
             quick,
             per_place: protocol::GRIDS_PER_PLACE,
             matrices: BTreeMap::new(),
+            place_maps: BTreeMap::new(),
             cached_only: false,
             spec,
             seconds: BTreeMap::new(),
+            place_map_seconds: BTreeMap::new(),
         }
     }
 
@@ -85,8 +93,27 @@ impl Runner {
         quick: bool,
         spec: BuildingSpec,
         matrices: BTreeMap<String, Arc<ScoreMatrix>>,
+        place_maps: BTreeMap<String, Arc<PlaceMapTable>>,
     ) -> Self {
-        Self { matrices, cached_only: true, ..Self::new(seed, runs, quick, spec) }
+        Self { matrices, place_maps, cached_only: true, ..Self::new(seed, runs, quick, spec) }
+    }
+
+    /// Whether condition `c` is a building study's (its cases split into stored and tested as the
+    /// building protocol says), which gets place maps beside its matrix.
+    fn has_place_maps(&self, c: &Condition) -> bool {
+        c.cases == Some(self.spec.cfg.cases)
+            && self.spec.cfg.stored < self.spec.cfg.cases
+            && c.overrides.rotation.is_none()
+            && !c.overrides.align_walls
+    }
+
+    /// The place-map table of a building condition, computed with its matrix ([`Runner::matrix`]).
+    fn place_maps(&mut self, c: &Condition) -> Result<Option<Arc<PlaceMapTable>>> {
+        if !self.has_place_maps(c) {
+            return Ok(None);
+        }
+        self.matrix(c)?;
+        Ok(self.place_maps.get(&c.key()).cloned())
     }
 
     /// The score matrix of a condition, computed once per command.
@@ -104,11 +131,22 @@ impl Runner {
         let pb = bar(grids.len() as u64, &format!("{} {} {:.2}", w.name, c.strategy, c.error));
         let mut cfg = RecognizeConfig { metric: c.metric, ..RecognizeConfig::default() };
         cfg.search.rotation = c.overrides.rotation;
+        let set = GridSet { grids, labels, start_in_world, places };
+        if self.has_place_maps(c) {
+            let started = std::time::Instant::now();
+            let clamp = c.grid_config()?.clamp;
+            let t = place_map_table(&set, self.spec.cfg.cases, self.spec.cfg.stored, &clamp, &cfg)
+                .with_context(|| format!("place maps of {}", c.label()))?;
+            self.place_maps.insert(c.key(), Arc::new(t));
+            self.place_map_seconds.insert(c.key(), started.elapsed().as_secs_f64());
+        }
+        let GridSet { grids, labels, start_in_world, places } = set;
         let m = score_matrix(&grids, &labels, &places, Some(start_in_world), &cfg, &|| pb.inc(1))
             .with_context(|| format!("scoring {}", c.label()))?;
         pb.finish_and_clear();
         let m = Arc::new(m);
-        self.seconds.insert(c.key(), (simulated, started.elapsed().as_secs_f64() - simulated));
+        let fused = self.place_map_seconds.get(&c.key()).copied().unwrap_or(0.0);
+        self.seconds.insert(c.key(), (simulated, started.elapsed().as_secs_f64() - simulated - fused));
         self.matrices.insert(c.key(), m.clone());
         Ok(m)
     }
@@ -610,7 +648,7 @@ fn execute(
         report::document(&out.sections, seed, runs, quick, r.per_place, paper).as_bytes(),
     )?;
     if !out.costs.is_empty() {
-        let mut costs = String::from("# Costs: wall-clock seconds of this run\n\nThese differ from run to run and machine to machine (REPORT.md and results.json do not). Building studies: simulating and building the grids / computing the score matrices / replaying the protocol, over all grid sets.\n\n| study | grids | registrations | seconds |\n| --- | --- | --- | --- |\n");
+        let mut costs = String::from("# Costs: wall-clock seconds of this run\n\nThese differ from run to run and machine to machine (REPORT.md and results.json do not). Building studies: simulating and building the grids / computing the score matrices / replaying the protocol, over all grid sets, and fusing the place maps and registering the test cases against them.\n\n| study | grids | registrations | seconds | place maps, seconds |\n| --- | --- | --- | --- | --- |\n");
         for c in &out.costs {
             costs.push_str(c);
         }

@@ -230,7 +230,7 @@ fn open_set_charts(
 /// A COSTS.md row of replay seconds (left out of REPORT.md, which stays byte-identical).
 fn cost(r: &Runner, out: &mut Output, what: &str, seconds: f64) {
     if !r.cached_only {
-        out.costs.push(format!("| {what} | - | - | replay {seconds:.2} |\n"));
+        out.costs.push(format!("| {what} | - | - | replay {seconds:.2} | - |\n"));
     }
 }
 

@@ -12,6 +12,7 @@ use anyhow::{bail, Context, Result};
 use evgrid::{EvidenceGrid, GridConfig, LaserBeamModel};
 use placelib::openset::{OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
 use placelib::RecognizeConfig;
+use placestudy::placemaps::leave_one_visit_out;
 use placestudy::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
 use placestudy::score_matrix;
 use placestudy::tours::Method;
@@ -256,7 +257,7 @@ pub fn real_log(r: &mut Runner, out: &mut Output) -> Result<()> {
             .with_context(|| format!("scoring the {} cases of {}", sensor, p.name))?;
             pb.finish_and_clear();
             out.costs.push(format!(
-                "| real log {} ({sensor}) | {} | {} | {:.1} |\n",
+                "| real log {} ({sensor}) | {} | {} | {:.1} | - |\n",
                 p.name,
                 m.n,
                 m.n * m.n,
@@ -326,6 +327,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
     let mut chart_series = Vec::new();
     let mut goal = Vec::new();
     let mut stay_rows = Vec::new();
+    let mut map_rows = Vec::new();
     for (li, p) in prepared.iter().enumerate() {
         let visits = visits_of(p);
         for (s, sensor) in ["laser", "sonar"].iter().enumerate() {
@@ -390,6 +392,36 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 disc("this log's labels"),
             )
             .ok();
+            let t0 = std::time::Instant::now();
+            let maps = leave_one_visit_out(
+                &p.grids[s],
+                &p.starts[s],
+                &matrices[li][s].labels,
+                &visits,
+                &evgrid::Clamp::default(),
+                &RecognizeConfig::default(),
+            )
+            .with_context(|| format!("the place maps of {} ({sensor})", p.name))?;
+            out.costs.push(format!(
+                "| real log {} ({sensor}): place maps, leave one visit out | {} | - | - | {:.1} |\n",
+                p.name,
+                maps.queries,
+                t0.elapsed().as_secs_f64()
+            ));
+            let metres = |v: Option<f64>| v.map_or("-".to_string(), |m| format!("{m:.2}"));
+            map_rows.push(format!(
+                "| {} | {sensor} | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.2} | {} / {} |",
+                p.name,
+                maps.queries,
+                100.0 * raw_top1,
+                100.0 * full.0,
+                100.0 * maps.raw.accuracy,
+                100.0 * maps.similarity.accuracy,
+                res.localisation_median_m,
+                metres(maps.similarity.median_error_m),
+                metres(maps.similarity.p95_error_m),
+            ));
+            json_out.insert(format!("{}-{sensor}-place-maps", p.name), serde_json::to_value(&maps)?);
             for c in &res.stay_choices {
                 let what = match c.stay.as_str() {
                     "route" => "the route's share of successive cases in one room (from its labels)",
@@ -429,7 +461,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
         }
         json_out.insert(format!("{}-alignment", p.name), p.align_json.clone());
         out.costs.push(format!(
-            "| real log {}: read, align, label, build grids | {} | - | {:.1} |\n",
+            "| real log {}: read, align, label, build grids | {} | - | {:.1} | - |\n",
             p.name,
             p.cases.len() * 2,
             p.seconds
@@ -440,6 +472,14 @@ Recognition is **leave one visit out**: a case against every case of the other v
         "The filters' stay probability, three ways (the table above uses the route's): the route's own share of successive cases in one room needs the route's labels, which a robot on a new route does not have; the route tracker's fixed default; and the one `recognize --tour` takes when the grids carry poses, exp(-d / l) for a step that moved d metres, l the room's mean chord from its grids' free floor area ((pi / 4) sqrt(A), the median over the room's grids; the mean over the route's steps of the true room's stay is given). Known queries, as above.\n\n| log | sensor | stay | mean stay | HMM filter | odometry-aided filter |\n| --- | --- | --- | --- | --- | --- |\n",
     );
     for r in &stay_rows {
+        sec.push_str(r);
+        sec.push('\n');
+    }
+    sec.push('\n');
+    sec.push_str(
+        "Sensing alone against **place maps**, leave one visit out: each room's cases of the other visits fused into one map at their poses along the log (one session: the corrected log's frame; log-odds summed, clamped as the grids are), the query registered against each room's map, rooms ranked by the raw score or by similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows at the registered shift). Beside them the best grid of each room, as above. Position error: where the query's start lies in its room's map against its pose in the log (right answers by similarity).\n\n| log | sensor | known queries | best grid, raw LPS | best grid, similarity | place maps, raw LPS | place maps, footprint similarity | localisation median, best grid (m) | place maps, footprint: median / 95th percentile (m) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    for r in &map_rows {
         sec.push_str(r);
         sec.push('\n');
     }

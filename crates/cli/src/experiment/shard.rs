@@ -13,6 +13,7 @@ use super::{execute, Runner};
 use crate::args::ExperimentKind;
 use crate::fsio::{create_dir, write_atomic};
 use anyhow::{bail, ensure, Context, Result};
+use placestudy::placemaps::PlaceMapTable;
 use placestudy::protocol::Condition;
 use placestudy::ScoreMatrix;
 use sensorlog::Pose2;
@@ -23,9 +24,9 @@ use std::sync::Arc;
 
 /// Format tag of a partial result.
 const FORMAT: &str = "placelearn-experiment-partial";
-/// Version 2 added the digest; a version-1 partial (no digest) is refused: partials are a sweep's
-/// intermediate files, made again by running the shard.
-const VERSION: u32 = 2;
+/// Version 2 added the digest, version 3 the building conditions' place maps; an older partial is
+/// refused: partials are a sweep's intermediate files, made again by running the shard.
+const VERSION: u32 = 3;
 
 /// Which slice of a sweep: shard `index` of `count` (0-based, as Kubernetes' `JOB_COMPLETION_INDEX`;
 /// Slurm arrays can number from 0 too).
@@ -79,11 +80,78 @@ struct MatrixRecord {
     overlaps: Vec<u64>,
     offsets_m: String,
     start_in_world: Option<String>,
+    /// A building condition's test cases against its place maps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    place_maps: Option<PlaceMapRecord>,
+}
+
+/// A place-map table with exact floats.
+#[derive(Debug, Serialize, Deserialize)]
+struct PlaceMapRecord {
+    places: usize,
+    stored: usize,
+    queries: Vec<usize>,
+    anchors: Vec<usize>,
+    scores: String,
+    similarities: String,
+    overlaps: Vec<u64>,
+    offsets_m: String,
+}
+
+impl PlaceMapRecord {
+    fn new(t: &PlaceMapTable) -> Self {
+        Self {
+            places: t.places,
+            stored: t.stored,
+            queries: t.queries.clone(),
+            anchors: t.anchors.clone(),
+            scores: hex(t.scores.iter().copied()),
+            similarities: hex(t.similarities.iter().copied()),
+            overlaps: t.overlaps.clone(),
+            offsets_m: hex(t.offsets_m.iter().flatten().copied()),
+        }
+    }
+
+    fn table(&self, n: usize, what: &dyn Fn(&str) -> String) -> Result<PlaceMapTable> {
+        let scores = unhex(&self.scores, &what("place-map scores"))?;
+        let similarities = unhex(&self.similarities, &what("place-map similarities"))?;
+        let offsets = unhex(&self.offsets_m, &what("place-map offsets"))?;
+        let cells = self.queries.len().checked_mul(self.places).context("place-map table size overflows")?;
+        ensure!(
+            scores.len() == cells
+                && similarities.len() == cells
+                && self.overlaps.len() == cells
+                && offsets.len() == 2 * cells
+                && self.anchors.len() == self.places
+                && self.queries.iter().chain(&self.anchors).all(|&i| i < n),
+            "{}",
+            what("place-map table sizes do not match its grids")
+        );
+        if let Some(k) = scores.iter().position(|v| v.is_nan() || *v == f64::INFINITY) {
+            bail!("{}", what(&format!("place-map score {k} is {}, which no registration gives", scores[k])));
+        }
+        ensure!(
+            offsets.iter().chain(&similarities).all(|v| v.is_finite()),
+            "{}",
+            what("a place-map offset or similarity is not finite")
+        );
+        Ok(PlaceMapTable {
+            places: self.places,
+            stored: self.stored,
+            queries: self.queries.clone(),
+            anchors: self.anchors.clone(),
+            scores,
+            similarities,
+            overlaps: self.overlaps.clone(),
+            offsets_m: offsets.chunks_exact(2).map(|p| [p[0], p[1]]).collect(),
+        })
+    }
 }
 
 impl MatrixRecord {
-    fn new(c: &Condition, m: &ScoreMatrix) -> Self {
+    fn new(c: &Condition, m: &ScoreMatrix, place_maps: Option<&PlaceMapTable>) -> Self {
         Self {
+            place_maps: place_maps.map(PlaceMapRecord::new),
             key: c.key(),
             label: c.label(),
             n: m.n,
@@ -97,6 +165,12 @@ impl MatrixRecord {
                 .as_ref()
                 .map(|p| hex(p.iter().flat_map(|p| [p.x_m, p.y_m, p.heading_rad]))),
         }
+    }
+
+    /// The place-map table, if the condition has one.
+    fn place_maps(&self) -> Result<Option<PlaceMapTable>> {
+        let what = |f: &str| format!("condition {}: {f}", self.label);
+        self.place_maps.as_ref().map(|r| r.table(self.n, &what)).transpose()
     }
 
     fn matrix(&self) -> Result<ScoreMatrix> {
@@ -208,7 +282,8 @@ pub fn run_shard(kind: ExperimentKind, r: &mut Runner, s: Shard, out: &Path) -> 
     let mut matrices = Vec::with_capacity(mine.len());
     for c in &mine {
         let m = r.matrix(c)?;
-        matrices.push(MatrixRecord::new(c, &m));
+        let maps = r.place_maps(c)?;
+        matrices.push(MatrixRecord::new(c, &m, maps.as_deref()));
     }
     let mut partial = Partial {
         format: FORMAT.into(),
@@ -262,6 +337,7 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
     let mut first: Option<Partial> = None;
     let mut seen: BTreeMap<usize, PathBuf> = BTreeMap::new();
     let mut matrices: BTreeMap<String, Arc<ScoreMatrix>> = BTreeMap::new();
+    let mut place_maps: BTreeMap<String, Arc<PlaceMapTable>> = BTreeMap::new();
     for f in &files {
         let ctx = || format!("reading partial result {}", f.display());
         let bytes = sensorlog::input::read_file(f, sensorlog::input::Limit::Grid).with_context(ctx)?;
@@ -271,7 +347,7 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
         }
         if p.version < VERSION {
             bail!(
-                "{}: partial result version {} has no digest to check it by: run its shard again with this build",
+                "{}: partial result version {} is from an older build (this one writes {VERSION}): run its shard again with this build",
                 f.display(),
                 p.version
             );
@@ -317,6 +393,9 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
             let m = rec.matrix().with_context(ctx)?;
             check_values(&m, &rec.label).with_context(ctx)?;
             matrices.insert(rec.key.clone(), Arc::new(m));
+            if let Some(t) = rec.place_maps().with_context(ctx)? {
+                place_maps.insert(rec.key.clone(), Arc::new(t));
+            }
         }
         if first.is_none() {
             first = Some(p);
@@ -334,7 +413,8 @@ pub fn merge(paths: &[PathBuf], out: &Path) -> Result<()> {
     if let Some(k) = p.planned.iter().find(|k| !matrices.contains_key(*k)) {
         bail!("the partial results lack condition {k}");
     }
-    let mut r = Runner::cached(p.seed, p.runs, p.quick, p.building.clone().unwrap_or_default(), matrices);
+    let mut r =
+        Runner::cached(p.seed, p.runs, p.quick, p.building.clone().unwrap_or_default(), matrices, place_maps);
     execute(p.experiment, &mut r, p.seed, p.runs, p.quick, out)
 }
 
