@@ -1,3 +1,5 @@
+// One file: section 11 is one pass over the logs and sensors, its tables (alignment, recognition, stays,
+// place maps) and pictures filled from the same matrices, study results and place maps of each log.
 //! `experiment real-log`: the shared real laser logs aligned to their buildings' plans, labelled with the
 //! plans' rooms, cut into cases, and recognised leave one visit out, alone and along the real route.
 //! The maths is `plantruth::align`, `plantruth::labelling` and `placestudy::reallog`; this
