@@ -213,7 +213,7 @@ fn building_experiment_runs_end_to_end_on_a_generated_and_a_shared_plan() {
         assert_eq!(r["curve"].as_array().map(Vec::len), Some(2), "one point per stored grid per room");
         // Simulated grids carry their poses: every method ran, the odometry-aided filter too.
         let methods = r["tours"]["methods"].as_array().map(Vec::len);
-        assert_eq!(methods, Some(7), "{}", r["tours"]);
+        assert_eq!(methods, Some(9), "{}", r["tours"]);
         for m in r["tours"]["methods"].as_array().into_iter().flatten() {
             assert_eq!(m["per_step"].as_array().map(Vec::len), Some(5));
             // The stated ECE is the one of its own reliability bins: sum over bins of count / n times

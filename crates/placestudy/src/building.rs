@@ -190,7 +190,6 @@ pub fn building_study(
         b.rate.total_cmp(&a.rate).then(a.truth.cmp(&b.truth)).then(a.predicted.cmp(&b.predicted))
     });
     let stored: Vec<usize> = (0..k).flat_map(|p| (0..cfg.stored).map(move |c| at(p, c, cfg.cases))).collect();
-    let tours = tour_experiment(m, &stored, &tests, adjacency, &cfg.tours)?;
     let sensing = match place_maps {
         Some(t) if t.places != k || t.stored != cfg.stored || t.queries != tests => {
             return Err(invalid(
@@ -202,6 +201,7 @@ pub fn building_study(
         Some(t) => Some(compare_rules(m, t, cfg.cases)),
         None => None,
     };
+    let tours = tour_experiment(m, &stored, &tests, adjacency, &cfg.tours, place_maps)?;
     Ok(BuildingResult {
         places: m.places.clone(),
         curve,

@@ -40,6 +40,25 @@ pub struct PlaceMapTable {
     pub overlaps: Vec<u64>,
     /// Where the query's origin lies in the place map's frame, metres, same layout.
     pub offsets_m: Vec<[f64; 2]>,
+    /// The stored cases held out, for calibrating the maps' similarities: `held_out[j * places + p]`
+    /// is stored case `j` (place `j / stored`, case `j % stored`) against place `p`'s map, its own
+    /// place's map fused without it (minus infinity when it was its place's only stored case).
+    pub held_out: Vec<f64>,
+}
+
+impl PlaceMapTable {
+    /// The held-out stored cases as a calibration's samples (each case's place and its similarity to
+    /// every place's map).
+    pub fn held_out_samples(&self) -> Vec<placelib::filter::HeldOut> {
+        self.held_out
+            .chunks_exact(self.places.max(1))
+            .enumerate()
+            .map(|(j, scores)| placelib::filter::HeldOut {
+                truth: j / self.stored.max(1),
+                scores: scores.to_vec(),
+            })
+            .collect()
+    }
 }
 
 /// Fuses the grids `members` (indices into `grids`) at their cases' start poses `starts` (one frame:
@@ -59,8 +78,9 @@ pub fn fuse_at_starts(
 }
 
 /// Fuses the first `stored` of the `cases` grids of every place at their ground-truth start poses and
-/// registers the remaining cases against every map (rayon-parallel over the queries; the result does not
-/// depend on the thread count).
+/// registers the remaining cases against every map, and each stored case against the maps with its own
+/// place's fused without it (rayon-parallel over the queries; the result does not depend on the thread
+/// count).
 pub fn place_map_table(
     set: &GridSet,
     cases: usize,
@@ -91,7 +111,31 @@ pub fn place_map_table(
         })
         .collect::<Result<Vec<_>>>()?;
     let (regs, similarities): (Vec<_>, Vec<f64>) = regs.into_iter().flatten().unzip();
+    let held_out = (0..places * stored)
+        .into_par_iter()
+        .map(|j| -> Result<Vec<f64>> {
+            let (p, c) = (j / stored, j % stored);
+            let grid = &set.grids[at(p, c)];
+            let mut row: Vec<f64> = lib
+                .match_all(grid, &one)?
+                .iter()
+                .zip(lib.entries())
+                .map(|(r, e)| footprint_similarity(grid, e.grid(), r, &cfg.metric))
+                .collect::<placelib::Result<_>>()?;
+            let others: Vec<usize> = (0..stored).filter(|&x| x != c).map(|x| at(p, x)).collect();
+            row[p] = if others.is_empty() {
+                f64::NEG_INFINITY
+            } else {
+                let map = fuse_at_starts(&set.grids, &set.start_in_world, &others, clamp)?.into_grid();
+                let r = placelib::register(grid, &map, &cfg.metric, cfg.engine, &cfg.search)?;
+                footprint_similarity(grid, &map, &r, &cfg.metric)?
+            };
+            Ok(row)
+        })
+        .collect::<Result<Vec<_>>>()?
+        .concat();
     Ok(PlaceMapTable {
+        held_out,
         places,
         stored,
         queries,
@@ -205,24 +249,90 @@ pub struct VisitMaps {
     pub similarity: RuleResult,
 }
 
+/// Every case of a real log against the place maps of the other visits (leave one visit out), for the
+/// route filters: per case and room, the footprint similarity (minus infinity where the room has no
+/// cases outside the case's visit) and where the registration puts the case's start in the log frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RouteMaps {
+    /// Rooms (the log's places).
+    pub rooms: usize,
+    /// `similarities[q * rooms + r]`.
+    pub similarities: Vec<f64>,
+    /// Raw scores, same layout.
+    pub scores: Vec<f64>,
+    /// The case's start as the room's map places it, in the log frame, metres, same layout.
+    pub positions_m: Vec<[f64; 2]>,
+    /// Position error of that placement in the case's own room, metres (`None` without its map).
+    pub own_error_m: Vec<Option<f64>>,
+}
+
+impl RouteMaps {
+    /// Case `q`'s similarities to every room.
+    pub fn similarities_of(&self, q: usize) -> &[f64] {
+        &self.similarities[q * self.rooms..(q + 1) * self.rooms]
+    }
+
+    /// Case `q`'s position in the log frame by every room's map (one candidate a room, none for a room
+    /// without a map).
+    pub fn positions_of(&self, q: usize) -> Vec<Vec<[f64; 2]>> {
+        self.positions_m[q * self.rooms..(q + 1) * self.rooms]
+            .iter()
+            .map(|p| if p.iter().all(|v| v.is_finite()) { vec![*p] } else { Vec::new() })
+            .collect()
+    }
+
+    /// Sensing alone on the known cases (those whose room has cases in another visit).
+    pub fn summary(&self, labels: &[usize], visits: &[usize]) -> VisitMaps {
+        let known: Vec<bool> = (0..labels.len())
+            .map(|q| (0..labels.len()).any(|j| labels[j] == labels[q] && visits[j] != visits[q]))
+            .collect();
+        let rank = |values: &[f64], q: usize| {
+            let mut t = Tally::new(self.rooms, Rule::BestMatch);
+            for (r, &v) in values[q * self.rooms..(q + 1) * self.rooms].iter().enumerate() {
+                if v != f64::NEG_INFINITY {
+                    t.add(Match { place: r, score: v, overlap: 1 });
+                }
+            }
+            t.predicted() == Some(labels[q])
+        };
+        let queries: Vec<usize> = (0..labels.len()).filter(|&q| known[q]).collect();
+        let result = |values: &[f64]| {
+            let right: Vec<usize> = queries.iter().copied().filter(|&q| rank(values, q)).collect();
+            rule_result(
+                right.len(),
+                queries.len(),
+                right.iter().filter_map(|&q| self.own_error_m[q]).collect(),
+            )
+        };
+        VisitMaps {
+            queries: queries.len(),
+            raw: result(&self.scores),
+            similarity: result(&self.similarities),
+        }
+    }
+}
+
 /// A real log's cases recognised against place maps, leave one visit out (as
 /// [`crate::reallog::real_log_study`] recognises them against cases): each room's map fuses its cases
 /// of every visit but the query's at their poses along the log (one session: the corrected log's
-/// frame). `labels` are rooms, `visits` the visit of each case; only the queries of rooms with cases
-/// in another visit are counted.
+/// frame). `labels` are rooms (of `rooms`), `visits` the visit of each case. Every case is registered
+/// (the route filters need them all); [`RouteMaps::summary`] counts the known ones.
 pub fn leave_one_visit_out(
+    rooms: usize,
     grids: &[EvidenceGrid],
     starts: &[Pose2],
     labels: &[usize],
     visits: &[usize],
     clamp: &Clamp,
     cfg: &RecognizeConfig,
-) -> Result<VisitMaps> {
+) -> Result<RouteMaps> {
     let n = grids.len();
     if starts.len() != n || labels.len() != n || visits.len() != n {
         return Err(crate::error::invalid("cases", n, "need one start, label and visit per grid"));
     }
-    let rooms = labels.iter().max().map_or(0, |m| m + 1);
+    if labels.iter().any(|&l| l >= rooms) {
+        return Err(crate::error::invalid("room labels", rooms, "a label is not one of the rooms"));
+    }
     let of_room = |r: usize, skip: Option<usize>| -> Vec<usize> {
         (0..n).filter(|&j| labels[j] == r && Some(visits[j]) != skip).collect()
     };
@@ -237,8 +347,7 @@ pub fn leave_one_visit_out(
     };
     let full: Vec<Target> =
         (0..rooms).into_par_iter().map(|r| prepare(of_room(r, None))).collect::<Result<_>>()?;
-    let queries: Vec<usize> = (0..n).filter(|&q| !of_room(labels[q], Some(visits[q])).is_empty()).collect();
-    let mut visit_ids: Vec<usize> = queries.iter().map(|&q| visits[q]).collect();
+    let mut visit_ids: Vec<usize> = visits.to_vec();
     visit_ids.sort_unstable();
     visit_ids.dedup();
     let without: Vec<(usize, Target)> = visit_ids
@@ -248,37 +357,124 @@ pub fn leave_one_visit_out(
             Ok((v, prepare(of_room(room, Some(v)))?))
         })
         .collect::<Result<_>>()?;
-    // Per query: (right by raw score, right by similarity, position error in its room's map).
-    let answers = queries
-        .par_iter()
-        .map(|&q| -> Result<(bool, bool, Option<f64>)> {
+    // Per case: per room (raw score, footprint similarity, position in the log frame), and the error in
+    // its own room's map.
+    type Row = (Vec<(f64, f64, [f64; 2])>, Option<f64>);
+    let rows = (0..n)
+        .into_par_iter()
+        .map(|q| -> Result<Row> {
             let query = Query::new(grids[q].clone());
             let own = without.iter().find(|w| w.0 == visits[q]).and_then(|w| w.1.as_ref());
-            let (mut raw, mut sim) = (Tally::new(rooms, Rule::BestMatch), Tally::new(rooms, Rule::BestMatch));
+            let mut row = Vec::with_capacity(rooms);
             let mut error = None;
             for (r, room_map) in full.iter().enumerate() {
                 let target = if r == labels[q] { own } else { room_map.as_ref() };
-                let Some((map, anchor)) = target else { continue };
+                let Some((map, anchor)) = target else {
+                    row.push((f64::NEG_INFINITY, f64::NEG_INFINITY, [f64::NAN; 2]));
+                    continue;
+                };
                 let reg = register_pair(&query, map, &cfg.metric, cfg.engine, &cfg.search)?;
-                raw.add(Match { place: r, score: reg.score, overlap: reg.overlap });
                 let cells =
                     map.grid().ok_or_else(|| crate::error::invalid("place map", r, "has no cells"))?;
                 let fp = footprint_similarity(&grids[q], cells, &reg, &cfg.metric)?;
-                sim.add(Match { place: r, score: fp, overlap: reg.overlap });
+                let o = reg.query_origin_in_stored_m;
+                let at = starts[*anchor].transform_point(sensorlog::Vec2::new(o[0], o[1]));
                 if r == labels[q] {
-                    error = Some(localisation_error_m(
-                        reg.query_origin_in_stored_m,
-                        &starts[q],
-                        &starts[*anchor],
-                    ));
+                    error = Some(localisation_error_m(o, &starts[q], &starts[*anchor]));
                 }
+                row.push((reg.score, fp, [at.x, at.y]));
             }
-            Ok((raw.predicted() == Some(labels[q]), sim.predicted() == Some(labels[q]), error))
+            Ok((row, error))
         })
         .collect::<Result<Vec<_>>>()?;
-    let result = |pick: fn(&(bool, bool, Option<f64>)) -> bool| {
-        let right = answers.iter().filter(|a| pick(a)).count();
-        rule_result(right, queries.len(), answers.iter().filter(|a| pick(a)).filter_map(|a| a.2).collect())
+    let mut out = RouteMaps {
+        rooms,
+        similarities: Vec::with_capacity(n * rooms),
+        scores: Vec::with_capacity(n * rooms),
+        positions_m: Vec::with_capacity(n * rooms),
+        own_error_m: Vec::with_capacity(n),
     };
-    Ok(VisitMaps { queries: queries.len(), raw: result(|a| a.0), similarity: result(|a| a.1) })
+    for (row, error) in rows {
+        for (score, fp, at) in row {
+            out.scores.push(score);
+            out.similarities.push(fp);
+            out.positions_m.push(at);
+        }
+        out.own_error_m.push(error);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tours::{observe_place_maps, run_place_map_methods, Method};
+    use placelib::filter::{Calibration, OdometryModel, Transitions};
+
+    /// Two places, one stored case each fused (stored = 2: cases 0-1 of place 0, 2-3 of place 1 in a
+    /// set of 3 cases a place), one test case a place.
+    fn table() -> PlaceMapTable {
+        PlaceMapTable {
+            places: 2,
+            stored: 2,
+            queries: vec![2, 5],
+            anchors: vec![0, 3],
+            scores: vec![10.0, 2.0, 1.0, 8.0],
+            similarities: vec![0.9, 0.2, 0.1, 0.7],
+            overlaps: vec![1; 4],
+            offsets_m: vec![[0.5, 0.0], [9.0, 9.0], [9.0, 9.0], [0.0, -1.0]],
+            held_out: vec![0.8, 0.1, 0.7, 0.3, 0.2, 0.9, f64::NEG_INFINITY, 0.5],
+        }
+    }
+
+    #[test]
+    fn held_out_rows_are_stored_cases_in_place_order() {
+        let h = table().held_out_samples();
+        assert_eq!(h.len(), 4);
+        assert_eq!(h.iter().map(|x| x.truth).collect::<Vec<_>>(), vec![0, 0, 1, 1]);
+        assert_eq!(h[2].scores, vec![0.2, 0.9]);
+        assert_eq!(h[3].scores[0], f64::NEG_INFINITY);
+    }
+
+    #[test]
+    fn a_test_case_lies_where_its_room_map_places_it() {
+        let t = table();
+        let poses = [sensorlog::Pose2::new(1.0, 2.0, 0.0), sensorlog::Pose2::new(0.0, 0.0, 0.0)];
+        let starts = [poses[0], poses[1], poses[1], sensorlog::Pose2::new(5.0, 5.0, 0.0), poses[1], poses[1]];
+        let cal = Calibration::fit(2, &t.held_out_samples()).unwrap_or_else(|e| panic!("{e}"));
+        let o = observe_place_maps(&t, 1, &cal, Some(&starts), Some([5.0, 4.0]));
+        // Test case 5 against place 0's map (anchor 0 at (1, 2)) and place 1's (anchor 3 at (5, 5)).
+        assert_eq!(o.position_by_place, Some(vec![vec![[10.0, 11.0]], vec![[5.0, 4.0]]]));
+        assert!(o.likelihood[1] > o.likelihood[0], "{:?}", o.likelihood);
+        // Both place-map methods run; the odometry-aided one only with poses.
+        let tr = Transitions::new(2, &[(0, 1)], 0.5, 0.02).unwrap_or_else(|e| panic!("{e}"));
+        let posts = run_place_map_methods(std::slice::from_ref(&o), &tr, &OdometryModel::default());
+        for (m, p) in Method::ALL.iter().zip(&posts) {
+            assert_eq!(p.is_some(), m.needs_place_maps(), "{m:?}");
+        }
+        let no_poses = placelib::filter::Observation { position_by_place: None, ..o };
+        let posts = run_place_map_methods(&[no_poses], &tr, &OdometryModel::default());
+        assert!(posts.iter().zip(Method::ALL).all(|(p, m)| p.is_some() == (m == Method::PlaceMaps)));
+    }
+
+    #[test]
+    fn route_summary_counts_the_known_cases_by_hand() {
+        // Three cases: room 0 in visits 0 and 2, room 1 once (unknown, not counted).
+        let labels = [0, 1, 0];
+        let visits = [0, 1, 2];
+        let maps = RouteMaps {
+            rooms: 2,
+            similarities: vec![0.9, 0.1, 0.5, 0.6, 0.2, 0.4],
+            scores: vec![1.0, 5.0, 0.0, 0.0, 9.0, 1.0],
+            positions_m: vec![[0.0; 2]; 6],
+            own_error_m: vec![Some(0.1), None, Some(0.3)],
+        };
+        let s = maps.summary(&labels, &visits);
+        assert_eq!(s.queries, 2);
+        // By similarity case 0 is right, case 2 wrong; by raw score the other way round.
+        assert_eq!(s.similarity.accuracy, 0.5);
+        assert_eq!(s.similarity.median_error_m, Some(0.1));
+        assert_eq!(s.raw.accuracy, 0.5);
+        assert_eq!(s.raw.median_error_m, Some(0.3));
+    }
 }

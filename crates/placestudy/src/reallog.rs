@@ -17,7 +17,10 @@
 //!   order, unlabelled, with each of the caller's models (fitted on another log, or on this one's
 //!   labels).
 
-use super::tours::{noisy_odometry, observe, place_scores, run_methods, Method, StepInput};
+use super::placemaps::RouteMaps;
+use super::tours::{
+    noisy_odometry, observe, place_scores, run_methods, run_place_map_methods, Method, StepInput,
+};
 use super::{mean_se, run_rng, ScoreMatrix};
 use crate::error::{invalid, Result};
 use placelib::decision::Rule;
@@ -271,6 +274,7 @@ pub fn real_log_study(
     adjacency: &[(usize, usize)],
     discovery_models: &[(&str, &OpenSet)],
     free_areas_m2: &[f64],
+    place_maps: Option<&RouteMaps>,
     cfg: &RealLogConfig,
 ) -> Result<RealLogResult> {
     check(m, visits)?;
@@ -354,7 +358,30 @@ pub fn real_log_study(
     // The paper's scheme needs counted transitions; along one real route there are none to count
     // apart from the route itself, so it takes the filter's.
     let paper = transitions.matrix();
-    let posts = run_methods(&steps, &transitions, &paper, &cfg.odometry);
+    let mut posts = run_methods(&steps, &transitions, &paper, &cfg.odometry);
+    if let Some(maps) = place_maps {
+        if maps.rooms != k || maps.similarities.len() != n * k {
+            return Err(invalid("route place maps", maps.rooms, format!("need {n} cases x {k} rooms")));
+        }
+        // Calibrated as the grids' observations are: on the known cases' leave-one-visit-out matches.
+        let held: Vec<HeldOut> = (0..n)
+            .filter(|&q| known[q])
+            .map(|q| HeldOut { truth: m.labels[q], scores: maps.similarities_of(q).to_vec() })
+            .collect();
+        let map_cal = Calibration::fit(k, &held)?;
+        let obs: Vec<Observation> = (0..n)
+            .map(|q| Observation {
+                likelihood: map_cal.likelihood(maps.similarities_of(q)),
+                position_by_place: m.start_in_world.as_ref().map(|_| maps.positions_of(q)),
+                odometry_m: odometry[q],
+            })
+            .collect();
+        for (mi, post) in run_place_map_methods(&obs, &transitions, &cfg.odometry).into_iter().enumerate() {
+            if post.is_some() {
+                posts[mi] = post;
+            }
+        }
+    }
     let mut route = Vec::new();
     let mut right_of = vec![vec![false; n]; Method::ALL.len()];
     for (mi, post) in posts.iter().enumerate() {
@@ -471,14 +498,14 @@ mod tests {
     #[test]
     fn a_case_is_never_matched_within_its_own_visit() {
         let (m, visits) = matrix();
-        let r = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &[], &RealLogConfig::default())
+        let r = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &[], None, &RealLogConfig::default())
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((r.cases, r.visits, r.rooms, r.revisited, r.known_queries), (10, 5, 3, 2, 8));
         assert!(r.stay_choices.is_empty());
         // With the cases' floor areas the three stays are compared; the route's stay is the main HMM's,
         // and without poses the stay from odometry never knows a distance: it is the fixed one.
         let areas = vec![16.0; m.n];
-        let r2 = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &areas, &RealLogConfig::default())
+        let r2 = real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &areas, None, &RealLogConfig::default())
             .unwrap_or_else(|e| panic!("{e}"));
         let names: Vec<&str> = r2.stay_choices.iter().map(|c| c.stay.as_str()).collect();
         assert_eq!(names, ["route", "fixed", "odometry"]);
@@ -486,8 +513,16 @@ mod tests {
         assert_eq!(r2.stay_choices[0].hmm, hmm);
         assert_eq!(r2.stay_choices[1].hmm, r2.stay_choices[2].hmm);
         assert!(r2.stay_choices.iter().all(|c| c.odometry_aided.is_nan()));
-        assert!(real_log_study(&m, &visits, &[(0, 1), (1, 2)], &[], &areas[1..], &RealLogConfig::default())
-            .is_err());
+        assert!(real_log_study(
+            &m,
+            &visits,
+            &[(0, 1), (1, 2)],
+            &[],
+            &areas[1..],
+            None,
+            &RealLogConfig::default()
+        )
+        .is_err());
         // Case 0 goes to room 1 (60 over its room's other visit, 50); its own visit's 100 is never seen.
         let full = r.curve.last().unwrap_or_else(|| panic!("no curve"));
         assert_eq!(full.per_room, None);

@@ -12,6 +12,7 @@
 //! stated probabilities, and the calibrated likelihood), the paper's Markov scheme (`P(C|B)` counted
 //! on training tours), the HMM filter and its smoothing, and the odometry-aided filter and its smoothing.
 
+use super::placemaps::PlaceMapTable;
 use super::{mean_se, run_rng, ScoreMatrix};
 use crate::error::Result;
 pub use crate::stats::{calibration_error, ReliabilityBin};
@@ -78,11 +79,17 @@ pub enum Method {
     Odometry,
     /// Forward-backward smoothing with odometry.
     OdometrySmoothed,
+    /// Sensing alone against the rooms' place maps, calibrated
+    /// ([`crate::placemaps`]: footprint similarity, calibrated on held-out stored cases).
+    PlaceMaps,
+    /// The odometry-aided forward filter on the place maps' observations (one position per room: where
+    /// the query lies in the room's map).
+    PlaceMapsOdometry,
 }
 
 impl Method {
     /// Every method, in the order tables list them.
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 9] = [
         Method::Sensing,
         Method::SensingCalibrated,
         Method::PaperMarkov,
@@ -90,6 +97,8 @@ impl Method {
         Method::HmmSmoothed,
         Method::Odometry,
         Method::OdometrySmoothed,
+        Method::PlaceMaps,
+        Method::PlaceMapsOdometry,
     ];
 
     /// A name for tables and legends.
@@ -102,12 +111,19 @@ impl Method {
             Method::HmmSmoothed => "HMM smoothed",
             Method::Odometry => "odometry-aided filter",
             Method::OdometrySmoothed => "odometry-aided smoothed",
+            Method::PlaceMaps => "place maps, calibrated",
+            Method::PlaceMapsOdometry => "place maps + odometry",
         }
     }
 
     /// Whether the method needs ground-truth start poses (odometry).
     pub fn needs_poses(self) -> bool {
-        matches!(self, Method::Odometry | Method::OdometrySmoothed)
+        matches!(self, Method::Odometry | Method::OdometrySmoothed | Method::PlaceMapsOdometry)
+    }
+
+    /// Whether the method observes place maps (it runs only where a tour has them).
+    pub fn needs_place_maps(self) -> bool {
+        matches!(self, Method::PlaceMaps | Method::PlaceMapsOdometry)
     }
 }
 
@@ -370,7 +386,7 @@ pub fn counted_transitions<R: Rng>(
 }
 
 /// Every method's posterior at each step of one tour, in [`Method::ALL`] order (methods needing poses
-/// are `None` without them).
+/// are `None` without them; the place-map methods are [`run_place_map_methods`]'s and `None` here).
 pub fn run_methods(
     steps: &[StepInput],
     transitions: &Transitions,
@@ -411,24 +427,75 @@ pub fn run_methods(
             Method::HmmSmoothed => Some(smooth(transitions, None, &sensor_only)),
             Method::Odometry => has_poses.then(|| forward(&obs, Some(*odometry))),
             Method::OdometrySmoothed => has_poses.then(|| smooth(transitions, Some(odometry), &obs)),
+            Method::PlaceMaps | Method::PlaceMapsOdometry => None,
         })
         .collect()
 }
 
+/// The place-map methods' posteriors along one tour from the place maps' observations `steps`
+/// (`None` for every other method, and for the odometry-aided one without poses).
+pub fn run_place_map_methods(
+    steps: &[Observation],
+    transitions: &Transitions,
+    odometry: &OdometryModel,
+) -> Vec<Option<Vec<Vec<f64>>>> {
+    let has_poses = steps.iter().all(|o| o.position_by_place.is_some() && o.odometry_m.is_some());
+    Method::ALL
+        .iter()
+        .map(|m| match m {
+            Method::PlaceMaps => Some(steps.iter().map(|o| o.likelihood.clone()).collect()),
+            Method::PlaceMapsOdometry => has_poses.then(|| {
+                let mut f = PlaceFilter::new(transitions.clone(), Some(*odometry));
+                steps.iter().map(|o| f.update(o).to_vec()).collect()
+            }),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The observation of test case `queries[k]` against the place maps of `table`: the calibrated
+/// likelihood of its footprint similarities, one position per room (where it lies in the room's map,
+/// in the world through the map's anchor pose), and the odometry position.
+pub fn observe_place_maps(
+    table: &PlaceMapTable,
+    k: usize,
+    cal: &Calibration,
+    start_in_world: Option<&[sensorlog::Pose2]>,
+    odometry_m: Option<[f64; 2]>,
+) -> Observation {
+    let row = k * table.places..(k + 1) * table.places;
+    let position_by_place = start_in_world.map(|poses| {
+        row.clone()
+            .enumerate()
+            .map(|(p, i)| {
+                let o = table.offsets_m[i];
+                let at = poses[table.anchors[p]].transform_point(sensorlog::Vec2::new(o[0], o[1]));
+                vec![[at.x, at.y]]
+            })
+            .collect()
+    });
+    Observation { likelihood: cal.likelihood(&table.similarities[row]), position_by_place, odometry_m }
+}
+
 /// Replays `cfg.tours` tours over the doorway graph `adjacency` of the matrix's places: the library
-/// holds `stored`, each step senses one of the room's `tests` (drawn at random).
+/// holds `stored`, each step senses one of the room's `tests` (drawn at random). With `place_maps`
+/// (the same stored and test cases against the rooms' place maps) the place-map methods run on the
+/// same tours, the same odometry.
 pub fn tour_experiment(
     m: &ScoreMatrix,
     stored: &[usize],
     tests: &[usize],
     adjacency: &[(usize, usize)],
     cfg: &TourConfig,
+    place_maps: Option<&PlaceMapTable>,
 ) -> Result<TourResult> {
     let k = m.places.len();
     cfg.odometry.validate()?;
     let neighbours = neighbour_lists(k, adjacency);
     let transitions = Transitions::new(k, adjacency, cfg.filter_stay, cfg.leak)?;
     let cal = calibrate(m, stored, Rule::BestMatch)?;
+    let map_cal = place_maps.map(|t| Calibration::fit(k, &t.held_out_samples())).transpose()?;
+    let row_of = |q: usize| place_maps.and_then(|t| t.queries.iter().position(|&x| x == q));
     let tests_of: Vec<Vec<usize>> =
         (0..k).map(|p| tests.iter().copied().filter(|&q| m.labels[q] == p).collect()).collect();
     // Tours only walk through rooms with test grids.
@@ -469,9 +536,25 @@ pub fn tour_experiment(
             .zip(&odometry)
             .map(|(&q, &odo)| observe(m, q, stored, Rule::BestMatch, &cal, odo))
             .collect();
-        for (mi, post) in
-            run_methods(&steps, &transitions, &paper_trans, &cfg.odometry).into_iter().enumerate()
-        {
+        let mut posts = run_methods(&steps, &transitions, &paper_trans, &cfg.odometry);
+        if let (Some(t), Some(mc)) = (place_maps, &map_cal) {
+            let rows: Option<Vec<usize>> = grids.iter().map(|&q| row_of(q)).collect();
+            if let Some(rows) = rows {
+                let map_steps: Vec<Observation> = rows
+                    .iter()
+                    .zip(&odometry)
+                    .map(|(&k, &odo)| observe_place_maps(t, k, mc, m.start_in_world.as_deref(), odo))
+                    .collect();
+                for (mi, post) in
+                    run_place_map_methods(&map_steps, &transitions, &cfg.odometry).into_iter().enumerate()
+                {
+                    if post.is_some() {
+                        posts[mi] = post;
+                    }
+                }
+            }
+        }
+        for (mi, post) in posts.into_iter().enumerate() {
             let Some(post) = post else { continue };
             ran[mi] = true;
             for (t, p) in post.iter().enumerate() {

@@ -393,6 +393,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
         Method::HmmSmoothed,
         Method::Odometry,
         Method::OdometrySmoothed,
+        Method::PlaceMapsOdometry,
     ];
     let tour_series: Vec<Series> = shown
         .iter()
@@ -400,14 +401,15 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
         .map(|&m| Series {
             name: m.name().into(),
             points: (0..len).map(|t| ((t + 1) as f64, over_sets(&step_of(m, t)).0)).collect(),
-            band: (sets > 1 && matches!(m, Method::Sensing | Method::Odometry)).then(|| {
-                (0..len)
-                    .map(|t| {
-                        let b = band(&step_of(m, t));
-                        (b[0], b[1])
-                    })
-                    .collect()
-            }),
+            band: (sets > 1 && matches!(m, Method::Sensing | Method::Odometry | Method::PlaceMapsOdometry))
+                .then(|| {
+                    (0..len)
+                        .map(|t| {
+                            let b = band(&step_of(m, t));
+                            (b[0], b[1])
+                        })
+                        .collect()
+                }),
             dashed: false,
         })
         .collect();
@@ -434,7 +436,14 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     let mut rel_series: Vec<Series> = pooled
         .iter()
         .filter(|(m, _, _)| {
-            matches!(m, Method::Sensing | Method::SensingCalibrated | Method::Hmm | Method::Odometry)
+            matches!(
+                m,
+                Method::Sensing
+                    | Method::SensingCalibrated
+                    | Method::Hmm
+                    | Method::Odometry
+                    | Method::PlaceMapsOdometry
+            )
         })
         .map(|(m, ece, bins)| Series {
             name: format!(
@@ -443,6 +452,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
                     Method::Sensing => "sensing",
                     Method::SensingCalibrated => "calibrated",
                     Method::Hmm => "HMM",
+                    Method::PlaceMapsOdometry => "place maps + odometry",
                     _ => "odometry-aided",
                 },
                 ece
@@ -670,12 +680,12 @@ A tour walks through doors at random and senses one test case in each room it en
 The HMM's likelihood is calibrated from leave-one-out matches among the stored grids only: each room's best score relative to the query's best room (raw scores grow with the size of the grids), through a softmax whose temperature is fitted by maximum likelihood. \
 The odometry-aided filter keeps, for every room hypothesis, where the robot is (fixed by a registration that agrees with the odometry, else dead-reckoned) and weighs each door by how well the next registration agrees. \
 Intervals are 95% over grid sets (independent draws of every case; Student's t, clamped to 0-100%).\n\n");
-    head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | ECE HMM | ECE odometry |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | place maps + odometry, step 5 | ECE HMM | ECE odometry | ECE place maps + odometry |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for s in &summaries {
         let ece = |m: Method| s.ece.iter().find(|e| e.0 == m).map_or("-".into(), |e| format!("{:.3}", e.1));
         writeln!(
             head,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.title,
             s.rooms,
             s.grids,
@@ -684,8 +694,10 @@ Intervals are 95% over grid sets (independent draws of every case; Student's t, 
             pct(s.at5(Method::PaperMarkov)),
             pct(s.at5(Method::Hmm)),
             pct(s.at5(Method::Odometry)),
+            pct(s.at5(Method::PlaceMapsOdometry)),
             ece(Method::Hmm),
-            ece(Method::Odometry)
+            ece(Method::Odometry),
+            ece(Method::PlaceMapsOdometry)
         )
         .ok();
     }
@@ -740,6 +752,40 @@ fn goals(summaries: &[Summary]) -> String {
             pct(sense),
             100.0 * (hmm - sense),
             if below.is_empty() { "is at no step below sensing alone".to_string() } else { format!("falls below sensing alone at step(s) {}", below.join(", ")) }
+        )
+        .ok();
+    }
+    s.push_str("\nPlace maps along tours (rooms that look alike, every row; goals: 95% by the fifth room, 99% by the tenth, never below sensing alone, ECE under 0.05):\n\n");
+    for x in summaries {
+        let curve = |m: Method| x.per_step.iter().find(|p| p.0 == m).map(|p| p.1.clone()).unwrap_or_default();
+        let (pm_curve, ss) = (curve(Method::PlaceMapsOdometry), curve(Method::Sensing));
+        if pm_curve.is_empty() {
+            continue;
+        }
+        let at = |t: usize| pm_curve.get(t - 1).copied().unwrap_or(f64::NAN);
+        let below: Vec<String> = pm_curve
+            .iter()
+            .zip(&ss)
+            .enumerate()
+            .filter(|(_, (a, b))| a < b)
+            .map(|(t, _)| (t + 1).to_string())
+            .collect();
+        let ece = x.ece.iter().find(|e| e.0 == Method::PlaceMapsOdometry).map_or(f64::NAN, |e| e.1);
+        writeln!(
+            s,
+            "- {}: place maps + odometry {} at step 5 ({}), {} at step 10 ({}), ECE {:.3} ({}); {}.",
+            x.title,
+            pct(at(5)),
+            if at(5) >= 0.95 { "meets" } else { "misses" },
+            pct(at(10)),
+            if at(10) >= 0.99 { "meets" } else { "misses" },
+            ece,
+            if ece < 0.05 { "meets" } else { "misses" },
+            if below.is_empty() {
+                "at no step below sensing alone".to_string()
+            } else {
+                format!("below sensing alone at step(s) {}", below.join(", "))
+            }
         )
         .ok();
     }

@@ -346,7 +346,25 @@ Recognition is **leave one visit out**: a case against every case of the other v
             if let Some(o) = &other {
                 models.insert(0, ("other log", o));
             }
-            let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &[], &rcfg)
+            let t0 = std::time::Instant::now();
+            let maps = leave_one_visit_out(
+                matrices[li][s].places.len(),
+                &p.grids[s],
+                &p.starts[s],
+                &matrices[li][s].labels,
+                &visits,
+                &evgrid::Clamp::default(),
+                &RecognizeConfig::default(),
+            )
+            .with_context(|| format!("the place maps of {} ({sensor})", p.name))?;
+            let maps_summary = maps.summary(&matrices[li][s].labels, &visits);
+            out.costs.push(format!(
+                "| real log {} ({sensor}): place maps, leave one visit out | {} | - | - | {:.1} |\n",
+                p.name,
+                p.grids[s].len(),
+                t0.elapsed().as_secs_f64()
+            ));
+            let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &[], None, &rcfg)
                 .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
             let res = real_log_study(
                 &matrices[li][s].similarities(),
@@ -354,6 +372,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 &p.world.adjacency,
                 &models,
                 &free_areas_m2(&p.grids[s]),
+                Some(&maps),
                 &rcfg,
             )
             .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
@@ -394,36 +413,22 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 disc("this log's labels"),
             )
             .ok();
-            let t0 = std::time::Instant::now();
-            let maps = leave_one_visit_out(
-                &p.grids[s],
-                &p.starts[s],
-                &matrices[li][s].labels,
-                &visits,
-                &evgrid::Clamp::default(),
-                &RecognizeConfig::default(),
-            )
-            .with_context(|| format!("the place maps of {} ({sensor})", p.name))?;
-            out.costs.push(format!(
-                "| real log {} ({sensor}): place maps, leave one visit out | {} | - | - | {:.1} |\n",
-                p.name,
-                maps.queries,
-                t0.elapsed().as_secs_f64()
-            ));
             let metres = |v: Option<f64>| v.map_or("-".to_string(), |m| format!("{m:.2}"));
             map_rows.push(format!(
-                "| {} | {sensor} | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.2} | {} / {} |",
+                "| {} | {sensor} | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.2} | {} / {} | {:.0}% | {:.0}% |",
                 p.name,
-                maps.queries,
+                maps_summary.queries,
                 100.0 * raw_top1,
                 100.0 * full.0,
-                100.0 * maps.raw.accuracy,
-                100.0 * maps.similarity.accuracy,
+                100.0 * maps_summary.raw.accuracy,
+                100.0 * maps_summary.similarity.accuracy,
                 res.localisation_median_m,
-                metres(maps.similarity.median_error_m),
-                metres(maps.similarity.p95_error_m),
+                metres(maps_summary.similarity.median_error_m),
+                metres(maps_summary.similarity.p95_error_m),
+                100.0 * odo,
+                100.0 * method_accuracy(&res, Method::PlaceMapsOdometry),
             ));
-            json_out.insert(format!("{}-{sensor}-place-maps", p.name), serde_json::to_value(&maps)?);
+            json_out.insert(format!("{}-{sensor}-place-maps", p.name), serde_json::to_value(&maps_summary)?);
             for c in &res.stay_choices {
                 let what = match c.stay.as_str() {
                     "route" => "the route's share of successive cases in one room (from its labels)",
@@ -479,7 +484,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
     }
     sec.push('\n');
     sec.push_str(
-        "Sensing alone against **place maps**, leave one visit out: each room's cases of the other visits fused into one map at their poses along the log (one session: the corrected log's frame; log-odds summed, clamped as the grids are), the query registered against each room's map, rooms ranked by the raw score or by similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows at the registered shift). Beside them the best grid of each room, as above. Position error: where the query's start lies in its room's map against its pose in the log (right answers by similarity).\n\n| log | sensor | known queries | best grid, raw LPS | best grid, similarity | place maps, raw LPS | place maps, footprint similarity | localisation median, best grid (m) | place maps, footprint: median / 95th percentile (m) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "Sensing alone against **place maps**, leave one visit out: each room's cases of the other visits fused into one map at their poses along the log (one session: the corrected log's frame; log-odds summed, clamped as the grids are), the query registered against each room's map, rooms ranked by the raw score or by similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows at the registered shift). Beside them the best grid of each room, as above. Position error: where the query's start lies in its room's map against its pose in the log (right answers by similarity). Along the route: the odometry-aided filter on the best grids (as above) and on the place maps (their footprint similarities calibrated as the grids' are, one position a room), the same transitions and odometry.\n\n| log | sensor | known queries | best grid, raw LPS | best grid, similarity | place maps, raw LPS | place maps, footprint similarity | localisation median, best grid (m) | place maps, footprint: median / 95th percentile (m) | odometry-aided filter, best grids | place maps + odometry |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in &map_rows {
         sec.push_str(r);

@@ -96,6 +96,7 @@ struct PlaceMapRecord {
     similarities: String,
     overlaps: Vec<u64>,
     offsets_m: String,
+    held_out: String,
 }
 
 impl PlaceMapRecord {
@@ -109,17 +110,22 @@ impl PlaceMapRecord {
             similarities: hex(t.similarities.iter().copied()),
             overlaps: t.overlaps.clone(),
             offsets_m: hex(t.offsets_m.iter().flatten().copied()),
+            held_out: hex(t.held_out.iter().copied()),
         }
     }
 
     fn table(&self, n: usize, what: &dyn Fn(&str) -> String) -> Result<PlaceMapTable> {
         let scores = unhex(&self.scores, &what("place-map scores"))?;
         let similarities = unhex(&self.similarities, &what("place-map similarities"))?;
+        let held_out = unhex(&self.held_out, &what("place-map held-out similarities"))?;
         let offsets = unhex(&self.offsets_m, &what("place-map offsets"))?;
         let cells = self.queries.len().checked_mul(self.places).context("place-map table size overflows")?;
         ensure!(
             scores.len() == cells
                 && similarities.len() == cells
+                && Some(held_out.len())
+                    == self.stored.checked_mul(self.places).and_then(|c| c.checked_mul(self.places))
+                && self.stored > 0
                 && self.overlaps.len() == cells
                 && offsets.len() == 2 * cells
                 && self.anchors.len() == self.places
@@ -131,7 +137,8 @@ impl PlaceMapRecord {
             bail!("{}", what(&format!("place-map score {k} is {}, which no registration gives", scores[k])));
         }
         ensure!(
-            offsets.iter().chain(&similarities).all(|v| v.is_finite()),
+            offsets.iter().chain(&similarities).all(|v| v.is_finite())
+                && held_out.iter().all(|v| v.is_finite() || *v == f64::NEG_INFINITY),
             "{}",
             what("a place-map offset or similarity is not finite")
         );
@@ -144,6 +151,7 @@ impl PlaceMapRecord {
             similarities,
             overlaps: self.overlaps.clone(),
             offsets_m: offsets.chunks_exact(2).map(|p| [p[0], p[1]]).collect(),
+            held_out,
         })
     }
 }
