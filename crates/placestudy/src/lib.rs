@@ -7,6 +7,7 @@
 //! Replays decide through the same [`placelib::decision::Tally`] as [`placelib::PlaceLibrary`] recognition.
 
 mod building;
+pub mod ceiling;
 mod curves;
 mod error;
 mod history;

@@ -14,9 +14,7 @@ use evgrid::Clamp;
 use evgrid::EvidenceGrid;
 use placelib::decision::{Match, Rule, Tally};
 use placelib::placemap::{footprint_similarity, PlaceMap, PlacedGrid};
-use placelib::{
-    localisation_error_m, register_pair, true_offset_m, PlaceLibrary, PreparedGrid, Query, RecognizeConfig,
-};
+use placelib::{localisation_error_m, register_pair, true_offset_m, PreparedGrid, Query, RecognizeConfig};
 use rayon::prelude::*;
 use sensorlog::Pose2;
 use serde::{Deserialize, Serialize};
@@ -90,25 +88,27 @@ pub fn place_map_table(
 ) -> Result<PlaceMapTable> {
     let places = set.places.len();
     let at = |p: usize, c: usize| p * cases + c;
-    let mut lib = PlaceLibrary::new();
-    let mut anchors = Vec::with_capacity(places);
-    for (p, name) in set.places.iter().enumerate() {
-        let members: Vec<usize> = (0..stored).map(|c| at(p, c)).collect();
-        let map = fuse_at_starts(&set.grids, &set.start_in_world, &members, clamp)?;
-        lib.insert(name, map.into_grid(), Default::default())?;
-        anchors.push(members[0]);
-    }
+    // Each pair in its own FFT shape: maps differ in size far more than grids do, and a library's
+    // shared shape (the largest rows by the largest columns) would make every pair pay for the largest.
+    let maps: Vec<PreparedGrid> = (0..places)
+        .into_par_iter()
+        .map(|p| {
+            let members: Vec<usize> = (0..stored).map(|c| at(p, c)).collect();
+            Ok(PreparedGrid::new(
+                fuse_at_starts(&set.grids, &set.start_in_world, &members, clamp)?.into_grid(),
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let anchors: Vec<usize> = (0..places).map(|p| at(p, 0)).collect();
+    let against = |grid: &EvidenceGrid, map: &PreparedGrid| -> Result<(placelib::Registration, f64)> {
+        let r = register_pair(&Query::new(grid.clone()), map, &cfg.metric, cfg.engine, &cfg.search)?;
+        let cells = map.grid().ok_or_else(|| crate::error::invalid("place map", 0, "has no cells"))?;
+        Ok((r, footprint_similarity(grid, cells, &r, &cfg.metric)?))
+    };
     let queries: Vec<usize> = (0..places).flat_map(|p| (stored..cases).map(move |c| at(p, c))).collect();
-    let one = RecognizeConfig { parallel: false, ..*cfg };
     let regs = queries
         .par_iter()
-        .map(|&q| -> Result<Vec<(placelib::Registration, f64)>> {
-            let regs = lib.match_all(&set.grids[q], &one)?;
-            regs.into_iter()
-                .zip(lib.entries())
-                .map(|(r, e)| Ok((r, footprint_similarity(&set.grids[q], e.grid(), &r, &cfg.metric)?)))
-                .collect()
-        })
+        .map(|&q| maps.iter().map(|map| against(&set.grids[q], map)).collect::<Result<Vec<_>>>())
         .collect::<Result<Vec<_>>>()?;
     let (regs, similarities): (Vec<_>, Vec<f64>) = regs.into_iter().flatten().unzip();
     let held_out = (0..places * stored)
@@ -116,21 +116,19 @@ pub fn place_map_table(
         .map(|j| -> Result<Vec<f64>> {
             let (p, c) = (j / stored, j % stored);
             let grid = &set.grids[at(p, c)];
-            let mut row: Vec<f64> = lib
-                .match_all(grid, &one)?
-                .iter()
-                .zip(lib.entries())
-                .map(|(r, e)| footprint_similarity(grid, e.grid(), r, &cfg.metric))
-                .collect::<placelib::Result<_>>()?;
             let others: Vec<usize> = (0..stored).filter(|&x| x != c).map(|x| at(p, x)).collect();
-            row[p] = if others.is_empty() {
-                f64::NEG_INFINITY
-            } else {
-                let map = fuse_at_starts(&set.grids, &set.start_in_world, &others, clamp)?.into_grid();
-                let r = placelib::register(grid, &map, &cfg.metric, cfg.engine, &cfg.search)?;
-                footprint_similarity(grid, &map, &r, &cfg.metric)?
-            };
-            Ok(row)
+            (0..places)
+                .map(|x| {
+                    if x != p {
+                        return Ok(against(grid, &maps[x])?.1);
+                    }
+                    if others.is_empty() {
+                        return Ok(f64::NEG_INFINITY);
+                    }
+                    let own = fuse_at_starts(&set.grids, &set.start_in_world, &others, clamp)?.into_grid();
+                    Ok(against(grid, &PreparedGrid::new(own))?.1)
+                })
+                .collect()
         })
         .collect::<Result<Vec<_>>>()?
         .concat();

@@ -288,6 +288,8 @@ pub struct Summary {
     /// Sensing alone on the test cases, per grid set: best match, averaging, place maps (raw score,
     /// footprint similarity).
     pub rules: Vec<[f64; 4]>,
+    /// The plan's ceiling: share of rooms with a twin, best accuracy sensing alone could reach.
+    pub ceiling: (f64, f64),
 }
 
 impl Summary {
@@ -338,6 +340,18 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     }
     let k = w.places.len();
     let title = format!("{} ({} rooms, {})", w.name, k, sensor_name(&s.sim));
+    let ceiling_key = format!("{}|{:?}", s.world, s.labels);
+    let fresh = !r.ceilings.contains_key(&ceiling_key);
+    let ceiling = r.ceiling(&ceiling_key, &w)?;
+    if fresh {
+        let secs = r.ceilings.get(&ceiling_key).map_or(0.0, |c| c.1);
+        out.costs.push(format!(
+            "| {}: ceiling of sensing alone (rooms' complete maps) | {} | {} | {secs:.1} | - |\n",
+            w.name,
+            ceiling.rooms,
+            ceiling.rooms * ceiling.rooms
+        ));
+    }
     // Learning curve over stored grids per room.
     let curve_pts: Vec<CurveRow> = (0..spec.cfg.stored)
         .map(|i| {
@@ -605,6 +619,33 @@ or by the similarity on the query's footprint (the score over the geometric mean
             .ok();
         }
     }
+    {
+        let named: Vec<String> = (0..k)
+            .filter(|&p| !ceiling.twins[p].is_empty())
+            .map(|p| {
+                let t: Vec<&str> = ceiling.twins[p].iter().map(|&q| w.places[q].name.as_str()).collect();
+                format!("{} ~ {}", w.places[p].name, t.join(", "))
+            })
+            .collect();
+        writeln!(
+            sec,
+            "\n**The ceiling of sensing alone** (from the plan: each room's complete noise-free map, a 360-degree laser from every {:.1} m of its free floor, registered against every other room's; twins score at least {:.0}% of their own self score against each other both ways): {} of {} rooms have a twin{}; sensing alone can reach at most **{}** top-1 with every room queried equally often (the leave-one-out above: {}). The tolerance matters: {}.\n",
+            placestudy::ceiling::CeilingConfig::default().spacing_m,
+            100.0 * placestudy::ceiling::CeilingConfig::default().twin_share,
+            (ceiling.twin_share * ceiling.rooms as f64).round(),
+            ceiling.rooms,
+            if named.is_empty() { String::new() } else { format!(" ({})", named.join("; ")) },
+            pct(ceiling.best_accuracy),
+            pm(&loo1),
+            ceiling
+                .sensitivity
+                .iter()
+                .map(|x| format!("at {:.0}%, {} of the rooms have a twin and the ceiling is {}", 100.0 * x[0], pct(x[1]), pct(x[2])))
+                .collect::<Vec<_>>()
+                .join("; "),
+        )
+        .ok();
+    }
     sec.push_str("\nMost confused (leave-one-out, all grid sets):\n\n| room | taken for | rate |\n| --- | --- | --- |\n");
     for (i, j, rate) in worst.iter().take(6) {
         writeln!(sec, "| {} | {} | {} |", w.places[*i].name, w.places[*j].name, pct(*rate)).ok();
@@ -638,6 +679,7 @@ or by the similarity on the query's footprint (the score over the geometric mean
             .map(|&m| (m, (0..len).map(|t| over_sets(&step_of(m, t)).0).collect()))
             .collect(),
         grids,
+        ceiling: (ceiling.twin_share, ceiling.best_accuracy),
         rules: results
             .iter()
             .filter_map(|x| x.sensing.as_ref())
@@ -703,20 +745,22 @@ Intervals are 95% over grid sets (independent draws of every case; Student's t, 
     }
     head.push('\n');
     if summaries.iter().all(|s| !s.rules.is_empty()) {
-        head.push_str("Sensing alone on the test cases, the same stored grids under four rules (best match, averaging, and the rooms' place maps ranked by raw score or by similarity on the query's footprint; sections below for each plan):\n\n| plan | best match | averaging | place maps, raw | place maps, footprint | best place-map rule - best match |\n| --- | --- | --- | --- | --- | --- |\n");
+        head.push_str("Sensing alone on the test cases, the same stored grids under four rules (best match, averaging, and the rooms' place maps ranked by raw score or by similarity on the query's footprint; sections below for each plan):\n\n| plan | best match | averaging | place maps, raw | place maps, footprint | best place-map rule - best match | rooms with a twin | ceiling of sensing alone |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
         for s in &summaries {
             let col = |i: usize| s.rules.iter().map(|r| r[i]).collect::<Vec<f64>>();
             let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len().max(1) as f64;
             let gain = mean(col(2)).max(mean(col(3))) - mean(col(0));
             writeln!(
                 head,
-                "| {} | {} | {} | {} | {} | {:+.1} points |",
+                "| {} | {} | {} | {} | {} | {:+.1} points | {} | {} |",
                 s.title,
                 pm(&col(0)),
                 pm(&col(1)),
                 pm(&col(2)),
                 pm(&col(3)),
-                100.0 * gain
+                100.0 * gain,
+                pct(s.ceiling.0),
+                pct(s.ceiling.1)
             )
             .ok();
         }

@@ -60,6 +60,9 @@ struct Runner {
     seconds: BTreeMap<String, (f64, f64)>,
     /// Seconds spent fusing place maps and registering the test cases against them, per condition.
     place_map_seconds: BTreeMap<String, f64>,
+    /// The plans' ceilings of sensing alone (from the plan: computed in merges too), per world, with
+    /// their seconds.
+    ceilings: BTreeMap<String, (Arc<placestudy::ceiling::Ceiling>, f64)>,
 }
 
 fn world(name: &str) -> Result<World> {
@@ -83,6 +86,7 @@ impl Runner {
             spec,
             seconds: BTreeMap::new(),
             place_map_seconds: BTreeMap::new(),
+            ceilings: BTreeMap::new(),
         }
     }
 
@@ -105,6 +109,20 @@ impl Runner {
             && self.spec.cfg.stored < self.spec.cfg.cases
             && c.overrides.rotation.is_none()
             && !c.overrides.align_walls
+    }
+
+    /// The ceiling of sensing alone on world `w` (named `key`), computed once per command.
+    fn ceiling(&mut self, key: &str, w: &World) -> Result<Arc<placestudy::ceiling::Ceiling>> {
+        if let Some(c) = self.ceilings.get(key) {
+            return Ok(c.0.clone());
+        }
+        let started = std::time::Instant::now();
+        let c = Arc::new(
+            placestudy::ceiling::ceiling(w, &placestudy::ceiling::CeilingConfig::default())
+                .with_context(|| format!("the ceiling of {}", w.name))?,
+        );
+        self.ceilings.insert(key.to_string(), (c.clone(), started.elapsed().as_secs_f64()));
+        Ok(c)
     }
 
     /// The place-map table of a building condition, computed with its matrix ([`Runner::matrix`]).
