@@ -255,6 +255,13 @@ mod tests {
             tours: TourConfig { tours: 5, length: 4, ..TourConfig::default() },
         };
         let r = building_study(&matrix(), &[(0, 1), (1, 2)], &cfg, None).unwrap_or_else(|e| panic!("{e}"));
+        // Kidnapped after step 2 of 4: the last two steps, for every method that ran (no poses: no
+        // odometry-aided filter, no place maps).
+        assert!(!r.tours.kidnapped.is_empty());
+        for k in &r.tours.kidnapped {
+            assert_eq!((k.from_step, k.accuracy.len()), (3, 2), "{k:?}");
+            assert!(!k.method.needs_poses() && !k.method.needs_place_maps());
+        }
         // Tests are cases 1, 3, 5; with case 0, 2, 4 stored, 5 goes to place 1.
         assert_eq!(r.curve.len(), 1);
         assert!((r.curve[0].accuracy - 2.0 / 3.0).abs() < 1e-12);

@@ -166,6 +166,21 @@ pub struct TourResult {
     pub isolated: Vec<usize>,
     /// The calibration fitted on the stored grids.
     pub calibration: Calibration,
+    /// Kidnapped tours (as many, on their own random stream): each method's accuracy at every step from
+    /// the first room after the robot was carried away.
+    #[serde(default)]
+    pub kidnapped: Vec<Kidnapped>,
+}
+
+/// One method on the kidnapped tours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Kidnapped {
+    /// The method.
+    pub method: Method,
+    /// The step (from 1) of the first room after the carry.
+    pub from_step: usize,
+    /// Accuracy at that step and every later one.
+    pub accuracy: Vec<f64>,
 }
 
 impl TourResult {
@@ -266,6 +281,8 @@ pub fn noisy_odometry<R: Rng>(truth_m: &[[f64; 2]], model: &OdometryModel, rng: 
 
 /// The random stream of the tour study.
 pub const TOUR_STREAM: u64 = 0x544F_5552;
+/// Random stream of the kidnapped tours.
+pub const KIDNAP_STREAM: u64 = 0x4B49_444E;
 
 pub use placelib::filter::POSITION_CANDIDATES;
 
@@ -516,24 +533,11 @@ pub fn tour_experiment(
     let mut stated: Vec<Vec<(f64, bool)>> = vec![Vec::new(); Method::ALL.len()];
     let mut ran = vec![false; Method::ALL.len()];
     let mut tours = 0;
-    for run in 0..cfg.tours {
-        let mut rng = run_rng(cfg.seed, TOUR_STREAM, run as u64 + 1);
-        let Some(tour) = random_tour(&usable, cfg.length, cfg.stay, &mut rng) else {
-            break;
-        };
-        tours += 1;
-        let grids: Vec<usize> =
-            tour.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
-        let odometry: Vec<Option<[f64; 2]>> = match &m.start_in_world {
-            Some(poses) => {
-                let truth: Vec<[f64; 2]> = grids.iter().map(|&q| [poses[q].x_m, poses[q].y_m]).collect();
-                noisy_odometry(&truth, &cfg.odometry, &mut rng).into_iter().map(Some).collect()
-            }
-            None => vec![None; grids.len()],
-        };
+    // Every method's posteriors along one tour: its test grids, and the odometry at each.
+    let posteriors = |grids: &[usize], odometry: &[Option<[f64; 2]>]| -> Vec<Option<Vec<Vec<f64>>>> {
         let steps: Vec<StepInput> = grids
             .iter()
-            .zip(&odometry)
+            .zip(odometry)
             .map(|(&q, &odo)| observe(m, q, stored, Rule::BestMatch, &cal, odo))
             .collect();
         let mut posts = run_methods(&steps, &transitions, &paper_trans, &cfg.odometry);
@@ -542,7 +546,7 @@ pub fn tour_experiment(
             if let Some(rows) = rows {
                 let map_steps: Vec<Observation> = rows
                     .iter()
-                    .zip(&odometry)
+                    .zip(odometry)
                     .map(|(&k, &odo)| observe_place_maps(t, k, mc, m.start_in_world.as_deref(), odo))
                     .collect();
                 for (mi, post) in
@@ -554,6 +558,27 @@ pub fn tour_experiment(
                 }
             }
         }
+        posts
+    };
+    // The odometry along true positions `truth_m` (none without poses).
+    let odometry_of =
+        |truth_m: Option<Vec<[f64; 2]>>, n: usize, rng: &mut rand_chacha::ChaCha8Rng| match truth_m {
+            Some(truth) => noisy_odometry(&truth, &cfg.odometry, rng).into_iter().map(Some).collect(),
+            None => vec![None; n],
+        };
+    let truth_of = |grids: &[usize]| -> Option<Vec<[f64; 2]>> {
+        m.start_in_world.as_ref().map(|poses| grids.iter().map(|&q| [poses[q].x_m, poses[q].y_m]).collect())
+    };
+    for run in 0..cfg.tours {
+        let mut rng = run_rng(cfg.seed, TOUR_STREAM, run as u64 + 1);
+        let Some(tour) = random_tour(&usable, cfg.length, cfg.stay, &mut rng) else {
+            break;
+        };
+        tours += 1;
+        let grids: Vec<usize> =
+            tour.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
+        let odometry = odometry_of(truth_of(&grids), grids.len(), &mut rng);
+        let posts = posteriors(&grids, &odometry);
         for (mi, post) in posts.into_iter().enumerate() {
             let Some(post) = post else { continue };
             ran[mi] = true;
@@ -565,6 +590,52 @@ pub fn tour_experiment(
             }
         }
     }
+    // Kidnapped tours: half a tour, then the robot is carried to a random room (its odometry sees no
+    // motion across the carry) and tours on from there.
+    let kidnap_at = cfg.length / 2;
+    let mut after: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); cfg.length - kidnap_at]; Method::ALL.len()];
+    if kidnap_at >= 1 && cfg.length >= 2 {
+        for run in 0..cfg.tours {
+            let mut rng = run_rng(cfg.seed, KIDNAP_STREAM, run as u64 + 1);
+            let (Some(first), Some(second)) = (
+                random_tour(&usable, cfg.length, cfg.stay, &mut rng),
+                random_tour(&usable, cfg.length - kidnap_at, cfg.stay, &mut rng),
+            ) else {
+                break;
+            };
+            let tour: Vec<usize> = first[..kidnap_at].iter().chain(&second).copied().collect();
+            let grids: Vec<usize> =
+                tour.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
+            let carried = truth_of(&grids).map(|mut truth| {
+                let jump = [
+                    truth[kidnap_at][0] - truth[kidnap_at - 1][0],
+                    truth[kidnap_at][1] - truth[kidnap_at - 1][1],
+                ];
+                for p in &mut truth[kidnap_at..] {
+                    p[0] -= jump[0];
+                    p[1] -= jump[1];
+                }
+                truth
+            });
+            let odometry = odometry_of(carried, grids.len(), &mut rng);
+            for (mi, post) in posteriors(&grids, &odometry).into_iter().enumerate() {
+                let Some(post) = post else { continue };
+                for t in kidnap_at..cfg.length {
+                    after[mi][t - kidnap_at].push(f64::from(u8::from(most_probable(&post[t]) == tour[t])));
+                }
+            }
+        }
+    }
+    let kidnapped = Method::ALL
+        .iter()
+        .enumerate()
+        .filter(|(mi, _)| ran[*mi] && after[*mi].iter().all(|v| !v.is_empty()))
+        .map(|(mi, &method)| Kidnapped {
+            method,
+            from_step: kidnap_at + 1,
+            accuracy: after[mi].iter().map(|v| mean_se(v).0).collect(),
+        })
+        .collect();
     let methods = Method::ALL
         .iter()
         .enumerate()
@@ -585,7 +656,7 @@ pub fn tour_experiment(
         .collect();
     let comps = components(k, adjacency);
     let isolated = (0..k).filter(|&p| neighbours[p].is_empty()).collect();
-    Ok(TourResult { methods, tours, components: comps, isolated, calibration: cal })
+    Ok(TourResult { methods, tours, components: comps, isolated, calibration: cal, kidnapped })
 }
 
 #[cfg(test)]

@@ -290,6 +290,9 @@ pub struct Summary {
     pub rules: Vec<[f64; 4]>,
     /// The plan's ceiling: share of rooms with a twin, best accuracy sensing alone could reach.
     pub ceiling: (f64, f64),
+    /// Kidnapped tours: accuracy in the third room after the carry (odometry-aided filter, place maps
+    /// + odometry), means over grid sets.
+    pub kidnapped: (f64, f64),
 }
 
 impl Summary {
@@ -415,15 +418,14 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
         .map(|&m| Series {
             name: m.name().into(),
             points: (0..len).map(|t| ((t + 1) as f64, over_sets(&step_of(m, t)).0)).collect(),
-            band: (sets > 1 && matches!(m, Method::Sensing | Method::Odometry | Method::PlaceMapsOdometry))
-                .then(|| {
-                    (0..len)
-                        .map(|t| {
-                            let b = band(&step_of(m, t));
-                            (b[0], b[1])
-                        })
-                        .collect()
-                }),
+            band: (sets > 1 && matches!(m, Method::Sensing | Method::Odometry)).then(|| {
+                (0..len)
+                    .map(|t| {
+                        let b = band(&step_of(m, t));
+                        (b[0], b[1])
+                    })
+                    .collect()
+            }),
             dashed: false,
         })
         .collect();
@@ -580,6 +582,30 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
         let ece = pooled.iter().find(|p| p.0 == *m).map_or(f64::NAN, |p| p.1);
         writeln!(sec, "| {} | {} | {} | {} | {:.3} |", m.name(), pm(s1), pm(s5), pm(all), ece).ok();
     }
+    let kid = |m: Method| -> Vec<Vec<f64>> {
+        results
+            .iter()
+            .filter_map(|x| x.tours.kidnapped.iter().find(|k| k.method == m).map(|k| k.accuracy.clone()))
+            .collect()
+    };
+    let kid_from = results.first().and_then(|x| x.tours.kidnapped.first()).map(|k| k.from_step);
+    if let Some(from) = kid_from {
+        writeln!(
+            sec,
+            "\nKidnapped: on {} more tours per set the robot is carried to a random room after step {} (its odometry sees no motion across the carry); accuracy in the rooms after (means over sets, 95% intervals):\n\n| method | 1st room after | 2nd | 3rd |\n| --- | --- | --- | --- |",
+            spec.cfg.tours.tours,
+            from - 1
+        )
+        .ok();
+        for m in [Method::Sensing, Method::Hmm, Method::Odometry, Method::PlaceMapsOdometry] {
+            let v = kid(m);
+            if v.len() != results.len() || v.iter().any(|a| a.len() < 3) {
+                continue;
+            }
+            let at = |t: usize| pm(&v.iter().map(|a| a[t]).collect::<Vec<f64>>());
+            writeln!(sec, "| {} | {} | {} | {} |", m.name(), at(0), at(1), at(2)).ok();
+        }
+    }
     let rules: Vec<&placestudy::placemaps::SensingRules> =
         results.iter().filter_map(|x| x.sensing.as_ref()).collect();
     if rules.len() == results.len() && !rules.is_empty() {
@@ -680,6 +706,17 @@ or by the similarity on the query's footprint (the score over the geometric mean
             .collect(),
         grids,
         ceiling: (ceiling.twin_share, ceiling.best_accuracy),
+        kidnapped: {
+            let third = |m: Method| {
+                let v: Vec<f64> = kid(m).iter().filter_map(|a| a.get(2).copied()).collect();
+                if v.is_empty() {
+                    f64::NAN
+                } else {
+                    v.iter().sum::<f64>() / v.len() as f64
+                }
+            };
+            (third(Method::Odometry), third(Method::PlaceMapsOdometry))
+        },
         rules: results
             .iter()
             .filter_map(|x| x.sensing.as_ref())
@@ -771,6 +808,11 @@ Intervals are 95% over grid sets (independent draws of every case; Student's t, 
     Ok(())
 }
 
+/// The steps (from 1) at which the accuracy `a` is below `b`.
+fn steps_below(a: &[f64], b: &[f64]) -> Vec<String> {
+    a.iter().zip(b).enumerate().filter(|(_, (x, y))| x < y).map(|(t, _)| (t + 1).to_string()).collect()
+}
+
 /// The issue's goals, checked against the numbers.
 fn goals(summaries: &[Summary]) -> String {
     let mut s =
@@ -779,13 +821,7 @@ fn goals(summaries: &[Summary]) -> String {
         let (sense, hmm, odo) = (x.at5(Method::Sensing), x.at5(Method::Hmm), x.at5(Method::Odometry));
         let curve = |m: Method| x.per_step.iter().find(|p| p.0 == m).map(|p| p.1.clone()).unwrap_or_default();
         let (hs, ss) = (curve(Method::Hmm), curve(Method::Sensing));
-        let below: Vec<String> = hs
-            .iter()
-            .zip(&ss)
-            .enumerate()
-            .filter(|(_, (h, s))| h < s)
-            .map(|(t, _)| (t + 1).to_string())
-            .collect();
+        let below = steps_below(&hs, &ss);
         writeln!(
             s,
             "- {}: odometry-aided {} at step 5 ({} the 95% goal); HMM {} against sensing {} ({:+.1} points, goal +10); the HMM {}.",
@@ -807,17 +843,11 @@ fn goals(summaries: &[Summary]) -> String {
             continue;
         }
         let at = |t: usize| pm_curve.get(t - 1).copied().unwrap_or(f64::NAN);
-        let below: Vec<String> = pm_curve
-            .iter()
-            .zip(&ss)
-            .enumerate()
-            .filter(|(_, (a, b))| a < b)
-            .map(|(t, _)| (t + 1).to_string())
-            .collect();
+        let below = steps_below(&pm_curve, &ss);
         let ece = x.ece.iter().find(|e| e.0 == Method::PlaceMapsOdometry).map_or(f64::NAN, |e| e.1);
         writeln!(
             s,
-            "- {}: place maps + odometry {} at step 5 ({}), {} at step 10 ({}), ECE {:.3} ({}); {}.",
+            "- {}: place maps + odometry {} at step 5 ({}), {} at step 10 ({}), ECE {:.3} ({}); {}; kidnapped, {} in the third room after the carry ({} the 90% goal; the odometry-aided filter on grids {}).",
             x.title,
             pct(at(5)),
             if at(5) >= 0.95 { "meets" } else { "misses" },
@@ -829,7 +859,10 @@ fn goals(summaries: &[Summary]) -> String {
                 "at no step below sensing alone".to_string()
             } else {
                 format!("below sensing alone at step(s) {}", below.join(", "))
-            }
+            },
+            pct(x.kidnapped.1),
+            if x.kidnapped.1 >= 0.9 { "meets" } else { "misses" },
+            pct(x.kidnapped.0),
         )
         .ok();
     }
