@@ -167,14 +167,40 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
         "matrices",
         "building",
     ];
-    let content: Vec<serde_json::Value> = fields.iter().map(|k| v[*k].clone()).collect();
-    let canonical = serde_json::to_vec(&content).unwrap_or_else(|e| panic!("{e}"));
-    v["digest"] = serde_json::Value::String(format!("{:08x}", crc32fast::hash(&canonical)));
+    let redigest = |v: &mut serde_json::Value| {
+        let content: Vec<serde_json::Value> = fields.iter().map(|k| v[*k].clone()).collect();
+        let canonical = serde_json::to_vec(&content).unwrap_or_else(|e| panic!("{e}"));
+        v["digest"] = serde_json::Value::String(format!("{:08x}", crc32fast::hash(&canonical)));
+    };
+    redigest(&mut v);
     write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
     fails(
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "score 0 is NaN"],
     );
+    // The building conditions' place maps travel in the partials: one with a NaN similarity (digest made
+    // to match) is refused, as a NaN score is.
+    let (shard, mut w) = (0..3)
+        .map(|i| (i, json(&read(std::path::Path::new(&p(i))))))
+        .find(|(_, w)| w["matrices"].as_array().into_iter().flatten().any(|m| m.get("place_maps").is_some()))
+        .unwrap_or_else(|| panic!("no partial carries a building condition's place maps"));
+    let at = w["matrices"]
+        .as_array()
+        .and_then(|ms| ms.iter().position(|m| m.get("place_maps").is_some()))
+        .unwrap_or_default();
+    let sims = w["matrices"][at]["place_maps"]["similarities"].as_str().unwrap_or_default().to_string();
+    assert!(sims.len() >= 16, "no similarities in {}", p(shard));
+    w["matrices"][at]["place_maps"]["similarities"] =
+        serde_json::Value::String(format!("{:016x}", f64::NAN.to_bits()) + &sims[16..]);
+    redigest(&mut w);
+    let b = altered.join(format!("partial-{shard}-of-3.json"));
+    write(&b, serde_json::to_string(&w).unwrap_or_else(|e| panic!("{e}")));
+    let mut args: Vec<String> =
+        (0..3).map(|i| if i == shard { b.to_string_lossy().into_owned() } else { p(i) }).collect();
+    args.splice(0..0, ["experiment".to_string(), "merge".to_string()]);
+    args.extend(["--out".to_string(), out_s.clone()]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    fails(&args, &[&format!("partial-{shard}-of-3.json"), "place-map offset or similarity is not finite"]);
     fails(&["experiment", "merge", &p(0), "--runs", "3", "--out", &out_s], &["from the partial results"]);
     fails(&["experiment", "all", "--shard", "3/3", "--out", &out_s], &["0 <= I < N"]);
     assert!(!out.exists(), "a refused merge wrote {}", out.display());
