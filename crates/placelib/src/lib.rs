@@ -42,6 +42,7 @@ pub mod filter;
 mod library;
 mod localise;
 pub mod matrix;
+pub mod mcl;
 mod metric;
 pub mod openset;
 pub mod placemap;

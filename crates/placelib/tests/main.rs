@@ -4,6 +4,7 @@
 
 mod book;
 mod engines;
+mod mcl;
 mod mutations;
 mod placemaps;
 mod pruning;

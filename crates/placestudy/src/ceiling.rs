@@ -29,13 +29,14 @@ pub struct CeilingConfig {
     /// Cells kept around the room, metres (its walls).
     pub margin_m: f64,
     /// Two rooms are twins when each one's map scores at least this share of its own self score against
-    /// the other's (cells fall differently on two copies of one room, so not 1).
+    /// the other's (0.98: identical but for the cells a plan's pixels fall on; at 0.9 rooms that only
+    /// look alike pair up, and the laser tells many of those apart, so a lower share is no bound).
     pub twin_share: f64,
 }
 
 impl Default for CeilingConfig {
     fn default() -> Self {
-        Self { spacing_m: 0.5, max_positions: 300, clearance_m: 0.2, margin_m: 0.3, twin_share: 0.9 }
+        Self { spacing_m: 0.5, max_positions: 300, clearance_m: 0.2, margin_m: 0.3, twin_share: 0.98 }
     }
 }
 
@@ -54,12 +55,12 @@ pub struct Ceiling {
     /// Each room's map against every other's: its share of its own self score, `[i][j]`.
     pub shares: Vec<Vec<f64>>,
     /// How the answer moves with the tolerance: `[twin share threshold, share of rooms with a twin,
-    /// best accuracy]` at [`SENSITIVITY`]'s thresholds.
+    /// best accuracy]` at [`SENSITIVITY`]'s thresholds (near twins below the default).
     pub sensitivity: Vec<[f64; 3]>,
 }
 
 /// The twin thresholds the sensitivity is reported at.
-pub const SENSITIVITY: [f64; 3] = [0.85, 0.9, 0.95];
+pub const SENSITIVITY: [f64; 3] = [0.9, 0.95, 0.98];
 
 /// Twins at `threshold` among the `mapped` rooms, the share of them with a twin, and the best accuracy.
 fn twins_at(shares: &[Vec<f64>], mapped: &[usize], threshold: f64) -> (Vec<Vec<usize>>, f64, f64) {
@@ -219,6 +220,7 @@ mod tests {
             vec![0.0; 5],
         ];
         let (twins, share, best) = twins_at(&shares, &[0, 1, 2, 3], 0.9);
+        assert_eq!(CeilingConfig::default().twin_share, 0.98);
         assert_eq!(twins, vec![vec![1], vec![0, 2], vec![1], vec![], vec![]]);
         assert!((share - 0.75).abs() < 1e-12);
         // Group {0, 1, 2}: a third each; 3: one.

@@ -291,8 +291,8 @@ pub struct Summary {
     /// The plan's ceiling: share of rooms with a twin, best accuracy sensing alone could reach.
     pub ceiling: (f64, f64),
     /// Kidnapped tours: accuracy in the third room after the carry (odometry-aided filter, place maps
-    /// + odometry), means over grid sets.
-    pub kidnapped: (f64, f64),
+    /// + odometry, sensing alone), means over grid sets.
+    pub kidnapped: (f64, f64, f64),
 }
 
 impl Summary {
@@ -468,7 +468,7 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
                     Method::Sensing => "sensing",
                     Method::SensingCalibrated => "calibrated",
                     Method::Hmm => "HMM",
-                    Method::PlaceMapsOdometry => "place maps + odometry",
+                    Method::PlaceMapsOdometry => "place maps",
                     _ => "odometry-aided",
                 },
                 ece
@@ -655,7 +655,7 @@ or by the similarity on the query's footprint (the score over the geometric mean
             .collect();
         writeln!(
             sec,
-            "\n**The ceiling of sensing alone** (from the plan: each room's complete noise-free map, a 360-degree laser from every {:.1} m of its free floor, registered against every other room's; twins score at least {:.0}% of their own self score against each other both ways): {} of {} rooms have a twin{}; sensing alone can reach at most **{}** top-1 with every room queried equally often (the leave-one-out above: {}). The tolerance matters: {}.\n",
+            "\n**The ceiling of sensing alone** (from the plan: each room's complete noise-free map, a 360-degree laser from every {:.1} m of its free floor, registered against every other room's; twins score at least {:.0}% of their own self score against each other both ways, identical up to the cells they fall on): {} of {} rooms have a twin{}; sensing alone can reach at most **{}** top-1 with every room queried equally often (the leave-one-out above: {}). Near twins are no bound (the sensor still tells many apart: sensing along the tours above can do better than their share would allow); to set beside the most confused pairs below: {}.\n",
             placestudy::ceiling::CeilingConfig::default().spacing_m,
             100.0 * placestudy::ceiling::CeilingConfig::default().twin_share,
             (ceiling.twin_share * ceiling.rooms as f64).round(),
@@ -666,7 +666,7 @@ or by the similarity on the query's footprint (the score over the geometric mean
             ceiling
                 .sensitivity
                 .iter()
-                .map(|x| format!("at {:.0}%, {} of the rooms have a twin and the ceiling is {}", 100.0 * x[0], pct(x[1]), pct(x[2])))
+                .map(|x| format!("at {:.0}% of the self score, {} of the rooms have a near twin", 100.0 * x[0], pct(x[1])))
                 .collect::<Vec<_>>()
                 .join("; "),
         )
@@ -715,7 +715,7 @@ or by the similarity on the query's footprint (the score over the geometric mean
                     v.iter().sum::<f64>() / v.len() as f64
                 }
             };
-            (third(Method::Odometry), third(Method::PlaceMapsOdometry))
+            (third(Method::Odometry), third(Method::PlaceMapsOdometry), third(Method::Sensing))
         },
         rules: results
             .iter()
@@ -758,7 +758,8 @@ Every case is sensed at a random free pose of its room; the first cases of every
 A tour walks through doors at random and senses one test case in each room it enters; the odometry between successive cases has 5 cm + 5% drift and 2 degrees of heading drift. \
 The HMM's likelihood is calibrated from leave-one-out matches among the stored grids only: each room's best score relative to the query's best room (raw scores grow with the size of the grids), through a softmax whose temperature is fitted by maximum likelihood. \
 The odometry-aided filter keeps, for every room hypothesis, where the robot is (fixed by a registration that agrees with the odometry, else dead-reckoned) and weighs each door by how well the next registration agrees. \
-Intervals are 95% over grid sets (independent draws of every case; Student's t, clamped to 0-100%).\n\n");
+Intervals are 95% over grid sets (independent draws of every case; Student's t, clamped to 0-100%; three sets make them wide). \
+A tour never stays in a room, and most doors join a room to a corridor or hall, so odd and even steps alternate between rooms and the corridors that join them: the curves zigzag, and *every step* is the mean over all ten.\n\n");
     head.push_str("| plan | rooms | grids | leave-one-out top-1 | sensing, step 5 | paper's scheme, step 5 | HMM, step 5 | odometry-aided, step 5 | place maps + odometry, step 5 | ECE HMM | ECE odometry | ECE place maps + odometry |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for s in &summaries {
         let ece = |m: Method| s.ece.iter().find(|e| e.0 == m).map_or("-".into(), |e| format!("{:.3}", e.1));
@@ -847,7 +848,7 @@ fn goals(summaries: &[Summary]) -> String {
         let ece = x.ece.iter().find(|e| e.0 == Method::PlaceMapsOdometry).map_or(f64::NAN, |e| e.1);
         writeln!(
             s,
-            "- {}: place maps + odometry {} at step 5 ({}), {} at step 10 ({}), ECE {:.3} ({}); {}; kidnapped, {} in the third room after the carry ({} the 90% goal; the odometry-aided filter on grids {}).",
+            "- {}: place maps + odometry {} at step 5 ({}), {} at step 10 ({}), ECE {:.3} ({}); {}; kidnapped, {} in the third room after the carry ({} the 90% goal; the odometry-aided filter on grids {}, sensing alone {}).",
             x.title,
             pct(at(5)),
             if at(5) >= 0.95 { "meets" } else { "misses" },
@@ -856,13 +857,14 @@ fn goals(summaries: &[Summary]) -> String {
             ece,
             if ece < 0.05 { "meets" } else { "misses" },
             if below.is_empty() {
-                "at no step below sensing alone".to_string()
+                "at no step below sensing alone on the tours without a carry".to_string()
             } else {
-                format!("below sensing alone at step(s) {}", below.join(", "))
+                format!("below sensing alone at step(s) {} of the tours without a carry", below.join(", "))
             },
             pct(x.kidnapped.1),
             if x.kidnapped.1 >= 0.9 { "meets" } else { "misses" },
             pct(x.kidnapped.0),
+            pct(x.kidnapped.2),
         )
         .ok();
     }

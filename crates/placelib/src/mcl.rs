@@ -1,0 +1,412 @@
+//! Monte Carlo localisation over the places of one session: a particle is a place and where the robot
+//! (the query grid's origin) stands in the session's frame.
+//!
+//! The map is topometric: every place map ([`crate::placemap`]) lies in the one session frame it was
+//! learned in (`SessionMap::map_origin_in_session_m`). Each step takes one query grid and the odometry:
+//! - **motion**: every particle moves by the odometry's displacement plus Gaussian noise of the
+//!   [`OdometryModel`]'s drift (fixed, per metre travelled, heading); a particle that lands on another
+//!   place's free floor takes that place (it went through a door);
+//! - **measurement**: the query laid at the particle's position on its place's map and scored there,
+//!   cell by cell, as the similarity on the query's footprint
+//!   ([`crate::placemap::footprint_similarity`]'s normalisation, at one shift: a local look, no search);
+//!   the weight is `exp(beta * (similarity - best))`;
+//! - **mixture proposal** (Thrun, Fox, Burgard and Dellaert): a share of the particles is drawn each
+//!   step from the query's global registrations against every map (their footprint similarities through
+//!   the same exponential), so a lost or kidnapped robot is found again;
+//! - systematic resampling, from a ChaCha stream of the configured seed (same seed, same particles,
+//!   whatever the thread count: nothing here is parallel).
+//!
+//! Without any odometry (the first step, or `None`) the particles all come from the global proposal.
+//!
+//! ```
+//! use evgrid::{EvidenceGrid, GridGeometry};
+//! use placelib::mcl::{Mcl, MclConfig, SessionMap};
+//!
+//! // One room: a 2 m box of walls around free floor, 0.1 m cells, its map frame 5 m east of the session's.
+//! let n = 20;
+//! let cells: Vec<f64> = (0..n * n)
+//!     .map(|i| if i / n == 0 || i / n == n - 1 || i % n == 0 || i % n == n - 1 { 0.9 } else { 0.2 })
+//!     .collect();
+//! let room = EvidenceGrid::from_probabilities(
+//!     GridGeometry { rows: n, cols: n, cell_size_m: 0.1, origin_m: [-1.0, -1.0] },
+//!     &cells,
+//! )?;
+//! let mut mcl = Mcl::new(vec![SessionMap::new(0, room.clone(), [5.0, 0.0])], MclConfig::default())?;
+//! // The robot sees the whole room from its middle.
+//! let e = mcl.update(&room, Some([0.0, 0.0]))?;
+//! assert!(e.place_probabilities[0] > 0.99);
+//! assert!((e.position_m[0] - 5.0).abs() < 0.1 && e.position_m[1].abs() < 0.1, "{:?}", e.position_m);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use crate::error::{PlaceError, Result};
+use crate::filter::OdometryModel;
+use crate::metric::{CellMetric, Metric};
+use crate::prepared::PreparedGrid;
+use crate::register::{register_pair, Engine, Query, SearchOptions};
+use evgrid::EvidenceGrid;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::collections::HashMap;
+
+/// A place's map in the session frame.
+#[derive(Debug, Clone)]
+pub struct SessionMap {
+    /// The place (an index into the caller's places).
+    pub place: usize,
+    /// Where the map grid's frame origin lies in the session frame, metres.
+    pub map_origin_in_session_m: [f64; 2],
+    grid: EvidenceGrid,
+    prepared: std::sync::Arc<PreparedGrid>,
+    probabilities: Vec<f64>,
+}
+
+impl SessionMap {
+    /// Place `place`'s map `grid`, its frame's origin at `map_origin_in_session_m` in the session frame.
+    pub fn new(place: usize, grid: EvidenceGrid, map_origin_in_session_m: [f64; 2]) -> Self {
+        let probabilities = grid.probabilities();
+        Self {
+            place,
+            map_origin_in_session_m,
+            prepared: std::sync::Arc::new(PreparedGrid::new(grid.clone())),
+            grid,
+            probabilities,
+        }
+    }
+
+    /// The map grid.
+    pub fn grid(&self) -> &EvidenceGrid {
+        &self.grid
+    }
+
+    /// The probability of the map cell under session position `p`, if the map covers it.
+    fn probability_at(&self, p: [f64; 2]) -> Option<f64> {
+        let g = self.grid.geometry();
+        let local = sensorlog::Vec2::new(
+            p[0] - self.map_origin_in_session_m[0],
+            p[1] - self.map_origin_in_session_m[1],
+        );
+        g.cell_at(local).map(|(r, c)| self.probabilities[r * g.cols + c])
+    }
+}
+
+/// The filter's knobs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MclConfig {
+    /// Particles.
+    pub particles: usize,
+    /// Share of the particles drawn from the global registrations at each step.
+    pub global_share: f64,
+    /// Sharpness of the measurement: weight `exp(beta * (similarity - best))`.
+    pub beta: f64,
+    /// The odometry's drift (the motion noise).
+    pub odometry: OdometryModel,
+    /// A map cell counts as free floor below this probability (for a particle changing place).
+    pub free_below: f64,
+    /// Half-width of the local look around each predicted particle, cells: the particle moves to the
+    /// best-scoring shift within it (the registration at and around the predicted pose).
+    pub window_cells: i64,
+    /// The prior a global proposal gets where no predicted particle is near (the belief in a kidnapping;
+    /// near predicted particles it gets their share, so a global fix that agrees with the odometry
+    /// counts more than one in a twin room the odometry rules out).
+    pub kidnap_prior: f64,
+    /// Seed of the particles' random stream.
+    pub seed: u64,
+}
+
+impl Default for MclConfig {
+    fn default() -> Self {
+        Self {
+            particles: 500,
+            global_share: 0.1,
+            beta: 20.0,
+            odometry: OdometryModel::default(),
+            free_below: 0.4,
+            window_cells: 3,
+            kidnap_prior: 0.02,
+            seed: 1,
+        }
+    }
+}
+
+/// One particle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Particle {
+    /// Index into the filter's maps.
+    pub map: usize,
+    /// Where the query's origin (the robot) stands in the session frame, metres.
+    pub position_m: [f64; 2],
+}
+
+/// What the filter believes after a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MclEstimate {
+    /// Probability of each place (indexed as the maps' `place`s, up to the largest).
+    pub place_probabilities: Vec<f64>,
+    /// The most probable place.
+    pub place: usize,
+    /// Weighted mean position of that place's particles in the session frame, metres.
+    pub position_m: [f64; 2],
+    /// Their weighted RMS distance from it, metres.
+    pub spread_m: f64,
+}
+
+/// The particle filter.
+#[derive(Debug, Clone)]
+pub struct Mcl {
+    maps: Vec<SessionMap>,
+    cfg: MclConfig,
+    particles: Vec<Particle>,
+    last_odometry_m: Option<[f64; 2]>,
+    rng: ChaCha8Rng,
+}
+
+fn invalid(name: &'static str, value: impl std::fmt::Display, reason: &str) -> PlaceError {
+    PlaceError::InvalidParameter { name, value: value.to_string(), reason: reason.into() }
+}
+
+impl Mcl {
+    /// A filter over `maps` (at least one, one cell size).
+    pub fn new(maps: Vec<SessionMap>, cfg: MclConfig) -> Result<Mcl> {
+        if maps.is_empty() {
+            return Err(PlaceError::EmptyLibrary);
+        }
+        if cfg.particles == 0 || cfg.particles > 1_000_000 {
+            return Err(invalid("particles", cfg.particles, "must be 1 to 1000000"));
+        }
+        if !(0.0..=1.0).contains(&cfg.global_share) {
+            return Err(invalid("global share", cfg.global_share, "must be 0 to 1"));
+        }
+        if !(cfg.beta.is_finite() && cfg.beta > 0.0) {
+            return Err(invalid("beta", cfg.beta, "must be positive"));
+        }
+        if !(0..=50).contains(&cfg.window_cells) {
+            return Err(invalid("window", cfg.window_cells, "must be 0 to 50 cells"));
+        }
+        if !(cfg.kidnap_prior.is_finite() && cfg.kidnap_prior > 0.0 && cfg.kidnap_prior <= 1.0) {
+            return Err(invalid("kidnap prior", cfg.kidnap_prior, "must be in (0, 1]"));
+        }
+        cfg.odometry.validate()?;
+        let cell = maps[0].grid.cell_size_m();
+        if let Some(m) = maps.iter().find(|m| m.grid.cell_size_m() != cell) {
+            return Err(PlaceError::CellSizeMismatch { query_m: m.grid.cell_size_m(), stored_m: cell });
+        }
+        Ok(Mcl {
+            maps,
+            particles: Vec::new(),
+            last_odometry_m: None,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            cfg,
+        })
+    }
+
+    /// The particles after the last step (resampled: equal weights).
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles
+    }
+
+    /// The maps.
+    pub fn maps(&self) -> &[SessionMap] {
+        &self.maps
+    }
+
+    /// Folds in one query grid and the odometry position where it was sensed (metres, in a frame whose
+    /// axes are the session's: compass frames).
+    pub fn update(&mut self, query: &EvidenceGrid, odometry_m: Option<[f64; 2]>) -> Result<MclEstimate> {
+        if query.cell_size_m() != self.maps[0].grid.cell_size_m() {
+            return Err(PlaceError::CellSizeMismatch {
+                query_m: query.cell_size_m(),
+                stored_m: self.maps[0].grid.cell_size_m(),
+            });
+        }
+        let metric = Metric::LPS;
+        // The query's known cells: centre in its frame, probability, self term.
+        let known: Vec<([f64; 2], f64, f64)> = (0..query.rows())
+            .flat_map(|r| (0..query.cols()).map(move |c| (r, c)))
+            .filter_map(|(r, c)| {
+                let p = query.probability(r, c).get();
+                let own = metric.cell(p, p);
+                (own != 0.0).then(|| {
+                    let at = query.geometry().cell_center(r, c);
+                    ([at.x, at.y], p, own)
+                })
+            })
+            .collect();
+        let self_query: f64 = known.iter().map(|k| k.2).sum();
+        // Where the query lies best in each map: the global proposal.
+        let q = Query::new(query.clone());
+        let mut global = Vec::with_capacity(self.maps.len());
+        for (i, m) in self.maps.iter().enumerate() {
+            let r = register_pair(&q, &m.prepared, &metric, Engine::Fast, &SearchOptions::default())?;
+            let o = r.query_origin_in_stored_m;
+            let at = [m.map_origin_in_session_m[0] + o[0], m.map_origin_in_session_m[1] + o[1]];
+            global.push(Particle { map: i, position_m: at });
+        }
+        // Motion.
+        let moved = match (self.last_odometry_m, odometry_m) {
+            (Some(a), Some(b)) if !self.particles.is_empty() => Some([b[0] - a[0], b[1] - a[1]]),
+            _ => None,
+        };
+        if odometry_m.is_some() {
+            self.last_odometry_m = odometry_m;
+        }
+        let n = self.cfg.particles;
+        let n_global =
+            if moved.is_some() { ((n as f64) * self.cfg.global_share).round() as usize } else { n };
+        let mut particles: Vec<Particle> = Vec::with_capacity(n);
+        let mut motion_sigma_m = 0.0;
+        if let Some(d) = moved {
+            let dist = d[0].hypot(d[1]);
+            let o = &self.cfg.odometry;
+            let sigma = ((o.sigma_fixed_m + o.sigma_per_m * dist).powi(2)
+                + (dist * o.sigma_heading_rad).powi(2))
+            .sqrt();
+            motion_sigma_m = sigma;
+            let noise = Normal::new(0.0, sigma.max(1e-9))
+                .map_err(|e| invalid("motion noise", sigma, &e.to_string()))?;
+            for p in self.particles.iter().take(n - n_global.min(n)) {
+                let at = [
+                    p.position_m[0] + d[0] + noise.sample(&mut self.rng),
+                    p.position_m[1] + d[1] + noise.sample(&mut self.rng),
+                ];
+                particles.push(Particle { map: self.place_at(at, p.map), position_m: at });
+            }
+        }
+        // The global share (all of them without motion), jittered by a cell.
+        let similarity_of = |m: &SessionMap, at: [f64; 2]| -> f64 {
+            let (mut score, mut self_map) = (0.0, 0.0);
+            for (centre, pq, _) in &known {
+                if let Some(pm) = m.probability_at([at[0] + centre[0], at[1] + centre[1]]) {
+                    score += metric.cell(*pq, pm);
+                    self_map += metric.cell(pm, pm);
+                }
+            }
+            crate::openset::similarity(score, self_query, self_map)
+        };
+        let global_sims: Vec<f64> =
+            global.iter().map(|g| similarity_of(&self.maps[g.map], g.position_m)).collect();
+        let best_global = global_sims.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let global_w: Vec<f64> =
+            global_sims.iter().map(|s| (self.cfg.beta * (s - best_global)).exp()).collect();
+        let cell = self.maps[0].grid.cell_size_m();
+        // A global proposal's prior: the share of predicted particles on its map within three motion
+        // sigmas (half a metre at least), or the kidnap prior where none is; 1 without motion.
+        let predicted = particles.len();
+        let radius = (3.0 * motion_sigma_m).max(0.5);
+        let priors: Vec<f64> = global
+            .iter()
+            .map(|g| {
+                if predicted == 0 {
+                    return 1.0;
+                }
+                let near = particles
+                    .iter()
+                    .filter(|p| {
+                        p.map == g.map
+                            && (p.position_m[0] - g.position_m[0]).hypot(p.position_m[1] - g.position_m[1])
+                                <= radius
+                    })
+                    .count();
+                (near as f64 / predicted as f64).max(self.cfg.kidnap_prior)
+            })
+            .collect();
+        let jitter = Normal::new(0.0, cell).map_err(|e| invalid("jitter", cell, &e.to_string()))?;
+        let mut prior_of = vec![1.0; particles.len()];
+        while particles.len() < n {
+            let k = pick(&global_w, self.rng.random::<f64>());
+            let g = global[k];
+            let at = [
+                g.position_m[0] + jitter.sample(&mut self.rng),
+                g.position_m[1] + jitter.sample(&mut self.rng),
+            ];
+            particles.push(Particle { map: g.map, position_m: at });
+            prior_of.push(priors[k]);
+        }
+        // Measurement: the best shift within the window around each particle (cached per cell), where
+        // the particle then stands.
+        let mut cache: HashMap<(usize, i64, i64), f64> = HashMap::new();
+        let w = self.cfg.window_cells;
+        let mut sims = Vec::with_capacity(particles.len());
+        for p in &mut particles {
+            let (cx, cy) = ((p.position_m[0] / cell).round() as i64, (p.position_m[1] / cell).round() as i64);
+            let mut best: Option<(f64, i64, i64)> = None;
+            for dy in -w..=w {
+                for dx in -w..=w {
+                    let key = (p.map, cx + dx, cy + dy);
+                    let s = *cache.entry(key).or_insert_with(|| {
+                        similarity_of(&self.maps[p.map], [key.1 as f64 * cell, key.2 as f64 * cell])
+                    });
+                    if best.is_none_or(|b| s > b.0) {
+                        best = Some((s, key.1, key.2));
+                    }
+                }
+            }
+            let (s, x, y) = best.unwrap_or((0.0, cx, cy));
+            p.position_m = [x as f64 * cell, y as f64 * cell];
+            sims.push(s);
+        }
+        let best = sims.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let weights: Vec<f64> =
+            sims.iter().zip(&prior_of).map(|(s, prior)| prior * (self.cfg.beta * (s - best)).exp()).collect();
+        let total: f64 = weights.iter().sum();
+        let places = self.maps.iter().map(|m| m.place).max().unwrap_or(0) + 1;
+        let mut place_probabilities = vec![0.0; places];
+        for (p, w) in particles.iter().zip(&weights) {
+            place_probabilities[self.maps[p.map].place] += w / total;
+        }
+        let place = crate::filter::most_probable(&place_probabilities);
+        let (mut sw, mut mean) = (0.0, [0.0; 2]);
+        for (p, w) in particles.iter().zip(&weights).filter(|(p, _)| self.maps[p.map].place == place) {
+            sw += w;
+            mean[0] += w * p.position_m[0];
+            mean[1] += w * p.position_m[1];
+        }
+        let mean = [mean[0] / sw, mean[1] / sw];
+        let spread = (particles
+            .iter()
+            .zip(&weights)
+            .filter(|(p, _)| self.maps[p.map].place == place)
+            .map(|(p, w)| w * ((p.position_m[0] - mean[0]).powi(2) + (p.position_m[1] - mean[1]).powi(2)))
+            .sum::<f64>()
+            / sw)
+            .sqrt();
+        // Systematic resampling.
+        let start = self.rng.random::<f64>() / n as f64;
+        let mut resampled = Vec::with_capacity(n);
+        let (mut acc, mut i) = (weights[0] / total, 0);
+        for k in 0..n {
+            let u = start + k as f64 / n as f64;
+            while u > acc && i + 1 < particles.len() {
+                i += 1;
+                acc += weights[i] / total;
+            }
+            resampled.push(particles[i]);
+        }
+        self.particles = resampled;
+        Ok(MclEstimate { place_probabilities, place, position_m: mean, spread_m: spread })
+    }
+
+    /// The map of a particle now at session position `p` that was on map `current`: `current` while its
+    /// floor is free there, else the first map whose floor is free there, else `current`.
+    fn place_at(&self, p: [f64; 2], current: usize) -> usize {
+        let free = |m: &SessionMap| m.probability_at(p).is_some_and(|v| v < self.cfg.free_below);
+        if free(&self.maps[current]) {
+            return current;
+        }
+        self.maps.iter().position(free).unwrap_or(current)
+    }
+}
+
+/// The index whose cumulative weight first reaches `u` times the total.
+fn pick(weights: &[f64], u: f64) -> usize {
+    let total: f64 = weights.iter().sum();
+    let mut acc = 0.0;
+    for (i, w) in weights.iter().enumerate() {
+        acc += w;
+        if acc >= u * total {
+            return i;
+        }
+    }
+    weights.len() - 1
+}
