@@ -6,13 +6,16 @@
 //! - **motion**: every particle moves by the odometry's displacement plus Gaussian noise of the
 //!   [`OdometryModel`]'s drift (fixed, per metre travelled, heading); a particle that lands on another
 //!   place's free floor takes that place (it went through a door);
-//! - **measurement**: the query laid at the particle's position on its place's map and scored there,
-//!   cell by cell, as the similarity on the query's footprint
-//!   ([`crate::placemap::footprint_similarity`]'s normalisation, at one shift: a local look, no search);
-//!   the weight is `exp(beta * (similarity - best))`;
-//! - **mixture proposal** (Thrun, Fox, Burgard and Dellaert): a share of the particles is drawn each
-//!   step from the query's global registrations against every map (their footprint similarities through
-//!   the same exponential), so a lost or kidnapped robot is found again;
+//! - **measurement**: the query laid on its particle's place map at every shift within
+//!   [`MclConfig::window_cells`] of the particle (the registration at and around the predicted pose: a
+//!   local look, cached per cell) and scored cell by cell as the similarity on the query's footprint
+//!   ([`crate::placemap::footprint_similarity`]'s normalisation); the particle moves to the best of
+//!   those shifts and weighs `exp(beta * (similarity - best))`;
+//! - **mixture proposal** (after Thrun, Fox, Burgard and Dellaert): a share of the particles is drawn
+//!   each step from the query's global registrations against every map, weighted as the others and also
+//!   by the share of predicted particles near them (at least [`MclConfig::kidnap_prior`]): a global fix
+//!   the odometry agrees with counts fully, one in a twin room the odometry rules out hardly, and a lost
+//!   or kidnapped robot, which no predicted particle explains, is found again;
 //! - systematic resampling, from a ChaCha stream of the configured seed (same seed, same particles,
 //!   whatever the thread count: nothing here is parallel).
 //!
