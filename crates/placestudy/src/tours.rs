@@ -10,7 +10,10 @@
 //! model). The library holds the stored grids; the calibration is fitted on leave-one-out matches
 //! among them only. Methods compared side by side on the same tours: sensing alone (the library's
 //! stated probabilities, and the calibrated likelihood), the paper's Markov scheme (`P(C|B)` counted
-//! on training tours), the HMM filter and its smoothing, and the odometry-aided filter and its smoothing.
+//! on training tours), the HMM filter and its smoothing, and the odometry-aided filter and its smoothing;
+//! with the rooms' place maps ([`crate::placemaps`]) also sensing against the maps and the odometry-aided
+//! filter on their observations. Kidnapped tours (their own random stream) carry the robot to a random
+//! room halfway and measure every method in the rooms after.
 
 use super::placemaps::PlaceMapTable;
 use super::{mean_se, run_rng, ScoreMatrix};
