@@ -187,8 +187,11 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
     let at = w["matrices"]
         .as_array()
         .and_then(|ms| ms.iter().position(|m| m.get("place_maps").is_some()))
-        .unwrap_or_default();
-    let sims = w["matrices"][at]["place_maps"]["similarities"].as_str().unwrap_or_default().to_string();
+        .unwrap_or_else(|| panic!("no place maps in {}", p(shard)));
+    let sims = w["matrices"][at]["place_maps"]["similarities"]
+        .as_str()
+        .unwrap_or_else(|| panic!("place maps without similarities in {}", p(shard)))
+        .to_string();
     assert!(sims.len() >= 16, "no similarities in {}", p(shard));
     w["matrices"][at]["place_maps"]["similarities"] =
         serde_json::Value::String(format!("{:016x}", f64::NAN.to_bits()) + &sims[16..]);
