@@ -577,6 +577,49 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
     let right =
         lines.iter().zip(["a", "e", "b", "e", "c"]).filter(|(l, p)| l["smoothed"]["place"] == *p).count();
     assert!(right >= 3, "smoothed labels {lines:?}");
+    // The particle filter on the same route: the place and where the robot stands, from place maps
+    // fused at the stored grids' poses; the same seed answers the same.
+    let mut args = vec!["recognize", "--library", &lib_s, "--tour", "--filter", "particles", "--json"];
+    args.extend(route.iter().map(String::as_str));
+    let o = ok(&args);
+    assert!(stderr(&o).contains("fused 6 place maps"), "{}", stderr(&o));
+    assert_eq!(ok(&args).stdout, o.stdout, "same seed, same answers");
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| json(l.as_bytes())).collect();
+    assert_eq!(lines.len(), 5);
+    let mut errors_m = Vec::new();
+    for ((l, truth), path) in lines.iter().zip(["a", "e", "b", "e", "c"]).zip(&route) {
+        assert_eq!(l["filter"], "particles");
+        assert_eq!(l["odometry"], true);
+        assert!(l["probability"].as_f64().is_some_and(|p| (0.0..=1.0).contains(&p)), "{l}");
+        if l["place"] == truth {
+            let (_, prov) = grid_file(Path::new(path));
+            let at = prov.start_in_world.unwrap_or_else(|| panic!("{path} has no pose"));
+            let e = |k: usize| l["position_m"][k].as_f64().unwrap_or(f64::NAN);
+            errors_m.push((e(0) - at.x_m).hypot(e(1) - at.y_m));
+        }
+    }
+    assert!(errors_m.len() >= 4, "particle filter places {lines:?}");
+    // Sonar: the first step (global registrations alone) may be off by half a metre, the odometry
+    // steps after it know better.
+    errors_m.sort_by(f64::total_cmp);
+    assert!(
+        errors_m[errors_m.len() / 2] < 0.25 && errors_m[errors_m.len() - 1] < 1.0,
+        "errors {errors_m:?} m"
+    );
+    fails(&[&args[..], &["--doors-from", "office"]].concat(), &["--doors-from", "the particle filter"]);
+    // A stored grid without a pose: no place map can hold it.
+    let (grid, mut prov) = grid_file(Path::new(&g("f", 0)));
+    prov.start_in_world = None;
+    let unplaced = dir.path().join("unplaced.grid.json");
+    write(&unplaced, evgrid::io::to_json(&grid, &prov));
+    let lib2 = dir.path().join("unplaced.db").to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib2, "--place", "a", &g("a", 0)]);
+    ok(&["train", "--library", &lib2, "--place", "f", &unplaced.to_string_lossy()]);
+    fails(
+        &["recognize", "--library", &lib2, "--tour", "--filter", "particles", &route[0], &route[1]],
+        &["unplaced.db", "stored grid 1 (place f) has no pose"],
+    );
 }
 
 #[test]

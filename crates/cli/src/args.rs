@@ -290,6 +290,18 @@ pub struct RecognizeArgs {
     /// With --tour: ignore the grids' poses (the filter without odometry).
     #[arg(long, requires = "tour")]
     pub no_odometry: bool,
+    /// With --tour: the route filter. `places`: the HMM over the library's places above. `particles`:
+    /// Monte Carlo localisation over the library's place maps (each place's stored grids fused at their
+    /// poses, which every stored grid needs, all in the route's frame), which says where the robot
+    /// stands as well; it reads every stored grid once to fuse the maps.
+    #[arg(long, value_enum, default_value = "places", requires = "tour")]
+    pub filter: FilterArg,
+    /// With --filter particles: the number of particles.
+    #[arg(long, requires = "filter", default_value_t = placelib::mcl::MclConfig::default().particles, value_parser = values::at_least_one)]
+    pub particles: usize,
+    /// With --filter particles: the seed of the particles' random stream (same seed, same answers).
+    #[arg(long, requires = "filter", default_value_t = placelib::mcl::MclConfig::default().seed)]
+    pub particle_seed: u64,
     /// Answer "unknown place" when P(unknown) is above one half (`off`: always name a stored place, as
     /// before). Needs the full search: off with --prune and --tour.
     #[arg(long, value_enum, default_value = "on")]
@@ -297,6 +309,15 @@ pub struct RecognizeArgs {
     /// Open-set options.
     #[command(flatten)]
     pub open_set: OpenSetOptions,
+}
+
+/// The route filter of `recognize --tour`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FilterArg {
+    /// The HMM over places (odometry-aided when the grids carry poses).
+    Places,
+    /// Monte Carlo localisation over place maps: the place and the pose.
+    Particles,
 }
 
 /// On or off.

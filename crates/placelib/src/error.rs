@@ -44,6 +44,14 @@ pub enum PlaceError {
         /// The id.
         id: u64,
     },
+    /// A stored grid without a pose where every grid needs one (place maps, the particle filter).
+    #[error("stored grid {id} (place {place}) has no pose: place maps need every stored grid's pose in the route's frame")]
+    NoPose {
+        /// The grid's id.
+        id: u64,
+        /// Its place's name.
+        place: String,
+    },
     /// A parameter outside its range.
     #[error("invalid {name} = {value}: {reason}")]
     InvalidParameter {

@@ -10,12 +10,14 @@
 
 use super::library::{open_read, query_paths, store_error, Source};
 use super::read_grid;
-use crate::args::RecognizeArgs;
+use crate::args::{FilterArg, RecognizeArgs};
 use crate::config::{engine, metric, search_options};
 use anyhow::{bail, Context, Result};
+use evgrid::Clamp;
 use evgrid::EvidenceGrid;
 use placelib::filter::most_probable;
-use placelib::runtime::{pose_of, Library, RouteStep, RouteTracker, TrackerConfig};
+use placelib::mcl::MclConfig;
+use placelib::runtime::{pose_of, Library, ParticleTracker, RouteStep, RouteTracker, TrackerConfig};
 use placelib::{RecognizeConfig, Rule};
 use sensorlog::Pose2;
 use serde_json::json;
@@ -80,6 +82,9 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
         a.library.display(),
         places.len()
     );
+    if a.filter == FilterArg::Particles {
+        return particles(a, &paths, &poses, &source, &places);
+    }
     let cfg = RecognizeConfig {
         metric: metric(a.register.metric),
         rule: Rule::BestMatch,
@@ -216,4 +221,83 @@ fn follow<L: Library>(
         }
     }
     Ok((tracker, steps))
+}
+
+/// `--filter particles`: Monte Carlo localisation over the library's place maps, one grid at a time.
+fn particles(
+    a: &RecognizeArgs,
+    paths: &[PathBuf],
+    poses: &[Option<Pose2>],
+    source: &Source,
+    places: &[String],
+) -> Result<()> {
+    anyhow::ensure!(
+        a.doors_from.is_none() && a.stay.is_none(),
+        "--doors-from and --stay are the place filter's: the particle filter moves by the odometry over \
+         the place maps' floors"
+    );
+    let cfg = MclConfig { particles: a.particles, seed: a.particle_seed, ..MclConfig::default() };
+    let odometry = !a.no_odometry && poses.iter().all(Option::is_some);
+    let lib_err = |e| store_error(e, &a.library);
+    let started = std::time::Instant::now();
+    let mut tracker = match source {
+        Source::Db(store) => {
+            let snapshot = store.snapshot().map_err(lib_err)?;
+            ParticleTracker::new(&snapshot, cfg, &Clamp::default()).map_err(lib_err)
+        }
+        Source::V1(l) => ParticleTracker::new(l, cfg, &Clamp::default()).map_err(anyhow::Error::from),
+    }
+    .with_context(|| format!("making the place maps of {}", a.library.display()))?;
+    let maps = tracker.filter().maps().len();
+    say!(
+        "fused {maps} place maps from the library's stored grids at their poses in {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    let mut out = std::io::stdout().lock();
+    if !a.json {
+        tell!(
+            out,
+            "route of {} grids against {}: particle filter over {maps} place maps (each place's stored grids \
+             fused at their poses), {} particles, seed {}; {}; positions in the library's frame",
+            paths.len(),
+            a.library.display(),
+            cfg.particles,
+            cfg.seed,
+            if odometry {
+                "odometry from the grids' poses"
+            } else if a.no_odometry {
+                "odometry off (--no-odometry)"
+            } else {
+                "no odometry (a grid lacks a pose)"
+            },
+        )?;
+    }
+    for (t, (path, pose)) in paths.iter().zip(poses).enumerate() {
+        let (grid, _) = read_grid(path)?;
+        let e = tracker
+            .step(&grid, pose.filter(|_| odometry))
+            .with_context(|| format!("recognising {} against {}", path.display(), a.library.display()))?;
+        let p = e.place_probabilities[e.place];
+        if a.json {
+            let v = json!({
+                "step": t + 1, "grid": path.display().to_string(), "filter": "particles",
+                "place": places[e.place], "probability": p,
+                "position_m": e.position_m, "spread_m": e.spread_m, "odometry": odometry,
+            });
+            writeln!(out, "{}", serde_json::to_string(&v)?)?;
+        } else {
+            tell!(
+                out,
+                "step {:>3}  {}  {} (p {:.3})  at ({:.2}, {:.2}) m, spread {:.2} m",
+                t + 1,
+                path.display(),
+                places[e.place],
+                p,
+                e.position_m[0],
+                e.position_m[1],
+                e.spread_m
+            )?;
+        }
+    }
+    Ok(())
 }

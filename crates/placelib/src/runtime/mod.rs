@@ -31,10 +31,12 @@
 //! ```
 
 mod book;
+mod particles;
 mod recognizer;
 mod tracker;
 
 pub use book::{calibration_grids, BookUpdate, SampleBook, BOOK_NAME, KEPT_PLACES};
+pub use particles::{session_maps, ParticleTracker};
 pub use recognizer::{
     can_learn, CalibrationRecord, FitNote, OpenSetOptions, Recognizer, CALIBRATION_NAME, CALIBRATION_SAMPLES,
 };
