@@ -161,6 +161,11 @@ pub struct BuildingArgs {
     /// Probability that the robot senses again in the same room instead of leaving it.
     #[arg(long, default_value_t = 0.0, value_parser = values::finite)]
     pub stay: f64,
+    /// experiment building / buildings: also run the particle filter (Monte Carlo localisation over
+    /// the rooms' place maps, placelib::mcl) on the same tours, beside the other methods. It senses
+    /// every step anew: about 2,000 filter steps a grid set at a few milliseconds each.
+    #[arg(long)]
+    pub particles: bool,
     /// experiment buildings / all: the folder of the shared floor plans.
     #[arg(long, default_value = "../shared/data/floorplans")]
     pub plans: PathBuf,

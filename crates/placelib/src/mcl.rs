@@ -4,13 +4,14 @@
 //! The map is topometric: every place map ([`crate::placemap`]) lies in the one session frame it was
 //! learned in (`SessionMap::map_origin_in_session_m`). Each step takes one query grid and the odometry:
 //! - **motion**: every particle moves by the odometry's displacement plus Gaussian noise of the
-//!   [`OdometryModel`]'s drift (fixed, per metre travelled, heading); a particle that lands on another
-//!   place's free floor takes that place (it went through a door);
+//!   [`OdometryModel`]'s drift (fixed, per metre travelled, heading);
 //! - **measurement**: the query laid on its particle's place map at every shift within
 //!   [`MclConfig::window_cells`] of the particle (the registration at and around the predicted pose: a
 //!   local look, cached per cell) and scored cell by cell as the similarity on the query's footprint
 //!   ([`crate::placemap::footprint_similarity`]'s normalisation); the particle moves to the best of
-//!   those shifts and weighs `exp(beta * (similarity - best))`;
+//!   those shifts and weighs `exp(beta * (similarity - best))`. Maps overlap (a room's map reaches
+//!   through its doors), so a particle is looked at on its own map and on every map whose free floor
+//!   it stands on, and takes the one that explains the query best (it went through a door);
 //! - **mixture proposal** (after Thrun, Fox, Burgard and Dellaert): a share of the particles is drawn
 //!   each step from the query's global registrations against every map, weighted as the others and also
 //!   by the share of predicted particles near them (at least [`MclConfig::kidnap_prior`]): a global fix
@@ -136,6 +137,13 @@ impl TernaryQuery {
     /// and the map's self score on those cells ([`crate::openset::similarity`]). Each query cell is
     /// the map cell under its centre.
     fn similarity(&self, m: &SessionMap, at_m: [f64; 2]) -> f64 {
+        let (score, self_map) = self.scores(m, at_m);
+        crate::openset::similarity(score as f64, self.known as f64, self_map as f64)
+    }
+
+    /// The LPS score of the query standing at `at_m` on map `m`, and the map's self score on the
+    /// cells under the query's known ones.
+    fn scores(&self, m: &SessionMap, at_m: [f64; 2]) -> (i64, i64) {
         let g = m.grid.geometry();
         let cell = g.cell_size_m;
         // Map column of query column c: c + dc (the centre's floor, the same for every cell).
@@ -144,7 +152,7 @@ impl TernaryQuery {
         };
         let (dc, dr) = (shift(0), shift(1));
         if !(dc.abs() < 1e9 && dr.abs() < 1e9) {
-            return 0.0;
+            return (0, 0);
         }
         let (dc, dr) = (dc as i64, dr as i64);
         let (mut score, mut self_map) = (0i64, 0i64);
@@ -168,7 +176,7 @@ impl TernaryQuery {
             score += i64::from(s);
             self_map += i64::from(n);
         }
-        crate::openset::similarity(score as f64, self.known as f64, self_map as f64)
+        (score, self_map)
     }
 }
 
@@ -183,7 +191,8 @@ pub struct MclConfig {
     pub beta: f64,
     /// The odometry's drift (the motion noise).
     pub odometry: OdometryModel,
-    /// A map cell counts as free floor below this probability (for a particle changing place).
+    /// A map cell counts as free floor below this probability (a particle standing on another map's
+    /// free floor is weighed on that map too, and may change place).
     pub free_below: f64,
     /// Half-width of the local look around each predicted particle, cells: the particle moves to the
     /// best-scoring shift within it (the registration at and around the predicted pose).
@@ -236,7 +245,8 @@ pub struct MclEstimate {
 /// The particle filter.
 #[derive(Debug, Clone)]
 pub struct Mcl {
-    maps: Vec<SessionMap>,
+    /// Shared by clones: a filter per tour costs its particles, not its maps.
+    maps: std::sync::Arc<[SessionMap]>,
     cfg: MclConfig,
     particles: Vec<Particle>,
     last_odometry_m: Option<[f64; 2]>,
@@ -274,12 +284,21 @@ impl Mcl {
             return Err(PlaceError::CellSizeMismatch { query_m: m.grid.cell_size_m(), stored_m: cell });
         }
         Ok(Mcl {
-            maps,
+            maps: maps.into(),
             particles: Vec::new(),
             last_odometry_m: None,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             cfg,
         })
+    }
+
+    /// Forgets every particle and the last odometry, and restarts the random stream at `seed`: the
+    /// filter as [`Mcl::new`] made it, over the same maps, for another route.
+    pub fn reset(&mut self, seed: u64) {
+        self.particles.clear();
+        self.last_odometry_m = None;
+        self.cfg.seed = seed;
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
 
     /// The particles after the last step (resampled: equal weights).
@@ -339,7 +358,7 @@ impl Mcl {
                     p.position_m[0] + d[0] + noise.sample(&mut self.rng),
                     p.position_m[1] + d[1] + noise.sample(&mut self.rng),
                 ];
-                particles.push(Particle { map: self.place_at(at, p.map), position_m: at });
+                particles.push(Particle { map: p.map, position_m: at });
             }
         }
         // The global share (all of them without motion), jittered by a cell.
@@ -383,26 +402,38 @@ impl Mcl {
             particles.push(Particle { map: g.map, position_m: at });
             prior_of.push(priors[k]);
         }
-        // Measurement: the best shift within the window around each particle (cached per cell), where
-        // the particle then stands.
+        // Measurement: the best shift within the window around each particle (cached per cell), on
+        // its own map and on every other map whose free floor it stands on (maps overlap: a room's map
+        // reaches through its doors); the particle takes the map and the shift that explain the query
+        // best.
         let mut cache: HashMap<(usize, i64, i64), f64> = HashMap::new();
         let w = self.cfg.window_cells;
         let mut sims = Vec::with_capacity(particles.len());
+        let mut candidates = Vec::with_capacity(self.maps.len());
         for p in &mut particles {
             let (cx, cy) = ((p.position_m[0] / cell).round() as i64, (p.position_m[1] / cell).round() as i64);
-            let mut best: Option<(f64, i64, i64)> = None;
-            for dy in -w..=w {
-                for dx in -w..=w {
-                    let key = (p.map, cx + dx, cy + dy);
-                    let s = *cache.entry(key).or_insert_with(|| {
-                        similarity_of(&self.maps[p.map], [key.1 as f64 * cell, key.2 as f64 * cell])
-                    });
-                    if best.is_none_or(|b| s > b.0) {
-                        best = Some((s, key.1, key.2));
+            candidates.clear();
+            candidates.push(p.map);
+            candidates.extend((0..self.maps.len()).filter(|&i| {
+                i != p.map
+                    && self.maps[i].probability_at(p.position_m).is_some_and(|v| v < self.cfg.free_below)
+            }));
+            let mut best: Option<(f64, usize, i64, i64)> = None;
+            for &map in &candidates {
+                for dy in -w..=w {
+                    for dx in -w..=w {
+                        let key = (map, cx + dx, cy + dy);
+                        let s = *cache.entry(key).or_insert_with(|| {
+                            similarity_of(&self.maps[map], [key.1 as f64 * cell, key.2 as f64 * cell])
+                        });
+                        if best.is_none_or(|b| s > b.0) {
+                            best = Some((s, map, key.1, key.2));
+                        }
                     }
                 }
             }
-            let (s, x, y) = best.unwrap_or((0.0, cx, cy));
+            let (s, map, x, y) = best.unwrap_or((0.0, p.map, cx, cy));
+            p.map = map;
             p.position_m = [x as f64 * cell, y as f64 * cell];
             sims.push(s);
         }
@@ -445,16 +476,6 @@ impl Mcl {
         }
         self.particles = resampled;
         Ok(MclEstimate { place_probabilities, place, position_m: mean, spread_m: spread })
-    }
-
-    /// The map of a particle now at session position `p` that was on map `current`: `current` while its
-    /// floor is free there, else the first map whose floor is free there, else `current`.
-    fn place_at(&self, p: [f64; 2], current: usize) -> usize {
-        let free = |m: &SessionMap| m.probability_at(p).is_some_and(|v| v < self.cfg.free_below);
-        if free(&self.maps[current]) {
-            return current;
-        }
-        self.maps.iter().position(free).unwrap_or(current)
     }
 }
 

@@ -12,6 +12,7 @@ mod curves;
 mod error;
 mod history;
 mod openset;
+pub mod particles;
 pub mod placemaps;
 pub mod protocol;
 pub mod reallog;

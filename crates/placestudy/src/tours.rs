@@ -497,6 +497,109 @@ pub fn observe_place_maps(
     Observation { likelihood: cal.likelihood(&table.similarities[row]), position_by_place, odometry_m }
 }
 
+/// One drawn tour: the room at each step, the test grid sensed there, and the odometry there (`None`
+/// without poses).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DrawnTour {
+    /// The room at each step.
+    pub rooms: Vec<usize>,
+    /// The test grid sensed at each step.
+    pub grids: Vec<usize>,
+    /// The robot's odometry at each step, metres (its own frame: it starts at the origin).
+    pub odometry: Vec<Option<[f64; 2]>>,
+}
+
+/// The tours of the protocol, drawn once for every method: `cfg.tours` plain ones (each from its own
+/// stream of [`TOUR_STREAM`]) and as many kidnapped ones ([`KIDNAP_STREAM`]: half a tour, then the
+/// robot is carried to a random room, its odometry seeing no motion across the carry, and tours on).
+/// Tours walk through rooms with test grids only; `labels` are the grids' places, `start_in_world`
+/// their poses (the odometry's truth).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TourDraws {
+    /// The plain tours.
+    pub tours: Vec<DrawnTour>,
+    /// The kidnapped tours.
+    pub kidnapped: Vec<DrawnTour>,
+    /// Steps before the carry (the first room after it is step `kidnap_at + 1`).
+    pub kidnap_at: usize,
+    /// Each place's neighbours through rooms with test grids (the tours' graph).
+    pub usable: Vec<Vec<usize>>,
+}
+
+/// Draws the protocol's tours ([`TourDraws`]) over `places` rooms joined by `adjacency`.
+pub fn draw_tours(
+    places: usize,
+    labels: &[usize],
+    tests: &[usize],
+    start_in_world: Option<&[sensorlog::Pose2]>,
+    adjacency: &[(usize, usize)],
+    cfg: &TourConfig,
+) -> TourDraws {
+    let neighbours = neighbour_lists(places, adjacency);
+    let tests_of: Vec<Vec<usize>> =
+        (0..places).map(|p| tests.iter().copied().filter(|&q| labels[q] == p).collect()).collect();
+    let usable: Vec<Vec<usize>> = neighbours
+        .iter()
+        .enumerate()
+        .map(|(p, n)| {
+            if tests_of[p].is_empty() {
+                Vec::new()
+            } else {
+                n.iter().copied().filter(|&x| !tests_of[x].is_empty()).collect()
+            }
+        })
+        .collect();
+    let odometry_of =
+        |truth_m: Option<Vec<[f64; 2]>>, n: usize, rng: &mut rand_chacha::ChaCha8Rng| match truth_m {
+            Some(truth) => noisy_odometry(&truth, &cfg.odometry, rng).into_iter().map(Some).collect(),
+            None => vec![None; n],
+        };
+    let truth_of = |grids: &[usize]| -> Option<Vec<[f64; 2]>> {
+        start_in_world.map(|poses| grids.iter().map(|&q| [poses[q].x_m, poses[q].y_m]).collect())
+    };
+    let mut tours = Vec::new();
+    for run in 0..cfg.tours {
+        let mut rng = run_rng(cfg.seed, TOUR_STREAM, run as u64 + 1);
+        let Some(rooms) = random_tour(&usable, cfg.length, cfg.stay, &mut rng) else {
+            break;
+        };
+        let grids: Vec<usize> =
+            rooms.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
+        let odometry = odometry_of(truth_of(&grids), grids.len(), &mut rng);
+        tours.push(DrawnTour { rooms, grids, odometry });
+    }
+    let kidnap_at = cfg.length / 2;
+    let mut kidnapped = Vec::new();
+    if kidnap_at >= 1 && cfg.length >= 2 {
+        for run in 0..cfg.tours {
+            let mut rng = run_rng(cfg.seed, KIDNAP_STREAM, run as u64 + 1);
+            let (Some(first), Some(second)) = (
+                random_tour(&usable, cfg.length, cfg.stay, &mut rng),
+                random_tour(&usable, cfg.length - kidnap_at, cfg.stay, &mut rng),
+            ) else {
+                break;
+            };
+            let rooms: Vec<usize> = first[..kidnap_at].iter().chain(&second).copied().collect();
+            let grids: Vec<usize> =
+                rooms.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
+            let carried = truth_of(&grids).map(|mut truth| {
+                let jump = [
+                    truth[kidnap_at][0] - truth[kidnap_at - 1][0],
+                    truth[kidnap_at][1] - truth[kidnap_at - 1][1],
+                ];
+                for p in &mut truth[kidnap_at..] {
+                    p[0] -= jump[0];
+                    p[1] -= jump[1];
+                }
+                truth
+            });
+            let odometry = odometry_of(carried, grids.len(), &mut rng);
+            kidnapped.push(DrawnTour { rooms, grids, odometry });
+        }
+    }
+    TourDraws { tours, kidnapped, kidnap_at, usable }
+}
+
 /// Replays `cfg.tours` tours over the doorway graph `adjacency` of the matrix's places: the library
 /// holds `stored`, each step senses one of the room's `tests` (drawn at random). With `place_maps`
 /// (the same stored and test cases against the rooms' place maps) the place-map methods run on the
@@ -516,26 +619,13 @@ pub fn tour_experiment(
     let cal = calibrate(m, stored, Rule::BestMatch)?;
     let map_cal = place_maps.map(|t| Calibration::fit(k, &t.held_out_samples())).transpose()?;
     let row_of = |q: usize| place_maps.and_then(|t| t.queries.iter().position(|&x| x == q));
-    let tests_of: Vec<Vec<usize>> =
-        (0..k).map(|p| tests.iter().copied().filter(|&q| m.labels[q] == p).collect()).collect();
-    // Tours only walk through rooms with test grids.
-    let usable: Vec<Vec<usize>> = neighbours
-        .iter()
-        .enumerate()
-        .map(|(p, n)| {
-            if tests_of[p].is_empty() {
-                Vec::new()
-            } else {
-                n.iter().copied().filter(|&x| !tests_of[x].is_empty()).collect()
-            }
-        })
-        .collect();
+    let draws = draw_tours(k, &m.labels, tests, m.start_in_world.as_deref(), adjacency, cfg);
+    let usable = &draws.usable;
     let mut rng = run_rng(cfg.seed, TOUR_STREAM, 0);
-    let paper_trans = counted_transitions(&usable, cfg.training_tours, cfg.length, cfg.stay, &mut rng);
+    let paper_trans = counted_transitions(usable, cfg.training_tours, cfg.length, cfg.stay, &mut rng);
     let mut correct: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); cfg.length]; Method::ALL.len()];
     let mut stated: Vec<Vec<(f64, bool)>> = vec![Vec::new(); Method::ALL.len()];
     let mut ran = vec![false; Method::ALL.len()];
-    let mut tours = 0;
     // Every method's posteriors along one tour: its test grids, and the odometry at each.
     let posteriors = |grids: &[usize], odometry: &[Option<[f64; 2]>]| -> Vec<Option<Vec<Vec<f64>>>> {
         let steps: Vec<StepInput> = grids
@@ -563,69 +653,26 @@ pub fn tour_experiment(
         }
         posts
     };
-    // The odometry along true positions `truth_m` (none without poses).
-    let odometry_of =
-        |truth_m: Option<Vec<[f64; 2]>>, n: usize, rng: &mut rand_chacha::ChaCha8Rng| match truth_m {
-            Some(truth) => noisy_odometry(&truth, &cfg.odometry, rng).into_iter().map(Some).collect(),
-            None => vec![None; n],
-        };
-    let truth_of = |grids: &[usize]| -> Option<Vec<[f64; 2]>> {
-        m.start_in_world.as_ref().map(|poses| grids.iter().map(|&q| [poses[q].x_m, poses[q].y_m]).collect())
-    };
-    for run in 0..cfg.tours {
-        let mut rng = run_rng(cfg.seed, TOUR_STREAM, run as u64 + 1);
-        let Some(tour) = random_tour(&usable, cfg.length, cfg.stay, &mut rng) else {
-            break;
-        };
-        tours += 1;
-        let grids: Vec<usize> =
-            tour.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
-        let odometry = odometry_of(truth_of(&grids), grids.len(), &mut rng);
-        let posts = posteriors(&grids, &odometry);
+    for tour in &draws.tours {
+        let posts = posteriors(&tour.grids, &tour.odometry);
         for (mi, post) in posts.into_iter().enumerate() {
             let Some(post) = post else { continue };
             ran[mi] = true;
             for (t, p) in post.iter().enumerate() {
                 let guess = most_probable(p);
-                let ok = guess == tour[t];
+                let ok = guess == tour.rooms[t];
                 correct[mi][t].push(f64::from(u8::from(ok)));
                 stated[mi].push((p[guess], ok));
             }
         }
     }
-    // Kidnapped tours: half a tour, then the robot is carried to a random room (its odometry sees no
-    // motion across the carry) and tours on from there.
-    let kidnap_at = cfg.length / 2;
+    let kidnap_at = draws.kidnap_at;
     let mut after: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); cfg.length - kidnap_at]; Method::ALL.len()];
-    if kidnap_at >= 1 && cfg.length >= 2 {
-        for run in 0..cfg.tours {
-            let mut rng = run_rng(cfg.seed, KIDNAP_STREAM, run as u64 + 1);
-            let (Some(first), Some(second)) = (
-                random_tour(&usable, cfg.length, cfg.stay, &mut rng),
-                random_tour(&usable, cfg.length - kidnap_at, cfg.stay, &mut rng),
-            ) else {
-                break;
-            };
-            let tour: Vec<usize> = first[..kidnap_at].iter().chain(&second).copied().collect();
-            let grids: Vec<usize> =
-                tour.iter().map(|&room| tests_of[room][rng.random_range(0..tests_of[room].len())]).collect();
-            let carried = truth_of(&grids).map(|mut truth| {
-                let jump = [
-                    truth[kidnap_at][0] - truth[kidnap_at - 1][0],
-                    truth[kidnap_at][1] - truth[kidnap_at - 1][1],
-                ];
-                for p in &mut truth[kidnap_at..] {
-                    p[0] -= jump[0];
-                    p[1] -= jump[1];
-                }
-                truth
-            });
-            let odometry = odometry_of(carried, grids.len(), &mut rng);
-            for (mi, post) in posteriors(&grids, &odometry).into_iter().enumerate() {
-                let Some(post) = post else { continue };
-                for t in kidnap_at..cfg.length {
-                    after[mi][t - kidnap_at].push(f64::from(u8::from(most_probable(&post[t]) == tour[t])));
-                }
+    for tour in &draws.kidnapped {
+        for (mi, post) in posteriors(&tour.grids, &tour.odometry).into_iter().enumerate() {
+            let Some(post) = post else { continue };
+            for t in kidnap_at..cfg.length {
+                after[mi][t - kidnap_at].push(f64::from(u8::from(most_probable(&post[t]) == tour.rooms[t])));
             }
         }
     }
@@ -659,7 +706,14 @@ pub fn tour_experiment(
         .collect();
     let comps = components(k, adjacency);
     let isolated = (0..k).filter(|&p| neighbours[p].is_empty()).collect();
-    Ok(TourResult { methods, tours, components: comps, isolated, calibration: cal, kidnapped })
+    Ok(TourResult {
+        methods,
+        tours: draws.tours.len(),
+        components: comps,
+        isolated,
+        calibration: cal,
+        kidnapped,
+    })
 }
 
 #[cfg(test)]

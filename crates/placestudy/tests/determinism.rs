@@ -1,6 +1,7 @@
 //! Same seed, same results, whatever the thread count: a building's grids simulated, their score
 //! matrix computed and the building study (leave one out, learning curve, tours with every filter)
-//! replayed with the place maps inside rayon pools of one and of two threads give the same values, bit for bit. (The CLI's
+//! replayed with the place maps, and the particle filter on the same tours, inside rayon pools of one and of two threads
+//! give the same values, bit for bit. (The CLI's
 //! quick sweep checks the same of every report file, one thread against two.)
 
 use placelib::{score_matrix, RecognizeConfig};
@@ -38,8 +39,18 @@ fn run_on(threads: usize) -> String {
         )
         .unwrap_or_else(|e| panic!("{e}"));
         let study = building_study(&m, &world.adjacency, &cfg, Some(&maps)).unwrap_or_else(|e| panic!("{e}"));
+        let particles = placestudy::particles::particle_tours(
+            &set,
+            &world.adjacency,
+            &cfg,
+            &placelib::mcl::MclConfig { particles: 200, ..Default::default() },
+            &evgrid::Clamp::default(),
+            &|| {},
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((particles.tours, particles.per_step.len(), particles.kidnapped.len()), (8, 5, 3));
         // serde_json writes every float exactly (shortest round-trip form), so equal text is equal bits.
-        let text = serde_json::to_string(&(&m, &study)).unwrap_or_else(|e| panic!("{e}"));
+        let text = serde_json::to_string(&(&m, &study, &particles)).unwrap_or_else(|e| panic!("{e}"));
         assert!(
             m.n == 3 * m.places.len() && m.places.len() >= 4,
             "{} grids of {} places",

@@ -41,6 +41,9 @@ pub struct BuildingSpec {
     /// The folder of the shared real logs.
     #[serde(default = "default_logs")]
     pub logs: String,
+    /// Also run the particle filter on the tours (`--particles`).
+    #[serde(default)]
+    pub particles: bool,
 }
 
 fn default_logs() -> String {
@@ -57,6 +60,7 @@ impl Default for BuildingSpec {
             sets: None,
             plans: "../shared/data/floorplans".into(),
             logs: default_logs(),
+            particles: false,
         }
     }
 }
@@ -93,6 +97,7 @@ impl BuildingSpec {
             sim,
             cfg,
             sets: b.sets,
+            particles: b.particles,
             plans: b.plans.display().to_string(),
             logs: b.logs.display().to_string(),
         })
@@ -102,6 +107,8 @@ impl BuildingSpec {
     pub fn is_default(&self, seed: u64) -> bool {
         let mut d = Self::default();
         d.cfg.tours.seed = seed;
+        // The particle filter adds a method; it moves nothing the other experiments compute.
+        d.particles = self.particles;
         *self == d
     }
 
@@ -323,9 +330,11 @@ fn study(r: &mut Runner, out: &mut Output, s: &Study, number: &str) -> Result<Su
     let mut results: Vec<BuildingResult> = Vec::new();
     let mut seconds = (0.0, 0.0, 0.0);
     let mut fusing = 0.0;
+    let mut particles = Vec::new();
     for set in 0..sets {
         let c = condition(&s.world, s.labels.as_deref(), &s.sim, spec.cfg.cases, set, None);
         let m = r.matrix(&c)?;
+        particles.extend(r.particle_tours.get(&c.key()).cloned());
         let maps = r.place_maps(&c)?;
         if let Some((a, b)) = r.seconds.get(&c.key()) {
             seconds.0 += a;
@@ -582,6 +591,46 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
         let ece = pooled.iter().find(|p| p.0 == *m).map_or(f64::NAN, |p| p.1);
         writeln!(sec, "| {} | {} | {} | {} | {:.3} |", m.name(), pm(s1), pm(s5), pm(all), ece).ok();
     }
+    let particles_ran = spec.particles && particles.len() == results.len() && !particles.is_empty();
+    if particles_ran {
+        let at = |t: usize| -> Vec<f64> {
+            particles.iter().filter_map(|p| p.0.per_step.get(t).map(|s| s.accuracy)).collect()
+        };
+        let all: Vec<f64> = particles.iter().map(|p| p.0.accuracy).collect();
+        let bins: Vec<&[ReliabilityBin]> = particles.iter().map(|p| p.0.reliability.as_slice()).collect();
+        let ece = placestudy::stats::pool_bins(&bins).0;
+        writeln!(
+            sec,
+            "| particle filter (MCL) | {} | {} | {} | {ece:.3} |",
+            pm(&at(0)),
+            pm(&at(at5)),
+            pm(&all)
+        )
+        .ok();
+        let errors: Vec<f64> = {
+            let mut v: Vec<f64> =
+                particles.iter().flat_map(|p| p.0.position_errors_m.iter().copied()).collect();
+            v.sort_by(f64::total_cmp);
+            v
+        };
+        let q = |f: f64| errors.get(((errors.len().max(1) - 1) as f64 * f).round() as usize).copied();
+        let (secs, steps) = particles.iter().fold((0.0, 0), |a, p| (a.0 + p.1, a.1 + p.2));
+        writeln!(
+            sec,
+            "
+The particle filter (`--particles`, placelib::mcl, {} particles): Monte Carlo localisation over (room, position in the world frame), the rooms' place maps fused from their stored cases at their true poses, moved by the same noisy odometry, weighed by the query's footprint similarity at the best shift within {} cells of each particle, a tenth of the particles drawn from the query's global registrations. Position error of its right answers over every step: median {}, 95th percentile {} (goals 0.10 m and 0.30 m); {:.1} ms a filter step here ({steps} steps, both cores).",
+            placelib::mcl::MclConfig::default().particles,
+            placelib::mcl::MclConfig::default().window_cells,
+            q(0.5).map_or("-".into(), |v| format!("{v:.2} m")),
+            q(0.95).map_or("-".into(), |v| format!("{v:.2} m")),
+            1000.0 * secs / steps.max(1) as f64,
+        )
+        .ok();
+    } else if spec.particles {
+        sec.push_str("
+The particle filter was asked for but did not run here: it needs the grids, which partial results of shards do not carry.
+");
+    }
     let kid = |m: Method| -> Vec<Vec<f64>> {
         results
             .iter()
@@ -604,6 +653,11 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
             }
             let at = |t: usize| pm(&v.iter().map(|a| a[t]).collect::<Vec<f64>>());
             writeln!(sec, "| {} | {} | {} | {} |", m.name(), at(0), at(1), at(2)).ok();
+        }
+        if particles_ran && particles.iter().all(|p| p.0.kidnapped.len() >= 3 && p.0.kidnap_from_step == from)
+        {
+            let at = |t: usize| pm(&particles.iter().map(|p| p.0.kidnapped[t]).collect::<Vec<f64>>());
+            writeln!(sec, "| particle filter (MCL) | {} | {} | {} |", at(0), at(1), at(2)).ok();
         }
     }
     let rules: Vec<&placestudy::placemaps::SensingRules> =

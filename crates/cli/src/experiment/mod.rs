@@ -63,6 +63,9 @@ struct Runner {
     /// The plans' ceilings of sensing alone (from the plan: computed in merges too), per world, with
     /// their seconds.
     ceilings: BTreeMap<String, (Arc<placestudy::ceiling::Ceiling>, f64)>,
+    /// With `--particles`: the particle filter on each building condition's tours, with its seconds
+    /// and filter steps (run where the grids are at hand, with the matrices).
+    particle_tours: BTreeMap<String, (Arc<placestudy::particles::ParticleTours>, f64, usize)>,
 }
 
 fn world(name: &str) -> Result<World> {
@@ -87,6 +90,7 @@ impl Runner {
             seconds: BTreeMap::new(),
             place_map_seconds: BTreeMap::new(),
             ceilings: BTreeMap::new(),
+            particle_tours: BTreeMap::new(),
         }
     }
 
@@ -157,6 +161,24 @@ impl Runner {
                 .with_context(|| format!("place maps of {}", c.label()))?;
             self.place_maps.insert(c.key(), Arc::new(t));
             self.place_map_seconds.insert(c.key(), started.elapsed().as_secs_f64());
+            if self.spec.particles {
+                let started = std::time::Instant::now();
+                let mut study = self.spec.cfg;
+                study.tours.seed = self.seed.wrapping_add(c.set);
+                let steps = 2 * study.tours.tours * study.tours.length;
+                let spinner = bar(steps as u64, &format!("{} particle filter", w.name));
+                let p = placestudy::particles::particle_tours(
+                    &set,
+                    &w.adjacency,
+                    &study,
+                    &placelib::mcl::MclConfig::default(),
+                    &clamp,
+                    &|| spinner.inc(1),
+                )
+                .with_context(|| format!("particle filter on the tours of {}", c.label()))?;
+                spinner.finish_and_clear();
+                self.particle_tours.insert(c.key(), (Arc::new(p), started.elapsed().as_secs_f64(), steps));
+            }
         }
         let GridSet { grids, labels, start_in_world, places } = set;
         let m = score_matrix(&grids, &labels, &places, Some(start_in_world), &cfg, &|| pb.inc(1))

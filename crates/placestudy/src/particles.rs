@@ -1,0 +1,166 @@
+//! The particle filter ([`placelib::mcl`]) replayed on the tour protocol's own tours
+//! ([`crate::tours::draw_tours`]: the same rooms, test grids and noisy odometry as every other
+//! method): the rooms' place maps fused from their stored cases at their true start poses (one
+//! session, the world's frame), one filter step per test grid sensed. Accuracy at every step, the
+//! calibration of the stated probabilities (ECE), where right answers put the robot, and the kidnapped
+//! tours.
+
+use crate::error::{invalid, Result};
+use crate::placemaps::fuse_at_starts;
+use crate::protocol::GridSet;
+use crate::stats::{calibration_error, mean_se, ReliabilityBin};
+use crate::tours::{draw_tours, DrawnTour, StepAccuracy};
+use crate::BuildingConfig;
+use evgrid::Clamp;
+use placelib::filter::most_probable;
+use placelib::mcl::{Mcl, MclConfig, SessionMap};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// One step's answer: the most probable place, its probability, and the position error when right.
+type Estimate = (usize, f64, Option<f64>);
+
+/// The particle filter on the tours.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticleTours {
+    /// Tours replayed.
+    pub tours: usize,
+    /// Accuracy at each step.
+    pub per_step: Vec<StepAccuracy>,
+    /// Accuracy over every step of every tour.
+    pub accuracy: f64,
+    /// Expected calibration error of the stated probabilities (10 bins).
+    pub ece: f64,
+    /// The reliability diagram's bins.
+    pub reliability: Vec<ReliabilityBin>,
+    /// Position error of the right answers, metres, sorted: the estimate against the true start of
+    /// the grid's case.
+    pub position_errors_m: Vec<f64>,
+    /// The step (from 1) of the first room after the kidnapping.
+    pub kidnap_from_step: usize,
+    /// Accuracy at that step and every later one on the kidnapped tours.
+    pub kidnapped: Vec<f64>,
+}
+
+impl ParticleTours {
+    /// The `q` quantile (0 to 1) of the right answers' position errors, metres (NaN without any).
+    pub fn position_error_quantile_m(&self, q: f64) -> f64 {
+        let v = &self.position_errors_m;
+        if v.is_empty() {
+            return f64::NAN;
+        }
+        v[((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize]
+    }
+}
+
+/// Runs the particle filter on the tours of `study.tours` over `set` (`study.cases` a place in place
+/// order, the first `study.stored` of each fused into its room's map, the rest sensed along the
+/// tours), the rooms joined by `adjacency`. The filter's motion model is the tours' odometry model; each tour starts
+/// afresh, its particles seeded from `mcl.seed` and the tour's number (same seed, same results,
+/// whatever the thread count). `progress` is called after every filter step.
+pub fn particle_tours(
+    set: &GridSet,
+    adjacency: &[(usize, usize)],
+    study: &BuildingConfig,
+    mcl: &MclConfig,
+    clamp: &Clamp,
+    progress: &(dyn Fn() + Sync),
+) -> Result<ParticleTours> {
+    let (cases, stored, cfg) = (study.cases, study.stored, &study.tours);
+    let k = set.places.len();
+    if stored == 0 || stored >= cases || set.grids.len() != k * cases {
+        return Err(invalid(
+            "grid set",
+            set.grids.len(),
+            format!("needs {k} places x {cases} cases, {stored} stored"),
+        ));
+    }
+    if let Some(p) = set.start_in_world.iter().find(|p| p.heading_rad.abs() > 1e-9) {
+        return Err(invalid(
+            "start heading",
+            p.heading_rad,
+            "place maps along a route need compass grids (heading 0)",
+        ));
+    }
+    let maps: Vec<SessionMap> = (0..k)
+        .map(|p| {
+            let members: Vec<usize> = (0..stored).map(|c| p * cases + c).collect();
+            let map = fuse_at_starts(&set.grids, &set.start_in_world, &members, clamp)?;
+            let anchor = set.start_in_world[members[0]];
+            Ok(SessionMap::new(p, map.into_grid(), [anchor.x_m, anchor.y_m]))
+        })
+        .collect::<Result<_>>()?;
+    let base = Mcl::new(maps, MclConfig { odometry: cfg.odometry, ..*mcl })?;
+    let tests: Vec<usize> = (0..k).flat_map(|p| (stored..cases).map(move |c| p * cases + c)).collect();
+    let draws = draw_tours(k, &set.labels, &tests, Some(&set.start_in_world), adjacency, cfg);
+    // Each tour's estimates: (most probable place, its probability, position error if right).
+    let run = |tours: &[DrawnTour], salt: u64| -> Result<Vec<Vec<Estimate>>> {
+        tours
+            .par_iter()
+            .enumerate()
+            .map(|(i, tour)| {
+                let mut f = base.clone();
+                f.reset(mcl.seed ^ salt.wrapping_add(i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+                tour.grids
+                    .iter()
+                    .zip(&tour.odometry)
+                    .zip(&tour.rooms)
+                    .map(|((&q, odo), &room)| {
+                        let e = f.update(&set.grids[q], *odo)?;
+                        progress();
+                        let guess = most_probable(&e.place_probabilities);
+                        let truth = set.start_in_world[q];
+                        let err = (guess == room)
+                            .then(|| (e.position_m[0] - truth.x_m).hypot(e.position_m[1] - truth.y_m));
+                        Ok((guess, e.place_probabilities[guess], err))
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let plain = run(&draws.tours, 1)?;
+    let kidnapped = run(&draws.kidnapped, 1 << 32)?;
+    let mut correct = vec![Vec::new(); cfg.length];
+    let mut stated = Vec::new();
+    let mut errors = Vec::new();
+    for (tour, est) in draws.tours.iter().zip(&plain) {
+        for (t, &(guess, p, err)) in est.iter().enumerate() {
+            let ok = guess == tour.rooms[t];
+            correct[t].push(f64::from(u8::from(ok)));
+            stated.push((p, ok));
+            errors.extend(err);
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let per_step = correct
+        .iter()
+        .enumerate()
+        .map(|(t, v)| {
+            let (accuracy, se, _) = mean_se(v);
+            StepAccuracy { step: t + 1, accuracy, se }
+        })
+        .collect();
+    let all: Vec<f64> = correct.iter().flatten().copied().collect();
+    let (ece, reliability) = calibration_error(&stated, 10);
+    let after: Vec<f64> = (draws.kidnap_at..cfg.length)
+        .map(|t| {
+            let v: Vec<f64> = draws
+                .kidnapped
+                .iter()
+                .zip(&kidnapped)
+                .map(|(tour, est)| f64::from(u8::from(est[t].0 == tour.rooms[t])))
+                .collect();
+            mean_se(&v).0
+        })
+        .collect();
+    Ok(ParticleTours {
+        tours: draws.tours.len(),
+        per_step,
+        accuracy: mean_se(&all).0,
+        ece,
+        reliability,
+        position_errors_m: errors,
+        kidnap_from_step: draws.kidnap_at + 1,
+        kidnapped: after,
+    })
+}
