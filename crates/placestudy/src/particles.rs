@@ -164,3 +164,101 @@ pub fn particle_tours(
         kidnapped: after,
     })
 }
+
+/// The particle filter along a real route, leave one visit out.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticleRoute {
+    /// Cases of revisited rooms (the ones a library of the other visits can name).
+    pub known_queries: usize,
+    /// Accuracy over them.
+    pub accuracy: f64,
+    /// Expected calibration error of the stated probabilities over them (10 bins).
+    pub ece: f64,
+    /// Position error of the right answers, metres, sorted: the estimate against the case's pose.
+    pub position_errors_m: Vec<f64>,
+    /// Per case in route order: (known, right).
+    pub per_case: Vec<(bool, bool)>,
+}
+
+/// Runs the particle filter along a real route: the cases `grids` in log order, each started at
+/// `starts` (the corrected log's frame, the session), of room `labels[i]` (of `rooms`) in visit
+/// `visits[i]`. Each case is sensed against the rooms' place maps leave one visit out, as
+/// [`crate::placemaps::leave_one_visit_out`] registers them: its own room's map fuses that room's
+/// cases of the other visits (nothing known when there are none), every other room's map all its
+/// cases. The odometry is the drift of [`crate::reallog`]'s route filters on the same poses (the
+/// same stream, `cfg.seed`), and the filter's motion model is `cfg.odometry`.
+#[allow(clippy::too_many_arguments)]
+pub fn particle_route(
+    rooms: usize,
+    grids: &[evgrid::EvidenceGrid],
+    starts: &[sensorlog::Pose2],
+    labels: &[usize],
+    visits: &[usize],
+    cfg: &crate::reallog::RealLogConfig,
+    mcl: &MclConfig,
+    clamp: &Clamp,
+) -> Result<ParticleRoute> {
+    let n = grids.len();
+    if starts.len() != n || labels.len() != n || visits.len() != n || n == 0 {
+        return Err(invalid("cases", n, "need at least one, and one start, label and visit per grid"));
+    }
+    if labels.iter().any(|&l| l >= rooms) {
+        return Err(invalid("room labels", rooms, "a label is not one of the rooms"));
+    }
+    if let Some(p) = starts.iter().find(|p| p.heading_rad.abs() > 1e-9) {
+        return Err(invalid("start heading", p.heading_rad, "place maps along a route need compass grids (heading 0)"));
+    }
+    let of_room = |r: usize, skip: Option<usize>| -> Vec<usize> {
+        (0..n).filter(|&j| labels[j] == r && Some(visits[j]) != skip).collect()
+    };
+    let map_of = |members: &[usize]| -> Result<SessionMap> {
+        let map = fuse_at_starts(grids, starts, members, clamp)?;
+        let anchor = starts[members[0]];
+        Ok(SessionMap::new(labels[members[0]], map.into_grid(), [anchor.x_m, anchor.y_m]))
+    };
+    // Rooms without a case have no map (no particle can stand in them).
+    let present: Vec<usize> = (0..rooms).filter(|&r| labels.contains(&r)).collect();
+    let full: Vec<SessionMap> =
+        present.par_iter().map(|&r| map_of(&of_room(r, None))).collect::<Result<_>>()?;
+    let odometry: Vec<[f64; 2]> = {
+        let truth: Vec<[f64; 2]> = starts.iter().map(|p| [p.x_m, p.y_m]).collect();
+        let mut rng = crate::run_rng(cfg.seed, crate::reallog::ROUTE_STREAM, 0);
+        crate::tours::noisy_odometry(&truth, &cfg.odometry, &mut rng)
+    };
+    let mut filter = Mcl::new(full.clone(), MclConfig { odometry: cfg.odometry, ..*mcl })?;
+    let mut current_visit = None;
+    let mut per_case = Vec::with_capacity(n);
+    let (mut stated, mut errors) = (Vec::new(), Vec::new());
+    for q in 0..n {
+        if current_visit != Some(visits[q]) {
+            current_visit = Some(visits[q]);
+            let room = labels[q];
+            let others = of_room(room, Some(visits[q]));
+            let i = present.iter().position(|&r| r == room).unwrap_or(0);
+            let mut maps = full.clone();
+            maps[i] = if others.is_empty() { full[i].unknown()? } else { map_of(&others)? };
+            filter.set_maps(maps.into())?;
+        }
+        let e = filter.update(&grids[q], Some(odometry[q]))?;
+        let guess = most_probable(&e.place_probabilities);
+        let known = of_room(labels[q], Some(visits[q])).first().is_some();
+        let right = guess == labels[q];
+        per_case.push((known, right));
+        if known {
+            stated.push((e.place_probabilities[guess], right));
+            if right {
+                errors.push((e.position_m[0] - starts[q].x_m).hypot(e.position_m[1] - starts[q].y_m));
+            }
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    let known: Vec<f64> =
+        per_case.iter().filter(|c| c.0).map(|c| f64::from(u8::from(c.1))).collect();
+    Ok(ParticleRoute {
+        known_queries: known.len(),
+        accuracy: mean_se(&known).0,
+        ece: calibration_error(&stated, 10).0,
+        position_errors_m: errors,
+        per_case,
+    })
+}

@@ -14,6 +14,8 @@ use anyhow::{bail, Context, Result};
 use evgrid::{EvidenceGrid, GridConfig, LaserBeamModel};
 use placelib::openset::{OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
 use placelib::RecognizeConfig;
+use placelib::mcl::MclConfig;
+use placestudy::particles::particle_route;
 use placestudy::placemaps::leave_one_visit_out;
 use placestudy::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
 use placestudy::score_matrix;
@@ -364,6 +366,28 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 p.grids[s].len(),
                 t0.elapsed().as_secs_f64()
             ));
+            let t0 = std::time::Instant::now();
+            let particles = particle_route(
+                matrices[li][s].places.len(),
+                &p.grids[s],
+                &p.starts[s],
+                &matrices[li][s].labels,
+                &visits,
+                &rcfg,
+                &MclConfig::default(),
+                &evgrid::Clamp::default(),
+            )
+            .with_context(|| format!("the particle filter along {} ({sensor})", p.name))?;
+            out.costs.push(format!(
+                "| real log {} ({sensor}): particle filter along the route, leave one visit out | {} | - | - | {:.1} |\n",
+                p.name,
+                p.grids[s].len(),
+                t0.elapsed().as_secs_f64()
+            ));
+            let quantile = |f: f64| {
+                let v = &particles.position_errors_m;
+                v.get(((v.len().max(1) - 1) as f64 * f).round() as usize).map_or("-".to_string(), |m| format!("{m:.2}"))
+            };
             let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &[], None, &rcfg)
                 .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
             let res = real_log_study(
@@ -415,7 +439,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
             .ok();
             let metres = |v: Option<f64>| v.map_or("-".to_string(), |m| format!("{m:.2}"));
             map_rows.push(format!(
-                "| {} | {sensor} | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.2} | {} / {} | {:.0}% | {:.0}% |",
+                "| {} | {sensor} | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.2} | {} / {} | {:.0}% | {:.0}% | {:.0}% (ECE {:.2}) | {} / {} |",
                 p.name,
                 maps_summary.queries,
                 100.0 * raw_top1,
@@ -427,7 +451,12 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 metres(maps_summary.similarity.p95_error_m),
                 100.0 * odo,
                 100.0 * method_accuracy(&res, Method::PlaceMapsOdometry),
+                100.0 * particles.accuracy,
+                particles.ece,
+                quantile(0.5),
+                quantile(0.95),
             ));
+            json_out.insert(format!("{}-{sensor}-particle-filter", p.name), serde_json::to_value(&particles)?);
             json_out.insert(format!("{}-{sensor}-place-maps", p.name), serde_json::to_value(&maps_summary)?);
             for c in &res.stay_choices {
                 let what = match c.stay.as_str() {
@@ -484,7 +513,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
     }
     sec.push('\n');
     sec.push_str(
-        "Sensing alone against **place maps**, leave one visit out: each room's cases of the other visits fused into one map at their poses along the log (one session: the corrected log's frame; log-odds summed, clamped as the grids are), the query registered against each room's map, rooms ranked by the raw score or by similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows at the registered shift). Beside them the best grid of each room, as above. Position error: where the query's start lies in its room's map against its pose in the log (right answers by similarity). Along the route: the odometry-aided filter on the best grids (as above) and on the place maps (their footprint similarities calibrated as the grids' are, one position a room), the same transitions and odometry.\n\n| log | sensor | known queries | best grid, raw LPS | best grid, similarity | place maps, raw LPS | place maps, footprint similarity | localisation median, best grid (m) | place maps, footprint: median / 95th percentile (m) | odometry-aided filter, best grids | place maps + odometry |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "Sensing alone against **place maps**, leave one visit out: each room's cases of the other visits fused into one map at their poses along the log (one session: the corrected log's frame; log-odds summed, clamped as the grids are), the query registered against each room's map, rooms ranked by the raw score or by similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows at the registered shift). Beside them the best grid of each room, as above. Position error: where the query's start lies in its room's map against its pose in the log (right answers by similarity). Along the route: the odometry-aided filter on the best grids (as above) and on the place maps (their footprint similarities calibrated as the grids' are, one position a room), the same transitions and odometry; and the particle filter (placelib::mcl, 500 particles: Monte Carlo localisation over room and position in the log's frame, the same drift, each case against the maps without its own visit, a room's map all unknown when it has no other visit), with the position error of its right answers against the case's pose.\n\n| log | sensor | known queries | best grid, raw LPS | best grid, similarity | place maps, raw LPS | place maps, footprint similarity | localisation median, best grid (m) | place maps, footprint: median / 95th percentile (m) | odometry-aided filter, best grids | place maps + odometry | particle filter | particle filter: median / 95th percentile (m) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in &map_rows {
         sec.push_str(r);

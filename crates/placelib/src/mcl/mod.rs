@@ -53,22 +53,23 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 mod measure;
 use measure::TernaryQuery;
 
-/// A place's map in the session frame.
+/// A place's map in the session frame (its cells shared by clones).
 #[derive(Debug, Clone)]
 pub struct SessionMap {
     /// The place (an index into the caller's places).
     pub place: usize,
     /// Where the map grid's frame origin lies in the session frame, metres.
     pub map_origin_in_session_m: [f64; 2],
-    grid: EvidenceGrid,
-    prepared: std::sync::Arc<PreparedGrid>,
-    probabilities: Vec<f64>,
+    grid: Arc<EvidenceGrid>,
+    prepared: Arc<PreparedGrid>,
+    probabilities: Arc<[f64]>,
     /// LPS ternary state of each cell (-1 free, 0 unknown, 1 occupied), row-major.
-    ternary: Vec<i8>,
+    ternary: Arc<[i8]>,
 }
 
 impl SessionMap {
@@ -80,11 +81,19 @@ impl SessionMap {
         Self {
             place,
             map_origin_in_session_m,
-            prepared: std::sync::Arc::new(PreparedGrid::new(grid.clone())),
-            grid,
-            probabilities,
+            prepared: Arc::new(PreparedGrid::new(grid.clone())),
+            grid: Arc::new(grid),
+            probabilities: probabilities.into(),
             ternary,
         }
+    }
+
+    /// The same place and frame with nothing known: every cell of the map's extent unknown (the map
+    /// of a place whose grids are all held out, say).
+    pub fn unknown(&self) -> Result<Self> {
+        let g = *self.grid.geometry();
+        let grid = EvidenceGrid::from_probabilities(g, &vec![0.5; g.rows * g.cols])?;
+        Ok(Self::new(self.place, grid, self.map_origin_in_session_m))
     }
 
     /// The map grid.
@@ -169,7 +178,7 @@ pub struct MclEstimate {
 #[derive(Debug, Clone)]
 pub struct Mcl {
     /// Shared by clones: a filter per tour costs its particles, not its maps.
-    maps: std::sync::Arc<[SessionMap]>,
+    maps: Arc<[SessionMap]>,
     cfg: MclConfig,
     particles: Vec<Particle>,
     last_odometry_m: Option<[f64; 2]>,
@@ -222,6 +231,21 @@ impl Mcl {
         self.last_odometry_m = None;
         self.cfg.seed = seed;
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
+    /// Puts `maps` in place of the filter's, keeping the particles: the same places at the same
+    /// indices in the same frame, each map's content free to differ (a route replayed leave one
+    /// visit out swaps the maps at each visit).
+    pub fn set_maps(&mut self, maps: Arc<[SessionMap]>) -> Result<()> {
+        if maps.len() != self.maps.len() || maps.iter().zip(self.maps.iter()).any(|(a, b)| a.place != b.place) {
+            return Err(invalid("maps", maps.len(), "must hold the same places at the same indices"));
+        }
+        let cell = self.maps[0].grid.cell_size_m();
+        if let Some(m) = maps.iter().find(|m| m.grid.cell_size_m() != cell) {
+            return Err(PlaceError::CellSizeMismatch { query_m: m.grid.cell_size_m(), stored_m: cell });
+        }
+        self.maps = maps;
+        Ok(())
     }
 
     /// The particles after the last step (resampled: equal weights).
