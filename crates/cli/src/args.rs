@@ -166,6 +166,11 @@ pub struct BuildingArgs {
     /// every step anew: about 2,000 filter steps a grid set at a few milliseconds each.
     #[arg(long)]
     pub particles: bool,
+    /// experiment building / buildings: also sense each map_server plan's furnished image
+    /// (NAME_furnitures.png beside its image: furniture and clutter drawn in) with the bare plan's
+    /// ground-truth rooms, reported beside the bare plan (twice the simulation and scoring).
+    #[arg(long)]
+    pub furniture: bool,
     /// experiment buildings / all: the folder of the shared floor plans.
     #[arg(long, default_value = "../shared/data/floorplans")]
     pub plans: PathBuf,

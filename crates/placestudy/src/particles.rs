@@ -206,7 +206,11 @@ pub fn particle_route(
         return Err(invalid("room labels", rooms, "a label is not one of the rooms"));
     }
     if let Some(p) = starts.iter().find(|p| p.heading_rad.abs() > 1e-9) {
-        return Err(invalid("start heading", p.heading_rad, "place maps along a route need compass grids (heading 0)"));
+        return Err(invalid(
+            "start heading",
+            p.heading_rad,
+            "place maps along a route need compass grids (heading 0)",
+        ));
     }
     let of_room = |r: usize, skip: Option<usize>| -> Vec<usize> {
         (0..n).filter(|&j| labels[j] == r && Some(visits[j]) != skip).collect()
@@ -252,8 +256,7 @@ pub fn particle_route(
         }
     }
     errors.sort_by(f64::total_cmp);
-    let known: Vec<f64> =
-        per_case.iter().filter(|c| c.0).map(|c| f64::from(u8::from(c.1))).collect();
+    let known: Vec<f64> = per_case.iter().filter(|c| c.0).map(|c| f64::from(u8::from(c.1))).collect();
     Ok(ParticleRoute {
         known_queries: known.len(),
         accuracy: mean_se(&known).0,

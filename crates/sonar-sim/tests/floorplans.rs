@@ -85,3 +85,49 @@ fn label_image_of_the_wrong_size_is_rejected() {
         .unwrap_or_else(|| panic!("a label image of the wrong size was accepted"));
     assert!(msg.contains("763 x 708") && msg.contains("643 x 354"), "{msg}");
 }
+
+#[test]
+fn furnished_plans_keep_the_bare_plans_rooms_and_take_free_floor() {
+    for map in ["Freiburg79_scan.yaml", "lab_intel.yaml", "Freiburg52_scan.yaml", "lab_c_scan.yaml"] {
+        let bare = load_map_world(&data(map), None).unwrap_or_else(|e| panic!("{map}: {e}"));
+        let name = format!("furnished:{}", data(map).display());
+        let furnished = sonar_sim::world_by_name(&name, None).unwrap_or_else(|e| panic!("{map}: {e}"));
+        assert!(furnished.name.ends_with("(furnished)"), "{}", furnished.name);
+        let names = |w: &sonar_sim::World| w.places.iter().map(|p| p.name.clone()).collect::<Vec<_>>();
+        assert_eq!(names(&furnished), names(&bare), "{map}: the bare plan's rooms");
+        // Furniture is drawn grey or black: either way it is no longer free floor (rays and the robot stop
+        // at every cell that is not free).
+        let free = |w: &sonar_sim::World| {
+            let Geometry::Raster(r) = &w.geometry else { panic!("{map} is not a raster") };
+            let (lo, hi) = r.bounds();
+            let n = |a: f64, b: f64| ((b - a) / r.resolution_m()).round() as i64;
+            let (cols, rows) = (n(lo.x, hi.x), n(lo.y, hi.y));
+            (0..rows)
+                .flat_map(|y| (0..cols).map(move |x| (x, y)))
+                .filter(|&(x, y)| r.cell(x, y) == Some(false))
+                .count()
+        };
+        let (b, f) = (free(&bare), free(&furnished));
+        assert!(f + b / 200 < b, "{map}: furniture takes free floor ({b} free cells bare, {f} furnished)");
+    }
+    assert!(sonar_sim::world_by_name("furnished:office", None).is_err());
+}
+
+#[test]
+fn a_furnished_plan_without_its_image_or_of_another_size_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let write = |name: &str, text: &str| {
+        std::fs::write(dir.path().join(name), text).unwrap_or_else(|e| panic!("{e}"))
+    };
+    write("plan.yaml", "image: plan.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n");
+    write("plan.pgm", "P2\n3 2\n255\n0 255 0\n0 255 0\n");
+    let name = format!("furnished:{}", dir.path().join("plan.yaml").display());
+    let err =
+        |name: &str| sonar_sim::world_by_name(name, None).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(err(&name).contains("plan_furnitures.pgm"), "{}", err(&name));
+    write("plan_furnitures.pgm", "P2\n2 2\n255\n0 255\n0 255\n");
+    assert!(err(&name).contains("furnished image is 2 x 2 but the plan's image is 3 x 2"), "{}", err(&name));
+    write("plan_furnitures.pgm", "P2\n3 2\n255\n0 0 0\n0 255 0\n");
+    let w = sonar_sim::world_by_name(&name, None).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(w.name, "plan (furnished)");
+}

@@ -44,6 +44,9 @@ pub struct BuildingSpec {
     /// Also run the particle filter on the tours (`--particles`).
     #[serde(default)]
     pub particles: bool,
+    /// Also sense the plans' furnished images (`--furniture`).
+    #[serde(default)]
+    pub furniture: bool,
 }
 
 fn default_logs() -> String {
@@ -61,6 +64,7 @@ impl Default for BuildingSpec {
             plans: "../shared/data/floorplans".into(),
             logs: default_logs(),
             particles: false,
+            furniture: false,
         }
     }
 }
@@ -98,6 +102,7 @@ impl BuildingSpec {
             cfg,
             sets: b.sets,
             particles: b.particles,
+            furniture: b.furniture,
             plans: b.plans.display().to_string(),
             logs: b.logs.display().to_string(),
         })
@@ -107,8 +112,10 @@ impl BuildingSpec {
     pub fn is_default(&self, seed: u64) -> bool {
         let mut d = Self::default();
         d.cfg.tours.seed = seed;
-        // The particle filter adds a method; it moves nothing the other experiments compute.
+        // The particle filter adds a method, the furnished plans add studies; they move nothing the
+        // other experiments compute.
         d.particles = self.particles;
+        d.furniture = self.furniture;
         *self == d
     }
 
@@ -196,6 +203,27 @@ struct Study {
 }
 
 fn studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec, quick: bool) -> Result<Vec<Study>> {
+    let bare = bare_studies(kind, spec, quick)?;
+    if !spec.furniture {
+        return Ok(bare);
+    }
+    // Each plan's furnished twin right after it (built-in worlds have no furniture image).
+    let mut out = Vec::with_capacity(2 * bare.len());
+    for s in bare {
+        let is_plan = s.world.ends_with(".yaml") || s.world.ends_with(".yml");
+        let twin = is_plan.then(|| Study {
+            world: format!("furnished:{}", s.world),
+            labels: s.labels.clone(),
+            sim: s.sim.clone(),
+            stem: format!("{}-furnished", s.stem),
+        });
+        out.push(s);
+        out.extend(twin);
+    }
+    Ok(out)
+}
+
+fn bare_studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec, quick: bool) -> Result<Vec<Study>> {
     use crate::args::ExperimentKind as K;
     Ok(match kind {
         K::Building => {
@@ -790,9 +818,11 @@ or by the similarity on the query's footprint (the score over the geometric mean
 pub fn building(r: &mut Runner, out: &mut Output) -> Result<()> {
     let list = studies(crate::args::ExperimentKind::Building, &r.spec, r.quick)?;
     out.sections.push("## 7. A building\n\n".into());
-    for s in &list {
-        study(r, out, s, "7.1")?;
-        super::openset::building_open_set(r, out, &s.world, s.labels.as_deref(), &s.sim, &s.stem, "7.2")?;
+    // Two subsections a world (its study, its rooms never seen): the bare plan, then its furnished twin.
+    for (i, s) in list.iter().enumerate() {
+        study(r, out, s, &format!("7.{}", 2 * i + 1))?;
+        let number = format!("7.{}", 2 * i + 2);
+        super::openset::building_open_set(r, out, &s.world, s.labels.as_deref(), &s.sim, &s.stem, &number)?;
     }
     Ok(())
 }

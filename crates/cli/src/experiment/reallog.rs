@@ -12,9 +12,9 @@ use crate::draw::overlay::{caption_bar, overlay, plan_image};
 use crate::progress::bar;
 use anyhow::{bail, Context, Result};
 use evgrid::{EvidenceGrid, GridConfig, LaserBeamModel};
+use placelib::mcl::MclConfig;
 use placelib::openset::{OpenSet, OpenSetSample, DEFAULT_PRIOR_UNKNOWN};
 use placelib::RecognizeConfig;
-use placelib::mcl::MclConfig;
 use placestudy::particles::particle_route;
 use placestudy::placemaps::leave_one_visit_out;
 use placestudy::reallog::{real_log_study, route_samples, RealLogConfig, RealLogResult};
@@ -386,7 +386,8 @@ Recognition is **leave one visit out**: a case against every case of the other v
             ));
             let quantile = |f: f64| {
                 let v = &particles.position_errors_m;
-                v.get(((v.len().max(1) - 1) as f64 * f).round() as usize).map_or("-".to_string(), |m| format!("{m:.2}"))
+                v.get(((v.len().max(1) - 1) as f64 * f).round() as usize)
+                    .map_or("-".to_string(), |m| format!("{m:.2}"))
             };
             let raw = real_log_study(&matrices[li][s], &visits, &p.world.adjacency, &[], &[], None, &rcfg)
                 .with_context(|| format!("the real-log study of {} ({sensor})", p.name))?;
@@ -456,7 +457,8 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 quantile(0.5),
                 quantile(0.95),
             ));
-            json_out.insert(format!("{}-{sensor}-particle-filter", p.name), serde_json::to_value(&particles)?);
+            json_out
+                .insert(format!("{}-{sensor}-particle-filter", p.name), serde_json::to_value(&particles)?);
             json_out.insert(format!("{}-{sensor}-place-maps", p.name), serde_json::to_value(&maps_summary)?);
             for c in &res.stay_choices {
                 let what = match c.stay.as_str() {

@@ -237,7 +237,8 @@ impl Mcl {
     /// indices in the same frame, each map's content free to differ (a route replayed leave one
     /// visit out swaps the maps at each visit).
     pub fn set_maps(&mut self, maps: Arc<[SessionMap]>) -> Result<()> {
-        if maps.len() != self.maps.len() || maps.iter().zip(self.maps.iter()).any(|(a, b)| a.place != b.place) {
+        if maps.len() != self.maps.len() || maps.iter().zip(self.maps.iter()).any(|(a, b)| a.place != b.place)
+        {
             return Err(invalid("maps", maps.len(), "must hold the same places at the same indices"));
         }
         let cell = self.maps[0].grid.cell_size_m();

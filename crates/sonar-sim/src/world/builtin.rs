@@ -23,9 +23,23 @@ pub fn builtin_names() -> &'static [&'static str] {
 }
 
 /// Resolves a world name: a built-in name, `building:N` (`building` alone is 40 rooms), or a path to a
-/// map_server YAML file (places from `labels` or the `_gt_segmentation.png` beside it).
+/// map_server YAML file (places from `labels` or the `_gt_segmentation.png` beside it), or
+/// `furnished:PLAN.yaml`, that plan's furnished image with the bare plan's rooms
+/// ([`super::raster::load_furnished_map_world`]).
 pub fn world_by_name(name: &str, labels: Option<&Path>) -> Result<World> {
+    // `furnished:PLAN.yaml`: the plan's furnished image sensed, its bare plan's rooms.
+    let (furnished, name) = match name.strip_prefix("furnished:") {
+        Some(plan) => (true, plan),
+        None => (false, name),
+    };
     let is_map = name.ends_with(".yaml") || name.ends_with(".yml");
+    if furnished && !is_map {
+        return Err(crate::error::invalid(
+            "world",
+            format!("furnished:{name}"),
+            "furnished: applies to a map_server plan (.yaml) with a NAME_furnitures.png beside its image",
+        ));
+    }
     if let (Some(l), false) = (labels, is_map) {
         return Err(crate::error::invalid(
             "labels",
@@ -46,6 +60,9 @@ pub fn world_by_name(name: &str, labels: Option<&Path>) -> Result<World> {
                     crate::error::invalid("building rooms", n, "a whole number of rooms, as in building:40")
                 })?;
                 return building(n, 1);
+            }
+            if is_map && furnished {
+                return super::raster::load_furnished_map_world(Path::new(name), labels);
             }
             if is_map {
                 return super::raster::load_map_world(Path::new(name), labels);

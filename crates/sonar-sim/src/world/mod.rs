@@ -9,7 +9,7 @@ mod raster;
 mod vector;
 
 pub use builtin::{building, builtin_names, four_rooms, office, world_by_name, MAX_BUILDING_ROOMS};
-pub use raster::{load_map_world, RasterMap, MIN_PLACE_AREA_M2};
+pub use raster::{load_furnished_map_world, load_map_world, RasterMap, MIN_PLACE_AREA_M2};
 pub use vector::{Obstacle, ObstacleKind, VectorMap};
 
 use crate::error::{Result, SimError};

@@ -216,6 +216,18 @@ fn read_file(path: &Path, limit: Limit) -> Result<Vec<u8>> {
 /// `labels`: the segmentation image; `None` looks for `STEM_gt_segmentation.png` beside the map image,
 /// and without one the world has no places.
 pub fn load_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> {
+    load_map_world_as(yaml_path, labels, false)
+}
+
+/// The furnished plan of a map_server plan: its geometry from `NAME_furnitures.png` beside the plan's
+/// image `NAME.png` (the IPA plans' furniture and clutter drawn in; the same size), its rooms from the
+/// bare plan's ground truth (`labels`, by default `NAME_gt_segmentation.png` beside the plan's image).
+/// The world is named `NAME (furnished)`.
+pub fn load_furnished_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> {
+    load_map_world_as(yaml_path, labels, true)
+}
+
+fn load_map_world_as(yaml_path: &Path, labels: Option<&Path>, furnished: bool) -> Result<World> {
     let text = String::from_utf8(read_file(yaml_path, Limit::MapYaml)?).map_err(|_| LogError::MapYaml {
         path: yaml_path.to_path_buf(),
         line: None,
@@ -224,12 +236,33 @@ pub fn load_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> 
     let yaml = MapYaml::parse(&text, yaml_path)?;
     let dir = yaml_path.parent().unwrap_or(Path::new("."));
     let image_path = if yaml.image.is_absolute() { yaml.image.clone() } else { dir.join(&yaml.image) };
-    let img = read_grey_image(&read_file(&image_path, Limit::Image)?, &image_path)?;
+    let stem = image_path.file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string();
+    let sensed_path = if furnished {
+        let ext = image_path.extension().and_then(|s| s.to_str()).unwrap_or("png");
+        image_path.with_file_name(format!("{stem}_furnitures.{ext}"))
+    } else {
+        image_path.clone()
+    };
+    let img = read_grey_image(&read_file(&sensed_path, Limit::Image)?, &sensed_path)?;
+    if furnished {
+        // The bare plan's size is the rooms' frame: the furnished image must match it.
+        let plan = read_grey_image(&read_file(&image_path, Limit::Image)?, &image_path)?;
+        let bare = (plan.width, plan.height);
+        if bare != (img.width, img.height) {
+            return Err(LogError::Image {
+                path: sensed_path,
+                reason: format!(
+                    "furnished image is {} x {} but the plan's image is {} x {}",
+                    img.width, img.height, bare.0, bare.1
+                ),
+            }
+            .into());
+        }
+    }
     let mut map = RasterMap::from_image(&img, &yaml);
     let label_path = match labels {
         Some(p) => Some(p.to_path_buf()),
         None => {
-            let stem = image_path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
             let guess = image_path.with_file_name(format!("{stem}_gt_segmentation.png"));
             // A name that is there but cannot be followed (a symlink loop, a dangling link) is an error,
             // not "no places".
@@ -252,7 +285,10 @@ pub fn load_map_world(yaml_path: &Path, labels: Option<&Path>) -> Result<World> 
         }
         (places, adjacency) = label_places(&mut map, &limg);
     }
-    let name = yaml_path.file_stem().and_then(|s| s.to_str()).unwrap_or("map").to_string();
+    let mut name = yaml_path.file_stem().and_then(|s| s.to_str()).unwrap_or("map").to_string();
+    if furnished {
+        name.push_str(" (furnished)");
+    }
     Ok(World { name, geometry: Geometry::Raster(map), places, adjacency })
 }
 
