@@ -618,7 +618,42 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
     ok(&["train", "--library", &lib2, "--place", "f", &unplaced.to_string_lossy()]);
     fails(
         &["recognize", "--library", &lib2, "--tour", "--filter", "particles", &route[0], &route[1]],
-        &["unplaced.db", "stored grid 1 (place f) has no pose"],
+        &["unplaced.db", "entry 1 (place f) has no pose"],
+    );
+    // Route grids are checked before anything is printed: a turned frame, another cell size.
+    let (grid, mut prov) = grid_file(Path::new(&route[1]));
+    if let Some(p) = prov.start_in_world.as_mut() {
+        p.heading_rad = 0.5;
+    }
+    let turned = dir.path().join("turned.grid.json");
+    write(&turned, evgrid::io::to_json(&grid, &prov));
+    let turned_s = turned.to_string_lossy().into_owned();
+    let particles = ["recognize", "--library", &lib_s, "--tour", "--filter", "particles"];
+    let o = run(&[&particles[..], &[&route[0], &turned_s]].concat());
+    assert!(!o.status.success() && o.stdout.is_empty(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("turned.grid.json: its pose heads 0.5 rad"), "{}", stderr(&o));
+    let (grid, prov) = grid_file(Path::new(&route[1]));
+    let geometry = evgrid::GridGeometry { cell_size_m: 0.2, ..*grid.geometry() };
+    let coarse = evgrid::EvidenceGrid::from_log_odds(geometry, grid.log_odds_cells().to_vec())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let coarse_path = dir.path().join("coarse.grid.json");
+    write(&coarse_path, evgrid::io::to_json(&coarse, &prov));
+    let coarse_s = coarse_path.to_string_lossy().into_owned();
+    let o = run(&[&particles[..], &[&route[0], &coarse_s]].concat());
+    assert!(!o.status.success() && o.stdout.is_empty(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("coarse.grid.json: cells of 0.2 m, the library's are 0.1 m"),
+        "{}",
+        stderr(&o)
+    );
+    // The particle filter's options without it, and counts it cannot honour.
+    fails(
+        &["recognize", "--library", &lib_s, "--tour", "--filter", "places", "--particles", "100", &route[0]],
+        &["--filter particles"],
+    );
+    fails(
+        &[&particles[..], &["--particles", "5", &route[0]]].concat(),
+        &["5 particles: must be 10 to 1000000"],
     );
 }
 

@@ -306,12 +306,13 @@ pub struct RecognizeArgs {
     /// stands as well; it reads every stored grid once to fuse the maps.
     #[arg(long, value_enum, default_value = "places", requires = "tour")]
     pub filter: FilterArg,
-    /// With --filter particles: the number of particles.
-    #[arg(long, requires = "filter", default_value_t = placelib::mcl::MclConfig::default().particles, value_parser = values::at_least_one)]
-    pub particles: usize,
-    /// With --filter particles: the seed of the particles' random stream (same seed, same answers).
-    #[arg(long, requires = "filter", default_value_t = placelib::mcl::MclConfig::default().seed)]
-    pub particle_seed: u64,
+    /// With --filter particles: the number of particles, 10 to 1000000 [default: 500].
+    #[arg(long, requires = "filter", value_parser = values::particles)]
+    pub particles: Option<usize>,
+    /// With --filter particles: the seed of the particles' random stream (same seed, same answers)
+    /// [default: 1].
+    #[arg(long, requires = "filter")]
+    pub particle_seed: Option<u64>,
     /// Answer "unknown place" when P(unknown) is above one half (`off`: always name a stored place, as
     /// before). Needs the full search: off with --prune and --tour.
     #[arg(long, value_enum, default_value = "on")]

@@ -198,6 +198,15 @@ pub fn busy_timeout(text: &str) -> Result<f64, String> {
 }
 
 /// A count of at least 1.
+/// A particle count: 10 (one of them a global proposal) to 1,000,000.
+pub fn particles(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(n) if (10..=1_000_000).contains(&n) => Ok(n),
+        Ok(n) => Err(format!("{n} particles: must be 10 to 1000000")),
+        Err(_) => Err(format!("{text:?} is not a whole number")),
+    }
+}
+
 pub fn at_least_one(text: &str) -> Result<usize, String> {
     match text.trim().parse::<usize>() {
         Ok(0) => Err("must be at least 1".into()),

@@ -45,12 +45,23 @@ pub enum PlaceError {
         id: u64,
     },
     /// A stored grid without a pose where every grid needs one (place maps, the particle filter).
-    #[error("stored grid {id} (place {place}) has no pose: place maps need every stored grid's pose in the route's frame")]
+    #[error("entry {id} (place {place}) has no pose: place maps need every stored grid's pose in the route's frame")]
     NoPose {
         /// The grid's id.
         id: u64,
         /// Its place's name.
         place: String,
+    },
+    /// A grid whose frame is turned against the session's (place maps and the particle filter need
+    /// compass grids: heading 0).
+    #[error(
+        "{what} heads {heading_rad} rad: place maps need compass grids (heading 0, the fixed frame's axes)"
+    )]
+    NotCompass {
+        /// Which grid.
+        what: String,
+        /// Its heading.
+        heading_rad: f64,
     },
     /// A parameter outside its range.
     #[error("invalid {name} = {value}: {reason}")]

@@ -42,7 +42,9 @@ fn identical_rooms_are_told_apart_by_the_odometry_and_the_pose_converges() {
     assert!(e.place_probabilities[1] > 0.9, "{:?}", e.place_probabilities);
     // The pose by hand: the query's origin (the room's centre) at room 1's map origin, (10, 0).
     assert!((e.position_m[0] - 10.0).abs() < 0.1 && e.position_m[1].abs() < 0.1, "{:?}", e.position_m);
-    assert!(e.spread_m < 0.3, "spread {}", e.spread_m);
+    // The spread is where the motion put the particles, narrowed by their weights: below the 2-D RMS
+    // of the odometry's noise over 10 m, sqrt(2) * sqrt((0.05 + 0.05 * 10)^2 + (10 * 2 deg)^2) = 0.92 m.
+    assert!(e.tracked && e.spread_m > 0.05 && e.spread_m < 0.92, "spread {}", e.spread_m);
     // Same seed, same particles.
     let mut again = filter(mcl.maps().to_vec());
     again.update(&view, Some([0.0, 0.0])).unwrap_or_else(|e| panic!("{e}"));
@@ -94,6 +96,11 @@ fn bad_settings_are_refused() {
         &[0.9, 0.2, 0.2, 0.9],
     )
     .unwrap_or_else(|e| panic!("{e}"));
-    let mut mcl = filter(vec![SessionMap::new(0, view, [0.0; 2])]);
+    let mut mcl = filter(vec![SessionMap::new(0, view.clone(), [0.0; 2])]);
     assert!(mcl.update(&coarse, None).is_err());
+    // Odometry off the planet or not a number: refused, not a particle at 10^300 m.
+    for odometry in [[1e300, 0.0], [0.0, f64::NAN], [f64::INFINITY, 0.0]] {
+        assert!(mcl.update(&view, Some(odometry)).is_err(), "{odometry:?}");
+    }
+    assert!(mcl.update(&view, Some([3.0, 4.0])).is_ok());
 }

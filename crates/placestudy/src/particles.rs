@@ -245,7 +245,7 @@ pub fn particle_route(
         }
         let e = filter.update(&grids[q], Some(odometry[q]))?;
         let guess = most_probable(&e.place_probabilities);
-        let known = of_room(labels[q], Some(visits[q])).first().is_some();
+        let known = !of_room(labels[q], Some(visits[q])).is_empty();
         let right = guess == labels[q];
         per_case.push((known, right));
         if known {

@@ -69,8 +69,18 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
     // Every grid is read (and so checked) before anything is printed, and the route is streamed: the
     // first pass keeps each grid's pose only, the second recognises the grids a group at a time, so
     // memory grows by a few numbers a stop, not by the grids and their registrations.
-    let poses: Vec<Option<Pose2>> =
-        paths.iter().map(|p| read_grid(p).map(|(_, prov)| pose_of(&prov))).collect::<Result<_>>()?;
+    // (Each grid's pose and cell size: the particle filter checks both before it prints anything.)
+    let read: Vec<(Option<Pose2>, f64)> = paths
+        .iter()
+        .map(|p| read_grid(p).map(|(g, prov)| (pose_of(&prov), g.cell_size_m())))
+        .collect::<Result<_>>()?;
+    let poses: Vec<Option<Pose2>> = read.iter().map(|r| r.0).collect();
+    if a.filter == FilterArg::Places {
+        anyhow::ensure!(
+            a.particles.is_none() && a.particle_seed.is_none(),
+            "--particles and --particle-seed are the particle filter's: add --filter particles"
+        );
+    }
     let source = open_read(&a.library)?;
     let places: Vec<String> = match &source {
         Source::Db(store) => store.snapshot().map_err(|e| store_error(e, &a.library))?.places().to_vec(),
@@ -83,7 +93,8 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
         places.len()
     );
     if a.filter == FilterArg::Particles {
-        return particles(a, &paths, &poses, &source, &places);
+        let cells: Vec<f64> = read.iter().map(|r| r.1).collect();
+        return particles(a, &paths, &poses, &cells, &source, &places);
     }
     let cfg = RecognizeConfig {
         metric: metric(a.register.metric),
@@ -228,6 +239,7 @@ fn particles(
     a: &RecognizeArgs,
     paths: &[PathBuf],
     poses: &[Option<Pose2>],
+    cell_sizes_m: &[f64],
     source: &Source,
     places: &[String],
 ) -> Result<()> {
@@ -236,8 +248,34 @@ fn particles(
         "--doors-from and --stay are the place filter's: the particle filter moves by the odometry over \
          the place maps' floors"
     );
-    let cfg = MclConfig { particles: a.particles, seed: a.particle_seed, ..MclConfig::default() };
+    anyhow::ensure!(
+        matches!(a.register.metric, crate::args::MetricArg::Lps) && a.register.rotate.is_none(),
+        "--metric and --rotate are the registration's: the particle filter scores LPS on compass grids"
+    );
+    let d = MclConfig::default();
+    let cfg = MclConfig {
+        particles: a.particles.unwrap_or(d.particles),
+        seed: a.particle_seed.unwrap_or(d.seed),
+        ..d
+    };
     let odometry = !a.no_odometry && poses.iter().all(Option::is_some);
+    // Every route grid checked before anything is printed: a compass frame, a pose in bounds.
+    for (path, pose) in paths.iter().zip(poses) {
+        let Some(p) = pose.filter(|_| odometry) else { continue };
+        anyhow::ensure!(
+            p.heading_rad.abs() <= placelib::runtime::COMPASS_RAD,
+            "{}: its pose heads {} rad: the particle filter needs compass grids (heading 0)",
+            path.display(),
+            p.heading_rad
+        );
+        anyhow::ensure!(
+            [p.x_m, p.y_m].iter().all(|v| v.is_finite() && v.abs() <= placelib::mcl::MAX_POSITION_M),
+            "{}: its pose ({}, {}) m is not within 10^7 m of the frame's origin",
+            path.display(),
+            p.x_m,
+            p.y_m
+        );
+    }
     let lib_err = |e| store_error(e, &a.library);
     let started = std::time::Instant::now();
     let mut tracker = match source {
@@ -249,6 +287,13 @@ fn particles(
     }
     .with_context(|| format!("making the place maps of {}", a.library.display()))?;
     let maps = tracker.filter().maps().len();
+    let library_cell_m = tracker.filter().maps()[0].grid().cell_size_m();
+    if let Some((path, c)) = paths.iter().zip(cell_sizes_m).find(|(_, &c)| c != library_cell_m) {
+        bail!(
+            "{}: cells of {c} m, the library's are {library_cell_m} m: a route is recognised at the library's cell size",
+            path.display()
+        );
+    }
     say!(
         "fused {maps} place maps from the library's stored grids at their poses in {:.1} s",
         started.elapsed().as_secs_f64()
@@ -258,7 +303,8 @@ fn particles(
         tell!(
             out,
             "route of {} grids against {}: particle filter over {maps} place maps (each place's stored grids \
-             fused at their poses), {} particles, seed {}; {}; positions in the library's frame",
+             fused at their poses), {} particles, seed {}; {}; positions in the library's frame; probabilities are the \
+             particles' shares (not calibrated)",
             paths.len(),
             a.library.display(),
             cfg.particles,
@@ -282,20 +328,25 @@ fn particles(
             let v = json!({
                 "step": t + 1, "grid": path.display().to_string(), "filter": "particles",
                 "place": places[e.place], "probability": p,
-                "position_m": e.position_m, "spread_m": e.spread_m, "odometry": odometry,
+                "position_m": e.position_m, "spread_m": e.tracked.then_some(e.spread_m),
+                "tracked": e.tracked, "odometry": odometry,
             });
             writeln!(out, "{}", serde_json::to_string(&v)?)?;
         } else {
+            let spread = if e.tracked {
+                format!("spread {:.2} m", e.spread_m)
+            } else {
+                "a fix from the registrations alone (no odometry since the last step)".into()
+            };
             tell!(
                 out,
-                "step {:>3}  {}  {} (p {:.3})  at ({:.2}, {:.2}) m, spread {:.2} m",
+                "step {:>3}  {}  {} (p {:.3})  at ({:.2}, {:.2}) m, {spread}",
                 t + 1,
                 path.display(),
                 places[e.place],
                 p,
                 e.position_m[0],
                 e.position_m[1],
-                e.spread_m
             )?;
         }
     }

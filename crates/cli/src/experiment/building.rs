@@ -207,10 +207,16 @@ fn studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec, quick: bool) 
     if !spec.furniture {
         return Ok(bare);
     }
-    // Each plan's furnished twin right after it (built-in worlds have no furniture image).
+    // Each plan's furnished twin right after it (built-in worlds have no furniture image, a furnished
+    // world is its own twin), each loaded once now so that a missing image stops the run before any
+    // study does.
     let mut out = Vec::with_capacity(2 * bare.len());
     for s in bare {
         let is_plan = s.world.ends_with(".yaml") || s.world.ends_with(".yml");
+        let is_plan = is_plan && !s.world.starts_with("furnished:");
+        if is_plan {
+            world_with(&format!("furnished:{}", s.world), s.labels.as_deref())?;
+        }
         let twin = is_plan.then(|| Study {
             world: format!("furnished:{}", s.world),
             labels: s.labels.clone(),
@@ -234,6 +240,12 @@ fn bare_studies(kind: crate::args::ExperimentKind, spec: &BuildingSpec, quick: b
                 .file_stem()
                 .map(|s| s.to_string_lossy().replace(':', "-"))
                 .unwrap_or_else(|| "building".into());
+            // `furnished:PLAN.yaml`: the plan's stem, marked, so its files do not take the bare plan's.
+            let stem = if world.starts_with("furnished:") {
+                format!("{}-furnished", stem.trim_start_matches("furnished-"))
+            } else {
+                stem
+            };
             vec![Study {
                 world,
                 labels: spec.labels.clone(),
@@ -645,19 +657,19 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
         let (secs, steps) = particles.iter().fold((0.0, 0), |a, p| (a.0 + p.1, a.1 + p.2));
         writeln!(
             sec,
-            "
-The particle filter (`--particles`, placelib::mcl, {} particles): Monte Carlo localisation over (room, position in the world frame), the rooms' place maps fused from their stored cases at their true poses, moved by the same noisy odometry, weighed by the query's footprint similarity at the best shift within {} cells of each particle, a tenth of the particles drawn from the query's global registrations. Position error of its right answers over every step: median {}, 95th percentile {} (goals 0.10 m and 0.30 m); {:.1} ms a filter step here ({steps} steps, both cores).",
+            "\nThe particle filter (`--particles`, placelib::mcl, {} particles): Monte Carlo localisation over (room, position in the world frame), the rooms' place maps fused from their stored cases at their true poses, moved by the same noisy odometry, weighed by the query's footprint similarity at the best shift within {} cells of each particle, a tenth of the particles drawn from the query's global registrations. Position error of its right answers over every step: median {}, 95th percentile {} (goals 0.10 m and 0.30 m); {steps} filter steps (their seconds are in COSTS.md).",
             placelib::mcl::MclConfig::default().particles,
             placelib::mcl::MclConfig::default().window_cells,
             q(0.5).map_or("-".into(), |v| format!("{v:.2} m")),
             q(0.95).map_or("-".into(), |v| format!("{v:.2} m")),
-            1000.0 * secs / steps.max(1) as f64,
         )
         .ok();
+        out.costs.push(format!(
+            "| {title}: particle filter on the tours ({steps} steps, {:.1} ms a step, both cores) | - | - | {secs:.1} | - |\n",
+            1000.0 * secs / steps.max(1) as f64
+        ));
     } else if spec.particles {
-        sec.push_str("
-The particle filter was asked for but did not run here: it needs the grids, which partial results of shards do not carry.
-");
+        sec.push_str("\nThe particle filter was asked for but did not run here: it needs the grids, which partial results of shards do not carry.\n");
     }
     let kid = |m: Method| -> Vec<Vec<f64>> {
         results

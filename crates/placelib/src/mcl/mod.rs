@@ -58,6 +58,9 @@ use std::sync::Arc;
 mod measure;
 use measure::TernaryQuery;
 
+/// The largest odometry coordinate a step takes, metres (a building, not a planet).
+pub const MAX_POSITION_M: f64 = 1e7;
+
 /// A place's map in the session frame (its cells shared by clones).
 #[derive(Debug, Clone)]
 pub struct SessionMap {
@@ -170,8 +173,13 @@ pub struct MclEstimate {
     pub place: usize,
     /// Weighted mean position of that place's particles in the session frame, metres.
     pub position_m: [f64; 2],
-    /// Their weighted RMS distance from it, metres.
+    /// Their weighted RMS distance from it, metres, where the motion and the proposals put them
+    /// (before the measurement's local look moved each to its best shift).
     pub spread_m: f64,
+    /// Whether the particles were carried over from the last step by the odometry. `false` on a
+    /// first step or one without odometry: every particle then comes from the global registrations,
+    /// one per map, and the spread is their one-cell jitter, not an uncertainty.
+    pub tracked: bool,
 }
 
 /// The particle filter.
@@ -268,6 +276,10 @@ impl Mcl {
                 stored_m: self.maps[0].grid.cell_size_m(),
             });
         }
+        if let Some(o) = odometry_m.filter(|o| !o.iter().all(|v| v.is_finite() && v.abs() <= MAX_POSITION_M))
+        {
+            return Err(invalid("odometry position", format!("{o:?}"), "must be finite and within 10^7 m"));
+        }
         let metric = Metric::LPS;
         let ternary = TernaryQuery::new(query);
         // Where the query lies best in each map: the global proposal.
@@ -288,8 +300,14 @@ impl Mcl {
             self.last_odometry_m = odometry_m;
         }
         let n = self.cfg.particles;
-        let n_global =
-            if moved.is_some() { ((n as f64) * self.cfg.global_share).round() as usize } else { n };
+        // At least one global proposal whenever there is a share, so a lost filter can be found again.
+        let n_global = match moved {
+            Some(_) if self.cfg.global_share > 0.0 => {
+                (((n as f64) * self.cfg.global_share).round() as usize).max(1)
+            }
+            Some(_) => 0,
+            None => n,
+        };
         let mut particles: Vec<Particle> = Vec::with_capacity(n);
         let mut motion_sigma_m = 0.0;
         if let Some(d) = moved {
@@ -358,6 +376,7 @@ impl Mcl {
         let w = self.cfg.window_cells;
         let mut sims = Vec::with_capacity(particles.len());
         let mut candidates = Vec::with_capacity(self.maps.len());
+        let proposed: Vec<[f64; 2]> = particles.iter().map(|p| p.position_m).collect();
         for p in &mut particles {
             let (cx, cy) = ((p.position_m[0] / cell).round() as i64, (p.position_m[1] / cell).round() as i64);
             candidates.clear();
@@ -394,6 +413,8 @@ impl Mcl {
         for (p, w) in particles.iter().zip(&weights) {
             place_probabilities[self.maps[p.map].place] += w / total;
         }
+        // (A sum of shares may pass 1 by a rounding.)
+        place_probabilities.iter_mut().for_each(|p| *p = p.min(1.0));
         let place = crate::filter::most_probable(&place_probabilities);
         let (mut sw, mut mean) = (0.0, [0.0; 2]);
         for (p, w) in particles.iter().zip(&weights).filter(|(p, _)| self.maps[p.map].place == place) {
@@ -404,9 +425,10 @@ impl Mcl {
         let mean = [mean[0] / sw, mean[1] / sw];
         let spread = (particles
             .iter()
+            .zip(&proposed)
             .zip(&weights)
-            .filter(|(p, _)| self.maps[p.map].place == place)
-            .map(|(p, w)| w * ((p.position_m[0] - mean[0]).powi(2) + (p.position_m[1] - mean[1]).powi(2)))
+            .filter(|((p, _), _)| self.maps[p.map].place == place)
+            .map(|((_, at), w)| w * ((at[0] - mean[0]).powi(2) + (at[1] - mean[1]).powi(2)))
             .sum::<f64>()
             / sw)
             .sqrt();
@@ -423,7 +445,13 @@ impl Mcl {
             resampled.push(particles[i]);
         }
         self.particles = resampled;
-        Ok(MclEstimate { place_probabilities, place, position_m: mean, spread_m: spread })
+        Ok(MclEstimate {
+            place_probabilities,
+            place,
+            position_m: mean,
+            spread_m: spread,
+            tracked: moved.is_some(),
+        })
     }
 }
 

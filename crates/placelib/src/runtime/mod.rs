@@ -36,7 +36,7 @@ mod recognizer;
 mod tracker;
 
 pub use book::{calibration_grids, BookUpdate, SampleBook, BOOK_NAME, KEPT_PLACES};
-pub use particles::{session_maps, ParticleTracker};
+pub use particles::{session_maps, ParticleTracker, COMPASS_RAD};
 pub use recognizer::{
     can_learn, CalibrationRecord, FitNote, OpenSetOptions, Recognizer, CALIBRATION_NAME, CALIBRATION_SAMPLES,
 };

@@ -31,6 +31,10 @@ pub fn session_maps<L: Library>(lib: &L, clamp: &Clamp) -> Result<Vec<SessionMap
         let mut at = Vec::with_capacity(members.len());
         for &id in &members {
             match poses.get(&id).copied().flatten() {
+                Some(pose) if pose.heading_rad.abs() > COMPASS_RAD => {
+                    let what = format!("entry {id} (place {})", lib.places()[place]);
+                    return Err(PlaceError::NotCompass { what, heading_rad: pose.heading_rad }.into());
+                }
                 Some(pose) => at.push([pose.x_m, pose.y_m]),
                 None => return Err(PlaceError::NoPose { id, place: lib.places()[place].clone() }.into()),
             }
@@ -47,6 +51,9 @@ pub fn session_maps<L: Library>(lib: &L, clamp: &Clamp) -> Result<Vec<SessionMap
     }
     Ok(maps)
 }
+
+/// The largest heading a compass grid's pose may carry, radians (rounding, not a turn).
+pub const COMPASS_RAD: f64 = 1e-9;
 
 /// The particle filter of one route against one library's place maps.
 ///
@@ -88,6 +95,15 @@ impl ParticleTracker {
     /// A tracker over `lib`'s place maps ([`session_maps`], grids clamped as `clamp`).
     pub fn new<L: Library>(lib: &L, cfg: MclConfig, clamp: &Clamp) -> Result<Self, L::Error> {
         let maps = session_maps(lib, clamp)?;
+        if maps.len() < 2 {
+            let which = maps.first().map_or("none".to_string(), |m| lib.places()[m.place].clone());
+            return Err(PlaceError::invalid(
+                "places with grids",
+                maps.len(),
+                format!("a route needs at least two places with stored grids to choose from (has: {which})"),
+            )
+            .into());
+        }
         Ok(Self { places: lib.places().len(), mcl: Mcl::new(maps, cfg)? })
     }
 
@@ -104,6 +120,9 @@ impl ParticleTracker {
         query: &EvidenceGrid,
         pose_in_fixed: Option<Pose2>,
     ) -> Result<MclEstimate, PlaceError> {
+        if let Some(p) = pose_in_fixed.filter(|p| p.heading_rad.abs() > COMPASS_RAD) {
+            return Err(PlaceError::NotCompass { what: "the query".into(), heading_rad: p.heading_rad });
+        }
         let mut e = self.mcl.update(query, pose_in_fixed.map(|p| [p.x_m, p.y_m]))?;
         e.place_probabilities.resize(self.places, 0.0);
         Ok(e)

@@ -238,8 +238,7 @@ fn load_map_world_as(yaml_path: &Path, labels: Option<&Path>, furnished: bool) -
     let image_path = if yaml.image.is_absolute() { yaml.image.clone() } else { dir.join(&yaml.image) };
     let stem = image_path.file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string();
     let sensed_path = if furnished {
-        let ext = image_path.extension().and_then(|s| s.to_str()).unwrap_or("png");
-        image_path.with_file_name(format!("{stem}_furnitures.{ext}"))
+        image_path.with_file_name(format!("{stem}_furnitures.png"))
     } else {
         image_path.clone()
     };
