@@ -124,10 +124,10 @@ fn a_furnished_plan_without_its_image_or_of_another_size_is_refused_by_name() {
     let name = format!("furnished:{}", dir.path().join("plan.yaml").display());
     let err =
         |name: &str| sonar_sim::world_by_name(name, None).err().map(|e| e.to_string()).unwrap_or_default();
-    assert!(err(&name).contains("plan_furnitures.pgm"), "{}", err(&name));
-    write("plan_furnitures.pgm", "P2\n2 2\n255\n0 255\n0 255\n");
+    assert!(err(&name).contains("plan_furnitures.png"), "{}", err(&name));
+    write("plan_furnitures.png", "P2\n2 2\n255\n0 255\n0 255\n");
     assert!(err(&name).contains("furnished image is 2 x 2 but the plan's image is 3 x 2"), "{}", err(&name));
-    write("plan_furnitures.pgm", "P2\n3 2\n255\n0 0 0\n0 255 0\n");
+    write("plan_furnitures.png", "P2\n3 2\n255\n0 0 0\n0 255 0\n");
     let w = sonar_sim::world_by_name(&name, None).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(w.name, "plan (furnished)");
 }
