@@ -17,8 +17,9 @@ use placelib::mcl::{Mcl, MclConfig, SessionMap};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// One step's answer: the most probable place, its probability, and the position error when right.
-type Estimate = (usize, f64, Option<f64>);
+/// One step's answer: the most probable place, its probability, the position error when right, and
+/// the step's snapshot (first tour only).
+type Estimate = (usize, f64, Option<f64>, Option<Snapshot>);
 
 /// The particle filter on the tours.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,6 +41,25 @@ pub struct ParticleTours {
     pub kidnap_from_step: usize,
     /// Accuracy at that step and every later one on the kidnapped tours.
     pub kidnapped: Vec<f64>,
+    /// The first tour step by step, for a picture.
+    pub first_tour: Vec<Snapshot>,
+}
+
+/// One step of a tour as the filter saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    /// The room the robot was in, and the one the filter named.
+    pub room: usize,
+    /// The filter's room.
+    pub guess: usize,
+    /// Its probability.
+    pub probability: f64,
+    /// Where the robot truly started the step's case, and where the filter put it, world frame, metres.
+    pub truth_m: [f64; 2],
+    /// The filter's position.
+    pub estimate_m: [f64; 2],
+    /// The particles after the step (resampled), world frame, metres.
+    pub particles_m: Vec<[f64; 2]>,
 }
 
 impl ParticleTours {
@@ -112,7 +132,15 @@ pub fn particle_tours(
                         let truth = set.start_in_world[q];
                         let err = (guess == room)
                             .then(|| (e.position_m[0] - truth.x_m).hypot(e.position_m[1] - truth.y_m));
-                        Ok((guess, e.place_probabilities[guess], err))
+                        let snapshot = (i == 0 && salt == 1).then(|| Snapshot {
+                            room,
+                            guess,
+                            probability: e.place_probabilities[guess],
+                            truth_m: [truth.x_m, truth.y_m],
+                            estimate_m: e.position_m,
+                            particles_m: f.particles().iter().map(|p| p.position_m).collect(),
+                        });
+                        Ok((guess, e.place_probabilities[guess], err, snapshot))
                     })
                     .collect()
             })
@@ -124,7 +152,7 @@ pub fn particle_tours(
     let mut stated = Vec::new();
     let mut errors = Vec::new();
     for (tour, est) in draws.tours.iter().zip(&plain) {
-        for (t, &(guess, p, err)) in est.iter().enumerate() {
+        for (t, &(guess, p, err, _)) in est.iter().enumerate() {
             let ok = guess == tour.rooms[t];
             correct[t].push(f64::from(u8::from(ok)));
             stated.push((p, ok));
@@ -162,6 +190,10 @@ pub fn particle_tours(
         position_errors_m: errors,
         kidnap_from_step: draws.kidnap_at + 1,
         kidnapped: after,
+        first_tour: plain
+            .first()
+            .map(|est| est.iter().filter_map(|e| e.3.clone()).collect())
+            .unwrap_or_default(),
     })
 }
 

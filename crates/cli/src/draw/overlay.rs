@@ -135,6 +135,66 @@ fn name_rooms(img: &mut RgbImage, world: &World, view: &View) -> Result<()> {
     Ok(())
 }
 
+/// One step of a tour to draw: where the robot was, where the filter put it, its particles, and the
+/// legend's line.
+pub struct TourStep {
+    pub truth_m: Vec2,
+    pub estimate_m: Vec2,
+    pub particles_m: Vec<Vec2>,
+    pub label: String,
+}
+
+/// Colours of the drawn steps, in order (distinct from the rooms' light tints).
+const STEP_COLOURS: [[u8; 3]; 4] = [[31, 119, 180], [230, 120, 0], [44, 160, 44], [148, 60, 170]];
+
+/// The plan with a tour's steps: each step's particles as small dots in its colour, the true start as
+/// a black ring, the estimate as a disc of the step's colour ringed in black, the true path as a grey
+/// line, the rooms' names, a legend below the plan (one line a step) and a caption. At most four steps.
+pub fn tour_particles(world: &World, steps: &[TourStep], caption: &str) -> Result<RgbImage> {
+    let (mut img, view) = plan_image(world)?;
+    name_rooms(&mut img, world, &view)?;
+    let steps = &steps[..steps.len().min(STEP_COLOURS.len())];
+    for w in steps.windows(2) {
+        img.line(view.px_of_world(w[0].truth_m), view.px_of_world(w[1].truth_m), 2.0, [120, 120, 120]);
+    }
+    for (s, col) in steps.iter().zip(STEP_COLOURS) {
+        for p in &s.particles_m {
+            let (x, y) = view.px_of_world(*p);
+            img.disc(x, y, 1.6, col);
+        }
+    }
+    for (s, col) in steps.iter().zip(STEP_COLOURS) {
+        let (x, y) = view.px_of_world(s.truth_m);
+        img.disc(x, y, 7.0, [0, 0, 0]);
+        img.disc(x, y, 5.0, [255, 255, 255]);
+        let (x, y) = view.px_of_world(s.estimate_m);
+        img.disc(x, y, 5.5, [0, 0, 0]);
+        img.disc(x, y, 4.0, col);
+    }
+    // The legend below the plan (over it, it would hide rooms): one line a step, then the marks.
+    let line_px = 22u32;
+    let lines = steps.len() as u32 + 1;
+    let mut out = RgbImage::new(img.width, img.height + line_px * lines + 8, [255, 255, 255]);
+    out.pixels[..img.pixels.len()].copy_from_slice(&img.pixels);
+    let centre = f64::from(img.width) / 2.0;
+    for (k, (s, col)) in steps.iter().zip(STEP_COLOURS).enumerate() {
+        let y = f64::from(img.height + 4 + line_px * k as u32) + f64::from(line_px) / 2.0;
+        out.disc(centre - 230.0, y, 5.0, col);
+        out.text_centred(centre, y, &s.label, 14.0, [0, 0, 0])?;
+    }
+    let y = f64::from(img.height + 4 + line_px * steps.len() as u32) + f64::from(line_px) / 2.0;
+    out.disc(centre - 230.0, y, 7.0, [0, 0, 0]);
+    out.disc(centre - 230.0, y, 5.0, [255, 255, 255]);
+    out.text_centred(
+        centre,
+        y,
+        "ring: true start; disc: the estimate; grey: the steps joined",
+        14.0,
+        [0, 0, 0],
+    )?;
+    caption_bar(out, caption)
+}
+
 /// The image with a white band below holding `text` (one line, centred).
 pub fn caption_bar(img: RgbImage, text: &str) -> Result<RgbImage> {
     let band = 34u32;

@@ -668,6 +668,37 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
             "| {title}: particle filter on the tours ({steps} steps, {:.1} ms a step, both cores) | - | - | {secs:.1} | - |\n",
             1000.0 * secs / steps.max(1) as f64
         ));
+        if let (Some(first), sonar_sim::world::Geometry::Raster(_)) = (particles.first(), &w.geometry) {
+            let shown: Vec<usize> =
+                [0usize, 1, 2, 4].into_iter().filter(|&t| t < first.0.first_tour.len()).collect();
+            let steps: Vec<crate::draw::overlay::TourStep> = shown
+                .iter()
+                .map(|&t| {
+                    let s = &first.0.first_tour[t];
+                    let v = |p: [f64; 2]| sensorlog::Vec2::new(p[0], p[1]);
+                    crate::draw::overlay::TourStep {
+                        truth_m: v(s.truth_m),
+                        estimate_m: v(s.estimate_m),
+                        particles_m: s.particles_m.iter().map(|&p| v(p)).collect(),
+                        label: format!(
+                            "step {}: in {}, named {} (p {:.2}), {:.2} m off",
+                            t + 1,
+                            w.places[s.room].name,
+                            w.places[s.guess].name,
+                            s.probability,
+                            (s.estimate_m[0] - s.truth_m[0]).hypot(s.estimate_m[1] - s.truth_m[1])
+                        ),
+                    }
+                })
+                .collect();
+            let img = crate::draw::overlay::tour_particles(
+                &w,
+                &steps,
+                &format!("Particle filter along the first tour of set 1, the particles after each step drawn: {title}"),
+            )?;
+            out.files.push((format!("{}-particles.png", s.stem), img.to_png()?));
+            writeln!(sec, "\n![particles]({}-particles.png)", s.stem).ok();
+        }
     } else if spec.particles {
         sec.push_str("\nThe particle filter was asked for but did not run here: it needs the grids, which partial results of shards do not carry.\n");
     }
