@@ -103,4 +103,6 @@ fn bad_settings_are_refused() {
         assert!(mcl.update(&view, Some(odometry)).is_err(), "{odometry:?}");
     }
     assert!(mcl.update(&view, Some([3.0, 4.0])).is_ok());
+    // A map whose frame lies off the planet.
+    assert!(Mcl::new(vec![SessionMap::new(0, view, [1e12, 0.0])], MclConfig::default()).is_err());
 }

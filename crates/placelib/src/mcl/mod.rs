@@ -223,6 +223,16 @@ impl Mcl {
         if let Some(m) = maps.iter().find(|m| m.grid.cell_size_m() != cell) {
             return Err(PlaceError::CellSizeMismatch { query_m: m.grid.cell_size_m(), stored_m: cell });
         }
+        let far = |m: &&SessionMap| {
+            !m.map_origin_in_session_m.iter().all(|v| v.is_finite() && v.abs() <= MAX_POSITION_M)
+        };
+        if let Some(m) = maps.iter().find(far) {
+            return Err(invalid(
+                "map origin in the session",
+                format!("{:?} (place {})", m.map_origin_in_session_m, m.place),
+                "must be finite and within 10^7 m",
+            ));
+        }
         Ok(Mcl {
             maps: maps.into(),
             particles: Vec::new(),
