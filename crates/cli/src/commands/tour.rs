@@ -336,7 +336,7 @@ fn particles(
             let spread = if e.tracked {
                 format!("spread {:.2} m", e.spread_m)
             } else {
-                "a fix from the registrations alone (no odometry since the last step)".into()
+                "a fix from the registrations alone (the first step, or no odometry since the last)".into()
             };
             tell!(
                 out,

@@ -817,6 +817,8 @@ or by the similarity on the query's footprint (the score over the geometric mean
             "adjacency": w.adjacency,
             "registrations": registrations,
             "results": results,
+            // Per grid set, with --particles (its first tour's particles too, for pictures of your own).
+            "particle_filter": particles.iter().map(|p| &*p.0).collect::<Vec<_>>(),
         }),
     );
     Ok(Summary {
