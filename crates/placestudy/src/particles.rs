@@ -9,7 +9,7 @@ use crate::error::{invalid, Result};
 use crate::placemaps::fuse_at_starts;
 use crate::protocol::GridSet;
 use crate::stats::{calibration_error, mean_se, ReliabilityBin};
-use crate::tours::{draw_tours, DrawnTour, StepAccuracy};
+use crate::tours::{draw_tours, summarise, DrawnTour, StepAccuracy};
 use crate::BuildingConfig;
 use evgrid::Clamp;
 use placelib::filter::most_probable;
@@ -160,16 +160,7 @@ pub fn particle_tours(
         }
     }
     errors.sort_by(f64::total_cmp);
-    let per_step = correct
-        .iter()
-        .enumerate()
-        .map(|(t, v)| {
-            let (accuracy, se, _) = mean_se(v);
-            StepAccuracy { step: t + 1, accuracy, se }
-        })
-        .collect();
-    let all: Vec<f64> = correct.iter().flatten().copied().collect();
-    let (ece, reliability) = calibration_error(&stated, 10);
+    let (per_step, accuracy, ece, reliability) = summarise(&correct, &stated);
     let after: Vec<f64> = (draws.kidnap_at..cfg.length)
         .map(|t| {
             let v: Vec<f64> = draws
@@ -184,7 +175,7 @@ pub fn particle_tours(
     Ok(ParticleTours {
         tours: draws.tours.len(),
         per_step,
-        accuracy: mean_se(&all).0,
+        accuracy,
         ece,
         reliability,
         position_errors_m: errors,

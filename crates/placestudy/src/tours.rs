@@ -193,6 +193,26 @@ impl TourResult {
     }
 }
 
+/// A method's tours summed up from `correct[t]` (1 or 0 per tour at step `t`) and its stated
+/// probabilities with their rightness: accuracy per step with its standard error, over every step, and
+/// the ECE with its reliability bins (10).
+pub fn summarise(
+    correct: &[Vec<f64>],
+    stated: &[(f64, bool)],
+) -> (Vec<StepAccuracy>, f64, f64, Vec<ReliabilityBin>) {
+    let per_step = correct
+        .iter()
+        .enumerate()
+        .map(|(t, v)| {
+            let (accuracy, se, _) = mean_se(v);
+            StepAccuracy { step: t + 1, accuracy, se }
+        })
+        .collect();
+    let all: Vec<f64> = correct.iter().flatten().copied().collect();
+    let (ece, reliability) = calibration_error(stated, 10);
+    (per_step, mean_se(&all).0, ece, reliability)
+}
+
 /// The doorway graph's neighbour lists.
 pub fn neighbour_lists(places: usize, adjacency: &[(usize, usize)]) -> Vec<Vec<usize>> {
     let mut n = vec![Vec::new(); places];
@@ -691,17 +711,8 @@ pub fn tour_experiment(
         .enumerate()
         .filter(|(mi, _)| ran[*mi])
         .map(|(mi, &method)| {
-            let per_step = correct[mi]
-                .iter()
-                .enumerate()
-                .map(|(t, v)| {
-                    let (accuracy, se, _) = mean_se(v);
-                    StepAccuracy { step: t + 1, accuracy, se }
-                })
-                .collect();
-            let all: Vec<f64> = correct[mi].iter().flatten().copied().collect();
-            let (ece, reliability) = calibration_error(&stated[mi], 10);
-            MethodResult { method, per_step, accuracy: mean_se(&all).0, ece, reliability }
+            let (per_step, accuracy, ece, reliability) = summarise(&correct[mi], &stated[mi]);
+            MethodResult { method, per_step, accuracy, ece, reliability }
         })
         .collect();
     let comps = components(k, adjacency);
