@@ -122,8 +122,10 @@ fn a_furnished_plan_without_its_image_or_of_another_size_is_refused_by_name() {
     write("plan.yaml", "image: plan.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n");
     write("plan.pgm", "P2\n3 2\n255\n0 255 0\n0 255 0\n");
     let name = format!("furnished:{}", dir.path().join("plan.yaml").display());
-    let err =
-        |name: &str| sonar_sim::world_by_name(name, None).err().map(|e| e.to_string()).unwrap_or_default();
+    let err = |name: &str| match sonar_sim::world_by_name(name, None) {
+        Ok(w) => panic!("{name} loaded ({}) where it must be refused", w.name),
+        Err(e) => e.to_string(),
+    };
     assert!(err(&name).contains("plan_furnitures.png"), "{}", err(&name));
     write("plan_furnitures.png", "P2\n2 2\n255\n0 255\n0 255\n");
     assert!(err(&name).contains("furnished image is 2 x 2 but the plan's image is 3 x 2"), "{}", err(&name));
