@@ -97,6 +97,20 @@ fn unknown_places_calibration_and_discovery() {
     assert_eq!(lines[0]["first_grid_of_place"], true);
     let places = lines[6]["places"].as_u64().unwrap_or(0);
     assert!((1..=6).contains(&places));
+    // Simulated grids carry their start poses: the tour is discovered along its route, and the
+    // three rooms are found as three places.
+    assert_eq!(lines[6]["along_route"], true, "{}", lines[6]);
+    assert_eq!(places, 3, "{lines:?}");
+    assert!(stderr(&o).contains("along the route"), "{}", stderr(&o));
+    // Without the poses, from the grids alone.
+    let alone = dir.path().join("alone.placedb").to_string_lossy().into_owned();
+    let mut args: Vec<&str> =
+        vec!["discover", "--calibration", &lib_s, "--out", &alone, "--json", "--no-odometry", "--tour"];
+    args.extend(tour.iter().map(String::as_str));
+    let o = ok(&args);
+    let last =
+        String::from_utf8_lossy(&o.stdout).lines().last().map(|l| json(l.as_bytes())).unwrap_or_default();
+    assert_eq!(last["along_route"], false, "{last}");
     let inspect = json(&ok(&["inspect", &found_s, "--json"]).stdout);
     assert_eq!(inspect["grids"], 6);
     assert_eq!(inspect["places"].as_array().map(Vec::len), Some(places as usize));

@@ -388,6 +388,10 @@ pub struct DiscoverArgs {
     /// Skip the merge pass.
     #[arg(long)]
     pub no_merge: bool,
+    /// Ignore the grids' poses: discover from the grids alone (by default a tour whose every grid has
+    /// a compass pose in one frame is discovered along its route, the poses as the odometry).
+    #[arg(long)]
+    pub no_odometry: bool,
     /// Registration options.
     #[command(flatten)]
     pub register: RegisterOptions,

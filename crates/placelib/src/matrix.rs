@@ -28,6 +28,9 @@ pub struct ScoreMatrix {
     pub offsets_m: Vec<[f64; 2]>,
     /// Ground-truth start pose of each grid's case in the world, when known.
     pub start_in_world: Option<Vec<Pose2>>,
+    /// Each grid's width and height, metres (what a registration can slide over), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extents_m: Option<Vec<[f64; 2]>>,
 }
 
 impl ScoreMatrix {
@@ -87,6 +90,15 @@ pub fn score_matrix(
         overlaps: regs.iter().map(|r| r.overlap).collect(),
         offsets_m: regs.iter().map(|r| r.query_origin_in_stored_m).collect(),
         start_in_world,
+        extents_m: Some(
+            grids
+                .iter()
+                .map(|g| {
+                    let geo = g.geometry();
+                    [geo.cols as f64 * geo.cell_size_m, geo.rows as f64 * geo.cell_size_m]
+                })
+                .collect(),
+        ),
     })
 }
 

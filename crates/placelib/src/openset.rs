@@ -479,6 +479,7 @@ mod tests {
             overlaps: vec![1; n * n],
             offsets_m: vec![[0.0; 2]; n * n],
             start_in_world: None,
+            extents_m: None,
         };
         let (p, e) = matrix_evidence(&m, 0, 0..4).unwrap_or_else(|| panic!("evidence"));
         assert_eq!(p, 0);

@@ -244,6 +244,7 @@ mod tests {
             overlaps: vec![1; n * n],
             offsets_m: vec![[0.0; 2]; n * n],
             start_in_world: None,
+            extents_m: None,
         }
     }
 

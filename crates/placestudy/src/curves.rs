@@ -222,6 +222,7 @@ mod tests {
             overlaps: vec![1; 16],
             offsets_m: vec![[0.0, 0.0]; 16],
             start_in_world: None,
+            extents_m: None,
         }
     }
 

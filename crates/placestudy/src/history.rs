@@ -279,6 +279,7 @@ mod tests {
             overlaps: vec![1; 16],
             offsets_m: vec![[0.0; 2]; 16],
             start_in_world: None,
+            extents_m: None,
         };
         let folds = vec![vec![0, 1], vec![2, 3]];
         let cfg = HistoryConfig { paths_per_fold: 5, training_paths: 5, seed: 1 };

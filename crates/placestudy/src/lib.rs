@@ -27,7 +27,8 @@ pub use curves::{
 pub use error::{Result, StudyError};
 pub use history::{history_experiment, random_path, HistoryConfig, HistoryRow, Knowledge};
 pub use openset::{
-    discovery_study, library_samples, open_set_study, DiscoveryPoint, OpenSetResult, OPEN_SET_FOLDS,
+    discovery_study, discovery_walk, library_samples, open_set_study, DiscoveryPoint, OnlineNew,
+    OpenSetResult, RouteDiscoveryPoint, Walk, OPEN_SET_FOLDS, WALK_DOORS_PER_STOP,
 };
 pub use placelib::{score_matrix, ScoreMatrix};
 pub use protocol::quantize_grid;

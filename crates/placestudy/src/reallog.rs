@@ -23,8 +23,11 @@ use super::tours::{
 };
 use super::{mean_se, run_rng, ScoreMatrix};
 use crate::error::{invalid, Result};
+use crate::openset::OnlineNew;
 use placelib::decision::Rule;
-use placelib::discovery::{adjusted_rand_index, discover, normalized_mutual_information, DiscoveryConfig};
+use placelib::discovery::{
+    adjusted_rand_index, discover, discover_route, normalized_mutual_information, DiscoveryConfig, Route,
+};
 use placelib::filter::{
     most_probable, room_scales_m, Calibration, HeldOut, Observation, OdometryModel, PlaceFilter, Transitions,
 };
@@ -144,6 +147,12 @@ pub struct RouteDiscovery {
     pub nmi: f64,
     /// Places found.
     pub found: usize,
+    /// Discovered along the route (each case's start in the log's frame as the odometry,
+    /// [`placelib::discovery::discover_route`]); else from the grids alone.
+    #[serde(default)]
+    pub along_route: bool,
+    /// The online answers (first visits called new, revisits called known).
+    pub online: OnlineNew,
 }
 
 /// The HMM and odometry-aided filters along the route with the route's own stay, the fixed one and the
@@ -426,18 +435,34 @@ pub fn real_log_study(
             }
         }
     }
-    let discovery = discovery_models
-        .iter()
-        .map(|(name, model)| {
-            let d = discover(n, |i, j| m.score(i, j), model, &DiscoveryConfig::default())?;
-            Ok(RouteDiscovery {
+    let route_m: Option<Vec<[f64; 2]>> =
+        m.start_in_world.as_ref().map(|p| p.iter().map(|p| [p.x_m, p.y_m]).collect());
+    let dcfg = DiscoveryConfig::default();
+    let mut discovery = Vec::new();
+    for (name, model) in discovery_models {
+        let score = |i: usize, j: usize| m.score(i, j);
+        let mut runs = vec![(false, discover(n, score, model, &dcfg)?)];
+        if let Some(odometry_m) = &route_m {
+            let route = Route {
+                odometry_m,
+                travelled_m: &[],
+                extents_m: m.extents_m.as_deref().unwrap_or(&[]),
+                model: cfg.odometry,
+            };
+            let offset = |i: usize, j: usize| m.offsets_m[i * n + j];
+            runs.push((true, discover_route(n, score, offset, &route, model, &dcfg)?));
+        }
+        for (along_route, d) in runs {
+            discovery.push(RouteDiscovery {
                 model: name.to_string(),
                 ari: adjusted_rand_index(&m.labels, &d.assignment),
                 nmi: normalized_mutual_information(&m.labels, &d.assignment),
                 found: d.places,
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
+                along_route,
+                online: OnlineNew::score(&m.labels, &d.p_unknown, dcfg.threshold),
+            });
+        }
+    }
     Ok(RealLogResult {
         cases: n,
         visits: visit_count,
@@ -491,6 +516,7 @@ mod tests {
             overlaps: vec![1; n * n],
             offsets_m: vec![[0.0; 2]; n * n],
             start_in_world: None,
+            extents_m: None,
         };
         (m, visits)
     }

@@ -13,7 +13,10 @@ use crate::args::{CalibrateArgs, DiscoverArgs, OpenSetOptions};
 use crate::config::{open_set as options, recognize_config};
 use anyhow::{bail, Context, Result};
 use evgrid::EvidenceGrid;
-use placelib::discovery::{discover as discover_places, discovery_samples, DiscoveryConfig};
+use placelib::discovery::{
+    discover as discover_places, discover_route, discovery_samples, DiscoveryConfig, Route,
+};
+use placelib::filter::OdometryModel;
 use placelib::openset::{self_score, OpenSet};
 use placelib::runtime::{self, CalibrationRecord, FitNote, Recognizer, CALIBRATION_NAME};
 use placelib::RecognizeConfig;
@@ -248,7 +251,21 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
     pb.finish_and_clear();
     let selfs: Vec<f64> = grids.iter().map(|g| self_score(g, &cfg.metric)).collect();
     let dcfg = DiscoveryConfig { threshold: a.threshold, merge: !a.no_merge };
-    let d = discover_places(n, |i, j| if i == j { selfs[i] } else { m.score(i, j) }, &model, &dcfg)?;
+    let score = |i: usize, j: usize| if i == j { selfs[i] } else { m.score(i, j) };
+    let (odometry, route_note) = route_of(&route, &paths, a.no_odometry);
+    let d = match &odometry {
+        Some(odometry_m) => {
+            let extents_m = m.extents_m.clone().unwrap_or_default();
+            let along = Route {
+                odometry_m,
+                travelled_m: &[],
+                extents_m: &extents_m,
+                model: OdometryModel::default(),
+            };
+            discover_route(n, score, |i, j| m.offsets_m[i * n + j], &along, &model, &dcfg)?
+        }
+        None => discover_places(n, score, &model, &dcfg)?,
+    };
     let name = |k: usize| format!("place-{:03}", k + 1);
     let mut store =
         Store::open_or_create(&a.out, OpenOptions::default()).map_err(|e| store_error(e, &a.out))?;
@@ -290,15 +307,59 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
         }
     }
     if a.json {
-        let v = json!({"grids": n, "places": d.places, "merges": d.merges, "library": a.out.display().to_string()});
+        let v = json!({"grids": n, "places": d.places, "merges": d.merges, "along_route": odometry.is_some(), "library": a.out.display().to_string()});
         writeln!(out, "{}", serde_json::to_string(&v)?)?;
     }
     say!(
-        "{n} grids, {} places ({} joined by the merge pass); library {} written. {}",
+        "{n} grids, {} places ({} joined by the merge pass), {route_note}; library {} written. {}",
         d.places,
         d.merges,
         a.out.display(),
         how.replace("open-set model", "calibration")
     );
     Ok(())
+}
+
+/// The route's odometry for discovery: every grid's pose (a compass pose, all in one frame: all from
+/// a log's fixed frame or all simulated), or `None` and why not.
+fn route_of(
+    route: &[(EvidenceGrid, sensorlog::Provenance)],
+    paths: &[std::path::PathBuf],
+    ignore: bool,
+) -> (Option<Vec<[f64; 2]>>, String) {
+    if ignore {
+        return (None, "from the grids alone (--no-odometry)".into());
+    }
+    let frame = |p: &sensorlog::Provenance| match &p.start_in_fixed {
+        Some(_) => format!(
+            "{} of {}",
+            p.fixed_frame.as_deref().unwrap_or("fixed"),
+            p.source_log.as_deref().unwrap_or("?")
+        ),
+        None => "world".to_string(),
+    };
+    let first = frame(&route[0].1);
+    let mut at = Vec::with_capacity(route.len());
+    for ((_, prov), path) in route.iter().zip(paths) {
+        match runtime::pose_of(prov) {
+            None => return (None, format!("from the grids alone ({} has no pose)", path.display())),
+            Some(p) if p.heading_rad.abs() > runtime::COMPASS_RAD => {
+                return (
+                    None,
+                    format!("from the grids alone ({}'s pose is turned, not a compass pose)", path.display()),
+                )
+            }
+            Some(_) if frame(prov) != first => {
+                return (
+                    None,
+                    format!(
+                        "from the grids alone ({}'s pose is in another frame than the first grid's)",
+                        path.display()
+                    ),
+                )
+            }
+            Some(p) => at.push([p.x_m, p.y_m]),
+        }
+    }
+    (Some(at), "along the route (the grids' poses as the odometry)".into())
 }

@@ -11,7 +11,8 @@ use placelib::discovery::{discovery_samples, DiscoveryConfig};
 use placelib::openset::{auroc, OpenSet, DEFAULT_PRIOR_UNKNOWN};
 use placestudy::protocol::Condition;
 use placestudy::{
-    discovery_study, library_samples, open_set_study, DiscoveryPoint, OpenSetResult, OPEN_SET_FOLDS,
+    discovery_study, library_samples, open_set_study, DiscoveryPoint, OnlineNew, OpenSetResult,
+    RouteDiscoveryPoint, OPEN_SET_FOLDS,
 };
 use serde_json::json;
 use sonar_sim::SimConfig;
@@ -306,6 +307,26 @@ pub fn building_open_set(
     Ok(())
 }
 
+/// A world's figures against the discovery goals.
+struct Goal {
+    name: String,
+    sensor: &'static str,
+    rooms: usize,
+    ari: f64,
+    found: f64,
+    route_ari: f64,
+    route_found: f64,
+}
+
+/// `hits of total` as a percentage with its counts (a dash without any).
+pub(super) fn pct_of([total, hits]: [usize; 2]) -> String {
+    if total == 0 {
+        "-".into()
+    } else {
+        format!("{:.0}% ({hits}/{total})", 100.0 * hits as f64 / total as f64)
+    }
+}
+
 /// `experiment discovery`: section 10.
 pub fn discovery(r: &mut Runner, out: &mut Output) -> Result<()> {
     let spec = r.spec.clone();
@@ -314,19 +335,30 @@ pub fn discovery(r: &mut Runner, out: &mut Output) -> Result<()> {
     let visits = MAX_VISITS.min(cases);
     let list = worlds(&spec, r.quick)?;
     let cfg = DiscoveryConfig::default();
+    let odometry = spec.cfg.tours.odometry;
     let mut sec = String::from("## 10. Places found without a teacher: discovery along a tour\n\n");
     writeln!(
         sec,
-        "A tour senses every room of a world 2 to {visits} times (a different case at each visit), in a random order, and gives the grids without labels. \
+        "A tour is an exploring robot's walk through the doorways: from a random room it goes through a random door of the room it is in, again and again, and stops to sense wherever the room has had fewer than 2 to {visits} stops (a different case at each), passing through the others, until every room (of the doorway graph's largest connected part) has them; it gives the grids of its stops without labels. \
 Each grid joins the place it matches best unless P(unknown) (section 9's model) exceeds {:.2}, when it starts a new place; a merge pass then joins a place whose grids, matched against the other places, look known and mostly name one place. \
 The tour has no labels to learn P(unknown) from, so each world's model is fitted on the libraries ({stored} stored grids per room) of **the other worlds** sensed alike (prior {DEFAULT_PRIOR_UNKNOWN}). \
-Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual information (NMI); {sets} grid set(s).\n",
-        cfg.threshold
+Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual information (NMI); {sets} grid set(s).\n\n\
+**Along the route.** The same walks discovered with the robot's odometry: every leg from room to room (a room passed through at its first case's start) blurred as the tours of section 7 blur it ({:.2} m plus {:.0}% of the distance, {:.1} degrees of heading drift), and the distance travelled between stops. A place is a candidate for a grid only when one of its grids lies where the route says (the registration's displacement inside the 99% ellipse of the odometry's and the registration's ({:.2} m) errors), and its odds are the sensor's times, for each of its grids, how much likelier the residual is for one room (a Gaussian with 80% of registrations, else anywhere) than for two (anywhere the route went); each revisit measures the drift away (`placelib::discovery::discover_route`). Online answers: of the grids that enter a room for the first time (the tour's first aside), the share called new (P(unknown) above the threshold when it came); of the grids of a room seen before, the share called known. Nothing here uses the plan: the doorways are not known to the route.\n",
+        cfg.threshold,
+        odometry.sigma_fixed_m,
+        100.0 * odometry.sigma_per_m,
+        odometry.sigma_heading_rad.to_degrees(),
+        odometry.sigma_localisation_m,
     )
     .ok();
-    sec.push_str("| world | sensor | rooms | grids (5 visits) | ARI, 2 visits | ARI, 5 visits | NMI, 5 visits | places found, 5 visits |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    writeln!(
+        sec,
+        "| world | sensor | rooms | grids ({visits} visits) | ARI, 2 visits | ARI, {visits} visits | NMI, {visits} visits | places found, {visits} visits | first visits called new | revisits called known | along the route: ARI, 2 visits | ARI, {visits} visits | NMI, {visits} visits | places found, {visits} visits | first visits called new | revisits called known |\n|{}",
+        " --- |".repeat(16)
+    )
+    .ok();
     let mut json_out = serde_json::Map::new();
-    let mut charts: Vec<(bool, Series)> = Vec::new();
+    let mut charts: Vec<(bool, bool, Series)> = Vec::new();
     let mut goal = Vec::new();
     for (i, w) in list.iter().enumerate() {
         let world = world_with(&w.world, None)?;
@@ -348,7 +380,7 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
             let seed = r.seed.wrapping_add(set);
             let started = std::time::Instant::now();
             per_set.push(
-                discovery_study(&m, cases, visits, &model, &cfg, seed)
+                discovery_study(&m, cases, visits, &world.adjacency, &model, &cfg, Some(&odometry), seed)
                     .with_context(|| format!("discovery on {}", world.name))?,
             );
             seconds += started.elapsed().as_secs_f64();
@@ -363,9 +395,25 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
             per_set.iter().map(|p| f(&p[v - 2])).collect()
         };
         let ari_last = at(visits, &|p| p.ari);
+        let route = |f: fn(&RouteDiscoveryPoint) -> f64| {
+            move |p: &DiscoveryPoint| p.route.as_ref().map_or(f64::NAN, f)
+        };
+        let route_last = at(visits, &route(|r| r.ari));
+        // Online answers pooled over the grid sets at the most visits.
+        let pooled = |online: &dyn Fn(&DiscoveryPoint) -> Option<OnlineNew>| -> String {
+            let (mut first, mut again) = ([0, 0], [0, 0]);
+            for o in per_set.iter().filter_map(|p| online(&p[visits - 2])) {
+                for k in 0..2 {
+                    first[k] += o.first_visits[k];
+                    again[k] += o.revisits[k];
+                }
+            }
+            let o = OnlineNew { first_visits: first, revisits: again };
+            format!("{} | {}", pct_of(o.first_visits), pct_of(o.revisits))
+        };
         writeln!(
             sec,
-            "| {} | {} | {} | {} | {:.3} | {} | {:.3} | {:.1} |",
+            "| {} | {} | {} | {} | {:.3} | {} | {:.3} | {:.1} | {} | {:.3} | {} | {:.3} | {:.1} | {} |",
             w.name,
             sensor_name(&w.sim),
             world.places.len(),
@@ -374,20 +422,41 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
             num(&ari_last),
             over_sets(&at(visits, &|p| p.nmi)).0,
             at(visits, &|p| p.found as f64).iter().sum::<f64>() / sets as f64,
+            pooled(&|p| Some(p.online)),
+            over_sets(&at(2, &route(|r| r.ari))).0,
+            num(&route_last),
+            over_sets(&at(visits, &route(|r| r.nmi))).0,
+            at(visits, &route(|r| r.found as f64)).iter().sum::<f64>() / sets as f64,
+            pooled(&|p| p.route.as_ref().map(|r| r.online)),
         )
         .ok();
         if w.world == "office" || w.world.ends_with(".yaml") {
-            goal.push((w.name.clone(), sensor_name(&w.sim), over_sets(&ari_last).0));
-        }
-        charts.push((
-            w.sim.laser.is_some(),
-            Series {
+            let found = |f: &dyn Fn(&DiscoveryPoint) -> f64| at(visits, f).iter().sum::<f64>() / sets as f64;
+            goal.push(Goal {
                 name: w.name.clone(),
-                points: (2..=visits).map(|v| (v as f64, over_sets(&at(v, &|p| p.ari)).0)).collect(),
-                band: None,
-                dashed: false,
-            },
-        ));
+                sensor: sensor_name(&w.sim),
+                rooms: world.places.len(),
+                ari: over_sets(&ari_last).0,
+                found: found(&|p| p.found as f64),
+                route_ari: over_sets(&route_last).0,
+                route_found: found(&route(|r| r.found as f64)),
+            });
+        }
+        for (along, f) in [
+            (false, &(|p: &DiscoveryPoint| p.ari) as &dyn Fn(&DiscoveryPoint) -> f64),
+            (true, &route(|r| r.ari)),
+        ] {
+            charts.push((
+                w.sim.laser.is_some(),
+                along,
+                Series {
+                    name: w.name.clone(),
+                    points: (2..=visits).map(|v| (v as f64, over_sets(&at(v, f)).0)).collect(),
+                    band: None,
+                    dashed: false,
+                },
+            ));
+        }
         json_out.insert(
             format!("{}-{}", w.name, sensor_name(&w.sim)),
             json!({"world": w.world, "sensor": sensor_name(&w.sim), "rooms": world.places.len(), "config": cfg, "sets": per_set}),
@@ -395,31 +464,49 @@ Scores against the true rooms: adjusted Rand index (ARI) and normalised mutual i
     }
     sec.push('\n');
     for laser in [false, true] {
-        let series: Vec<Series> = charts.iter().filter(|c| c.0 == laser).map(|c| c.1.clone()).collect();
-        if series.is_empty() {
-            continue;
+        for along in [false, true] {
+            let series: Vec<Series> =
+                charts.iter().filter(|c| c.0 == laser && c.1 == along).map(|c| c.2.clone()).collect();
+            if series.is_empty() {
+                continue;
+            }
+            let sensor = if laser { "laser" } else { "sonar" };
+            let (stem, how) = if along {
+                (format!("discovery-route-{sensor}"), " along the route")
+            } else {
+                (format!("discovery-{sensor}"), "")
+            };
+            out.chart(
+                &stem,
+                &Chart {
+                    title: format!("Discovery{how}, {sensor}: agreement with the true rooms"),
+                    x_label: "visits per room in the tour".into(),
+                    y_label: "adjusted Rand index".into(),
+                    y_range: (0.0, 1.0),
+                    series,
+                },
+            )?;
+            writeln!(sec, "![discovery{how}, {sensor}]({stem}.png)\n").ok();
         }
-        let sensor = if laser { "laser" } else { "sonar" };
-        out.chart(
-            &format!("discovery-{sensor}"),
-            &Chart {
-                title: format!("Discovery, {sensor}: agreement with the true rooms"),
-                x_label: "visits per room in the tour".into(),
-                y_label: "adjusted Rand index".into(),
-                y_range: (0.0, 1.0),
-                series,
-            },
-        )?;
-        writeln!(sec, "![discovery, {sensor}](discovery-{sensor}.png)\n").ok();
     }
-    let ok = goal.iter().filter(|g| g.2 >= 0.8).count();
-    writeln!(
-        sec,
-        "Against the goal (ARI at least 0.8 after {visits} visits, office and shared plans): reached on {ok} of {} ({}).\n",
-        goal.len(),
-        goal.iter().map(|g| format!("{} {} {:.2}", g.0, g.1, g.2)).collect::<Vec<_>>().join(", ")
-    )
-    .ok();
+    for (how, ari, found) in [
+        (
+            "sensing alone",
+            &(|g: &Goal| g.ari) as &dyn Fn(&Goal) -> f64,
+            &(|g: &Goal| g.found) as &dyn Fn(&Goal) -> f64,
+        ),
+        ("along the route", &|g: &Goal| g.route_ari, &|g: &Goal| g.route_found),
+    ] {
+        let ok = goal.iter().filter(|g| ari(g) >= 0.8).count();
+        let near = goal.iter().filter(|g| (found(g) - g.rooms as f64).abs() <= 0.2 * g.rooms as f64).count();
+        writeln!(
+            sec,
+            "Against the goals ({visits} visits, office and shared plans), {how}: ARI at least 0.8 on {ok} of {n} ({}); places found within 20% of the rooms on {near} of {n}.\n",
+            goal.iter().map(|g| format!("{} {} {:.2}", g.name, g.sensor, ari(g))).collect::<Vec<_>>().join(", "),
+            n = goal.len(),
+        )
+        .ok();
+    }
     out.sections.push(sec);
     out.json.insert("discovery".into(), serde_json::Value::Object(json_out));
     Ok(())

@@ -332,6 +332,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
     let mut goal = Vec::new();
     let mut stay_rows = Vec::new();
     let mut map_rows = Vec::new();
+    let mut discovery_rows = Vec::new();
     for (li, p) in prepared.iter().enumerate() {
         let visits = visits_of(p);
         for (s, sensor) in ["laser", "sonar"].iter().enumerate() {
@@ -404,7 +405,7 @@ Recognition is **leave one visit out**: a case against every case of the other v
             let disc = |name: &str| {
                 res.discovery
                     .iter()
-                    .find(|d| d.model == name)
+                    .find(|d| d.model == name && !d.along_route)
                     .map_or("-".to_string(), |d| format!("{:.2} ({})", d.ari, d.found))
             };
             let raw_top1 = raw.curve.last().map_or(f64::NAN, |c| c.top1);
@@ -457,6 +458,28 @@ Recognition is **leave one visit out**: a case against every case of the other v
                 quantile(0.5),
                 quantile(0.95),
             ));
+            for d in res.discovery.iter().filter(|d| !d.along_route) {
+                let along = res.discovery.iter().find(|r| r.model == d.model && r.along_route);
+                let cells = |d: &placestudy::reallog::RouteDiscovery| {
+                    format!(
+                        "{:.2} | {:.2} | {} | {} | {}",
+                        d.ari,
+                        d.nmi,
+                        d.found,
+                        super::openset::pct_of(d.online.first_visits),
+                        super::openset::pct_of(d.online.revisits)
+                    )
+                };
+                discovery_rows.push(format!(
+                    "| {} | {sensor} | {} | {} | {} | {} | {} |",
+                    p.name,
+                    res.rooms,
+                    res.cases,
+                    d.model,
+                    cells(d),
+                    along.map_or("- | - | - | - | -".to_string(), cells),
+                ));
+            }
             json_out
                 .insert(format!("{}-{sensor}-particle-filter", p.name), serde_json::to_value(&particles)?);
             json_out.insert(format!("{}-{sensor}-place-maps", p.name), serde_json::to_value(&maps_summary)?);
@@ -518,6 +541,14 @@ Recognition is **leave one visit out**: a case against every case of the other v
         "Sensing alone against **place maps**, leave one visit out: each room's cases of the other visits fused into one map at their poses along the log (one session: the corrected log's frame; log-odds summed, clamped as the grids are), the query registered against each room's map, rooms ranked by the raw score or by similarity on the query's footprint (the score over the geometric mean of the query's self score and the map's on the cells the query knows at the registered shift). Beside them the best grid of each room, as above. Position error: where the query's start lies in its room's map against its pose in the log (right answers by similarity). Along the route: the odometry-aided filter on the best grids (as above) and on the place maps (their footprint similarities calibrated as the grids' are, one position a room), the same transitions and odometry; and the particle filter (placelib::mcl, 500 particles: Monte Carlo localisation over room and position in the log's frame, the same drift, each case against the maps without its own visit, a room's map all unknown when it has no other visit), with the position error of its right answers against the case's pose.\n\n| log | sensor | known queries | best grid, raw LPS | best grid, similarity | place maps, raw LPS | place maps, footprint similarity | localisation median, best grid (m) | place maps, footprint: median / 95th percentile (m) | odometry-aided filter, best grids | place maps + odometry | particle filter | particle filter: median / 95th percentile (m) |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for r in &map_rows {
+        sec.push_str(r);
+        sec.push('\n');
+    }
+    sec.push('\n');
+    sec.push_str(
+        "**Discovery along the route**: the same discovery, each case weighed only against the cases its registration puts where the log's poses do (the odometry-aided filter's drift model; each revisit measures the drift away: `placelib::discovery::discover_route`), beside discovery from the grids alone. Online answers: of the cases that enter a room for the first time along the log (its first case aside), the share called new when it came; of the cases of a room seen before, the share called known.\n\n| log | sensor | rooms | cases | model | grids alone: ARI | NMI | places | first visits called new | revisits called known | along the route: ARI | NMI | places | first visits called new | revisits called known |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+    );
+    for r in &discovery_rows {
         sec.push_str(r);
         sec.push('\n');
     }

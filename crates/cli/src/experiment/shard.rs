@@ -24,9 +24,10 @@ use std::sync::Arc;
 
 /// Format tag of a partial result.
 const FORMAT: &str = "placelearn-experiment-partial";
-/// Version 2 added the digest, version 3 the building conditions' place maps; an older partial is
-/// refused: partials are a sweep's intermediate files, made again by running the shard.
-const VERSION: u32 = 3;
+/// Version 2 added the digest, version 3 the building conditions' place maps, version 4 each grid's
+/// extent (discovery along the route weighs a registration by it); an older partial is refused:
+/// partials are a sweep's intermediate files, made again by running the shard.
+const VERSION: u32 = 4;
 
 /// Which slice of a sweep: shard `index` of `count` (0-based, as Kubernetes' `JOB_COMPLETION_INDEX`;
 /// Slurm arrays can number from 0 too).
@@ -80,6 +81,9 @@ struct MatrixRecord {
     overlaps: Vec<u64>,
     offsets_m: String,
     start_in_world: Option<String>,
+    /// Each grid's width and height, hex (absent when the matrix has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    extents_m: Option<String>,
     /// A building condition's test cases against its place maps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     place_maps: Option<PlaceMapRecord>,
@@ -172,6 +176,7 @@ impl MatrixRecord {
                 .start_in_world
                 .as_ref()
                 .map(|p| hex(p.iter().flat_map(|p| [p.x_m, p.y_m, p.heading_rad]))),
+            extents_m: m.extents_m.as_ref().map(|e| hex(e.iter().flatten().copied())),
         }
     }
 
@@ -204,6 +209,19 @@ impl MatrixRecord {
                 Some(v.chunks_exact(3).map(|p| Pose2 { x_m: p[0], y_m: p[1], heading_rad: p[2] }).collect())
             }
         };
+        let extents_m = match &self.extents_m {
+            None => None,
+            Some(t) => {
+                let v = unhex(t, &what("extents"))?;
+                ensure!(v.len() == 2 * n, "{}", what("extents do not match its number of grids"));
+                ensure!(
+                    v.iter().all(|x| x.is_finite() && *x > 0.0),
+                    "{}",
+                    what("an extent is not a positive number")
+                );
+                Some(v.chunks_exact(2).map(|p| [p[0], p[1]]).collect())
+            }
+        };
         Ok(ScoreMatrix {
             n,
             labels: self.labels.clone(),
@@ -212,6 +230,7 @@ impl MatrixRecord {
             overlaps: self.overlaps.clone(),
             offsets_m: offsets.chunks_exact(2).map(|p| [p[0], p[1]]).collect(),
             start_in_world,
+            extents_m,
         })
     }
 }

@@ -10,6 +10,11 @@
 //! `P(unknown)` is below the threshold and most of them name the same other place, the two are one
 //! place. It repeats until no place merges. Places are numbered in the order they first appear.
 //!
+//! Along a route ([`discover_route`], [`route`]) the odometry says where each grid was sensed: a place
+//! is a candidate only where one of its grids registers where the route puts the new one, and the
+//! evidence is weighed by how well the registrations and the route agree, so that rooms that look
+//! alike but lie apart stay apart and a revisit the sensor doubts is known by where it is.
+//!
 //! The model comes from a labelled library (of any building sensed alike): the tour itself has no
 //! labels to learn it from. It leaves out the margin to the runner-up place ([`Evidence::without_margin`];
 //! fit it on [`discovery_samples`]): a tour's first grids have one or two places to compare with, where
@@ -36,6 +41,10 @@
 use crate::error::{invalid, Result};
 use crate::openset::{similarity, Evidence, OpenSet, OpenSetSample};
 use serde::{Deserialize, Serialize};
+
+pub mod route;
+use route::{Gate, NoRoute, RouteGate};
+pub use route::{Route, REGISTRATION_INLIER, ROUTE_GATE_CHI2};
 
 /// How discovery decides.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -65,18 +74,6 @@ pub struct Discovery {
     pub merges: usize,
 }
 
-/// Evidence of grid `q` against the grids `others` with their places.
-fn evidence(
-    q: usize,
-    others: impl Iterator<Item = (usize, usize)>,
-    places: usize,
-    score: &impl Fn(usize, usize) -> f64,
-) -> Option<(usize, Evidence)> {
-    let sq = score(q, q);
-    Evidence::from_similarities(places, others.map(|(j, p)| (p, similarity(score(q, j), sq, score(j, j)))))
-        .map(|(p, e)| (p, e.without_margin()))
-}
-
 /// Samples for a discovery model: [`Evidence::without_margin`]'s features.
 pub fn discovery_samples(samples: &[OpenSetSample]) -> Vec<OpenSetSample> {
     samples
@@ -93,6 +90,125 @@ pub fn discover(
     model: &OpenSet,
     cfg: &DiscoveryConfig,
 ) -> Result<Discovery> {
+    discover_gated(n, &score, model, cfg, &mut NoRoute)
+}
+
+/// Forms places from a tour of `n` grids along a route ([`route`]): as [`discover`], but a place is a
+/// candidate for a grid only when one of its grids registers where the odometry puts it, and the
+/// sensor's odds of each candidate are weighed by how likely the residuals are for one place against
+/// two. `offset_m(i, j)`: where grid `i`'s origin lies in grid `j`'s frame by their registration,
+/// metres (compass frames).
+///
+/// ```
+/// use placelib::discovery::{discover, discover_route, discovery_samples, DiscoveryConfig, Route};
+/// use placelib::filter::OdometryModel;
+/// use placelib::openset::{Evidence, OpenSet, OpenSetSample};
+///
+/// let s = |x: f64, unknown| OpenSetSample { features: Evidence { similarity: x, runner_up: 0.0, support: x }.features(), unknown };
+/// let samples = [s(0.9, false), s(0.8, false), s(0.3, true), s(0.2, true), s(0.85, false), s(0.35, true)];
+/// let model = OpenSet::fit(&discovery_samples(&samples), 0.5)?;
+/// // Rooms a and b look the same and lie 5 m apart; the robot goes a, b, a.
+/// let odometry_m = [[0.0, 0.0], [5.0, 0.0], [0.1, 0.0]];
+/// let score = |i: usize, j: usize| if i == j { 100.0 } else { 90.0 };
+/// // Where in its room each grid was sensed: registration lines the grids up as if one room.
+/// let in_room_m = [[0.0, 0.0], [0.0, 0.0], [0.1, 0.0]];
+/// let offset_m = |i: usize, j: usize| [in_room_m[i][0] - in_room_m[j][0], in_room_m[i][1] - in_room_m[j][1]];
+/// let blind = discover(3, score, &model, &DiscoveryConfig::default())?;
+/// assert_eq!(blind.assignment, vec![0, 0, 0]);
+/// let route = Route { odometry_m: &odometry_m, travelled_m: &[], extents_m: &[], model: OdometryModel::default() };
+/// let d = discover_route(3, score, offset_m, &route, &model, &DiscoveryConfig::default())?;
+/// assert_eq!(d.assignment, vec![0, 1, 0]);
+/// # Ok::<(), placelib::PlaceError>(())
+/// ```
+pub fn discover_route(
+    n: usize,
+    score: impl Fn(usize, usize) -> f64,
+    offset_m: impl Fn(usize, usize) -> [f64; 2],
+    route: &Route<'_>,
+    model: &OpenSet,
+    cfg: &DiscoveryConfig,
+) -> Result<Discovery> {
+    if route.odometry_m.len() != n {
+        return Err(invalid(
+            "route",
+            format!("{} positions", route.odometry_m.len()),
+            format!("need one per grid ({n})"),
+        ));
+    }
+    route.model.validate()?;
+    if let Some(t) = route.odometry_m.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(invalid("route", format!("position {t}"), "is not finite"));
+    }
+    if !route.extents_m.is_empty() && route.extents_m.len() != n {
+        return Err(invalid(
+            "route",
+            format!("{} grid extents", route.extents_m.len()),
+            format!("need one per grid ({n}) or none"),
+        ));
+    }
+    if let Some(t) = route.extents_m.iter().position(|e| !e.iter().all(|v| v.is_finite() && *v > 0.0)) {
+        return Err(invalid("route", format!("grid extent {t}"), "must be finite and positive"));
+    }
+    if !route.travelled_m.is_empty() && route.travelled_m.len() != n {
+        return Err(invalid(
+            "route",
+            format!("{} distances travelled", route.travelled_m.len()),
+            format!("need one per grid ({n}) or none"),
+        ));
+    }
+    if let Some(t) = route.travelled_m.iter().position(|d| !(d.is_finite() && *d >= 0.0)) {
+        return Err(invalid("route", format!("distance travelled {t}"), "must be finite and not negative"));
+    }
+    discover_gated(n, &score, model, cfg, &mut RouteGate::new(route, offset_m))
+}
+
+/// The most probable earlier place of grid `q` among the grids `others` (with their places), and
+/// `P(unknown)`: each place with a grid the route finds consistent is a candidate, its odds of being
+/// `q`'s the open-set model's on the similarities of its grids ([`Evidence::without_margin`]) times
+/// the mean of the route's likelihood ratios of its grids (none without a route); the best place is
+/// the one of the highest odds (the lowest index on a tie). `None` when no place is a candidate.
+fn judge(
+    q: usize,
+    others: impl Iterator<Item = (usize, usize)>,
+    places: usize,
+    score: &impl Fn(usize, usize) -> f64,
+    model: &OpenSet,
+    gate: &impl Gate,
+) -> Option<(usize, f64)> {
+    let sq = score(q, q);
+    let mut by_place: Vec<Vec<usize>> = vec![Vec::new(); places];
+    for (j, p) in others {
+        if let Some(v) = by_place.get_mut(p) {
+            v.push(j);
+        }
+    }
+    let mut best: Option<(usize, f64)> = None;
+    // A place is a candidate only where one of its grids lies where the route says (without a route,
+    // every place with grids).
+    for (p, members) in by_place.iter().enumerate().filter(|(_, m)| m.iter().any(|&j| gate.consistent(q, j)))
+    {
+        let sims = members.iter().map(|&j| (p, similarity(score(q, j), sq, score(j, j))));
+        let Some((_, e)) = Evidence::from_similarities(places, sims) else { continue };
+        let p_sim = model.probability_unknown(&e.without_margin()).clamp(1e-12, 1.0 - 1e-12);
+        // The mean of its grids' ratios (`q` lies where one of them says), in logs.
+        let lrs: Vec<f64> = members.iter().map(|&j| gate.log_likelihood_ratio(q, j)).collect();
+        let top = lrs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let route = top + (lrs.iter().map(|l| (l - top).exp()).sum::<f64>() / lrs.len() as f64).ln();
+        let log_odds = ((1.0 - p_sim) / p_sim).ln() + route;
+        if best.is_none_or(|(_, b)| log_odds > b) {
+            best = Some((p, log_odds));
+        }
+    }
+    best.map(|(p, log_odds)| (p, 1.0 / (1.0 + log_odds.exp())))
+}
+
+fn discover_gated(
+    n: usize,
+    score: &impl Fn(usize, usize) -> f64,
+    model: &OpenSet,
+    cfg: &DiscoveryConfig,
+    gate: &mut impl Gate,
+) -> Result<Discovery> {
     if n < 2 {
         return Err(invalid("tour", format!("{n} grid(s)"), "discovery needs a tour of at least two grids"));
     }
@@ -102,16 +218,26 @@ pub fn discover(
     let mut label = vec![0usize; n];
     let mut p_unknown = vec![1.0; n];
     let mut places = 1;
+    gate.arrive(0);
     for t in 1..n {
-        let (best, e) = evidence(t, (0..t).map(|j| (j, label[j])), places, &score)
-            .ok_or_else(|| invalid("tour", t, "a grid found nothing before it"))?;
-        let p = model.probability_unknown(&e);
+        gate.arrive(t);
+        // No candidate: nothing before it can be where this grid is.
+        let (best, p) =
+            judge(t, (0..t).map(|j| (j, label[j])), places, score, model, gate).unwrap_or((0, 1.0));
         p_unknown[t] = p;
         if p > cfg.threshold {
             label[t] = places;
             places += 1;
-        } else {
-            label[t] = best;
+            continue;
+        }
+        label[t] = best;
+        // The join's anchor: the place's grid the route trusts most, when one lies where it says.
+        let anchor = (0..t)
+            .filter(|&j| label[j] == best && gate.consistent(t, j))
+            .map(|j| (j, gate.log_likelihood_ratio(t, j)))
+            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)));
+        if let Some((j, _)) = anchor {
+            gate.join(t, j);
         }
     }
     let mut merges = 0;
@@ -130,9 +256,9 @@ pub fn discover(
                 let members: Vec<usize> = (0..n).filter(|&i| label[i] == a).collect();
                 for &q in &members {
                     let others = (0..n).filter(|&j| label[j] != a).map(|j| (j, label[j]));
-                    if let Some((b, e)) = evidence(q, others, places, &score) {
+                    if let Some((b, p)) = judge(q, others, places, score, model, gate) {
                         votes[b] += 1;
-                        sum += model.probability_unknown(&e);
+                        sum += p;
                     } else {
                         sum += 1.0;
                     }
