@@ -132,6 +132,8 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
     // NaN with the digest made to match: refused, naming the file.
     let text = String::from_utf8(read(std::path::Path::new(&p(1)))).unwrap_or_else(|e| panic!("{e}"));
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}"));
+    let current = v["version"].as_u64().unwrap_or_else(|| panic!("no version in {}", p(1)));
+    assert_eq!(current, 4, "docs/formats.md says version 4");
     let scores =
         v["matrices"][0]["scores"].as_str().unwrap_or_else(|| panic!("no scores in {}", p(1))).to_string();
     let altered = dir.path().join("altered");
@@ -144,17 +146,19 @@ fn one_quick_sweep_reports_shards_and_repeats_on_two_threads_or_one() {
         &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
         &["partial-1-of-3.json", "does not match its digest"],
     );
-    // Set back to version 2 (before the place maps): refused.
-    v["version"] = serde_json::json!(2);
-    write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
-    fails(
-        &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
-        &["partial-1-of-3.json", "version 2 is from an older build"],
-    );
+    // Set back to an older version (2: before the place maps; 3: before the grid extents): refused.
+    for old in [2, 3] {
+        v["version"] = serde_json::json!(old);
+        write(&a, serde_json::to_string(&v).unwrap_or_else(|e| panic!("{e}")));
+        fails(
+            &["experiment", "merge", &p(0), &a.to_string_lossy(), &p(2), "--out", &out_s],
+            &["partial-1-of-3.json", &format!("version {old} is from an older build")],
+        );
+    }
     // A NaN score with the digest made to match (docs/formats.md's canonical JSON): the value itself.
     let nan = format!("{:016x}", f64::NAN.to_bits()) + &scores[16..];
     v["matrices"][0]["scores"] = serde_json::Value::String(nan);
-    v["version"] = serde_json::json!(3);
+    v["version"] = serde_json::json!(current);
     let fields = [
         "format",
         "version",

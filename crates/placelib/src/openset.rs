@@ -1,3 +1,5 @@
+// One file: the evidence, the model fitted on it and the scores that judge it (AUROC, ROC,
+// accuracy-coverage) are one method; its tests share the hand-made libraries.
 //! Open-set recognition: the probability that a query comes from a place the library has never stored.
 //!
 //! # Method

@@ -1,3 +1,5 @@
+// One file: the open-set and discovery studies replay the same score-matrix layout and share its
+// checks and the hand-made matrices of their tests.
 //! The open-set study and the discovery study, replayed from a building's score matrix (grids in place
 //! order, `cases` per place, the first `stored` of every place the library; see [`super::building`]).
 //!

@@ -1,3 +1,4 @@
+// One file: sections 9 and 10 share their worlds, the other worlds' models and the table helpers.
 //! `experiment open-set` and `experiment discovery`: places the library has never seen, and places
 //! formed without a teacher, on the office, the four-room world and the shared plans. The maths is
 //! `placestudy::{open_set_study, discovery_study}`; the score matrices are the building
