@@ -149,7 +149,53 @@ fn unknown_places_calibration_and_discovery() {
         ],
         &["coarse.grid.json", "cells of 0.2 m", "one cell size"],
     );
-    assert!(!Path::new(&out2).exists(), "a refused tour writes no library");
+    // A whole tour at another cell size than the calibration library's: named, refused.
+    let coarse2 = dir.path().join("coarse2.grid.json");
+    write(&coarse2, evgrid::io::to_json(&coarse, &prov));
+    fails(
+        &[
+            "discover",
+            "--calibration",
+            &lib_s,
+            "--out",
+            &out2,
+            "--tour",
+            &coarse_path.to_string_lossy(),
+            &coarse2.to_string_lossy(),
+        ],
+        &["coarse.grid.json", "cells of 0.2 m", "calibration library", "0.1 m"],
+    );
+    // A pose far beyond any route: refused, named.
+    let far = dir.path().join("far.grid.json");
+    let mut far_prov = prov.clone();
+    far_prov.start_in_world = Some(sensorlog::Pose2 { x_m: 1e300, y_m: 0.0, heading_rad: 0.0 });
+    write(&far, evgrid::io::to_json(&grid, &far_prov));
+    fails(
+        &["discover", "--calibration", &lib_s, "--out", &out2, "--tour", &tour[0], &far.to_string_lossy()],
+        &["far.grid.json", "beyond"],
+    );
+    // A grid of another world: its pose is in another frame, so the tour falls back to the grids alone
+    // and says why.
+    let elsewhere = dir.path().join("elsewhere.grid.json");
+    let other_prov = sensorlog::Provenance { world: Some("four-rooms".into()), ..prov.clone() };
+    write(&elsewhere, evgrid::io::to_json(&grid, &other_prov));
+    let o = ok(&[
+        "discover",
+        "--calibration",
+        &lib_s,
+        "--out",
+        &out2,
+        "--json",
+        "--tour",
+        &tour[0],
+        &elsewhere.to_string_lossy(),
+    ]);
+    let last =
+        String::from_utf8_lossy(&o.stdout).lines().last().map(|l| json(l.as_bytes())).unwrap_or_default();
+    assert_eq!(last["along_route"], false, "{last}");
+    let why = last["route"].as_str().unwrap_or_default();
+    assert!(why.contains("elsewhere.grid.json") && why.contains("world four-rooms"), "{why}");
+    assert!(!Path::new(&dir.path().join("never.placedb")).exists());
 }
 
 #[test]
@@ -660,6 +706,10 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
         "{}",
         stderr(&o)
     );
+    // The places filter names the grid too, before it prints anything.
+    let o = run(&["recognize", "--library", &lib_s, "--tour", &route[0], &coarse_s]);
+    assert!(!o.status.success() && o.stdout.is_empty(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("coarse.grid.json: cells of 0.2 m, the library's ("), "{}", stderr(&o));
     // The particle filter's options without it, and counts it cannot honour.
     fails(
         &["recognize", "--library", &lib_s, "--tour", "--filter", "places", "--particles", "100", &route[0]],

@@ -17,6 +17,7 @@ use placelib::discovery::{
     discover as discover_places, discover_route, discovery_samples, DiscoveryConfig, Route,
 };
 use placelib::filter::OdometryModel;
+use placelib::mcl::MAX_POSITION_M;
 use placelib::openset::{self_score, OpenSet};
 use placelib::runtime::{self, CalibrationRecord, FitNote, Recognizer, CALIBRATION_NAME};
 use placelib::RecognizeConfig;
@@ -234,8 +235,20 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
             );
         }
     }
+    let (odometry, route_note) = route_of(&route, &paths, a.no_odometry)?;
     let cfg = recognize_config(&a.register);
     let source = open_read(&a.calibration)?;
+    let calibration_cell_m = match &source {
+        Source::Db(reader) => reader.store().cell_size_m().map_err(|e| store_error(e, &a.calibration))?,
+        Source::V1(l) => l.cell_size_m(),
+    };
+    if let Some(c) = calibration_cell_m.filter(|&c| c != cell) {
+        bail!(
+            "{}: cells of {cell} m, the calibration library's ({}) are {c} m: discover with a library sensed alike",
+            paths[0].display(),
+            a.calibration.display()
+        );
+    }
     let (recognizer, how) = context(&source, &a.calibration, &cfg, &a.open_set)?;
     let how = note(&source, &a.calibration, &how);
     // The discovery model: the calibration's samples without the margin.
@@ -252,7 +265,6 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
     let selfs: Vec<f64> = grids.iter().map(|g| self_score(g, &cfg.metric)).collect();
     let dcfg = DiscoveryConfig { threshold: a.threshold, merge: !a.no_merge };
     let score = |i: usize, j: usize| if i == j { selfs[i] } else { m.score(i, j) };
-    let (odometry, route_note) = route_of(&route, &paths, a.no_odometry);
     let d = match &odometry {
         Some(odometry_m) => {
             let extents_m = m.extents_m.clone().unwrap_or_default();
@@ -291,8 +303,10 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
     for (t, (p, &k)) in paths.iter().zip(&d.assignment).enumerate() {
         let new = !seen[k];
         seen[k] = true;
+        // Called new when it came, though the merge pass may have joined its place to an earlier one.
+        let called_new = t == 0 || d.p_unknown[t] > a.threshold;
         if a.json {
-            let v = json!({"step": t + 1, "grid": p.display().to_string(), "place": name(k), "first_grid_of_place": new, "p_unknown": d.p_unknown[t]});
+            let v = json!({"step": t + 1, "grid": p.display().to_string(), "place": name(k), "first_grid_of_place": new, "called_new": called_new, "p_unknown": d.p_unknown[t]});
             writeln!(out, "{}", serde_json::to_string(&v)?)?;
         } else {
             tell!(
@@ -301,65 +315,79 @@ pub fn discover(a: DiscoverArgs) -> Result<()> {
                 t + 1,
                 p.display(),
                 name(k),
-                if new { " (new)" } else { "" },
+                match (called_new, new) {
+                    (true, true) => " (new)",
+                    (true, false) => " (new when it came; merged since)",
+                    _ => "",
+                },
                 d.p_unknown[t]
             )?;
         }
     }
     if a.json {
-        let v = json!({"grids": n, "places": d.places, "merges": d.merges, "along_route": odometry.is_some(), "library": a.out.display().to_string()});
+        let v = json!({"grids": n, "places": d.places, "merges": d.merges, "along_route": odometry.is_some(), "route": route_note, "library": a.out.display().to_string()});
         writeln!(out, "{}", serde_json::to_string(&v)?)?;
     }
     say!(
-        "{n} grids, {} places ({} joined by the merge pass), {route_note}; library {} written. {}",
+        "{n} grids, {} places ({}), {route_note}; library {} written. {}",
         d.places,
-        d.merges,
+        if a.no_merge {
+            "no merge pass".to_string()
+        } else {
+            format!("{} joined by the merge pass", d.merges)
+        },
         a.out.display(),
         how.replace("open-set model", "calibration")
     );
     Ok(())
 }
 
-/// The route's odometry for discovery: every grid's pose (a compass pose, all in one frame: all from
-/// a log's fixed frame or all simulated), or `None` and why not.
+/// The route's odometry for discovery: every grid's pose (a compass pose, all in one frame: one log's
+/// fixed frame or one simulated world's), or `None` and why not. A pose beyond 10^7 m is refused.
 fn route_of(
     route: &[(EvidenceGrid, sensorlog::Provenance)],
     paths: &[std::path::PathBuf],
     ignore: bool,
-) -> (Option<Vec<[f64; 2]>>, String) {
+) -> Result<(Option<Vec<[f64; 2]>>, String)> {
     if ignore {
-        return (None, "from the grids alone (--no-odometry)".into());
+        return Ok((None, "from the grids alone (--no-odometry)".into()));
     }
     let frame = |p: &sensorlog::Provenance| match &p.start_in_fixed {
         Some(_) => format!(
-            "{} of {}",
-            p.fixed_frame.as_deref().unwrap_or("fixed"),
-            p.source_log.as_deref().unwrap_or("?")
+            "the {} frame of log {}",
+            p.fixed_frame.as_deref().unwrap_or("(unnamed)"),
+            p.source_log.as_deref().unwrap_or("(unnamed)")
         ),
-        None => "world".to_string(),
+        None => format!("world {}", p.world.as_deref().unwrap_or("(unnamed)")),
     };
+    for (path, (_, prov)) in paths.iter().zip(route) {
+        if let Some(p) = runtime::pose_of(prov) {
+            if !(p.x_m.abs() <= MAX_POSITION_M && p.y_m.abs() <= MAX_POSITION_M) {
+                bail!(
+                    "{}: pose ({}, {}) m is beyond {MAX_POSITION_M:e} m of its frame's origin: not a position along a route",
+                    path.display(),
+                    p.x_m,
+                    p.y_m
+                );
+            }
+        }
+    }
     let first = frame(&route[0].1);
     let mut at = Vec::with_capacity(route.len());
     for ((_, prov), path) in route.iter().zip(paths) {
-        match runtime::pose_of(prov) {
-            None => return (None, format!("from the grids alone ({} has no pose)", path.display())),
-            Some(p) if p.heading_rad.abs() > runtime::COMPASS_RAD => {
-                return (
-                    None,
-                    format!("from the grids alone ({}'s pose is turned, not a compass pose)", path.display()),
-                )
+        let why = match runtime::pose_of(prov) {
+            None => "has no pose".to_string(),
+            Some(p) if p.heading_rad.abs() > runtime::COMPASS_RAD => format!(
+                "has a turned pose (heading {} rad; discovery along a route registers compass grids, heading 0)",
+                p.heading_rad
+            ),
+            Some(_) if frame(prov) != first => format!("has its pose in {}, the first grid's in {first}", frame(prov)),
+            Some(p) => {
+                at.push([p.x_m, p.y_m]);
+                continue;
             }
-            Some(_) if frame(prov) != first => {
-                return (
-                    None,
-                    format!(
-                        "from the grids alone ({}'s pose is in another frame than the first grid's)",
-                        path.display()
-                    ),
-                )
-            }
-            Some(p) => at.push([p.x_m, p.y_m]),
-        }
+        };
+        return Ok((None, format!("from the grids alone ({} {why})", path.display())));
     }
-    (Some(at), "along the route (the grids' poses as the odometry)".into())
+    Ok((Some(at), format!("along the route (the grids' poses in {first} as the odometry)")))
 }

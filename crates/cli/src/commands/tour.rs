@@ -92,6 +92,22 @@ pub fn recognize_tour(a: &RecognizeArgs) -> Result<()> {
         a.library.display(),
         places.len()
     );
+    if a.filter == FilterArg::Places {
+        // A grid of another cell size than the library's is named before anything is printed.
+        let library_cell_m = match &source {
+            Source::Db(reader) => reader.store().cell_size_m().map_err(|e| store_error(e, &a.library))?,
+            Source::V1(l) => l.cell_size_m(),
+        };
+        if let Some(cell) = library_cell_m {
+            if let Some((path, c)) = paths.iter().zip(read.iter().map(|r| r.1)).find(|(_, c)| *c != cell) {
+                bail!(
+                    "{}: cells of {c} m, the library's ({}) are {cell} m: a route is recognised at the library's cell size",
+                    path.display(),
+                    a.library.display()
+                );
+            }
+        }
+    }
     if a.filter == FilterArg::Particles {
         let cells: Vec<f64> = read.iter().map(|r| r.1).collect();
         return particles(a, &paths, &poses, &cells, &source, &places);
