@@ -680,6 +680,20 @@ fn a_tour_is_filtered_with_the_doors_of_its_world() {
         &["recognize", "--library", &lib2, "--tour", "--filter", "particles", &route[0], &route[1]],
         &["unplaced.db", "entry 1 (place f) has no pose"],
     );
+    // A place whose two grids lie 500 km apart: its map cannot be made, and the message names it.
+    let (grid, mut prov) = grid_file(Path::new(&g("f", 0)));
+    if let Some(p) = prov.start_in_world.as_mut() {
+        p.x_m += 5e5;
+    }
+    let afar = dir.path().join("afar.grid.json");
+    write(&afar, evgrid::io::to_json(&grid, &prov));
+    let lib3 = dir.path().join("afar.db").to_string_lossy().into_owned();
+    ok(&["train", "--library", &lib3, "--place", "a", &g("a", 0), &g("a", 1)]);
+    ok(&["train", "--library", &lib3, "--place", "f", &g("f", 1), &afar.to_string_lossy()]);
+    fails(
+        &["recognize", "--library", &lib3, "--tour", "--filter", "particles", &route[0], &route[1]],
+        &["afar.db", "place map of place = f", "do not fuse into one map"],
+    );
     // Route grids are checked before anything is printed: a turned frame, another cell size.
     let (grid, mut prov) = grid_file(Path::new(&route[1]));
     if let Some(p) = prov.start_in_world.as_mut() {

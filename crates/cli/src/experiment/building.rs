@@ -712,9 +712,10 @@ Cost: {} grids, {} registrations (the seconds are in COSTS.md).\n",
     if let Some(from) = kid_from {
         writeln!(
             sec,
-            "\nKidnapped: on {} more tours per set the robot is carried to a random room after step {} (its odometry sees no motion across the carry); accuracy in the rooms after (means over sets, 95% intervals):\n\n| method | 1st room after | 2nd | 3rd |\n| --- | --- | --- | --- |",
+            "\nKidnapped: on {} more tours per set the robot is carried to a random room after step {} (its odometry sees no motion across the carry); accuracy in the rooms after ({}):\n\n| method | 1st room after | 2nd | 3rd |\n| --- | --- | --- | --- |",
             spec.cfg.tours.tours,
-            from - 1
+            from - 1,
+            if results.len() > 1 { "means over sets, 95% intervals" } else { "one grid set: no interval" }
         )
         .ok();
         for m in [Method::Sensing, Method::Hmm, Method::Odometry, Method::PlaceMapsOdometry] {

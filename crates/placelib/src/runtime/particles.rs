@@ -46,7 +46,14 @@ pub fn session_maps<L: Library>(lib: &L, clamp: &Clamp) -> Result<Vec<SessionMap
             .zip(&at)
             .map(|((_, _, g), p)| PlacedGrid::new(g, [p[0] - anchor[0], p[1] - anchor[1]]))
             .collect();
-        let map = PlaceMap::fuse(&placed, clamp)?;
+        // (A place whose grids' poses lie far apart makes a map too large: say which place.)
+        let map = PlaceMap::fuse(&placed, clamp).map_err(|e| {
+            PlaceError::invalid(
+                "place map of place",
+                &lib.places()[place],
+                format!("its {} grids do not fuse into one map at their poses: {e}", placed.len()),
+            )
+        })?;
         maps.push(SessionMap::new(place, map.into_grid(), anchor));
     }
     Ok(maps)
