@@ -108,8 +108,11 @@ fn unknown_places_calibration_and_discovery() {
         vec!["discover", "--calibration", &lib_s, "--out", &alone, "--json", "--no-odometry", "--tour"];
     args.extend(tour.iter().map(String::as_str));
     let o = ok(&args);
-    let last =
-        String::from_utf8_lossy(&o.stdout).lines().last().map(|l| json(l.as_bytes())).unwrap_or_default();
+    let last = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .last()
+        .map(|l| json(l.as_bytes()))
+        .unwrap_or_else(|| panic!("discover printed nothing"));
     assert_eq!(last["along_route"], false, "{last}");
     let inspect = json(&ok(&["inspect", &found_s, "--json"]).stdout);
     assert_eq!(inspect["grids"], 6);
@@ -190,10 +193,13 @@ fn unknown_places_calibration_and_discovery() {
         &tour[0],
         &elsewhere.to_string_lossy(),
     ]);
-    let last =
-        String::from_utf8_lossy(&o.stdout).lines().last().map(|l| json(l.as_bytes())).unwrap_or_default();
+    let last = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .last()
+        .map(|l| json(l.as_bytes()))
+        .unwrap_or_else(|| panic!("discover printed nothing"));
     assert_eq!(last["along_route"], false, "{last}");
-    let why = last["route"].as_str().unwrap_or_default();
+    let why = last["route"].as_str().unwrap_or_else(|| panic!("no route reason in {last}"));
     assert!(why.contains("elsewhere.grid.json") && why.contains("world four-rooms"), "{why}");
     assert!(!Path::new(&dir.path().join("never.placedb")).exists());
 }
