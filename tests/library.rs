@@ -119,10 +119,10 @@ fn unknown_places_calibration_and_discovery() {
     assert_eq!(inspect["places"].as_array().map(Vec::len), Some(places as usize));
     // Bad tours: one grid, none, an existing output, two cell sizes.
     let out2 = dir.path().join("again.placedb").to_string_lossy().into_owned();
-    fails(
-        &["discover", "--calibration", &lib_s, "--out", &out2, "--tour", &tour[0]],
-        &["one grid", "at least two"],
-    );
+    let refused = |grids: &[&str], words: &[&str]| {
+        fails(&[&["discover", "--calibration", &lib_s, "--out", &out2, "--tour"][..], grids].concat(), words)
+    };
+    refused(&[&tour[0]], &["one grid", "at least two"]);
     let empty = dir.path().join("empty.txt");
     write(&empty, "# nothing\n");
     fails(
@@ -139,33 +139,13 @@ fn unknown_places_calibration_and_discovery() {
         .unwrap_or_else(|e| panic!("{e}"));
     let coarse_path = dir.path().join("coarse.grid.json");
     write(&coarse_path, evgrid::io::to_json(&coarse, &prov));
-    fails(
-        &[
-            "discover",
-            "--calibration",
-            &lib_s,
-            "--out",
-            &out2,
-            "--tour",
-            &tour[0],
-            &coarse_path.to_string_lossy(),
-        ],
-        &["coarse.grid.json", "cells of 0.2 m", "one cell size"],
-    );
+    let coarse_s = coarse_path.to_string_lossy().into_owned();
+    refused(&[&tour[0], &coarse_s], &["coarse.grid.json", "cells of 0.2 m", "one cell size"]);
     // A whole tour at another cell size than the calibration library's: named, refused.
     let coarse2 = dir.path().join("coarse2.grid.json");
     write(&coarse2, evgrid::io::to_json(&coarse, &prov));
-    fails(
-        &[
-            "discover",
-            "--calibration",
-            &lib_s,
-            "--out",
-            &out2,
-            "--tour",
-            &coarse_path.to_string_lossy(),
-            &coarse2.to_string_lossy(),
-        ],
+    refused(
+        &[&coarse_s, &coarse2.to_string_lossy()],
         &["coarse.grid.json", "cells of 0.2 m", "calibration library", "0.1 m"],
     );
     // A pose far beyond any route: refused, named.
@@ -173,10 +153,7 @@ fn unknown_places_calibration_and_discovery() {
     let mut far_prov = prov.clone();
     far_prov.start_in_world = Some(sensorlog::Pose2 { x_m: 1e300, y_m: 0.0, heading_rad: 0.0 });
     write(&far, evgrid::io::to_json(&grid, &far_prov));
-    fails(
-        &["discover", "--calibration", &lib_s, "--out", &out2, "--tour", &tour[0], &far.to_string_lossy()],
-        &["far.grid.json", "beyond"],
-    );
+    refused(&[&tour[0], &far.to_string_lossy()], &["far.grid.json", "beyond"]);
     // A grid of another world: its pose is in another frame, so the tour falls back to the grids alone
     // and says why.
     let elsewhere = dir.path().join("elsewhere.grid.json");
